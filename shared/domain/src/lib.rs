@@ -1,0 +1,20 @@
+//! Domain types shared by the coordinator and the agents: validated ids, WGS84 ↔ local ENU,
+//! plane polygons, the terrain trait and the synthetic hill, the scenario (boundary, terrain,
+//! ground-truth vine rows, TOML format), the map and the tasks.
+//!
+//! No async, no zenoh, no clock: everything here is plain data and pure functions.
+
+pub mod geodesy;
+pub mod ids;
+pub mod map;
+pub mod polygon;
+pub mod scenario;
+pub mod task;
+pub mod terrain;
+
+pub use geodesy::{Enu, GeoPoint, LocalFrame};
+pub use ids::{AgentId, FleetId, IdError, TaskId};
+pub use map::VineyardMap;
+pub use scenario::{Scenario, ScenarioSpec};
+pub use task::{Task, TaskKind, VehicleKind};
+pub use terrain::Terrain;

@@ -1,0 +1,111 @@
+//! The low-complexity vineyard map that the map-build phase produces and every agent caches.
+//!
+//! Coordinates are local ENU metres in the scenario's [`crate::geodesy::LocalFrame`]. A map version
+//! is immutable once published; its content hash covers everything but the version itself.
+
+use serde::{Deserialize, Serialize};
+
+use crate::geodesy::GeoPoint;
+
+/// Where a map's content came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MapSource {
+    /// Only what is known before any survey: the parcel boundary and the terrain prior. No rows.
+    Prior,
+    /// Built from a photogrammetric point cloud by the map-build phase.
+    PointCloud,
+}
+
+/// A regular grid of terrain heights (m AMSL), row-major from the south-west corner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TerrainGrid {
+    /// ENU position of cell (0, 0)'s centre.
+    pub origin: [f64; 2],
+    pub cell_m: f64,
+    pub cols: u32,
+    pub rows: u32,
+    pub heights: Vec<f32>,
+}
+
+impl TerrainGrid {
+    /// Bilinear height at an ENU position, clamped to the grid's edge; `None` for an empty grid.
+    pub fn height(&self, east: f64, north: f64) -> Option<f64> {
+        if self.cols == 0 || self.rows == 0 || self.heights.len() != (self.cols * self.rows) as usize {
+            return None;
+        }
+        let fx = ((east - self.origin[0]) / self.cell_m).clamp(0.0, (self.cols - 1) as f64);
+        let fy = ((north - self.origin[1]) / self.cell_m).clamp(0.0, (self.rows - 1) as f64);
+        let (x0, y0) = (fx.floor() as u32, fy.floor() as u32);
+        let (x1, y1) = ((x0 + 1).min(self.cols - 1), (y0 + 1).min(self.rows - 1));
+        let (tx, ty) = (fx - x0 as f64, fy - y0 as f64);
+        let at = |x: u32, y: u32| self.heights[(y * self.cols + x) as usize] as f64;
+        let south = at(x0, y0) * (1.0 - tx) + at(x1, y0) * tx;
+        let north_h = at(x0, y1) * (1.0 - tx) + at(x1, y1) * tx;
+        Some(south * (1.0 - ty) + north_h * ty)
+    }
+}
+
+/// A light triangulated surface: vertices (ENU, up in m AMSL) and triangles as vertex indices.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Mesh {
+    pub vertices: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// One detected vine row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MappedRow {
+    pub index: u32,
+    /// Centre line from the row's first end to its last, ENU metres.
+    pub centerline: Vec<[f64; 2]>,
+    pub ends: [[f64; 2]; 2],
+    pub width_m: f64,
+    pub height_m: f64,
+    pub mesh: Mesh,
+}
+
+/// Occupancy grid for planning: one byte per cell, 0 free, 1 row canopy, 2 virtual obstacle,
+/// 3 outside the parcel. Row-major from the south-west corner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OccupancyGrid {
+    pub origin: [f64; 2],
+    pub resolution_m: f64,
+    pub cols: u32,
+    pub rows: u32,
+    pub cells: Vec<u8>,
+}
+
+impl OccupancyGrid {
+    pub const FREE: u8 = 0;
+    pub const CANOPY: u8 = 1;
+    pub const VIRTUAL: u8 = 2;
+    pub const OUTSIDE: u8 = 3;
+
+    /// The cell value at an ENU position, `None` outside the grid.
+    pub fn at(&self, east: f64, north: f64) -> Option<u8> {
+        let cx = ((east - self.origin[0]) / self.resolution_m).floor();
+        let cy = ((north - self.origin[1]) / self.resolution_m).floor();
+        if cx < 0.0 || cy < 0.0 || cx >= self.cols as f64 || cy >= self.rows as f64 {
+            return None;
+        }
+        self.cells.get(cy as usize * self.cols as usize + cx as usize).copied()
+    }
+}
+
+/// The whole map, as published at `vigna/FLEET/map/VERSION`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VineyardMap {
+    pub version: u64,
+    pub source: MapSource,
+    /// The local frame's origin; every ENU coordinate below is relative to it.
+    pub origin: GeoPoint,
+    /// Parcel boundary, ENU metres, counter-clockwise, not closed (last ≠ first).
+    pub boundary: Vec<[f64; 2]>,
+    pub terrain: TerrainGrid,
+    pub rows: Vec<MappedRow>,
+    /// Virtual obstacle segments continuing each row end to the boundary (section 3.1).
+    pub virtual_obstacles: Vec<[[f64; 2]; 2]>,
+    /// One polygon per headland turning area.
+    pub turning_areas: Vec<Vec<[f64; 2]>>,
+    pub grid: Option<OccupancyGrid>,
+}
