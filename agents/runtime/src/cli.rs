@@ -1,0 +1,97 @@
+//! `vigna-agent`: one vehicle's agent process.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use clap::Parser;
+use vigna_domain::{AgentId, FleetId, Scenario, ScenarioSpec, VehicleKind};
+use vigna_net::{SessionSpec, SystemClock, build_config, profiles};
+
+use crate::map_cache::MapCache;
+use crate::plant::ParkedVehicle;
+use crate::runtime::{AgentSetup, parking_spot, run};
+
+/// One vehicle's agent: plans and controls on board, reports its status over zenoh, keeps a
+/// cached copy of the map.
+#[derive(Debug, Parser)]
+#[command(name = "vigna-agent", version)]
+pub struct AgentArgs {
+    /// Vehicle kind: fixed-wing, ugv4ws or quadrotor.
+    #[arg(long)]
+    pub kind: VehicleKind,
+    /// Agent id: lowercase letters, digits and '-'.
+    #[arg(long)]
+    pub id: AgentId,
+    /// Fleet name (the second segment of every key).
+    #[arg(long, default_value = "demo")]
+    pub fleet: FleetId,
+    /// Router endpoint to connect to (repeatable).
+    #[arg(long, default_values_t = vec!["tcp/127.0.0.1:7447".to_string()])]
+    pub connect: Vec<String>,
+    /// Status publication rate (Hz).
+    #[arg(long, default_value_t = 5.0)]
+    pub rate: f64,
+    /// Link lease (ms): a hung agent is seen offline after about this long.
+    #[arg(long, default_value_t = 2000)]
+    pub lease_ms: u64,
+    /// Directory of the on-disk map cache.
+    #[arg(long, default_value = "vigna-out/cache")]
+    pub cache_dir: PathBuf,
+    /// Scenario TOML file (the built-in Barolo parcel when absent).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Parking slot: the vehicle starts this many 3 m steps east of the scenario's home.
+    #[arg(long, default_value_t = 0)]
+    pub slot: usize,
+    /// Simulated seconds per wall-clock second.
+    #[arg(long, default_value_t = 1.0)]
+    pub time_scale: f64,
+    /// A zenoh JSON5 config file replacing the built-in agent profile (deploy/zenoh/agent.json5).
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+    /// Patch the zenoh config: KEY=JSON5 (repeatable), e.g. transport/link/tx/lease=1000.
+    #[arg(long = "zenoh-set")]
+    pub zenoh_set: Vec<String>,
+}
+
+/// Runs `vigna-agent` with its arguments; the error is the one line the user sees.
+pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
+    if !vigna_net::exit_with_parent() {
+        return Ok(());
+    }
+    if !(args.time_scale.is_finite() && args.time_scale > 0.0) {
+        anyhow::bail!("--time-scale must be a positive number, got {}", args.time_scale);
+    }
+    let spec = match &args.scenario {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            ScenarioSpec::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+        }
+        None => ScenarioSpec::barolo(),
+    };
+    let scenario = Scenario::build(spec)?;
+    let session_spec = SessionSpec {
+        config_file: args.zenoh_config.clone(),
+        connect: args.connect.clone(),
+        lease_ms: Some(args.lease_ms),
+        patches: args.zenoh_set.clone(),
+        ..Default::default()
+    };
+    let config = build_config(profiles::AGENT, &session_spec)?;
+    let home = scenario.spec.home;
+    let spot = parking_spot(home, args.slot, 0.0);
+    let ground = scenario.ground(spot.east, spot.north);
+    let mut position = spot;
+    position.up = ground;
+    let plant = Box::new(ParkedVehicle::new(args.kind, position, 0.0));
+    let setup = AgentSetup {
+        cache: MapCache::new(&args.cache_dir, args.id.as_str()),
+        id: args.id,
+        kind: args.kind,
+        fleet: args.fleet,
+        status_rate_hz: args.rate,
+        time_scale: args.time_scale,
+        frame: scenario.frame,
+    };
+    run(vigna_net::open(config), setup, plant, Arc::new(SystemClock), vigna_net::shutdown_signal()).await
+}

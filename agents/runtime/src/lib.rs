@@ -1,0 +1,11 @@
+//! The agent side of vigna: the vehicle plant interface ([`plant`]: simulated today, a real
+//! vehicle bridge later), the on-disk map cache ([`map_cache`]), the zenoh runtime ([`runtime`])
+//! and the `vigna-agent` command line ([`cli`]).
+//!
+//! Planning and control for each vehicle kind live in their own pure crates (`vigna-fixedwing`,
+//! `vigna-ugv`, `vigna-quadrotor`).
+
+pub mod cli;
+pub mod map_cache;
+pub mod plant;
+pub mod runtime;

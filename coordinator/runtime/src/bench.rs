@@ -1,0 +1,224 @@
+//! `vigna bench runtime`: the status query's round trip against a raw zenoh `get` on a trivial
+//! queryable (both served by a router process one hop away), and the coordinator's CPU share while
+//! simulated agents publish status. Prints JSON. Wall-clock timing lives here and nowhere else.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+use vigna_domain::{AgentId, Enu, FleetId, GeoPoint, VehicleKind};
+use vigna_net::{SessionSpec, build_config, profiles};
+use vigna_wire::messages::{AgentState, AgentStatus, Pose};
+use vigna_wire::{AgentKey, FleetKeys, encode};
+
+use crate::procs::{ChildGroup, free_port, sibling_binary};
+
+pub struct RuntimeBench {
+    pub queries: usize,
+    pub agents: usize,
+    pub rate_hz: f64,
+    pub seconds: f64,
+}
+
+const ECHO_KEY: &str = "bench/echo";
+
+/// A router with one queryable answering 64 bytes: the baseline.
+pub async fn echo_server(listen: &str) -> anyhow::Result<()> {
+    if !vigna_net::exit_with_parent() {
+        return Ok(());
+    }
+    let spec = SessionSpec { listen: vec![listen.to_owned()], ..Default::default() };
+    let session = vigna_net::open(build_config(profiles::COORDINATOR, &spec)?).await?;
+    let q = session.declare_queryable(ECHO_KEY).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let payload = vec![7u8; 64];
+    let shutdown = vigna_net::shutdown_signal();
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            r = q.recv_async() => match r {
+                Ok(query) => { let _ = query.reply(ECHO_KEY, payload.clone()).await; }
+                Err(_) => break,
+            },
+            () = &mut shutdown => break,
+        }
+    }
+    Ok(())
+}
+
+async fn client(endpoint: &str) -> anyhow::Result<zenoh::Session> {
+    let spec = SessionSpec { connect: vec![endpoint.to_owned()], ..Default::default() };
+    let mut config = build_config(profiles::CLIENT, &spec)?;
+    config.insert_json5("connect/timeout_ms", "{ client: 10000 }").map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(vigna_net::open(config).await?)
+}
+
+/// One `get` round trip in µs, and the reply's size.
+async fn round_trip(session: &zenoh::Session, selector: &str) -> anyhow::Result<(f64, usize)> {
+    let t = Instant::now();
+    let replies = session.get(selector).timeout(Duration::from_secs(5)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut size = 0;
+    while let Ok(r) = replies.recv_async().await {
+        if let Ok(s) = r.result() {
+            size = s.payload().len();
+        }
+    }
+    if size == 0 {
+        anyhow::bail!("no reply on {selector}");
+    }
+    Ok((t.elapsed().as_secs_f64() * 1e6, size))
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i]
+}
+
+fn summary(mut v: Vec<f64>) -> serde_json::Value {
+    v.sort_by(f64::total_cmp);
+    json!({ "n": v.len(), "p50_us": percentile(&v, 0.5), "p99_us": percentile(&v, 0.99), "max_us": v.last() })
+}
+
+/// utime + stime of a process, in seconds.
+fn cpu_seconds(pid: u32) -> anyhow::Result<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))?;
+    // Fields after the command name (which may hold spaces) start after the last ')'.
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).ok_or_else(|| anyhow::anyhow!("bad /proc stat"))?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11).and_then(|u| u.parse::<f64>().ok()).unwrap_or(0.0)
+        + fields.get(12).and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
+    let hz = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK).ok().flatten().unwrap_or(100) as f64;
+    Ok(ticks / hz)
+}
+
+fn sim_status(id: &AgentId, seq: u64) -> AgentStatus {
+    let mut figures = BTreeMap::new();
+    figures.insert("cte_m".into(), 0.02);
+    AgentStatus {
+        agent: id.clone(),
+        kind: VehicleKind::Ugv4ws,
+        incarnation: 1,
+        seq,
+        sim_time_s: seq as f64 * 0.1,
+        state: AgentState::Working,
+        task: None,
+        task_epoch: 0,
+        progress: 0.5,
+        battery: 0.8,
+        pose: Pose { enu: Enu::new(1.0, 2.0, 280.0), geo: GeoPoint::new(44.6, 7.9, 280.0), yaw_deg: 10.0 },
+        speed_mps: 1.2,
+        map_version: Some(1),
+        held_events: 0,
+        figures,
+    }
+}
+
+pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
+    let vigna = sibling_binary("vigna")?;
+    let logs = std::env::temp_dir().join(format!("vigna-bench-{}", std::process::id()));
+    let (p1, p2) = (free_port()?, free_port()?);
+    let (coord_ep, echo_ep) = (format!("tcp/127.0.0.1:{p1}"), format!("tcp/127.0.0.1:{p2}"));
+    let mut group = ChildGroup::new();
+    let coord_pid = group.spawn("coordinator", &vigna, &["coordinator".into(), "--listen".into(), coord_ep.clone()], &logs)?.child.id();
+    group.spawn("echo", &vigna, &["bench".into(), "echo-server".into(), "--listen".into(), echo_ep.clone()], &logs)?;
+    let s_coord = client(&coord_ep).await?;
+    let s_echo = client(&echo_ep).await?;
+    let fleet = FleetId::new("demo")?;
+    let keys = FleetKeys::new(&fleet);
+    let status_key = keys.status();
+
+    // Warm up both paths, then alternate so both see the same machine state.
+    for _ in 0..200 {
+        round_trip(&s_coord, &status_key).await?;
+        round_trip(&s_echo, ECHO_KEY).await?;
+    }
+    let (mut st, mut raw) = (Vec::with_capacity(b.queries), Vec::with_capacity(b.queries));
+    let (mut status_bytes, mut raw_bytes) = (0, 0);
+    for _ in 0..b.queries {
+        let (t, n) = round_trip(&s_coord, &status_key).await?;
+        st.push(t);
+        status_bytes = n;
+        let (t, n) = round_trip(&s_echo, ECHO_KEY).await?;
+        raw.push(t);
+        raw_bytes = n;
+    }
+    let ratio_p50 = {
+        let (mut a, mut r) = (st.clone(), raw.clone());
+        a.sort_by(f64::total_cmp);
+        r.sort_by(f64::total_cmp);
+        percentile(&a, 0.5) / percentile(&r, 0.5)
+    };
+
+    // 100 simulated agents, each its own client session, publishing status at the rate.
+    let mut sessions = Vec::with_capacity(b.agents);
+    for _ in 0..b.agents {
+        sessions.push(client(&coord_ep).await?);
+    }
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let period = Duration::from_secs_f64(1.0 / b.rate_hz.max(0.1));
+    let mut tasks = vec![];
+    for (i, s) in sessions.iter().enumerate() {
+        let id = AgentId::new(format!("sim-{i:03}"))?;
+        let key = keys.agent(&id, AgentKey::Status);
+        let token = s.liveliness().declare_token(keys.agent(&id, AgentKey::Alive)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let publisher = s.declare_publisher(key).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let stop = stop.clone();
+        tasks.push(tokio::spawn(async move {
+            let _token = token;
+            let mut tick = tokio::time::interval(period);
+            let mut seq = 0;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                tick.tick().await;
+                seq += 1;
+                if let Ok(bytes) = encode(&sim_status(&id, seq)) {
+                    let _ = publisher.put(bytes).await;
+                }
+            }
+        }));
+    }
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let c0 = cpu_seconds(coord_pid)?;
+    let t0 = Instant::now();
+    let mut loaded = vec![];
+    while t0.elapsed().as_secs_f64() < b.seconds {
+        let (t, _) = round_trip(&s_coord, &status_key).await?;
+        loaded.push(t);
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = cpu_seconds(coord_pid)? - c0;
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    for t in tasks {
+        let _ = t.await;
+    }
+    for s in sessions {
+        let _ = s.close().await;
+    }
+    let _ = s_coord.close().await;
+    let _ = s_echo.close().await;
+    group.stop_all(Duration::from_secs(3));
+    let _ = std::fs::remove_dir_all(&logs);
+
+    let cpu_pct = 100.0 * cpu / wall;
+    let out = json!({
+        "bench": "runtime",
+        "status_query": summary(st),
+        "status_reply_bytes": status_bytes,
+        "raw_zenoh_get": summary(raw),
+        "raw_reply_bytes": raw_bytes,
+        "status_over_raw_p50": ratio_p50,
+        "target_status_over_raw_p50": 1.5,
+        "load": {
+            "agents": b.agents,
+            "rate_hz": b.rate_hz,
+            "seconds": wall,
+            "coordinator_cpu_pct_of_one_core": cpu_pct,
+            "target_cpu_pct": 5.0,
+            "status_query_under_load": summary(loaded),
+        },
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}

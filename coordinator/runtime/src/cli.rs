@@ -1,0 +1,270 @@
+//! The `vigna` command line: the coordinator, the operator's status query, the demo and the
+//! benchmarks.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use vigna_domain::FleetId;
+use vigna_net::{SessionSpec, SystemClock, build_config, profiles};
+
+use crate::config::FleetConfig;
+use crate::runtime::CoordinatorSetup;
+
+/// vigna: cooperative aerial and ground robots in a vineyard, over zenoh.
+#[derive(Debug, Parser)]
+#[command(name = "vigna", version, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the coordinator: the mission's phases, the map, the fleet status (a zenoh router).
+    Coordinator(CoordinatorArgs),
+    /// Show the mission and every agent, from a running coordinator.
+    Status {
+        /// Router endpoint to connect to.
+        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        connect: String,
+        /// Fleet name.
+        #[arg(long, default_value = "demo")]
+        fleet: FleetId,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Refresh every half second until interrupted.
+        #[arg(long)]
+        watch: bool,
+        /// How long to wait for the coordinator (ms).
+        #[arg(long, default_value_t = 3000)]
+        timeout_ms: u64,
+    },
+    /// Start a coordinator and the default fleet as separate processes, run the mission, write
+    /// report.json and the plots, and stop everything.
+    Demo {
+        /// Endpoint of the demo's coordinator (follow it with `vigna status --watch`).
+        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        listen: String,
+        /// Output directory for report.json, plots, logs and the agents' map caches.
+        #[arg(long, default_value = "vigna-out")]
+        out: PathBuf,
+        /// Fleet file (deploy/fleet.toml is built in).
+        #[arg(long)]
+        fleet_file: Option<PathBuf>,
+        /// Simulated seconds per wall-clock second.
+        #[arg(long, default_value_t = 10.0)]
+        time_scale: f64,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 180)]
+        timeout_s: u64,
+    },
+    /// Describe the scenario: the built-in Barolo parcel, or a scenario file.
+    Scenario {
+        /// A scenario TOML file.
+        #[arg(long)]
+        file: Option<PathBuf>,
+        /// Print the scenario as TOML (a starting point for your own vineyard).
+        #[arg(long)]
+        toml: bool,
+        /// Also draw it to this SVG file.
+        #[arg(long)]
+        svg: Option<PathBuf>,
+    },
+    /// Phase 1 planning: the camera-driven survey grid and its mission files.
+    Survey {
+        #[command(subcommand)]
+        which: SurveyCommand,
+    },
+    /// Mission files (QGC WPL 110 `.waypoints`, QGC `.plan`).
+    Mission {
+        #[command(subcommand)]
+        which: MissionCommand,
+    },
+    /// Benchmarks that print JSON.
+    Bench {
+        #[command(subcommand)]
+        which: BenchCommand,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Status query round trip against raw zenoh, and the coordinator's CPU share under 100
+    /// agents publishing at 10 Hz.
+    Runtime {
+        /// Print JSON only (the figures go to stdout either way).
+        #[arg(long)]
+        json: bool,
+        /// Number of queries for the round-trip figures.
+        #[arg(long, default_value_t = 2000)]
+        queries: usize,
+        /// Simulated agents for the CPU figure.
+        #[arg(long, default_value_t = 100)]
+        agents: usize,
+        /// Their status rate (Hz).
+        #[arg(long, default_value_t = 10.0)]
+        rate: f64,
+        /// Length of the CPU measurement (s).
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
+    /// (internal) A trivial zenoh queryable in router mode: the raw baseline of `bench runtime`.
+    #[command(hide = true)]
+    EchoServer {
+        #[arg(long)]
+        listen: String,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum SurveyCommand {
+    /// Plan the snake grid over the parcel from the camera, the overlaps and the terrain, and
+    /// write it as a mission file.
+    Plan {
+        /// Scenario TOML file (boundary and terrain); the built-in Barolo parcel when absent.
+        #[arg(long, conflicts_with = "boundary")]
+        scenario: Option<PathBuf>,
+        /// A GeoJSON parcel boundary instead of a scenario (terrain then taken as flat).
+        #[arg(long)]
+        boundary: Option<PathBuf>,
+        /// Target ground sample distance (m/px); default 0.10.
+        #[arg(long, conflicts_with = "agl")]
+        gsd: Option<f64>,
+        /// Height above ground (m) instead of a GSD.
+        #[arg(long)]
+        agl: Option<f64>,
+        /// Front overlap (%).
+        #[arg(long, default_value_t = 85.0)]
+        overlap: f64,
+        /// Side overlap (%).
+        #[arg(long, default_value_t = 70.0)]
+        sidelap: f64,
+        /// Write waypoint altitudes AMSL (frame 0) instead of above terrain (frame 10).
+        #[arg(long)]
+        amsl: bool,
+        /// The QGC WPL 110 file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write a QGC `.plan` file.
+        #[arg(long)]
+        plan: Option<PathBuf>,
+        /// Print the plan's figures as JSON (the names of report.json's `survey` section).
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum MissionCommand {
+    /// Print a mission file's items with their command and frame counts.
+    Show {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CoordinatorArgs {
+    /// Endpoint to listen on (repeatable).
+    #[arg(long, default_values_t = vec!["tcp/127.0.0.1:7447".to_string()])]
+    pub listen: Vec<String>,
+    /// Routers to connect to, e.g. a stand-alone router (repeatable).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// zenoh mode: router (default: agents connect to it), peer or client (behind a separate router).
+    #[arg(long)]
+    pub mode: Option<String>,
+    /// Fleet file (deploy/fleet.toml is built in).
+    #[arg(long)]
+    pub fleet_file: Option<PathBuf>,
+    /// A zenoh JSON5 config file replacing the built-in profile (deploy/zenoh/coordinator.json5).
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+    /// Patch the zenoh config: KEY=JSON5 (repeatable).
+    #[arg(long = "zenoh-set")]
+    pub zenoh_set: Vec<String>,
+}
+
+async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
+    if !vigna_net::exit_with_parent() {
+        return Ok(());
+    }
+    let fleet = match &args.fleet_file {
+        Some(p) => FleetConfig::load(p)?,
+        None => FleetConfig::builtin(),
+    };
+    let scenario = fleet.scenario()?;
+    let spec = SessionSpec {
+        config_file: args.zenoh_config.clone(),
+        listen: args.listen.clone(),
+        connect: args.connect.clone(),
+        mode: args.mode.clone(),
+        patches: args.zenoh_set.clone(),
+        ..Default::default()
+    };
+    let config = build_config(profiles::COORDINATOR, &spec)?;
+    let session = vigna_net::open(config).await?;
+    crate::runtime::run(session, CoordinatorSetup { fleet, scenario }, Arc::new(SystemClock), vigna_net::shutdown_signal()).await
+}
+
+fn scenario_cmd(file: Option<PathBuf>, toml: bool, svg: Option<PathBuf>) -> anyhow::Result<()> {
+    let spec = match &file {
+        Some(p) => crate::config::load_scenario_spec(p)?,
+        None => vigna_domain::ScenarioSpec::barolo(),
+    };
+    let name = file.as_ref().map_or("built-in scenario".into(), |p| p.display().to_string());
+    let s = vigna_domain::Scenario::build(spec).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    if toml {
+        print!("{}", s.spec.to_toml());
+    } else {
+        let lengths: Vec<f64> = s.rows.iter().map(|r| r.length()).collect();
+        let plants: usize = s.rows.iter().map(|r| r.plants.len()).sum();
+        let missing = s.rows.iter().flat_map(|r| &r.plants).filter(|p| !p.present).count();
+        println!("scenario {} (origin {:.5}° N, {:.5}° E)", s.spec.name, s.spec.origin.lat_deg, s.spec.origin.lon_deg);
+        println!("  boundary: {} vertices", s.boundary.len());
+        println!(
+            "  rows: {}, {:.1}–{:.1} m long, {} m apart; {} plants, {} missing",
+            s.rows.len(),
+            lengths.iter().cloned().fold(f64::MAX, f64::min),
+            lengths.iter().cloned().fold(f64::MIN, f64::max),
+            s.spec.rows.spacing_m,
+            plants,
+            missing
+        );
+    }
+    if let Some(svg) = svg {
+        crate::plots::scenario_svg(&s, &svg).map_err(|e| anyhow::anyhow!(e))?;
+    }
+    Ok(())
+}
+
+/// Runs the parsed command line.
+pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Coordinator(args) => coordinator(args).await,
+        Command::Status { connect, fleet, json, watch, timeout_ms } => {
+            crate::status_cmd::run(crate::status_cmd::StatusArgs { connect, fleet, json, watch, timeout: Duration::from_millis(timeout_ms) }).await
+        }
+        Command::Demo { listen, out, fleet_file, time_scale, timeout_s } => {
+            if !(time_scale.is_finite() && time_scale > 0.0) {
+                anyhow::bail!("--time-scale must be a positive number, got {time_scale}");
+            }
+            crate::demo::run(crate::demo::DemoArgs { listen, out, fleet_file, time_scale, timeout: Duration::from_secs(timeout_s) }).await
+        }
+        Command::Scenario { file, toml, svg } => scenario_cmd(file, toml, svg),
+        Command::Survey { which: SurveyCommand::Plan { scenario, boundary, gsd, agl, overlap, sidelap, amsl, out, plan, json } } => {
+            crate::survey_cmd::plan(crate::survey_cmd::SurveyPlanArgs { scenario, boundary, gsd, agl, overlap, sidelap, amsl, out, plan, json })
+        }
+        Command::Mission { which: MissionCommand::Show { file, json } } => crate::survey_cmd::show(&file, json),
+        Command::Bench { which } => match which {
+            BenchCommand::Runtime { json: _, queries, agents, rate, seconds } => {
+                crate::bench::runtime(crate::bench::RuntimeBench { queries, agents, rate_hz: rate, seconds }).await
+            }
+            BenchCommand::EchoServer { listen } => crate::bench::echo_server(&listen).await,
+        },
+    }
+}

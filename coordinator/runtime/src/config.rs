@@ -1,0 +1,157 @@
+//! The fleet file (TOML, `deny_unknown_fields`): which fleet, which scenario, which vehicles.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use vigna_domain::{AgentId, FleetId, Scenario, ScenarioSpec, VehicleKind};
+
+/// The default fleet file, `deploy/fleet.toml`, built in.
+pub const DEFAULT_FLEET_TOML: &str = include_str!("../../../deploy/fleet.toml");
+
+/// One vehicle of the fleet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleEntry {
+    pub id: AgentId,
+    pub kind: VehicleKind,
+}
+
+/// A fleet file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FleetConfig {
+    pub fleet: FleetId,
+    /// A scenario TOML file, relative to the fleet file; the built-in Barolo parcel when absent.
+    #[serde(default)]
+    pub scenario: Option<PathBuf>,
+    /// How long the coordinator waits for every listed vehicle before it starts the mission (s).
+    #[serde(default = "default_wait")]
+    pub wait_for_fleet_s: f64,
+    /// Status publication rate of the agents (Hz).
+    #[serde(default = "default_rate")]
+    pub status_rate_hz: f64,
+    /// Agents' link lease (ms): how fast a hung agent is noticed.
+    #[serde(default = "default_lease")]
+    pub lease_ms: u64,
+    #[serde(default, rename = "vehicle")]
+    pub vehicles: Vec<VehicleEntry>,
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+fn default_wait() -> f64 {
+    20.0
+}
+fn default_rate() -> f64 {
+    5.0
+}
+fn default_lease() -> u64 {
+    2000
+}
+
+/// A bad fleet or scenario file, with where it is.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: {reason}")]
+    Read { path: String, reason: String },
+    #[error("{path}: {reason}")]
+    Parse { path: String, reason: String },
+    #[error("{path}: {reason}")]
+    Invalid { path: String, reason: String },
+}
+
+/// Makes a `toml` error one line: "line L, column C: message".
+pub fn one_line_toml_error(e: &toml::de::Error, text: &str) -> String {
+    let msg = e.message().trim().replace('\n', " ");
+    match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            format!("line {line}, column {col}: {msg}")
+        }
+        None => msg,
+    }
+}
+
+impl FleetConfig {
+    pub fn builtin() -> Self {
+        Self::parse(DEFAULT_FLEET_TOML, "built-in fleet", Path::new("."))
+            .unwrap_or_else(|e| unreachable!("the built-in fleet file is valid (a test checks it): {e}"))
+    }
+
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: name.clone(), reason: e.to_string() })?;
+        Self::parse(&text, &name, path.parent().unwrap_or(Path::new(".")))
+    }
+
+    pub fn parse(text: &str, name: &str, base_dir: &Path) -> Result<Self, ConfigError> {
+        let mut cfg: FleetConfig =
+            toml::from_str(text).map_err(|e| ConfigError::Parse { path: name.into(), reason: one_line_toml_error(&e, text) })?;
+        cfg.base_dir = base_dir.to_path_buf();
+        let invalid = |reason: String| ConfigError::Invalid { path: name.into(), reason };
+        if !(cfg.status_rate_hz.is_finite() && (0.1..=100.0).contains(&cfg.status_rate_hz)) {
+            return Err(invalid(format!("status_rate_hz must be in 0.1..=100, got {}", cfg.status_rate_hz)));
+        }
+        if !(200..=60_000).contains(&cfg.lease_ms) {
+            return Err(invalid(format!("lease_ms must be in 200..=60000, got {}", cfg.lease_ms)));
+        }
+        if !(cfg.wait_for_fleet_s.is_finite() && cfg.wait_for_fleet_s >= 0.0) {
+            return Err(invalid(format!("wait_for_fleet_s must be >= 0, got {}", cfg.wait_for_fleet_s)));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for v in &cfg.vehicles {
+            if !seen.insert(v.id.clone()) {
+                return Err(invalid(format!("vehicle id {} is listed twice", v.id)));
+            }
+        }
+        Ok(cfg)
+    }
+
+    /// The scenario this fleet works in.
+    pub fn scenario(&self) -> Result<Scenario, ConfigError> {
+        let spec = match &self.scenario {
+            None => ScenarioSpec::barolo(),
+            Some(rel) => {
+                let path = self.base_dir.join(rel);
+                load_scenario_spec(&path)?
+            }
+        };
+        let name = self.scenario.as_ref().map_or("built-in scenario".to_string(), |p| p.display().to_string());
+        Scenario::build(spec).map_err(|e| ConfigError::Invalid { path: name, reason: e.to_string() })
+    }
+}
+
+pub fn load_scenario_spec(path: &Path) -> Result<ScenarioSpec, ConfigError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: name.clone(), reason: e.to_string() })?;
+    toml::from_str(&text).map_err(|e| ConfigError::Parse { path: name, reason: one_line_toml_error(&e, &text) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_fleet_is_the_papers() {
+        let f = FleetConfig::builtin();
+        let count = |k| f.vehicles.iter().filter(|v| v.kind == k).count();
+        assert_eq!((count(VehicleKind::FixedWing), count(VehicleKind::Ugv4ws), count(VehicleKind::Quadrotor)), (1, 2, 2));
+        assert_eq!(f.scenario().unwrap().rows.len(), 16);
+    }
+
+    #[test]
+    fn unknown_fields_and_bad_values_are_one_line_errors() {
+        let e = FleetConfig::parse("fleet = \"demo\"\ncolour = 3\n", "f.toml", Path::new(".")).unwrap_err().to_string();
+        assert!(e.starts_with("f.toml: line 2") && e.contains("colour") && !e.contains('\n'), "{e}");
+        let e = FleetConfig::parse("fleet = \"Demo/1\"\n", "f.toml", Path::new(".")).unwrap_err().to_string();
+        assert!(e.contains("fleet id") && !e.contains('\n'), "{e}");
+        let e = FleetConfig::parse("fleet = \"d\"\nlease_ms = 5\n", "f.toml", Path::new(".")).unwrap_err().to_string();
+        assert!(e.contains("lease_ms"), "{e}");
+        let twice = "fleet = \"d\"\n[[vehicle]]\nid = \"a\"\nkind = \"ugv4ws\"\n[[vehicle]]\nid = \"a\"\nkind = \"quadrotor\"\n";
+        assert!(FleetConfig::parse(twice, "f.toml", Path::new(".")).unwrap_err().to_string().contains("twice"));
+        let kind = "fleet = \"d\"\n[[vehicle]]\nid = \"a\"\nkind = \"tank\"\n";
+        assert!(FleetConfig::parse(kind, "f.toml", Path::new(".")).unwrap_err().to_string().contains("tank"));
+    }
+}

@@ -1,0 +1,211 @@
+//! `vigna demo`: a coordinator and the default fleet as separate OS processes on localhost,
+//! the mission run to its end with progress on the terminal, `report.json` and the plots
+//! written, and every process stopped (also on Ctrl-C).
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use serde_json::json;
+use vigna_net::{SessionSpec, build_config, get_one, open, profiles};
+use vigna_wire::FleetKeys;
+use vigna_wire::messages::{FleetStatus, Phase, PhaseState};
+
+use crate::config::FleetConfig;
+use crate::procs::{ChildGroup, sibling_binary};
+
+pub struct DemoArgs {
+    pub listen: String,
+    pub out: PathBuf,
+    pub fleet_file: Option<PathBuf>,
+    pub time_scale: f64,
+    pub timeout: Duration,
+}
+
+fn elapsed(t0: Instant) -> String {
+    format!("[{:>5.1}s]", t0.elapsed().as_secs_f64())
+}
+
+/// The phase sections of `report.json`: a phase that did not run says so and why.
+fn phase_sections(status: &FleetStatus) -> serde_json::Map<String, serde_json::Value> {
+    let mut out = serde_json::Map::new();
+    for r in &status.mission.phases {
+        let name = match r.phase {
+            Phase::Survey => "survey",
+            Phase::MapBuild => "map",
+            Phase::Allocation => "allocation",
+            Phase::InField => "in_field",
+        };
+        let v = match &r.state {
+            PhaseState::NotRun(why) => json!({ "state": "not-run", "reason": why }),
+            PhaseState::Failed(why) => json!({ "state": "failed", "reason": why }),
+            PhaseState::Done => json!({ "state": "done" }),
+            PhaseState::Running => json!({ "state": "running", "progress": r.progress }),
+            PhaseState::Pending => json!({ "state": "pending" }),
+        };
+        out.insert(name.into(), v);
+    }
+    out
+}
+
+pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let fleet = match &args.fleet_file {
+        Some(p) => FleetConfig::load(p)?,
+        None => FleetConfig::builtin(),
+    };
+    let scenario = fleet.scenario()?;
+    let vigna = sibling_binary("vigna")?;
+    let agent_bin = sibling_binary("vigna-agent")?;
+    vigna_net::check_endpoint(&args.listen)?;
+    if let Some(addr) = args.listen.strip_prefix("tcp/") {
+        if std::net::TcpListener::bind(addr).is_err() {
+            anyhow::bail!("{} is already in use: is another coordinator running? choose another with --listen", args.listen);
+        }
+    }
+    let logs = args.out.join("logs");
+    let cache = args.out.join("cache");
+    std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
+    // A demo starts from nothing: an old cache would hide the map distribution.
+    let _ = std::fs::remove_dir_all(&cache);
+
+    let mut group = ChildGroup::new();
+    let mut coord_args = vec!["coordinator".to_string(), "--listen".into(), args.listen.clone()];
+    if let Some(f) = &args.fleet_file {
+        coord_args.extend(["--fleet-file".into(), f.display().to_string()]);
+    }
+    group.spawn("coordinator", &vigna, &coord_args, &logs)?;
+    println!("{} coordinator started on {} (log: {})", elapsed(t0), args.listen, logs.join("coordinator.log").display());
+
+    let spec = SessionSpec { connect: vec![args.listen.clone()], ..Default::default() };
+    let mut config = build_config(profiles::CLIENT, &spec)?;
+    config.insert_json5("connect/timeout_ms", "{ client: -1 }").map_err(|e| anyhow::anyhow!("{e}"))?;
+    let session = tokio::time::timeout(Duration::from_secs(15), open(config))
+        .await
+        .map_err(|_| anyhow::anyhow!("the coordinator did not come up within 15 s; see {}", logs.join("coordinator.log").display()))??;
+
+    for (slot, v) in fleet.vehicles.iter().enumerate() {
+        let a = vec![
+            "--kind".to_string(),
+            v.kind.to_string(),
+            "--id".into(),
+            v.id.to_string(),
+            "--fleet".into(),
+            fleet.fleet.to_string(),
+            "--connect".into(),
+            args.listen.clone(),
+            "--rate".into(),
+            fleet.status_rate_hz.to_string(),
+            "--lease-ms".into(),
+            fleet.lease_ms.to_string(),
+            "--cache-dir".into(),
+            cache.display().to_string(),
+            "--slot".into(),
+            slot.to_string(),
+            "--time-scale".into(),
+            args.time_scale.to_string(),
+        ];
+        group.spawn(v.id.as_str(), &agent_bin, &a, &logs)?;
+    }
+    println!("{} started {} agents: {}", elapsed(t0), fleet.vehicles.len(), fleet.vehicles.iter().map(|v| format!("{} ({})", v.id, v.kind)).collect::<Vec<_>>().join(", "));
+
+    let key = FleetKeys::new(&fleet.fleet).status();
+    let deadline = Instant::now() + args.timeout;
+    let mut last_line = String::new();
+    let (mut all_online_s, mut all_mapped_s) = (None, None);
+    let mut ctrl_c = std::pin::pin!(tokio::signal::ctrl_c());
+    let outcome: anyhow::Result<FleetStatus> = loop {
+        if let Some((name, status)) = group.first_exited() {
+            break Err(anyhow::anyhow!("{name} exited early ({status}); see {}", logs.join(format!("{name}.log")).display()));
+        }
+        if Instant::now() > deadline {
+            break Err(anyhow::anyhow!("the mission did not finish within {:?}", args.timeout));
+        }
+        let status = match get_one::<FleetStatus>(&session, &key, Duration::from_secs(2)).await {
+            Ok(Some(s)) => s,
+            Ok(None) => {
+                println!("{} waiting for the coordinator to answer on {key}", elapsed(t0));
+                continue;
+            }
+            Err(e) => break Err(anyhow::anyhow!("bad status reply: {e}")),
+        };
+        let n = fleet.vehicles.len();
+        let online = status.agents.iter().filter(|a| a.online).count();
+        let mapped = status
+            .agents
+            .iter()
+            .filter(|a| a.online && a.last_status.as_ref().is_some_and(|s| s.map_version.is_some() && s.map_version == status.mission.map_version))
+            .count();
+        if online == n && all_online_s.is_none() {
+            all_online_s = Some(t0.elapsed().as_secs_f64());
+        }
+        if mapped == n && all_mapped_s.is_none() {
+            all_mapped_s = Some(t0.elapsed().as_secs_f64());
+        }
+        let phase = status.mission.phase.map_or(if status.mission.finished { "finished" } else { "waiting for the fleet" }, |p| p.as_str());
+        let line = format!("agents online {online}/{n}, holding map v{} {mapped}/{n}, mission: {phase}", status.mission.map_version.unwrap_or(0));
+        if line != last_line {
+            println!("{} {line}", elapsed(t0));
+            last_line = line;
+        }
+        if status.mission.finished && mapped == n {
+            break Ok(status);
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(250)) => {}
+            _ = &mut ctrl_c => {
+                println!("{} interrupted: stopping every process", elapsed(t0));
+                let _ = session.close().await;
+                group.stop_all(Duration::from_secs(5));
+                std::process::exit(130);
+            }
+        }
+    };
+    let _ = session.close().await;
+    let killed = group.stop_all(Duration::from_secs(5));
+    let status = outcome?;
+    if !killed.is_empty() {
+        println!("{} had to kill {} after the grace period", elapsed(t0), killed.join(", "));
+    }
+
+    let svg = args.out.join("scenario.svg");
+    crate::plots::scenario_svg(&scenario, &svg).map_err(|e| anyhow::anyhow!(e))?;
+    let mut report = serde_json::Map::new();
+    report.insert(
+        "scenario".into(),
+        json!({
+            "name": scenario.spec.name,
+            "rows": scenario.rows.len(),
+            "row_length_m": scenario.rows.iter().map(|r| r.length()).sum::<f64>() / scenario.rows.len().max(1) as f64,
+            "row_spacing_m": scenario.spec.rows.spacing_m,
+        }),
+    );
+    report.insert(
+        "fleet".into(),
+        json!({
+            "fleet": fleet.fleet.as_str(),
+            "vehicles": status.agents.iter().map(|a| json!({
+                "id": a.agent.as_str(),
+                "kind": a.last_status.as_ref().map(|s| s.kind.to_string()),
+                "online": a.online,
+                "map_version": a.last_status.as_ref().and_then(|s| s.map_version),
+                "battery": a.last_status.as_ref().map(|s| s.battery),
+            })).collect::<Vec<_>>(),
+            "all_online_s": all_online_s,
+            "all_holding_map_s": all_mapped_s,
+            "dropped_payloads": status.dropped,
+            "processes_killed_after_grace": killed,
+        }),
+    );
+    report.insert("mission".into(), serde_json::to_value(&status.mission)?);
+    report.extend(phase_sections(&status));
+    let report_path = args.out.join("report.json");
+    std::fs::write(&report_path, serde_json::to_string_pretty(&serde_json::Value::Object(report))?)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", report_path.display()))?;
+    for r in &status.mission.phases {
+        if let PhaseState::NotRun(why) = &r.state {
+            println!("{} phase {:<10} not run: {why}", elapsed(t0), r.phase.as_str());
+        }
+    }
+    println!("{} done: report {}, plot {}, logs {}", elapsed(t0), report_path.display(), svg.display(), logs.display());
+    Ok(())
+}

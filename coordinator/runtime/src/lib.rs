@@ -1,0 +1,20 @@
+//! The coordinator side of vigna and the `vigna` command line.
+//!
+//! Pure parts: the fleet file ([`config`]), the fleet book of agents' presence and status
+//! ([`fleet`]), the mission state machine ([`mission`]), the prior map ([`prior_map`]). Thin
+//! runtimes over zenoh: the coordinator loop ([`runtime`]), `vigna status` ([`status_cmd`]),
+//! `vigna demo` ([`demo`]) and `vigna bench` ([`bench`]); child-process handling ([`procs`]) and
+//! SVG plots ([`plots`]).
+
+pub mod bench;
+pub mod cli;
+pub mod config;
+pub mod demo;
+pub mod fleet;
+pub mod mission;
+pub mod plots;
+pub mod prior_map;
+pub mod procs;
+pub mod runtime;
+pub mod status_cmd;
+pub mod survey_cmd;

@@ -1,0 +1,129 @@
+//! The mission state machine: the phases in order, each pending, running, done, failed or not
+//! run (with the reason). Pure: time comes in as `now_ms`.
+
+use vigna_domain::FleetId;
+use vigna_wire::messages::{MissionStatus, Phase, PhaseReport, PhaseState, TaskCounts};
+
+/// Why a phase does not run in this build. Each names the issue that brings it.
+pub fn unavailable_reason(phase: Phase) -> &'static str {
+    match phase {
+        Phase::Survey => "survey planning and the fixed-wing flight are not in this build yet (issue 3)",
+        Phase::MapBuild => "the map-build pipeline is not in this build yet (issue 4); agents hold the prior map (boundary and terrain only)",
+        Phase::Allocation => "task allocation is not in this build yet (issue 7)",
+        Phase::InField => "in-field planning and control are not in this build yet (issues 5 and 6)",
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Mission {
+    status: MissionStatus,
+    /// Bumped on every change, so the runtime knows when to publish.
+    revision: u64,
+}
+
+impl Mission {
+    pub fn new(fleet: FleetId, scenario: &str) -> Self {
+        let phases = Phase::ALL.iter().map(|&phase| PhaseReport { phase, state: PhaseState::Pending, progress: 0.0 }).collect();
+        Self {
+            status: MissionStatus {
+                fleet,
+                scenario: scenario.to_owned(),
+                phase: None,
+                phases,
+                finished: false,
+                map_version: None,
+                map_hash: None,
+                tasks: TaskCounts::default(),
+                started_ms: None,
+                finished_ms: None,
+            },
+            revision: 0,
+        }
+    }
+
+    pub fn status(&self) -> &MissionStatus {
+        &self.status
+    }
+
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
+    pub fn started(&self) -> bool {
+        self.status.started_ms.is_some()
+    }
+
+    pub fn set_map(&mut self, version: u64, hash: String) {
+        self.status.map_version = Some(version);
+        self.status.map_hash = Some(hash);
+        self.revision += 1;
+    }
+
+    pub fn start(&mut self, now_ms: u64) {
+        if self.status.started_ms.is_none() {
+            self.status.started_ms = Some(now_ms);
+            self.revision += 1;
+        }
+    }
+
+    fn report(&mut self, phase: Phase) -> &mut PhaseReport {
+        let i = Phase::ALL.iter().position(|&p| p == phase).unwrap_or(0);
+        &mut self.status.phases[i]
+    }
+
+    /// Moves a phase on. Entering `Running` makes it the current phase.
+    pub fn set_phase(&mut self, phase: Phase, state: PhaseState, progress: f32) {
+        let running = state == PhaseState::Running;
+        let r = self.report(phase);
+        r.state = state;
+        r.progress = progress.clamp(0.0, 1.0);
+        if running {
+            self.status.phase = Some(phase);
+        } else if self.status.phase == Some(phase) {
+            self.status.phase = None;
+        }
+        self.revision += 1;
+    }
+
+    /// The first phase still pending, in order.
+    pub fn next_pending(&self) -> Option<Phase> {
+        self.status.phases.iter().find(|r| r.state == PhaseState::Pending).map(|r| r.phase)
+    }
+
+    /// Marks the mission finished once no phase is pending or running.
+    pub fn finish_if_concluded(&mut self, now_ms: u64) -> bool {
+        let open = self.status.phases.iter().any(|r| matches!(r.state, PhaseState::Pending | PhaseState::Running));
+        if !open && !self.status.finished {
+            self.status.finished = true;
+            self.status.finished_ms = Some(now_ms);
+            self.status.phase = None;
+            self.revision += 1;
+        }
+        self.status.finished
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn phases_run_in_order_and_the_mission_ends() {
+        let mut m = Mission::new(FleetId::new("demo").unwrap(), "barolo");
+        assert!(!m.finish_if_concluded(0));
+        m.start(5);
+        assert_eq!(m.next_pending(), Some(Phase::Survey));
+        m.set_phase(Phase::Survey, PhaseState::Running, 0.2);
+        assert_eq!(m.status().phase, Some(Phase::Survey));
+        m.set_phase(Phase::Survey, PhaseState::Done, 1.0);
+        assert_eq!(m.status().phase, None);
+        for p in [Phase::MapBuild, Phase::Allocation, Phase::InField] {
+            assert_eq!(m.next_pending(), Some(p));
+            m.set_phase(p, PhaseState::NotRun(unavailable_reason(p).into()), 0.0);
+        }
+        let rev = m.revision();
+        assert!(m.finish_if_concluded(9));
+        assert!(m.revision() > rev);
+        assert_eq!(m.status().finished_ms, Some(9));
+    }
+}

@@ -1,0 +1,128 @@
+//! Child processes of `vigna demo`, `vigna bench` and the test harness: started with their
+//! output in a log file, told to exit with their parent, stopped with SIGTERM then SIGKILL, and
+//! never left behind (dropping the group kills what is still running).
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+/// One started process.
+pub struct Proc {
+    pub name: String,
+    pub child: Child,
+    pub log: PathBuf,
+}
+
+impl Proc {
+    pub fn pid(&self) -> Pid {
+        Pid::from_raw(self.child.id() as i32)
+    }
+
+    pub fn signal(&self, sig: Signal) -> nix::Result<()> {
+        kill(self.pid(), sig)
+    }
+
+    /// `Some(status)` when the process has exited.
+    pub fn exited(&mut self) -> Option<ExitStatus> {
+        self.child.try_wait().ok().flatten()
+    }
+}
+
+/// A set of child processes stopped together.
+#[derive(Default)]
+pub struct ChildGroup {
+    pub procs: Vec<Proc>,
+}
+
+impl ChildGroup {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Starts `program args`, its stdout and stderr in `log_dir/NAME.log`.
+    pub fn spawn(&mut self, name: &str, program: &Path, args: &[String], log_dir: &Path) -> std::io::Result<&mut Proc> {
+        std::fs::create_dir_all(log_dir)?;
+        let log = log_dir.join(format!("{name}.log"));
+        let out = File::create(&log)?;
+        let err = out.try_clone()?;
+        let child = Command::new(program)
+            .args(args)
+            .env("VIGNA_PARENT_PID", std::process::id().to_string())
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .map_err(|e| std::io::Error::new(e.kind(), format!("cannot start {}: {e}", program.display())))?;
+        self.procs.push(Proc { name: name.to_owned(), child, log });
+        let last = self.procs.len() - 1;
+        Ok(&mut self.procs[last])
+    }
+
+    pub fn get_mut(&mut self, name: &str) -> Option<&mut Proc> {
+        self.procs.iter_mut().find(|p| p.name == name)
+    }
+
+    /// The first process that exited, with its status.
+    pub fn first_exited(&mut self) -> Option<(String, ExitStatus)> {
+        self.procs.iter_mut().find_map(|p| p.exited().map(|s| (p.name.clone(), s)))
+    }
+
+    /// SIGTERM to every process still running, then SIGKILL after `grace`. Returns the names of
+    /// those that had to be killed.
+    pub fn stop_all(&mut self, grace: Duration) -> Vec<String> {
+        for p in &mut self.procs {
+            if p.exited().is_none() {
+                let _ = p.signal(Signal::SIGTERM);
+            }
+        }
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline && self.procs.iter_mut().any(|p| p.exited().is_none()) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let mut killed = vec![];
+        for p in &mut self.procs {
+            if p.exited().is_none() {
+                let _ = p.child.kill();
+                let _ = p.child.wait();
+                killed.push(p.name.clone());
+            }
+        }
+        killed
+    }
+}
+
+impl Drop for ChildGroup {
+    fn drop(&mut self) {
+        for p in &mut self.procs {
+            if p.exited().is_none() {
+                let _ = p.child.kill();
+                let _ = p.child.wait();
+            }
+        }
+    }
+}
+
+/// A free TCP port on 127.0.0.1 (bound then released; good enough on a test machine).
+pub fn free_port() -> std::io::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+/// The directory holding this executable, where `vigna` and `vigna-agent` are built side by side.
+pub fn sibling_binary(name: &str) -> std::io::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let dir = exe.parent().ok_or_else(|| std::io::Error::other("the executable has no directory"))?;
+    let path = dir.join(name);
+    if path.is_file() {
+        Ok(path)
+    } else {
+        Err(std::io::Error::other(format!(
+            "{} not found next to {}: build both binaries with `cargo build --release --workspace`",
+            name,
+            exe.display()
+        )))
+    }
+}

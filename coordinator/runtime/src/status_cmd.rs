@@ -1,0 +1,120 @@
+//! `vigna status`: the mission and every agent, as a table or JSON, once or watched.
+
+use std::time::Duration;
+
+use vigna_domain::FleetId;
+use vigna_net::{SessionSpec, build_config, get_one, open, profiles};
+use vigna_wire::FleetKeys;
+use vigna_wire::messages::{FleetStatus, PhaseState};
+
+pub struct StatusArgs {
+    pub connect: String,
+    pub fleet: FleetId,
+    pub json: bool,
+    pub watch: bool,
+    pub timeout: Duration,
+}
+
+/// Formats a fleet status as the operator's table.
+pub fn render_table(s: &FleetStatus) -> String {
+    let m = &s.mission;
+    let mut out = String::new();
+    let phase = m.phase.map_or(if m.finished { "finished" } else { "waiting" }, |p| p.as_str());
+    out.push_str(&format!(
+        "fleet {}  scenario {}  phase {}  map v{}  tasks {}/{} done, {} failed  dropped payloads: status {}, events {}, other {}\n",
+        m.fleet,
+        m.scenario,
+        phase,
+        m.map_version.map_or("-".into(), |v| v.to_string()),
+        m.tasks.done,
+        m.tasks.total,
+        m.tasks.failed,
+        s.dropped.status,
+        s.dropped.events,
+        s.dropped.other,
+    ));
+    for r in &m.phases {
+        let state = match &r.state {
+            PhaseState::Pending => "pending".to_string(),
+            PhaseState::Running => format!("running {:.0}%", r.progress * 100.0),
+            PhaseState::Done => "done".to_string(),
+            PhaseState::NotRun(why) => format!("not run: {why}"),
+            PhaseState::Failed(why) => format!("FAILED: {why}"),
+        };
+        out.push_str(&format!("  {:<11} {state}\n", r.phase.as_str()));
+    }
+    out.push_str(&format!(
+        "{:<10} {:<11} {:<8} {:<9} {:<10} {:>5} {:>5} {:>22} {:>6} {:>7}\n",
+        "AGENT", "KIND", "ONLINE", "STATE", "TASK", "PROG", "BATT", "POSITION (E, N, U) m", "MAP", "AGE"
+    ));
+    for a in &s.agents {
+        let (kind, state, task, prog, batt, pos, map) = match &a.last_status {
+            Some(st) => (
+                st.kind.to_string(),
+                format!("{:?}", st.state).to_lowercase(),
+                st.task.as_ref().map_or("-".into(), |t| t.to_string()),
+                format!("{:.0}%", st.progress * 100.0),
+                format!("{:.0}%", st.battery * 100.0),
+                format!("{:.1}, {:.1}, {:.1}", st.pose.enu.east, st.pose.enu.north, st.pose.enu.up),
+                st.map_version.map_or("-".into(), |v| format!("v{v}")),
+            ),
+            None => ("?".into(), "-".into(), "-".into(), "-".into(), "-".into(), "-".into(), "-".into()),
+        };
+        let age = a.age_ms.map_or("-".into(), |ms| format!("{:.1}s", ms as f64 / 1000.0));
+        out.push_str(&format!(
+            "{:<10} {:<11} {:<8} {:<9} {:<10} {:>5} {:>5} {:>22} {:>6} {:>7}\n",
+            a.agent.as_str(),
+            kind,
+            if a.online { "yes" } else { "OFFLINE" },
+            state,
+            task,
+            prog,
+            batt,
+            pos,
+            map,
+            age
+        ));
+    }
+    out
+}
+
+/// Runs the command; the error is the one line the operator sees.
+pub async fn run(args: StatusArgs) -> anyhow::Result<()> {
+    let spec = SessionSpec { connect: vec![args.connect.clone()], ..Default::default() };
+    let config = build_config(profiles::CLIENT, &spec)?;
+    let session = tokio::time::timeout(args.timeout + Duration::from_secs(1), open(config))
+        .await
+        .map_err(|_| anyhow::anyhow!("no zenoh router at {} answered within {:?}", args.connect, args.timeout))?
+        .map_err(|_| anyhow::anyhow!("no zenoh router answered at {} (is the coordinator running?)", args.connect))?;
+    let key = FleetKeys::new(&args.fleet).status();
+    let result = loop {
+        match get_one::<FleetStatus>(&session, &key, args.timeout).await {
+            Ok(Some(status)) => {
+                if args.json {
+                    println!("{}", serde_json::to_string_pretty(&status)?);
+                } else {
+                    if args.watch {
+                        // Clear the screen and go home, like `watch`.
+                        print!("\x1b[2J\x1b[H");
+                    }
+                    print!("{}", render_table(&status));
+                }
+                if !args.watch {
+                    break Ok(());
+                }
+            }
+            Ok(None) => {
+                break Err(anyhow::anyhow!(
+                    "no coordinator for fleet {} answered on {key} within {:?} (via {})",
+                    args.fleet,
+                    args.timeout,
+                    args.connect
+                ));
+            }
+            Err(e) => break Err(anyhow::anyhow!("bad reply on {key}: {e}")),
+        }
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    };
+    let _ = session.close().await;
+    result
+}

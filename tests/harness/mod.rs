@@ -1,0 +1,166 @@
+//! The multi-process harness: a coordinator and N agents as child processes of the test, on a
+//! free loopback port, each with its log in a temporary directory; readiness waited for with
+//! timeouts; every process killed when the harness is dropped.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use vigna_coordinator::procs::{ChildGroup, free_port};
+
+pub const VIGNA: &str = env!("CARGO_BIN_EXE_vigna");
+pub const AGENT: &str = env!("CARGO_BIN_EXE_vigna-agent");
+
+/// The default fleet of the case study: 1 fixed-wing, 2 UGVs, 2 quadrotors.
+pub const DEFAULT_FLEET: [(&str, &str); 5] =
+    [("uav-1", "fixed-wing"), ("ugv-1", "ugv4ws"), ("ugv-2", "ugv4ws"), ("quad-1", "quadrotor"), ("quad-2", "quadrotor")];
+
+pub struct Harness {
+    pub group: ChildGroup,
+    pub endpoint: String,
+    pub fleet: String,
+    pub dir: tempfile::TempDir,
+    pub lease_ms: u64,
+}
+
+/// Runs a command to completion with a time limit; the child is killed past it.
+pub fn run_with_timeout(cmd: &mut Command, limit: Duration) -> Output {
+    let mut child = cmd.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().expect("spawn");
+    let deadline = Instant::now() + limit;
+    loop {
+        if child.try_wait().expect("try_wait").is_some() {
+            return child.wait_with_output().expect("output");
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let out = child.wait_with_output().expect("output");
+            panic!("{cmd:?} did not finish within {limit:?}; stderr: {}", String::from_utf8_lossy(&out.stderr));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+pub fn fleet_toml(fleet: &str, vehicles: &[(&str, &str)], lease_ms: u64) -> String {
+    let mut s = format!("fleet = \"{fleet}\"\nwait_for_fleet_s = 30.0\nstatus_rate_hz = 5.0\nlease_ms = {lease_ms}\n");
+    for (id, kind) in vehicles {
+        s.push_str(&format!("\n[[vehicle]]\nid = \"{id}\"\nkind = \"{kind}\"\n"));
+    }
+    s
+}
+
+impl Harness {
+    /// Starts a coordinator for `vehicles` and waits until it answers status queries.
+    pub fn coordinator(vehicles: &[(&str, &str)]) -> Self {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let port = free_port().expect("free port");
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let lease_ms = 2000;
+        let fleet_file = dir.path().join("fleet.toml");
+        std::fs::write(&fleet_file, fleet_toml("test", vehicles, lease_ms)).expect("write fleet");
+        let mut h = Harness { group: ChildGroup::new(), endpoint, fleet: "test".into(), dir, lease_ms };
+        let args = vec![
+            "coordinator".to_string(),
+            "--listen".into(),
+            h.endpoint.clone(),
+            "--fleet-file".into(),
+            fleet_file.display().to_string(),
+        ];
+        let logs = h.logs();
+        h.group.spawn("coordinator", Path::new(VIGNA), &args, &logs).expect("start coordinator");
+        h.wait_until("the coordinator answers", Duration::from_secs(20), |_| true);
+        h
+    }
+
+    /// Starts the coordinator and every vehicle's agent, and waits for all of them online.
+    pub fn fleet(vehicles: &[(&str, &str)]) -> Self {
+        let mut h = Self::coordinator(vehicles);
+        for (slot, (id, kind)) in vehicles.iter().enumerate() {
+            h.start_agent(id, kind, slot);
+        }
+        let ids: Vec<String> = vehicles.iter().map(|(id, _)| id.to_string()).collect();
+        h.wait_until("every agent online with a fresh status", Duration::from_secs(20), |s| {
+            ids.iter().all(|id| agent(s, id).is_some_and(|a| a["online"] == true && fresh(a, 1500)))
+        });
+        h
+    }
+
+    pub fn logs(&self) -> PathBuf {
+        self.dir.path().join("logs")
+    }
+
+    pub fn start_agent(&mut self, id: &str, kind: &str, slot: usize) {
+        let args: Vec<String> = [
+            "--kind", kind, "--id", id, "--fleet", &self.fleet, "--connect", &self.endpoint, "--rate", "5", "--lease-ms",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([
+            self.lease_ms.to_string(),
+            "--cache-dir".into(),
+            self.dir.path().join("cache").display().to_string(),
+            "--slot".into(),
+            slot.to_string(),
+        ])
+        .collect();
+        let logs = self.logs();
+        self.group.spawn(id, Path::new(AGENT), &args, &logs).expect("start agent");
+    }
+
+    /// `vigna status --json` against this harness's coordinator; `None` when it fails.
+    pub fn status(&self) -> Option<Value> {
+        let out = run_with_timeout(
+            Command::new(VIGNA).args(["status", "--json", "--connect", &self.endpoint, "--fleet", &self.fleet, "--timeout-ms", "1000"]),
+            Duration::from_secs(10),
+        );
+        if !out.status.success() {
+            return None;
+        }
+        serde_json::from_slice(&out.stdout).ok()
+    }
+
+    /// Polls the status until `pred` holds; panics with the last status and the logs' tails
+    /// after `limit`. Returns the status and how long it took.
+    pub fn wait_until(&self, what: &str, limit: Duration, pred: impl Fn(&Value) -> bool) -> (Value, Duration) {
+        let t0 = Instant::now();
+        let mut last = None;
+        while t0.elapsed() < limit {
+            if let Some(s) = self.status() {
+                if pred(&s) {
+                    return (s, t0.elapsed());
+                }
+                last = Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("timed out after {limit:?} waiting until {what}; last status: {last:#?}\n{}", self.log_tails());
+    }
+
+    pub fn log_tails(&self) -> String {
+        let mut out = String::new();
+        if let Ok(dir) = std::fs::read_dir(self.logs()) {
+            for e in dir.flatten() {
+                let text = std::fs::read_to_string(e.path()).unwrap_or_default();
+                let tail: Vec<&str> = text.lines().rev().take(15).collect();
+                out.push_str(&format!("--- {}\n", e.path().display()));
+                for l in tail.iter().rev() {
+                    out.push_str(l);
+                    out.push('\n');
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The entry of agent `id` in a status JSON.
+pub fn agent<'a>(status: &'a Value, id: &str) -> Option<&'a Value> {
+    status["agents"].as_array()?.iter().find(|a| a["agent"] == id)
+}
+
+/// Whether an agent entry's last status is younger than `max_ms`.
+pub fn fresh(entry: &Value, max_ms: u64) -> bool {
+    entry["age_ms"].as_u64().is_some_and(|age| age <= max_ms)
+}
