@@ -1,0 +1,710 @@
+//! The controller / plant boundary.
+//!
+//! [`FlightController`] is the on-board software: guidance (eqs. 1–7) plus tube MPC
+//! (eqs. 8–20). It takes the time and a measured [`AircraftState`] and returns actuator
+//! [`Commands`]; it never sees the plant, the wind or the terrain. [`Plant`] is what it flies:
+//! [`SimPlant`] (model + wind + seeded sensor noise) here, an autopilot bridge later.
+//!
+//! The agent runtime calls [`FlightController::step`] once per control period
+//! ([`ControllerConfig::control_dt_s`], 0.1 s by default) with the latest measurement, sends
+//! the commands to the plant, and reads [`FlightController::last_step`] for status.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::guidance::{Guidance, GuidanceConfig, Reference, Waypoint};
+use crate::model::{
+    Actuators, AircraftState, Airframe, Commands, LinIdx, NU, NX, State, Trim, apply_gust,
+    linear_state, linearise, rk4_step, trim, trim_general, wrap_pi,
+};
+use crate::tube_mpc::{
+    NominalMpc, SolveOutcome, TRACKED, Targets, TubeDesign, TubeFigures, TubeMpcConfig,
+};
+use crate::wind::{Wind, WindConfig, disturbance_box};
+use crate::{ControlError, PlantError};
+
+/// Controller configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    pub airframe: Airframe,
+    pub guidance: GuidanceConfig,
+    pub mpc: TubeMpcConfig,
+    /// control period, s
+    pub control_dt_s: f64,
+    /// airspeed of the trim the MPC model is linearised about, m/s
+    pub trim_airspeed_mps: f64,
+    /// the wind the disturbance set W is sized for
+    pub design_wind: WindConfig,
+    /// largest flight-path angle the reference may ask for, rad
+    pub max_gamma_rad: f64,
+    /// reset the nominal state when the measured error leaves this multiple of the tube
+    /// (plus the noise bound)
+    pub reset_factor: f64,
+    /// the sensor accuracy the tube is designed for: `noise_sigmas` standard deviations of it
+    /// bound the measurement error
+    pub design_noise: SensorNoise,
+    pub noise_sigmas: f64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            airframe: Airframe::mh900(),
+            guidance: GuidanceConfig::default(),
+            mpc: TubeMpcConfig::default(),
+            control_dt_s: 0.1,
+            trim_airspeed_mps: 12.0,
+            design_wind: WindConfig::default(),
+            max_gamma_rad: 0.06,
+            reset_factor: 1.0,
+            design_noise: SensorNoise::default(),
+            noise_sigmas: 3.0,
+        }
+    }
+}
+
+/// What happened in the last controller step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepInfo {
+    pub time_s: f64,
+    pub reference: Reference,
+    /// the nominal MPC solved (false: fallback law used)
+    pub feasible: bool,
+    /// the nominal state was reset to the measurement this step
+    pub reset: bool,
+    /// clarabel iterations (0 on fallback)
+    pub iterations: u32,
+    /// commands the control law demanded, before the clamp at the actuator band
+    pub demanded: Commands,
+    /// commands sent (clamped at the band and the physical travel)
+    pub commands: Commands,
+}
+
+/// Running counters of the controller.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ControllerStats {
+    /// MPC steps run
+    pub steps: u64,
+    /// steps where the nominal problem had no solution (fallback law used)
+    pub infeasible_steps: u64,
+    /// nominal-state resets (error outside the tube)
+    pub tube_resets: u64,
+    /// non-finite measurements ignored (commands held)
+    pub rejected_measurements: u64,
+    /// total clarabel iterations
+    pub solver_iterations: u64,
+}
+
+/// Guidance + tube MPC: measured state and time in, actuator commands out.
+#[derive(Debug)]
+pub struct FlightController {
+    cfg: ControllerConfig,
+    guidance: Guidance,
+    design: TubeDesign,
+    mpc: NominalMpc,
+    trim: Trim,
+    z: Option<[f64; NX]>,
+    last_ref: Option<(f64, f64)>,
+    act_est: Actuators,
+    last_cmd: Commands,
+    last_time: Option<f64>,
+    stats: ControllerStats,
+    last: Option<StepInfo>,
+}
+
+fn lin_of(trim: &Trim, base: &Trim) -> ([f64; NX], [f64; NU]) {
+    let mut x = [0.0; NX];
+    x[LinIdx::V] = trim.airspeed - base.airspeed;
+    x[LinIdx::GAMMA] = trim.gamma - base.gamma;
+    x[LinIdx::ALPHA] = trim.alpha - base.alpha;
+    x[LinIdx::Q] = trim.pitch_rate - base.pitch_rate;
+    x[LinIdx::PHI] = trim.roll - base.roll;
+    x[LinIdx::THR] = trim.actuators.throttle - base.actuators.throttle;
+    x[LinIdx::ELE] = trim.actuators.elevator - base.actuators.elevator;
+    x[LinIdx::AIL] = trim.actuators.aileron - base.actuators.aileron;
+    let u = [x[LinIdx::THR], x[LinIdx::ELE], x[LinIdx::AIL]];
+    (x, u)
+}
+
+impl FlightController {
+    /// Offline design (trim, linearisation, LQR, tube, QP set-up) for a mission.
+    pub fn new(waypoints: &[Waypoint], cfg: &ControllerConfig) -> Result<Self, ControlError> {
+        if !(cfg.control_dt_s.is_finite() && cfg.control_dt_s > 0.0 && cfg.control_dt_s <= 1.0) {
+            return Err(ControlError::BadConfig("control_dt_s must be in (0, 1]"));
+        }
+        if !(cfg.max_gamma_rad.is_finite() && cfg.max_gamma_rad > 0.0 && cfg.max_gamma_rad < 0.4) {
+            return Err(ControlError::BadConfig("max_gamma_rad must be in (0, 0.4)"));
+        }
+        if !(cfg.reset_factor.is_finite() && cfg.reset_factor > 0.0) {
+            return Err(ControlError::BadConfig("reset_factor must be positive"));
+        }
+        if !(cfg.noise_sigmas.is_finite() && cfg.noise_sigmas >= 0.0) {
+            return Err(ControlError::BadConfig(
+                "noise_sigmas must be finite and non-negative",
+            ));
+        }
+        cfg.design_noise
+            .validate()
+            .map_err(|_| ControlError::BadConfig("design_noise"))?;
+        let guidance = Guidance::new(waypoints, &cfg.guidance)?;
+        let trim0 = trim(&cfg.airframe, cfg.trim_airspeed_mps)?;
+        let design = design_tube(cfg, &trim0)?;
+        let mpc = NominalMpc::new(&design, &cfg.mpc)?;
+        Ok(Self {
+            cfg: cfg.clone(),
+            guidance,
+            design,
+            mpc,
+            trim: trim0,
+            z: None,
+            last_ref: None,
+            act_est: trim0.actuators,
+            last_cmd: trim0.actuators,
+            last_time: None,
+            stats: ControllerStats::default(),
+            last: None,
+        })
+    }
+
+    /// Offline tube figures (s, α, tightened bounds).
+    pub fn tube_figures(&self) -> &TubeFigures {
+        &self.design.figures
+    }
+
+    /// The offline design (K, P, A_K, linear model).
+    pub fn design(&self) -> &TubeDesign {
+        &self.design
+    }
+
+    /// The trim the model is linearised about.
+    pub fn trim(&self) -> &Trim {
+        &self.trim
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.cfg
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> ControllerStats {
+        self.stats
+    }
+
+    /// The last step's details (None before the first step).
+    pub fn last_step(&self) -> Option<&StepInfo> {
+        self.last.as_ref()
+    }
+
+    /// The guidance state machine.
+    pub fn guidance(&self) -> &Guidance {
+        &self.guidance
+    }
+
+    /// True once the last waypoint has been reached.
+    pub fn mission_done(&self) -> bool {
+        self.last.map(|s| s.reference.done).unwrap_or(false)
+    }
+
+    /// Actuator band about trim: (lower, upper) per actuator (throttle, elevator, aileron).
+    pub fn actuator_band(&self) -> [(f64, f64); 3] {
+        let b = self.design.figures.input_bands;
+        let t = self.trim.actuators.to_array();
+        [
+            (t[0] - b[0], t[0] + b[0]),
+            (t[1] - b[1], t[1] + b[1]),
+            (t[2] - b[2], t[2] + b[2]),
+        ]
+    }
+
+    fn targets(&self, r: &Reference) -> Targets {
+        let n = self.mpc.horizon();
+        let dt = self.cfg.control_dt_s;
+        let af = &self.cfg.airframe;
+        let v_ref = r.airspeed;
+        let gamma = (r.altitude_rate / v_ref.max(1.0))
+            .clamp(-self.cfg.max_gamma_rad.sin(), self.cfg.max_gamma_rad.sin())
+            .asin();
+        let straight = trim_general(af, v_ref, gamma, 0.0).unwrap_or(self.trim);
+        let turning = if r.heading_rate != 0.0 {
+            trim_general(af, v_ref, gamma, r.heading_rate).unwrap_or(straight)
+        } else {
+            straight
+        };
+        let (xs, mut us) = lin_of(&straight, &self.trim);
+        let (xt_turn, mut ut_turn) = lin_of(&turning, &self.trim);
+        // a target input outside the tightened band would make the terminal constraint
+        // infeasible: project it into 90 % of the band (the state target then is not exactly
+        // an equilibrium, which the cost tolerates)
+        let vb = self.design.figures.input_bands_tightened;
+        for j in 0..NU {
+            us[j] = us[j].clamp(-0.9 * vb[j], 0.9 * vb[j]);
+            ut_turn[j] = ut_turn[j].clamp(-0.9 * vb[j], 0.9 * vb[j]);
+        }
+        let remaining = wrap_pi(r.heading_target - r.heading);
+        let mut t = Targets {
+            x: Vec::with_capacity(n + 1),
+            u: Vec::with_capacity(n + 1),
+            r: Vec::with_capacity(n + 1),
+        };
+        for i in 0..=n {
+            let ti = i as f64 * dt;
+            let (psi, is_turning) = if r.heading_rate != 0.0 {
+                let swept = r.heading_rate.abs() * ti;
+                if swept < remaining.abs() {
+                    (r.heading_rate.signum() * swept, true)
+                } else {
+                    (remaining, false)
+                }
+            } else {
+                (0.0, false)
+            };
+            let h = r.altitude_rate * ti;
+            let (mut x, u) = if is_turning {
+                (xt_turn, ut_turn)
+            } else {
+                (xs, us)
+            };
+            x[LinIdx::H] = h;
+            x[LinIdx::PSI] = psi;
+            t.x.push(x);
+            t.u.push(u);
+            t.r.push([v_ref - self.trim.airspeed, h, psi]);
+        }
+        t
+    }
+
+    /// One control step at time `now_s` (s) with the measured aircraft state. Call it once per
+    /// control period. Never panics: a non-finite measurement holds the previous commands, an
+    /// infeasible nominal problem falls back to the LQR law saturated at the actuator band.
+    pub fn step(&mut self, now_s: f64, measured: &AircraftState) -> Commands {
+        if !measured.is_finite() || !now_s.is_finite() {
+            self.stats.rejected_measurements += 1;
+            return self.last_cmd;
+        }
+        let af = &self.cfg.airframe;
+        // actuator estimate: the first-order lags driven by the last command
+        if let Some(t0) = self.last_time {
+            let dt = (now_s - t0).max(0.0);
+            let c = self.last_cmd.saturate(af);
+            let lag = |x: f64, u: f64, tau: f64| x + (u - x) * (1.0 - (-dt / tau).exp());
+            self.act_est = Actuators {
+                throttle: lag(self.act_est.throttle, c.throttle, af.tau_throttle_s),
+                elevator: lag(self.act_est.elevator, c.elevator, af.tau_elevator_s),
+                aileron: lag(self.act_est.aileron, c.aileron, af.tau_aileron_s),
+            };
+        }
+        self.last_time = Some(now_s);
+        let r = self.guidance.update(now_s, measured);
+        let state = State {
+            aircraft: *measured,
+            actuators: self.act_est,
+        };
+        let x = linear_state(&state, &self.trim, r.heading, r.altitude);
+        // move the nominal state into this step's reference frame (heading and altitude are
+        // measured from the current reference)
+        if let (Some(z), Some((h0, a0))) = (self.z.as_mut(), self.last_ref) {
+            z[LinIdx::H] -= r.altitude - a0;
+            z[LinIdx::PSI] = wrap_pi(z[LinIdx::PSI] - wrap_pi(r.heading - h0));
+        }
+        self.last_ref = Some((r.heading, r.altitude));
+        let fig = &self.design.figures;
+        let mut reset = false;
+        let z = match self.z {
+            None => {
+                reset = true;
+                x
+            }
+            Some(z) => {
+                let mut e = [0.0; NX];
+                for i in 0..NX {
+                    e[i] = x[i] - z[i];
+                }
+                e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
+                let f = self.cfg.reset_factor;
+                let out_state = TRACKED
+                    .iter()
+                    .any(|&i| e[i].abs() > f * fig.tube_box[i] + fig.noise_box[i]);
+                let out_input = (0..NU).any(|j| {
+                    let ke: f64 = (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum();
+                    let noise = fig.input_noise_allowance[j];
+                    let tube = if fig.input_noise_tightened[j] {
+                        fig.input_tightening[j] - noise
+                    } else {
+                        fig.input_tightening[j]
+                    };
+                    ke.abs() > f * tube + noise
+                });
+                if out_state || out_input {
+                    reset = true;
+                    x
+                } else {
+                    z
+                }
+            }
+        };
+        if reset && self.z.is_some() {
+            self.stats.tube_resets += 1;
+        }
+        let targets = self.targets(&r);
+        self.stats.steps += 1;
+        let outcome = self.mpc.solve(&z, &targets);
+        let mut u_lin = [0.0; NU];
+        let (feasible, iterations) = match outcome {
+            Ok(SolveOutcome::Solved { v0, iterations }) => {
+                // u = v* + K (x − z)   (eq. 12)
+                let mut e = [0.0; NX];
+                for i in 0..NX {
+                    e[i] = x[i] - z[i];
+                }
+                e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
+                for j in 0..NU {
+                    u_lin[j] = v0[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
+                }
+                // nominal dynamics z+ = A z + B v*   (eq. 13)
+                let a = &self.design.model.a;
+                let b = &self.design.model.b;
+                let mut zn = [0.0; NX];
+                for i in 0..NX {
+                    zn[i] = (0..NX).map(|l| a[(i, l)] * z[l]).sum::<f64>()
+                        + (0..NU).map(|l| b[(i, l)] * v0[l]).sum::<f64>();
+                }
+                self.z = Some(zn);
+                self.stats.solver_iterations += u64::from(iterations);
+                (true, iterations)
+            }
+            _ => {
+                // fallback: LQR on the error to the target, saturated at the actuator band
+                let xt = targets.x[0];
+                let ut = targets.u[0];
+                let mut e = [0.0; NX];
+                for i in 0..NX {
+                    e[i] = x[i] - xt[i];
+                }
+                e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
+                let band = fig.input_bands;
+                for j in 0..NU {
+                    let v = ut[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
+                    u_lin[j] = v.clamp(-band[j], band[j]);
+                }
+                self.z = None;
+                self.stats.infeasible_steps += 1;
+                (false, 0)
+            }
+        };
+        let t = self.trim.actuators;
+        let demanded = Commands {
+            throttle: t.throttle + u_lin[0],
+            elevator: t.elevator + u_lin[1],
+            aileron: t.aileron + u_lin[2],
+        };
+        // safety layer: clamp at the actuator band (and the physical travel); the demand is
+        // kept in `StepInfo::demanded` so that exceedances are counted, not hidden
+        let band = fig.input_bands;
+        let commands = Commands {
+            throttle: t.throttle + u_lin[0].clamp(-band[0], band[0]),
+            elevator: t.elevator + u_lin[1].clamp(-band[1], band[1]),
+            aileron: t.aileron + u_lin[2].clamp(-band[2], band[2]),
+        }
+        .saturate(af);
+        self.last_cmd = commands;
+        self.last = Some(StepInfo {
+            time_s: now_s,
+            reference: r,
+            feasible,
+            reset,
+            iterations,
+            demanded,
+            commands,
+        });
+        commands
+    }
+}
+
+/// The offline tube design for a controller configuration (exposed for the benchmark).
+pub fn design_tube(cfg: &ControllerConfig, trim0: &Trim) -> Result<TubeDesign, ControlError> {
+    let lm = linearise(&cfg.airframe, trim0, cfg.control_dt_s)?;
+    let w = disturbance_box(
+        &cfg.design_wind,
+        cfg.trim_airspeed_mps,
+        cfg.control_dt_s,
+        cfg.mpc.w_n_sigma,
+        cfg.mpc.w_model_margin,
+    )?;
+    let n = &cfg.design_noise;
+    let k = cfg.noise_sigmas;
+    let mut noise = [0.0; NX];
+    noise[LinIdx::V] = k * n.airspeed_mps;
+    noise[LinIdx::GAMMA] = k * n.angle_rad;
+    noise[LinIdx::ALPHA] = k * n.angle_rad;
+    noise[LinIdx::Q] = k * n.rate_radps;
+    noise[LinIdx::H] = k * n.altitude_m;
+    noise[LinIdx::PHI] = k * n.angle_rad;
+    noise[LinIdx::P] = k * n.rate_radps;
+    noise[LinIdx::PSI] = k * n.angle_rad;
+    Ok(TubeDesign::new(&lm, &w, &noise, &cfg.mpc)?)
+}
+
+/// Something the controller can fly: the simulated plant or, later, an autopilot bridge.
+pub trait Plant {
+    /// The current measurement.
+    fn measure(&mut self) -> AircraftState;
+    /// Apply commands for `dt_s` seconds.
+    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), PlantError>;
+    /// Plant time, s.
+    fn time_s(&self) -> f64;
+}
+
+/// Standard deviations of the measurement noise. The measurement stands for the output of the
+/// autopilot's state estimator (GNSS/IMU/airspeed fusion), so the defaults are those of a
+/// filtered estimate: 0.3 m horizontal, 0.2 m vertical, 0.05 m/s airspeed, 0.2° on angles,
+/// 0.003 rad/s on rates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorNoise {
+    /// horizontal position, m
+    pub position_m: f64,
+    /// altitude, m
+    pub altitude_m: f64,
+    /// airspeed, m/s
+    pub airspeed_mps: f64,
+    /// angles (γ, heading, α, roll), rad
+    pub angle_rad: f64,
+    /// body rates, rad/s
+    pub rate_radps: f64,
+}
+
+impl Default for SensorNoise {
+    fn default() -> Self {
+        Self {
+            position_m: 0.3,
+            altitude_m: 0.2,
+            airspeed_mps: 0.05,
+            angle_rad: 0.2f64.to_radians(),
+            rate_radps: 0.003,
+        }
+    }
+}
+
+impl SensorNoise {
+    /// No noise.
+    pub fn none() -> Self {
+        Self {
+            position_m: 0.0,
+            altitude_m: 0.0,
+            airspeed_mps: 0.0,
+            angle_rad: 0.0,
+            rate_radps: 0.0,
+        }
+    }
+    /// Check that every deviation is finite and non-negative.
+    pub fn validate(&self) -> Result<(), PlantError> {
+        let v = [
+            self.position_m,
+            self.altitude_m,
+            self.airspeed_mps,
+            self.angle_rad,
+            self.rate_radps,
+        ];
+        if v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+            return Err(PlantError::BadConfig(
+                "sensor noise must be finite and non-negative",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The simulated plant: nonlinear model + wind + seeded sensor noise, RK4 at a fixed step.
+#[derive(Debug, Clone)]
+pub struct SimPlant {
+    airframe: Airframe,
+    state: State,
+    wind: Wind,
+    wind_now: [f64; 3],
+    noise: SensorNoise,
+    rng: ChaCha8Rng,
+    sim_dt_s: f64,
+    time_s: f64,
+}
+
+impl SimPlant {
+    /// A plant starting at `initial`, with its own seeded wind and noise streams.
+    pub fn new(
+        airframe: &Airframe,
+        initial: State,
+        wind: &WindConfig,
+        noise: &SensorNoise,
+        sim_dt_s: f64,
+        seed: u64,
+    ) -> Result<Self, PlantError> {
+        airframe
+            .validate()
+            .map_err(|_| PlantError::BadConfig("airframe"))?;
+        noise.validate()?;
+        if !(sim_dt_s.is_finite() && sim_dt_s > 0.0 && sim_dt_s <= 0.05) {
+            return Err(PlantError::BadConfig("sim_dt_s must be in (0, 0.05]"));
+        }
+        let wind = Wind::new(wind, seed).map_err(|_| PlantError::BadConfig("wind"))?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(2);
+        Ok(Self {
+            airframe: airframe.clone(),
+            state: initial,
+            wind_now: wind.current(),
+            wind,
+            noise: noise.clone(),
+            rng,
+            sim_dt_s,
+            time_s: 0.0,
+        })
+    }
+
+    /// True state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// Current wind vector, ENU m/s.
+    pub fn wind(&self) -> [f64; 3] {
+        self.wind_now
+    }
+
+    fn n(&mut self, sd: f64) -> f64 {
+        if sd == 0.0 {
+            return 0.0;
+        }
+        let x: f64 = StandardNormal.sample(&mut self.rng);
+        sd * x
+    }
+}
+
+impl Plant for SimPlant {
+    fn measure(&mut self) -> AircraftState {
+        let a = self.state.aircraft;
+        let nz = self.noise.clone();
+        AircraftState {
+            east: a.east + self.n(nz.position_m),
+            north: a.north + self.n(nz.position_m),
+            up: a.up + self.n(nz.altitude_m),
+            airspeed: a.airspeed + self.n(nz.airspeed_mps),
+            gamma: a.gamma + self.n(nz.angle_rad),
+            heading: wrap_pi(a.heading + self.n(nz.angle_rad)),
+            alpha: a.alpha + self.n(nz.angle_rad),
+            pitch_rate: a.pitch_rate + self.n(nz.rate_radps),
+            roll: a.roll + self.n(nz.angle_rad),
+            roll_rate: a.roll_rate + self.n(nz.rate_radps),
+        }
+    }
+
+    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), PlantError> {
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(PlantError::BadConfig("step must be positive"));
+        }
+        let steps = (dt_s / self.sim_dt_s).round().max(1.0) as usize;
+        let h = dt_s / steps as f64;
+        for _ in 0..steps {
+            let v = self.state.aircraft.airspeed;
+            let w = self.wind.step(h, v);
+            let dw = [
+                w[0] - self.wind_now[0],
+                w[1] - self.wind_now[1],
+                w[2] - self.wind_now[2],
+            ];
+            self.wind_now = w;
+            apply_gust(&mut self.state, dw);
+            self.state = rk4_step(&self.airframe, &self.state, commands, w, h);
+            self.time_s += h;
+            let a = &self.state.aircraft;
+            if !a.is_finite()
+                || a.airspeed < 3.0
+                || a.airspeed > 60.0
+                || a.alpha.abs() > 0.6
+                || a.roll.abs() > 1.4
+            {
+                return Err(PlantError::Diverged {
+                    time_s: self.time_s,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn time_s(&self) -> f64 {
+        self.time_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::synthetic_survey;
+    use proptest::prelude::*;
+
+    fn controller() -> FlightController {
+        FlightController::new(&synthetic_survey(), &ControllerConfig::default()).expect("ctl")
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn any_measurement_gives_finite_commands_within_travel(
+            e in -2000.0..2000.0f64, n in -2000.0..2000.0f64, up in -100.0..1000.0f64,
+            v in 0.0..40.0f64, gamma in -1.0..1.0f64, heading in -10.0..10.0f64,
+            alpha in -1.0..1.0f64, q in -5.0..5.0f64, roll in -3.0..3.0f64, p in -5.0..5.0f64,
+            t in 0.0..1000.0f64,
+        ) {
+            let mut ctl = controller();
+            let m = AircraftState { east: e, north: n, up, airspeed: v, gamma, heading, alpha,
+                pitch_rate: q, roll, roll_rate: p };
+            for k in 0..3 {
+                let c = ctl.step(t + k as f64 * 0.1, &m);
+                let af = Airframe::mh900();
+                prop_assert!(c.throttle.is_finite() && (0.0..=1.0).contains(&c.throttle));
+                prop_assert!(c.elevator.abs() <= af.max_deflection_rad + 1e-12);
+                prop_assert!(c.aileron.abs() <= af.max_deflection_rad + 1e-12);
+                // commands never leave the ±20 % band (the clamp)
+                for (j, (lo, hi)) in ctl.actuator_band().iter().enumerate() {
+                    let x = c.to_array()[j];
+                    prop_assert!(x >= lo - 1e-12 && x <= hi + 1e-12);
+                }
+            }
+            prop_assert_eq!(ctl.stats().steps, 3);
+        }
+    }
+
+    #[test]
+    fn sim_plant_is_deterministic_and_holds_trim_in_calm_air() {
+        let af = Airframe::mh900();
+        let t = trim(&af, 12.0).expect("trim");
+        let s0 = t.state_at(0.0, 0.0, 200.0, 1.0);
+        let mut a = SimPlant::new(&af, s0, &WindConfig::calm(), &SensorNoise::none(), 0.01, 3)
+            .expect("plant");
+        for _ in 0..50 {
+            a.apply(&t.actuators, 0.1).expect("apply");
+        }
+        assert!((a.time_s() - 5.0).abs() < 1e-9);
+        assert!((a.state().aircraft.up - 200.0).abs() < 1e-6);
+        let m = a.measure();
+        assert_eq!(m, a.state().aircraft, "no noise configured");
+        let mut b = SimPlant::new(
+            &af,
+            s0,
+            &WindConfig::default(),
+            &SensorNoise::default(),
+            0.01,
+            4,
+        )
+        .expect("plant");
+        let mut c = b.clone();
+        for _ in 0..20 {
+            b.apply(&t.actuators, 0.1).expect("apply");
+            c.apply(&t.actuators, 0.1).expect("apply");
+            assert_eq!(b.measure(), c.measure());
+        }
+        assert!(SimPlant::new(&af, s0, &WindConfig::calm(), &SensorNoise::none(), 0.5, 1).is_err());
+    }
+}

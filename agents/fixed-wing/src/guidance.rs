@@ -1,0 +1,763 @@
+//! Waypoint guidance of the paper's eqs. 1–7 (Capello et al. 2013 with the terrain-following
+//! ramp of Mammarella et al. 2019).
+//!
+//! Phases (paper Fig. 7a):
+//! 1. **Approach**: fly towards the waypoint WP_i (reference heading = bearing to it) until the
+//!    aircraft enters the circle of radius `R_acc` around it (point A).
+//! 2. **Turn** around WP_i towards WP_{i+1}: the reference heading moves towards the heading of
+//!    the segment WP_i → WP_{i+1} at the turn-rate limit ψ̇_max = g tan φ_max / V (the "velocity
+//!    profile compliant with the turn rate constraint"), and the phase ends when the aircraft's
+//!    heading is within 5° of the segment heading (point B).
+//! 3. **Straight** flight B → C: the reference heading is the segment heading, corrected (to the
+//!    bearing from the aircraft to WP_{i+1}) only while the cross-track error ε_r (eqs. 1–2)
+//!    exceeds its bound ε_max (eqs. 3–5). Near the end of the leg (closer than the approach
+//!    distance to WP_{i+1}) the guidance is again in the approach phase for WP_{i+1}.
+//!
+//! Altitude: h_ref = (H_{i+1} − H_i)/‖WP_{i+1} − WP_i‖ · d(t) + H_i with d(t) the horizontal
+//! distance of the aircraft from WP_i (eqs. 6–7), d clamped to the leg length.
+//!
+//! Our readings where the paper is not explicit (all configurable):
+//! - eq. 1 divides by N_{i+1} − N_i (m of eq. 2 is infinite on east–west legs); we use the
+//!   equivalent point-to-line distance |(p − a) × (b − a)| / |b − a|, equal to eq. 1 whenever m
+//!   is finite ([`cross_track_error`], tested against the literal formula);
+//! - eq. 3 is dimensionless (the distance from the point P_ref of eqs. 4–5 to WP_{i+1} as a
+//!   fraction of the leg length) while ε_r is in metres: the bound used is
+//!   `max(cte_floor_m, ε_max · cte_scale_m)`, i.e. a tolerance of `cte_scale_m` at the start of
+//!   a leg shrinking towards `cte_floor_m` at its end;
+//! - R_acc at an inner waypoint is the tangent-arc distance R_turn tan(Δψ/2) for the heading
+//!   change Δψ there, R_turn = V²/(g tan φ_max), clamped to [`acceptance_min_m`,
+//!   `acceptance_max_m`]; the last waypoint uses `acceptance_min_m`;
+//! - the reference heading always moves at most at ψ̇_max (also for the straight-flight
+//!   corrections), with its rate ramped at the roll-rate limit, so that it is flyable;
+//! - the paper's headings are air-relative, so a crosswind makes the ground track drift (with
+//!   5 m/s across the legs we measured a mean cross-track error of about 50 m). With
+//!   `wind_correction` (default on) the desired *course* of each phase is turned into the
+//!   heading that holds it in the estimated wind, ψ = χ − asin(w_cross / V), the wind being
+//!   estimated from the position change over `wind_baseline_s` minus the air velocity. Off,
+//!   the guidance is the paper's literal one.
+
+use serde::{Deserialize, Serialize};
+
+use crate::GuidanceError;
+use crate::model::{AircraftState, wrap_pi};
+
+/// A 3-D waypoint in local ENU metres; `up` is the altitude AMSL to hold there.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Waypoint {
+    pub east: f64,
+    pub north: f64,
+    pub up: f64,
+}
+
+/// Guidance parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuidanceConfig {
+    /// reference airspeed V_ref, m/s (paper: 12 m/s)
+    pub airspeed_mps: f64,
+    /// bank-angle limit used for the turn-rate constraint, rad
+    pub max_bank_rad: f64,
+    /// heading error ending the turn phase, rad (paper: 5°)
+    pub heading_tolerance_rad: f64,
+    /// smallest and largest waypoint acceptance radius, m
+    pub acceptance_min_m: f64,
+    pub acceptance_max_m: f64,
+    /// scale (m) that turns the dimensionless ε_max of eq. 3 into a cross-track bound
+    pub cte_scale_m: f64,
+    /// smallest cross-track bound, m
+    pub cte_floor_m: f64,
+    /// distance to the next waypoint below which the approach phase starts, as a multiple of its
+    /// acceptance radius
+    pub approach_factor: f64,
+    /// time constant of the filter on the altitude-reference rate, s
+    pub altitude_rate_filter_s: f64,
+    /// roll rate assumed for entering and leaving a turn, rad/s: the reference turn rate
+    /// changes at most by (g/V)·this per second
+    pub roll_rate_rad_s: f64,
+    /// correct the reference heading for the wind (crab angle) so that the *ground track*
+    /// follows the desired course; false is the paper's literal heading guidance
+    pub wind_correction: bool,
+    /// baseline of the wind estimate (ground velocity from positions this far apart), s
+    pub wind_baseline_s: f64,
+    /// time constant of the filter on the wind estimate, s
+    pub wind_filter_s: f64,
+}
+
+impl Default for GuidanceConfig {
+    fn default() -> Self {
+        Self {
+            airspeed_mps: 12.0,
+            max_bank_rad: 20f64.to_radians(),
+            heading_tolerance_rad: 5f64.to_radians(),
+            acceptance_min_m: 10.0,
+            acceptance_max_m: 80.0,
+            cte_scale_m: 10.0,
+            cte_floor_m: 1.0,
+            approach_factor: 2.0,
+            altitude_rate_filter_s: 1.0,
+            roll_rate_rad_s: 30f64.to_radians(),
+            wind_correction: true,
+            wind_baseline_s: 1.0,
+            wind_filter_s: 2.0,
+        }
+    }
+}
+
+impl GuidanceConfig {
+    /// Check the configuration.
+    pub fn validate(&self) -> Result<(), GuidanceError> {
+        let pos = [
+            ("airspeed_mps", self.airspeed_mps),
+            ("max_bank_rad", self.max_bank_rad),
+            ("heading_tolerance_rad", self.heading_tolerance_rad),
+            ("acceptance_min_m", self.acceptance_min_m),
+            ("acceptance_max_m", self.acceptance_max_m),
+            ("cte_scale_m", self.cte_scale_m),
+            ("cte_floor_m", self.cte_floor_m),
+            ("approach_factor", self.approach_factor),
+            ("altitude_rate_filter_s", self.altitude_rate_filter_s),
+            ("roll_rate_rad_s", self.roll_rate_rad_s),
+            ("wind_baseline_s", self.wind_baseline_s),
+            ("wind_filter_s", self.wind_filter_s),
+        ];
+        for (name, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(GuidanceError::BadConfig(name));
+            }
+        }
+        if self.max_bank_rad >= 1.2 {
+            return Err(GuidanceError::BadConfig("max_bank_rad"));
+        }
+        if self.acceptance_max_m < self.acceptance_min_m {
+            return Err(GuidanceError::BadConfig("acceptance_max_m"));
+        }
+        Ok(())
+    }
+
+    /// Largest reference turn rate ψ̇_max = g tan φ_max / V, rad/s.
+    pub fn max_turn_rate(&self) -> f64 {
+        9.81 * self.max_bank_rad.tan() / self.airspeed_mps
+    }
+
+    /// Largest change of the reference turn rate, rad/s².
+    pub fn max_turn_accel(&self) -> f64 {
+        9.81 / self.airspeed_mps * self.roll_rate_rad_s
+    }
+
+    /// Turn radius at the bank limit, m.
+    pub fn turn_radius_m(&self) -> f64 {
+        self.airspeed_mps * self.airspeed_mps / (9.81 * self.max_bank_rad.tan())
+    }
+}
+
+/// Guidance phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Phase {
+    Approach,
+    Turn,
+    Straight,
+    Done,
+}
+
+/// The guidance output: the references the controller tracks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Reference {
+    /// V_ref, m/s
+    pub airspeed: f64,
+    /// ψ_ref (rate limited), rad clockwise from north
+    pub heading: f64,
+    /// the rate at which ψ_ref is moving, rad/s
+    pub heading_rate: f64,
+    /// where ψ_ref is heading to (the unlimited reference heading), rad
+    pub heading_target: f64,
+    /// h_ref (eq. 6), m AMSL
+    pub altitude: f64,
+    /// filtered rate of h_ref, m/s
+    pub altitude_rate: f64,
+    pub phase: Phase,
+    /// active leg: from waypoint `leg` to `leg + 1` (None before the first waypoint)
+    pub leg: Option<usize>,
+    /// waypoint being approached
+    pub target: usize,
+    /// cross-track error ε_r, m (eq. 1; 0 outside straight flight)
+    pub cte_m: f64,
+    /// cross-track bound in use, m (eq. 3 scaled)
+    pub cte_bound_m: f64,
+    /// true once the last waypoint has been reached
+    pub done: bool,
+}
+
+/// Cross-track error of point `p` from the line through `a` and `b` (eq. 1 in a form that is
+/// finite for every leg direction).
+pub fn cross_track_error(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    // (east, north) pairs
+    let (de, dn) = (b.0 - a.0, b.1 - a.1);
+    let len = (de * de + dn * dn).sqrt();
+    if len < 1e-9 {
+        return ((p.0 - a.0).powi(2) + (p.1 - a.1).powi(2)).sqrt();
+    }
+    ((p.0 - a.0) * dn - (p.1 - a.1) * de).abs() / len
+}
+
+/// The bound ε_max of eqs. 3–5 (dimensionless, as printed in the paper).
+pub fn cte_bound_eq3(
+    p: (f64, f64),
+    a: (f64, f64),
+    b: (f64, f64),
+    cte: f64,
+    heading_ref: f64,
+) -> f64 {
+    let e_ref = p.0 + cte * heading_ref; // eq. 4
+    let n_ref = p.1 - cte * heading_ref; // eq. 5
+    let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt().max(1e-9);
+    ((b.0 - e_ref).powi(2) + (b.1 - n_ref).powi(2)).sqrt() / len
+}
+
+/// Bearing from `a` to `b`, rad clockwise from north.
+pub fn bearing(a: (f64, f64), b: (f64, f64)) -> f64 {
+    (b.0 - a.0).atan2(b.1 - a.1)
+}
+
+fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
+    ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt()
+}
+
+/// The guidance state machine.
+#[derive(Debug, Clone)]
+pub struct Guidance {
+    cfg: GuidanceConfig,
+    wps: Vec<Waypoint>,
+    acceptance: Vec<f64>,
+    phase: Phase,
+    leg: Option<usize>,
+    target: usize,
+    heading_ref: Option<f64>,
+    heading_rate: f64,
+    last_time: Option<f64>,
+    last_alt: Option<f64>,
+    alt_rate: f64,
+    // (time, east, north, air-velocity east, air-velocity north) over the wind baseline
+    history: std::collections::VecDeque<(f64, f64, f64, f64, f64)>,
+    wind: Option<(f64, f64)>,
+}
+
+impl Guidance {
+    /// Guidance over `waypoints` (at least two, finite, consecutive ones distinct).
+    pub fn new(waypoints: &[Waypoint], cfg: &GuidanceConfig) -> Result<Self, GuidanceError> {
+        cfg.validate()?;
+        if waypoints.len() < 2 {
+            return Err(GuidanceError::TooFewWaypoints(waypoints.len()));
+        }
+        for (i, w) in waypoints.iter().enumerate() {
+            if !(w.east.is_finite() && w.north.is_finite() && w.up.is_finite()) {
+                return Err(GuidanceError::NonFiniteWaypoint(i));
+            }
+            if i > 0 {
+                let p = &waypoints[i - 1];
+                if dist((p.east, p.north), (w.east, w.north)) < 1.0 {
+                    return Err(GuidanceError::DuplicateWaypoint(i));
+                }
+            }
+        }
+        let r_turn = cfg.turn_radius_m();
+        let n = waypoints.len();
+        let mut acceptance = vec![cfg.acceptance_min_m; n];
+        for i in 1..n - 1 {
+            let a = &waypoints[i - 1];
+            let b = &waypoints[i];
+            let c = &waypoints[i + 1];
+            let h_in = bearing((a.east, a.north), (b.east, b.north));
+            let h_out = bearing((b.east, b.north), (c.east, c.north));
+            let dpsi = wrap_pi(h_out - h_in).abs();
+            let r = r_turn * (dpsi / 2.0).min(1.4).tan();
+            acceptance[i] = r.clamp(cfg.acceptance_min_m, cfg.acceptance_max_m);
+        }
+        Ok(Self {
+            cfg: cfg.clone(),
+            wps: waypoints.to_vec(),
+            acceptance,
+            phase: Phase::Approach,
+            leg: None,
+            target: 0,
+            heading_ref: None,
+            heading_rate: 0.0,
+            last_time: None,
+            last_alt: None,
+            alt_rate: 0.0,
+            history: std::collections::VecDeque::new(),
+            wind: None,
+        })
+    }
+
+    /// The waypoints.
+    pub fn waypoints(&self) -> &[Waypoint] {
+        &self.wps
+    }
+
+    /// Acceptance radius of each waypoint, m.
+    pub fn acceptance_radii(&self) -> &[f64] {
+        &self.acceptance
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &GuidanceConfig {
+        &self.cfg
+    }
+
+    /// Current horizontal wind estimate (east, north), m/s, once the baseline is filled.
+    pub fn wind_estimate(&self) -> Option<(f64, f64)> {
+        self.wind
+    }
+
+    /// Wind estimate: ground velocity over the baseline (position difference) minus the mean
+    /// air velocity over it, low-pass filtered.
+    fn update_wind(&mut self, now_s: f64, ac: &AircraftState, dt: f64) {
+        let (sh, ch) = ac.heading.sin_cos();
+        let va = ac.airspeed * ac.gamma.cos();
+        self.history
+            .push_back((now_s, ac.east, ac.north, va * sh, va * ch));
+        while let Some(front) = self.history.front() {
+            if now_s - front.0 > self.cfg.wind_baseline_s + 1e-9 {
+                self.history.pop_front();
+            } else {
+                break;
+            }
+        }
+        let (Some(first), Some(last)) = (self.history.front(), self.history.back()) else {
+            return;
+        };
+        let span = last.0 - first.0;
+        if span < 0.5 * self.cfg.wind_baseline_s || dt <= 0.0 {
+            return;
+        }
+        let n = self.history.len() as f64;
+        // trapezoid-free mean of the air velocity over the window (the positions integrate it)
+        let (mut ae, mut an) = (0.0, 0.0);
+        for h in self.history.iter().take(self.history.len() - 1) {
+            ae += h.3;
+            an += h.4;
+        }
+        let m = (n - 1.0).max(1.0);
+        let we = (last.1 - first.1) / span - ae / m;
+        let wn = (last.2 - first.2) / span - an / m;
+        if !(we.is_finite() && wn.is_finite()) {
+            return;
+        }
+        let k = dt / (self.cfg.wind_filter_s + dt);
+        self.wind = Some(match self.wind {
+            None => (we, wn),
+            Some((e, n)) => (e + k * (we - e), n + k * (wn - n)),
+        });
+    }
+
+    /// Heading that makes the ground track follow `course` in the estimated wind.
+    fn crab(&self, course: f64, airspeed: f64) -> f64 {
+        match (self.cfg.wind_correction, self.wind) {
+            (true, Some((we, wn))) => {
+                // wind component to the right of the course
+                let cross = we * course.cos() - wn * course.sin();
+                let s = (cross / airspeed.max(1.0)).clamp(-0.7, 0.7);
+                wrap_pi(course - s.asin())
+            }
+            _ => course,
+        }
+    }
+
+    fn wp(&self, i: usize) -> (f64, f64) {
+        (self.wps[i].east, self.wps[i].north)
+    }
+
+    /// Update with the current time and aircraft state and return the reference.
+    pub fn update(&mut self, now_s: f64, ac: &AircraftState) -> Reference {
+        let p = (ac.east, ac.north);
+        let last = self.wps.len() - 1;
+        let dt = match self.last_time {
+            Some(t) if now_s > t => now_s - t,
+            _ => 0.0,
+        };
+        self.last_time = Some(now_s);
+        self.update_wind(now_s, ac, dt);
+        let mut cte = 0.0;
+        let mut bound = 0.0;
+        // phase transitions (at most a few per call)
+        for _ in 0..4 {
+            match self.phase {
+                Phase::Approach => {
+                    let i = self.target;
+                    if dist(p, self.wp(i)) < self.acceptance[i] {
+                        if i == last {
+                            self.phase = Phase::Done;
+                        } else {
+                            self.phase = Phase::Turn;
+                            self.leg = Some(i);
+                            self.target = i + 1;
+                        }
+                    } else {
+                        break;
+                    }
+                }
+                Phase::Turn | Phase::Straight => {
+                    let Some(i) = self.leg else { break };
+                    let seg = self.crab(bearing(self.wp(i), self.wp(i + 1)), ac.airspeed);
+                    if self.phase == Phase::Turn
+                        && wrap_pi(ac.heading - seg).abs() < self.cfg.heading_tolerance_rad
+                    {
+                        self.phase = Phase::Straight;
+                        continue;
+                    }
+                    let dn = dist(p, self.wp(i + 1));
+                    if dn < self.acceptance[i + 1] {
+                        // reached the end of the leg (also from a turn on a short leg)
+                        self.phase = Phase::Approach;
+                        continue;
+                    }
+                    if self.phase == Phase::Straight
+                        && dn < self.cfg.approach_factor * self.acceptance[i + 1]
+                    {
+                        self.phase = Phase::Approach;
+                    }
+                    break;
+                }
+                Phase::Done => break,
+            }
+        }
+        let course = match self.phase {
+            Phase::Approach => bearing(p, self.wp(self.target)),
+            Phase::Turn => {
+                let i = self.leg.unwrap_or(0);
+                bearing(self.wp(i), self.wp(i + 1))
+            }
+            Phase::Straight => {
+                let i = self.leg.unwrap_or(0);
+                let (a, b) = (self.wp(i), self.wp(i + 1));
+                let seg = bearing(a, b);
+                cte = cross_track_error(p, a, b);
+                let psi_ref = self.heading_ref.unwrap_or(seg);
+                let eps_max = cte_bound_eq3(p, a, b, cte, psi_ref);
+                bound = (eps_max * self.cfg.cte_scale_m).max(self.cfg.cte_floor_m);
+                if cte > bound { bearing(p, b) } else { seg }
+            }
+            Phase::Done => {
+                let i = last - 1;
+                bearing(self.wp(i), self.wp(last))
+            }
+        };
+        let desired = self.crab(course, ac.airspeed);
+        // reference heading limited in rate (bank limit) and in rate change (roll rate):
+        // the turn rate ramps up, holds ψ̇_max and ramps down to stop on the target heading
+        let prev = self.heading_ref.unwrap_or(ac.heading);
+        let err = wrap_pi(desired - prev);
+        let rmax = self.cfg.max_turn_rate();
+        let amax = self.cfg.max_turn_accel();
+        let rate_des = err.signum() * rmax.min((2.0 * amax * err.abs()).sqrt());
+        let mut rate =
+            self.heading_rate + (rate_des - self.heading_rate).clamp(-amax * dt, amax * dt);
+        let mut step = rate * dt;
+        if (err >= 0.0 && step > err) || (err <= 0.0 && step < err) || err.abs() < 1e-6 {
+            step = err;
+            rate = 0.0;
+        }
+        let heading = wrap_pi(prev + step);
+        self.heading_ref = Some(heading);
+        self.heading_rate = rate;
+        let heading_rate = rate;
+        // altitude ramp (eqs. 6-7)
+        let altitude = match (self.phase, self.leg) {
+            (Phase::Done, _) => self.wps[last].up,
+            (_, None) => self.wps[0].up,
+            (_, Some(i)) => {
+                let (a, b) = (self.wp(i), self.wp(i + 1));
+                let len = dist(a, b);
+                let d = dist(p, a).min(len);
+                (self.wps[i + 1].up - self.wps[i].up) / len * d + self.wps[i].up
+            }
+        };
+        if let Some(prev_alt) = self.last_alt
+            && dt > 0.0
+        {
+            let raw = (altitude - prev_alt) / dt;
+            let k = dt / (self.cfg.altitude_rate_filter_s + dt);
+            self.alt_rate += k * (raw - self.alt_rate);
+        }
+        self.last_alt = Some(altitude);
+        Reference {
+            airspeed: self.cfg.airspeed_mps,
+            heading,
+            heading_rate,
+            heading_target: wrap_pi(desired),
+            altitude,
+            altitude_rate: self.alt_rate,
+            phase: self.phase,
+            leg: self.leg,
+            target: self.target,
+            cte_m: cte,
+            cte_bound_m: bound,
+            done: self.phase == Phase::Done,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn ac(e: f64, n: f64, up: f64, heading: f64) -> AircraftState {
+        AircraftState {
+            east: e,
+            north: n,
+            up,
+            airspeed: 12.0,
+            heading,
+            ..Default::default()
+        }
+    }
+
+    /// the paper's literal guidance (no wind correction): these tests hold the aircraft still
+    fn literal() -> GuidanceConfig {
+        GuidanceConfig {
+            wind_correction: false,
+            ..GuidanceConfig::default()
+        }
+    }
+
+    #[test]
+    fn crosswind_is_estimated_and_crabbed_into() {
+        // flying north over the ground at 12 m/s air speed in a 4 m/s wind towards east: the
+        // aircraft holds heading ψ with V sin ψ + 4 = 0, so the ground track is north
+        let wps = [
+            Waypoint {
+                east: 0.0,
+                north: 0.0,
+                up: 100.0,
+            },
+            Waypoint {
+                east: 0.0,
+                north: 2000.0,
+                up: 100.0,
+            },
+        ];
+        let mut g = Guidance::new(&wps, &GuidanceConfig::default()).expect("g");
+        let psi = -(4.0f64 / 12.0).asin();
+        let ground_speed = 12.0 * psi.cos();
+        let mut r = None;
+        for k in 0..300 {
+            let t = k as f64 * 0.1;
+            r = Some(g.update(t, &ac(0.0, ground_speed * t, 100.0, psi)));
+        }
+        let (we, wn) = g.wind_estimate().expect("estimate");
+        assert!((we - 4.0).abs() < 1e-6 && wn.abs() < 1e-6, "{we} {wn}");
+        let r = r.expect("ref");
+        assert!(
+            (r.heading_target - psi).abs() < 1e-6,
+            "{} vs {psi}",
+            r.heading_target
+        );
+        assert_eq!(
+            r.phase,
+            Phase::Straight,
+            "the turn ended on the crabbed heading"
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn cte_equals_eq1_where_m_is_finite(
+            pe in -500.0..500.0f64, pn in -500.0..500.0f64,
+            ae in -500.0..500.0f64, an in -500.0..500.0f64,
+            be in -500.0..500.0f64, bn in -500.0..500.0f64,
+        ) {
+            prop_assume!((bn - an).abs() > 1.0);
+            let m = (be - ae) / (bn - an); // eq. 2
+            let eq1 = (pe - m * pn - (ae - m * an)).abs() / (m * m + 1.0).sqrt();
+            let ours = cross_track_error((pe, pn), (ae, an), (be, bn));
+            prop_assert!((eq1 - ours).abs() < 1e-6 * (1.0 + eq1.abs()));
+        }
+    }
+
+    #[test]
+    fn eq3_is_the_remaining_fraction_on_the_line() {
+        // on the line (cte = 0) P_ref is the aircraft itself
+        let r = cte_bound_eq3((0.0, 25.0), (0.0, 0.0), (0.0, 100.0), 0.0, 0.0);
+        assert!((r - 0.75).abs() < 1e-12);
+    }
+
+    #[test]
+    fn altitude_ramps_linearly_between_waypoints() {
+        let wps = [
+            Waypoint {
+                east: 0.0,
+                north: 0.0,
+                up: 100.0,
+            },
+            Waypoint {
+                east: 0.0,
+                north: 200.0,
+                up: 120.0,
+            },
+            Waypoint {
+                east: 100.0,
+                north: 200.0,
+                up: 120.0,
+            },
+        ];
+        let mut g = Guidance::new(&wps, &literal()).expect("g");
+        // start on WP0: enters the turn phase of leg 0 at once
+        let r = g.update(0.0, &ac(0.0, 0.0, 100.0, 0.0));
+        assert_eq!(r.leg, Some(0));
+        assert!((r.altitude - 100.0).abs() < 1e-9);
+        let r = g.update(0.1, &ac(0.0, 50.0, 105.0, 0.0));
+        assert_eq!(r.phase, Phase::Straight);
+        assert!((r.altitude - 105.0).abs() < 1e-9, "{}", r.altitude);
+        let r = g.update(0.2, &ac(3.0, 100.0, 110.0, 0.0));
+        // d is the distance from WP0 (eq. 7), not the along-track distance
+        let d: f64 = (9.0f64 + 100.0 * 100.0).sqrt();
+        assert!((r.altitude - (100.0 + 0.1 * d)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn straight_flight_corrects_only_beyond_the_bound() {
+        let wps = [
+            Waypoint {
+                east: 0.0,
+                north: 0.0,
+                up: 100.0,
+            },
+            Waypoint {
+                east: 0.0,
+                north: 1000.0,
+                up: 100.0,
+            },
+        ];
+        let mut g = Guidance::new(&wps, &literal()).expect("g");
+        g.update(0.0, &ac(0.0, 0.0, 100.0, 0.0));
+        // small offset: heading reference is the segment's (north)
+        let mut t = 0.1;
+        let mut r = g.update(t, &ac(0.5, 100.0, 100.0, 0.0));
+        assert_eq!(r.phase, Phase::Straight);
+        assert!(r.heading_target.abs() < 1e-12);
+        // large offset to the east: the target heading points back at WP1 (west of north)
+        for _ in 0..100 {
+            t += 0.1;
+            r = g.update(t, &ac(30.0, 100.0, 100.0, 0.0));
+        }
+        assert!(r.cte_m > r.cte_bound_m);
+        let expect = bearing((30.0, 100.0), (0.0, 1000.0));
+        assert!((r.heading_target - expect).abs() < 1e-12);
+        assert!((r.heading - expect).abs() < 1e-9, "rate limiter converged");
+    }
+
+    #[test]
+    fn turn_is_rate_limited_and_ends_within_5_degrees() {
+        let wps = [
+            Waypoint {
+                east: 0.0,
+                north: 0.0,
+                up: 100.0,
+            },
+            Waypoint {
+                east: 0.0,
+                north: 300.0,
+                up: 100.0,
+            },
+            Waypoint {
+                east: 300.0,
+                north: 300.0,
+                up: 100.0,
+            },
+        ];
+        let cfg = literal();
+        let mut g = Guidance::new(&wps, &cfg).expect("g");
+        // a 90° turn: R_acc = R_turn
+        assert!((g.acceptance_radii()[1] - cfg.turn_radius_m()).abs() < 1e-9);
+        g.update(0.0, &ac(0.0, 0.0, 100.0, 0.0));
+        let r = g.update(0.1, &ac(0.0, 300.0 - cfg.turn_radius_m() + 1.0, 100.0, 0.0));
+        assert_eq!(r.phase, Phase::Turn);
+        assert_eq!(r.leg, Some(1));
+        // the turn rate ramps up at the roll-rate limit: one step of acceleration
+        let a = cfg.max_turn_accel();
+        assert!((r.heading_rate - a * 0.1).abs() < 1e-12);
+        assert!((r.heading - a * 0.1 * 0.1).abs() < 1e-12);
+        // aircraft heading 4° off the new segment (east): straight flight
+        let r = g.update(0.2, &ac(30.0, 300.0, 100.0, 86f64.to_radians()));
+        assert_eq!(r.phase, Phase::Straight);
+        let r = g.update(0.3, &ac(295.0, 300.0, 100.0, 90f64.to_radians()));
+        assert!(r.done);
+    }
+
+    #[test]
+    fn reference_heading_ramps_holds_and_stops_without_overshoot() {
+        let wps = [
+            Waypoint {
+                east: 0.0,
+                north: 0.0,
+                up: 100.0,
+            },
+            Waypoint {
+                east: 0.0,
+                north: 300.0,
+                up: 100.0,
+            },
+            Waypoint {
+                east: -300.0,
+                north: 300.0,
+                up: 100.0,
+            },
+        ];
+        let cfg = literal();
+        let mut g = Guidance::new(&wps, &cfg).expect("g");
+        g.update(0.0, &ac(0.0, 0.0, 100.0, 0.0));
+        // inside the circle of WP1 with the aircraft heading north: a left turn to west
+        let p = ac(0.0, 300.0 - cfg.turn_radius_m() + 1.0, 100.0, 0.0);
+        let mut prev: f64 = 0.0;
+        let mut max_rate: f64 = 0.0;
+        let mut t = 0.0;
+        for _ in 0..200 {
+            t += 0.1;
+            let r = g.update(t, &p);
+            let step = wrap_pi(r.heading - prev);
+            assert!(step <= 1e-12, "turns left only");
+            assert!(step.abs() <= cfg.max_turn_rate() * 0.1 + 1e-12);
+            max_rate = max_rate.max(r.heading_rate.abs());
+            assert!(
+                r.heading >= -std::f64::consts::FRAC_PI_2 - 1e-12,
+                "no overshoot"
+            );
+            prev = r.heading;
+        }
+        assert!((max_rate - cfg.max_turn_rate()).abs() < 1e-9, "holds ψ̇_max");
+        assert!(
+            (prev + std::f64::consts::FRAC_PI_2).abs() < 1e-9,
+            "stops on the target"
+        );
+    }
+
+    #[test]
+    fn bad_waypoints_are_errors() {
+        let cfg = GuidanceConfig::default();
+        let w = Waypoint {
+            east: 0.0,
+            north: 0.0,
+            up: 0.0,
+        };
+        assert!(matches!(
+            Guidance::new(&[w], &cfg),
+            Err(GuidanceError::TooFewWaypoints(1))
+        ));
+        assert!(matches!(
+            Guidance::new(&[w, w], &cfg),
+            Err(GuidanceError::DuplicateWaypoint(1))
+        ));
+        let bad = Waypoint {
+            east: f64::NAN,
+            ..w
+        };
+        assert!(Guidance::new(&[w, bad], &cfg).is_err());
+        let bad_cfg = GuidanceConfig {
+            max_bank_rad: -1.0,
+            ..GuidanceConfig::default()
+        };
+        let w2 = Waypoint { east: 10.0, ..w };
+        assert!(Guidance::new(&[w, w2], &bad_cfg).is_err());
+    }
+}

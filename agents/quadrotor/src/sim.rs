@@ -1,0 +1,692 @@
+//! Closed-loop simulation: the simulated plant (nonlinear model + seeded wind + seeded sensor
+//! noise + ground contact), the step-wise [`Flight`] for the agent runtime, [`fly_passes`] for
+//! a whole mission, and the report metrics.
+
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::control::{ControlMode, ControlOutput, ControllerConfig, Plant, QuadController};
+use crate::error::QuadError;
+use crate::model::{
+    Airframe, AirframeConfig, Command, InputLimits, PlantState, QuadModel, State12, idx,
+};
+use crate::mpc::MpcConfig;
+use crate::reference::{InterRowPath, Phase, Reference, ReferenceConfig};
+use crate::wind::{WindConfig, WindModel};
+
+/// Standard deviations of the simulated navigation errors (RTK GNSS + IMU class).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorNoise {
+    /// Position, m.
+    pub pos_m: f64,
+    /// Velocity, m/s.
+    pub vel_mps: f64,
+    /// Attitude, rad.
+    pub att_rad: f64,
+    /// Body rates, rad/s.
+    pub rate_radps: f64,
+}
+
+impl Default for SensorNoise {
+    fn default() -> Self {
+        Self {
+            pos_m: 0.02,
+            vel_mps: 0.03,
+            att_rad: 0.003,
+            rate_radps: 0.01,
+        }
+    }
+}
+
+/// Everything that configures one quadrotor flight.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct QuadConfig {
+    /// Airframe and payload.
+    pub airframe: AirframeConfig,
+    /// MPC tuning.
+    pub mpc: MpcConfig,
+    /// Controller (observer, fallback).
+    pub controller: ControllerConfig,
+    /// Reference generation.
+    pub reference: ReferenceConfig,
+    /// Wind (simulation).
+    pub wind: WindConfig,
+    /// Sensor noise (simulation).
+    pub noise: SensorNoise,
+    /// Simulation options.
+    pub sim: SimOptions,
+}
+
+/// Simulation and metric options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimOptions {
+    /// Plant integration step, s (the control step must be a multiple of it).
+    pub plant_dt_s: f64,
+    /// Log decimation: one log row every this many seconds.
+    pub log_every_s: f64,
+    /// The length the deviation percentage refers to, m (default: the 1.5 m cruise height,
+    /// the tightest dimension of the task; 10 % = 0.15 m).
+    pub dev_scale_m: f64,
+    /// A pass counts as flown end to end when the horizontal deviation stayed below this, m.
+    pub pass_tolerance_m: f64,
+    /// Extra time after the reference's end before the simulation gives up, s.
+    pub timeout_margin_s: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            plant_dt_s: 0.005,
+            log_every_s: 0.1,
+            dev_scale_m: 1.5,
+            pass_tolerance_m: 0.5,
+            timeout_margin_s: 60.0,
+        }
+    }
+}
+
+/// The simulated plant.
+pub struct SimPlant<'a> {
+    model: QuadModel,
+    state: PlantState,
+    wind: WindModel,
+    rng: ChaCha8Rng,
+    noise: SensorNoise,
+    terrain: &'a dyn Fn(f64, f64) -> f64,
+    dt: f64,
+    t: f64,
+    last_wind: Vector3<f64>,
+    /// Plant steps where a rotor command had to be saturated.
+    pub rotor_saturation_steps: u64,
+}
+
+impl std::fmt::Debug for SimPlant<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimPlant")
+            .field("t", &self.t)
+            .field("state", &self.state)
+            .finish()
+    }
+}
+
+impl<'a> SimPlant<'a> {
+    /// A vehicle resting on the ground at `(x, y)`, motors at idle.
+    pub fn new(
+        af: Airframe,
+        start: [f64; 2],
+        wind: &WindConfig,
+        noise: &SensorNoise,
+        terrain: &'a dyn Fn(f64, f64) -> f64,
+        plant_dt_s: f64,
+        seed: u64,
+    ) -> Result<Self, QuadError> {
+        if !(plant_dt_s.is_finite() && plant_dt_s > 0.0 && plant_dt_s <= 0.02) {
+            return Err(QuadError::InvalidParameter {
+                name: "sim.plant_dt_s",
+                value: plant_dt_s,
+                why: "must be in (0, 0.02]",
+            });
+        }
+        for (name, v) in [
+            ("noise.pos_m", noise.pos_m),
+            ("noise.vel_mps", noise.vel_mps),
+            ("noise.att_rad", noise.att_rad),
+            ("noise.rate_radps", noise.rate_radps),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(QuadError::InvalidParameter {
+                    name,
+                    value: v,
+                    why: "must be finite and >= 0",
+                });
+            }
+        }
+        let g = terrain(start[0], start[1]);
+        if !g.is_finite() {
+            return Err(QuadError::BadTerrain {
+                x: start[0],
+                y: start[1],
+            });
+        }
+        let mut x = State12::zeros();
+        x[idx::X] = start[0];
+        x[idx::Y] = start[1];
+        x[idx::Z] = g;
+        let idle = af.cfg.rotor_min_thrust_n;
+        Ok(Self {
+            model: QuadModel::new(af),
+            state: PlantState {
+                x,
+                rotors: [idle; 4],
+            },
+            wind: WindModel::new(wind, seed)?,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x004e_4f49_5345),
+            noise: noise.clone(),
+            terrain,
+            dt: plant_dt_s,
+            t: 0.0,
+            last_wind: Vector3::zeros(),
+            rotor_saturation_steps: 0,
+        })
+    }
+    /// The true state.
+    pub fn true_state(&self) -> &State12 {
+        &self.state.x
+    }
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+    /// Wind at the last plant step, m/s.
+    pub fn wind(&self) -> [f64; 3] {
+        [self.last_wind[0], self.last_wind[1], self.last_wind[2]]
+    }
+    fn ground(&self, x: f64, y: f64) -> f64 {
+        let g = (self.terrain)(x, y);
+        if g.is_finite() { g } else { f64::NEG_INFINITY }
+    }
+}
+
+impl Plant for SimPlant<'_> {
+    fn measure(&mut self) -> Result<State12, QuadError> {
+        let mut m = self.state.x;
+        let sig = [
+            self.noise.pos_m,
+            self.noise.vel_mps,
+            self.noise.att_rad,
+            self.noise.rate_radps,
+        ];
+        for i in 0..12 {
+            let n: f64 = StandardNormal.sample(&mut self.rng);
+            m[i] += sig[i / 3] * n;
+        }
+        Ok(m)
+    }
+
+    fn apply(&mut self, cmd: &Command, dt_s: f64) -> Result<(), QuadError> {
+        if !cmd.is_finite() {
+            return Err(QuadError::NonFinite("command"));
+        }
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(QuadError::InvalidParameter {
+                name: "dt_s",
+                value: dt_s,
+                why: "must be > 0",
+            });
+        }
+        let f = self.model.af.mixer.to_rotors(cmd);
+        let (f, sat) = self.model.saturate_rotors(&f);
+        let k = (dt_s / self.dt).round().max(1.0) as usize;
+        let h = dt_s / k as f64;
+        for _ in 0..k {
+            let x = &self.state.x;
+            let g = self.ground(x[idx::X], x[idx::Y]);
+            let v = Vector3::new(x[idx::VX], x[idx::VY], x[idx::VZ]);
+            self.last_wind = self.wind.step(h, (x[idx::Z] - g).max(0.0), &v);
+            // no wind below 0.1 m (sheltered on the ground)
+            let w = if x[idx::Z] - g < 0.1 {
+                Vector3::zeros()
+            } else {
+                self.last_wind
+            };
+            self.state = self.model.step(&self.state, &f, &w, h, g);
+            if sat {
+                self.rotor_saturation_steps += 1;
+            }
+            self.t += h;
+        }
+        if !self.state.x.iter().all(|v| v.is_finite()) {
+            return Err(QuadError::NonFinite("plant state"));
+        }
+        Ok(())
+    }
+}
+
+/// The report metrics of one flight (`report.json`, section `quadrotor`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct QuadMetrics {
+    /// Passes flown end to end (reference finished the pass, nominal control, horizontal
+    /// deviation within `pass_tolerance_m`).
+    pub passes_done: usize,
+    /// Passes in the path.
+    pub passes_total: usize,
+    /// Maximum 3-D distance between the vehicle and the reference, m (airborne).
+    pub pos_dev_max_m: f64,
+    /// RMS of that distance, m.
+    pub pos_dev_rms_m: f64,
+    /// `100 · pos_dev_max_m / dev_scale_m`.
+    pub dev_max_pct: f64,
+    /// Maximum |height above the terrain − cruise height| inside the passes, m.
+    pub agl_err_max_m: f64,
+    /// Minimum horizontal distance from the vehicle to a row footprint while flying the
+    /// inter-row path at cruise height, m (infinite without footprints).
+    pub row_clearance_min_m: f64,
+    /// Control steps whose thrust command left the thrust limits.
+    pub thrust_limit_violations: u64,
+    /// Control steps whose torque command left the torque limits.
+    pub torque_limit_violations: u64,
+    /// Time from lift-off to touchdown, s.
+    pub flight_time_s: f64,
+    /// True when the vehicle landed (nominally or after a fallback).
+    pub landed: bool,
+    /// Horizontal distance from home at touchdown, m.
+    pub landing_error_m: f64,
+    /// Number of MPC failures (each switches to the fallback).
+    pub mpc_failures: u64,
+    /// Control steps solved by the MPC.
+    pub mpc_steps: u64,
+    /// Mean clarabel iterations per MPC step.
+    pub mpc_mean_iterations: f64,
+    /// Plant steps with a rotor command saturated.
+    pub rotor_saturation_steps: u64,
+    /// Maximum tilt angle, deg.
+    pub max_tilt_deg: f64,
+}
+
+/// One decimated log row (reference vs state, commands): the paper's Figs. 20–21.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LogRow {
+    /// Time, s.
+    pub t: f64,
+    /// Reference phase.
+    pub phase: Phase,
+    /// Reference position, m.
+    pub ref_p: [f64; 3],
+    /// Reference velocity, m/s.
+    pub ref_v: [f64; 3],
+    /// True state `[x y z vx vy vz φ θ ψ p q r]`.
+    pub x: [f64; 12],
+    /// Applied command.
+    pub cmd: Command,
+    /// Terrain height under the vehicle, m.
+    pub ground_z: f64,
+    /// Wind, m/s.
+    pub wind: [f64; 3],
+    /// Controller mode.
+    pub mode: ControlMode,
+}
+
+/// A fallback event.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FallbackEvent {
+    /// Time, s.
+    pub t: f64,
+    /// Reason.
+    pub reason: String,
+}
+
+/// The result of a flight.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FlightLog {
+    /// Metrics.
+    pub metrics: QuadMetrics,
+    /// Decimated log.
+    pub rows: Vec<LogRow>,
+    /// Fallback events.
+    pub fallbacks: Vec<FallbackEvent>,
+    /// Pass time windows of the reference.
+    pub pass_windows: Vec<(f64, f64)>,
+    /// Reference duration, s.
+    pub reference_duration_s: f64,
+}
+
+/// Horizontal distance from a point to a polygon (0 inside).
+pub fn point_polygon_distance(p: [f64; 2], poly: &[[f64; 2]]) -> f64 {
+    let n = poly.len();
+    if n == 0 {
+        return f64::INFINITY;
+    }
+    if n == 1 {
+        return (p[0] - poly[0][0]).hypot(p[1] - poly[0][1]);
+    }
+    let mut inside = false;
+    let mut best = f64::INFINITY;
+    for i in 0..n {
+        let a = poly[i];
+        let b = poly[(i + 1) % n];
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = dx * dx + dy * dy;
+        let t = if l2 > 0.0 {
+            (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let d = (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy);
+        best = best.min(d);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let xi = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * dx;
+            if p[0] < xi {
+                inside = !inside;
+            }
+        }
+    }
+    if inside && n >= 3 { 0.0 } else { best }
+}
+
+/// A flight in progress, advanced one control period at a time (for the agent runtime).
+pub struct Flight<'a> {
+    ctrl: QuadController,
+    plant: SimPlant<'a>,
+    terrain: &'a dyn Fn(f64, f64) -> f64,
+    rows_fp: &'a [Vec<[f64; 2]>],
+    cfg: QuadConfig,
+    limits: InputLimits,
+    home: [f64; 2],
+    t: f64,
+    log_next: f64,
+    // accumulators
+    dev_max: f64,
+    dev_sq: f64,
+    dev_n: u64,
+    agl_err_max: f64,
+    clearance_min: f64,
+    thrust_viol: u64,
+    torque_viol: u64,
+    mpc_fail: u64,
+    mpc_steps: u64,
+    iters: u64,
+    pass_ok: Vec<bool>,
+    lift_off: Option<f64>,
+    touchdown: Option<f64>,
+    max_tilt: f64,
+    rows: Vec<LogRow>,
+    fallbacks: Vec<FallbackEvent>,
+    last: Option<ControlOutput>,
+}
+
+impl std::fmt::Debug for Flight<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Flight").field("t", &self.t).finish()
+    }
+}
+
+/// What one [`Flight::step`] did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepReport {
+    /// Time after the step, s.
+    pub t: f64,
+    /// True (simulated) state after the step.
+    pub state: [f64; 12],
+    /// Controller output of the step.
+    pub output: ControlOutput,
+    /// Progress through the reference, 0..1.
+    pub progress: f64,
+    /// True when the flight is over (landed, or timed out).
+    pub done: bool,
+}
+
+impl<'a> Flight<'a> {
+    /// Prepare a flight: validates the configuration, builds the reference and the MPC and
+    /// places the vehicle on the ground at home.
+    pub fn new(
+        path: &InterRowPath,
+        home: [f64; 2],
+        cfg: &QuadConfig,
+        terrain: &'a dyn Fn(f64, f64) -> f64,
+        row_footprints: &'a [Vec<[f64; 2]>],
+        seed: u64,
+    ) -> Result<Self, QuadError> {
+        let af = Airframe::new(&cfg.airframe)?;
+        let reference = Reference::build(path, home, &cfg.reference, terrain)?;
+        let o = &cfg.sim;
+        for (name, v) in [
+            ("sim.log_every_s", o.log_every_s),
+            ("sim.dev_scale_m", o.dev_scale_m),
+            ("sim.pass_tolerance_m", o.pass_tolerance_m),
+            ("sim.timeout_margin_s", o.timeout_margin_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(QuadError::InvalidParameter {
+                    name,
+                    value: v,
+                    why: "must be finite and > 0",
+                });
+            }
+        }
+        let n_pass = path.passes.len();
+        let ctrl = QuadController::new(&af, &cfg.mpc, &cfg.controller, reference)?;
+        let plant = SimPlant::new(
+            af.clone(),
+            home,
+            &cfg.wind,
+            &cfg.noise,
+            terrain,
+            o.plant_dt_s,
+            seed,
+        )?;
+        Ok(Self {
+            ctrl,
+            plant,
+            terrain,
+            rows_fp: row_footprints,
+            cfg: cfg.clone(),
+            limits: af.limits,
+            home,
+            t: 0.0,
+            log_next: 0.0,
+            dev_max: 0.0,
+            dev_sq: 0.0,
+            dev_n: 0,
+            agl_err_max: 0.0,
+            clearance_min: f64::INFINITY,
+            thrust_viol: 0,
+            torque_viol: 0,
+            mpc_fail: 0,
+            mpc_steps: 0,
+            iters: 0,
+            pass_ok: vec![true; n_pass],
+            lift_off: None,
+            touchdown: None,
+            max_tilt: 0.0,
+            rows: Vec::new(),
+            fallbacks: Vec::new(),
+            last: None,
+        })
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+    /// The controller.
+    pub fn controller(&self) -> &QuadController {
+        &self.ctrl
+    }
+    /// True state.
+    pub fn state(&self) -> &State12 {
+        self.plant.true_state()
+    }
+    /// The last controller output.
+    pub fn last_output(&self) -> Option<&ControlOutput> {
+        self.last.as_ref()
+    }
+    /// True when landed or timed out.
+    pub fn is_done(&self) -> bool {
+        self.ctrl.is_landed()
+            || self.t > self.ctrl.reference().duration() + self.cfg.sim.timeout_margin_s
+    }
+
+    /// Advance one control period: measure, control, apply, account.
+    pub fn step(&mut self) -> Result<StepReport, QuadError> {
+        let x_meas = self.plant.measure()?;
+        let out = self.ctrl.step(self.t, &x_meas);
+        let dt = self.ctrl.dt_s();
+        if !self.limits.thrust_ok(&out.raw_cmd, 1e-4) {
+            self.thrust_viol += 1;
+        }
+        if !self.limits.torque_ok(&out.raw_cmd, 1e-4) {
+            self.torque_viol += 1;
+        }
+        if out.iterations > 0 {
+            self.mpc_steps += 1;
+            self.iters += u64::from(out.iterations);
+        }
+        if let Some(f) = &out.failure {
+            self.mpc_fail += 1;
+            self.fallbacks.push(FallbackEvent {
+                t: self.t,
+                reason: f.to_string(),
+            });
+        }
+        self.plant.apply(&out.cmd, dt)?;
+        self.t += dt;
+        // metrics on the true state against the reference of this step's end
+        let x = *self.plant.true_state();
+        let g = (self.terrain)(x[idx::X], x[idx::Y]);
+        let g = if g.is_finite() {
+            g
+        } else {
+            out.reference.ground_z
+        };
+        let agl = x[idx::Z] - g;
+        let airborne = agl > 0.05;
+        if airborne && self.lift_off.is_none() {
+            self.lift_off = Some(self.t);
+        }
+        if self.ctrl.is_landed() && self.touchdown.is_none() {
+            self.touchdown = Some(self.t);
+        }
+        let in_fallback = matches!(out.mode, ControlMode::Fallback { .. });
+        let r = match in_fallback {
+            true => out.reference,
+            false => self.ctrl.reference().at(self.t),
+        };
+        if !self.ctrl.is_landed() && self.lift_off.is_some() {
+            let d = ((x[0] - r.p[0]).powi(2) + (x[1] - r.p[1]).powi(2) + (x[2] - r.p[2]).powi(2))
+                .sqrt();
+            self.dev_max = self.dev_max.max(d);
+            self.dev_sq += d * d;
+            self.dev_n += 1;
+            let tilt = (x[idx::PHI].cos() * x[idx::THETA].cos())
+                .clamp(-1.0, 1.0)
+                .acos();
+            self.max_tilt = self.max_tilt.max(tilt.to_degrees());
+        }
+        if let Some(k) = r.pass
+            && !in_fallback
+        {
+            let e = (agl - self.cfg.reference.cruise_agl_m).abs();
+            self.agl_err_max = self.agl_err_max.max(e);
+            let dh = (x[0] - r.p[0]).hypot(x[1] - r.p[1]);
+            if dh > self.cfg.sim.pass_tolerance_m {
+                self.pass_ok[k] = false;
+            }
+        }
+        if in_fallback {
+            // a pass interrupted by the fallback is not flown end to end
+            for (k, w) in self.ctrl.reference().pass_windows().iter().enumerate() {
+                if self.t <= w.1 + dt {
+                    self.pass_ok[k] = false;
+                }
+            }
+        }
+        if r.phase == Phase::Cruise && airborne {
+            for fp in self.rows_fp {
+                let d = point_polygon_distance([x[0], x[1]], fp);
+                self.clearance_min = self.clearance_min.min(d);
+            }
+        }
+        if self.t + 1e-9 >= self.log_next {
+            self.log_next += self.cfg.sim.log_every_s;
+            let mut xs = [0.0; 12];
+            xs.copy_from_slice(x.as_slice());
+            self.rows.push(LogRow {
+                t: self.t,
+                phase: r.phase,
+                ref_p: r.p,
+                ref_v: r.v,
+                x: xs,
+                cmd: out.cmd,
+                ground_z: g,
+                wind: self.plant.wind(),
+                mode: out.mode.clone(),
+            });
+        }
+        let dur = self.ctrl.reference().duration();
+        let mut xs = [0.0; 12];
+        xs.copy_from_slice(x.as_slice());
+        let rep = StepReport {
+            t: self.t,
+            state: xs,
+            output: out.clone(),
+            progress: (self.t / dur.max(1e-9)).min(1.0),
+            done: self.is_done(),
+        };
+        self.last = Some(out);
+        Ok(rep)
+    }
+
+    /// Finish and compute the metrics.
+    pub fn finish(self) -> FlightLog {
+        let windows = self.ctrl.reference().pass_windows().to_vec();
+        let passes_done = windows
+            .iter()
+            .zip(&self.pass_ok)
+            .filter(|(w, ok)| **ok && self.t >= w.1)
+            .count();
+        let x = self.plant.true_state();
+        let landed = self.ctrl.is_landed();
+        let flight_time = match (self.lift_off, self.touchdown) {
+            (Some(a), Some(b)) => b - a,
+            (Some(a), None) => self.t - a,
+            _ => 0.0,
+        };
+        let metrics = QuadMetrics {
+            passes_done,
+            passes_total: windows.len(),
+            pos_dev_max_m: self.dev_max,
+            pos_dev_rms_m: if self.dev_n > 0 {
+                (self.dev_sq / self.dev_n as f64).sqrt()
+            } else {
+                0.0
+            },
+            dev_max_pct: 100.0 * self.dev_max / self.cfg.sim.dev_scale_m,
+            agl_err_max_m: self.agl_err_max,
+            row_clearance_min_m: self.clearance_min,
+            thrust_limit_violations: self.thrust_viol,
+            torque_limit_violations: self.torque_viol,
+            flight_time_s: flight_time,
+            landed,
+            landing_error_m: (x[0] - self.home[0]).hypot(x[1] - self.home[1]),
+            mpc_failures: self.mpc_fail,
+            mpc_steps: self.mpc_steps,
+            mpc_mean_iterations: if self.mpc_steps > 0 {
+                self.iters as f64 / self.mpc_steps as f64
+            } else {
+                0.0
+            },
+            rotor_saturation_steps: self.plant.rotor_saturation_steps,
+            max_tilt_deg: self.max_tilt,
+        };
+        FlightLog {
+            metrics,
+            rows: self.rows,
+            fallbacks: self.fallbacks,
+            reference_duration_s: self.ctrl.reference().duration(),
+            pass_windows: windows,
+        }
+    }
+}
+
+/// Fly a whole mission in closed loop: take-off at `home`, the passes of `path`, the climb,
+/// the diagonal overflight home and the landing, with wind and sensor noise seeded by `seed`.
+pub fn fly_passes(
+    path: &InterRowPath,
+    home: [f64; 2],
+    cfg: &QuadConfig,
+    terrain: &dyn Fn(f64, f64) -> f64,
+    row_footprints: &[Vec<[f64; 2]>],
+    seed: u64,
+) -> Result<FlightLog, QuadError> {
+    let mut f = Flight::new(path, home, cfg, terrain, row_footprints, seed)?;
+    while !f.is_done() {
+        f.step()?;
+    }
+    Ok(f.finish())
+}

@@ -1,0 +1,257 @@
+//! Closed-loop flights over the synthetic 4-row block on a sloped terrain.
+
+use vigna_quadrotor::control::{ControlMode, ControllerConfig, Plant, QuadController};
+use vigna_quadrotor::error::QuadError;
+use vigna_quadrotor::model::{Airframe, AirframeConfig, Command, State12, idx};
+use vigna_quadrotor::mpc::MpcConfig;
+use vigna_quadrotor::reference::{Phase, Reference, ReferenceConfig};
+use vigna_quadrotor::scenario::{synthetic_block, synthetic_terrain};
+use vigna_quadrotor::sim::{Flight, QuadConfig, SensorNoise, SimPlant, fly_passes};
+use vigna_quadrotor::wind::WindConfig;
+
+fn check_targets(name: &str, m: &vigna_quadrotor::sim::QuadMetrics) {
+    assert_eq!(m.passes_done, m.passes_total, "{name}: passes {m:?}");
+    assert!(m.dev_max_pct <= 10.0, "{name}: deviation {m:?}");
+    assert!(m.agl_err_max_m <= 0.3, "{name}: agl {m:?}");
+    assert!(m.row_clearance_min_m >= 1.0, "{name}: clearance {m:?}");
+    assert_eq!(m.thrust_limit_violations, 0, "{name}");
+    assert_eq!(m.torque_limit_violations, 0, "{name}");
+    assert_eq!(m.mpc_failures, 0, "{name}");
+    assert!(m.landed && m.landing_error_m < 0.3, "{name}: landing {m:?}");
+}
+
+#[test]
+fn calm_flight_meets_the_targets() {
+    let b = synthetic_block(30.0, 2.8, 0.4);
+    let cfg = QuadConfig::default();
+    let log = fly_passes(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 1).expect("flight");
+    let m = &log.metrics;
+    check_targets("calm", m);
+    // flight time is the reference duration plus the touchdown detection
+    assert!(
+        (m.flight_time_s - log.reference_duration_s).abs() < 3.0,
+        "{m:?}"
+    );
+    // the log shows every phase, and the cruise at 1.5 m above ground
+    let phases: Vec<Phase> = log.rows.iter().map(|r| r.phase).collect();
+    for p in [
+        Phase::TakeOff,
+        Phase::Cruise,
+        Phase::Climb,
+        Phase::Overflight,
+        Phase::Landing,
+    ] {
+        assert!(phases.contains(&p), "missing {p:?}");
+    }
+    let over: Vec<_> = log
+        .rows
+        .iter()
+        .filter(|r| r.phase == Phase::Overflight)
+        .collect();
+    assert!(over.iter().all(|r| r.x[idx::Z] - r.ground_z > 2.5));
+    // thrust commands stay near hover on average (m g ≈ 44 N at 4.5 kg)
+    let mean_t: f64 = log
+        .rows
+        .iter()
+        .filter(|r| r.phase == Phase::Cruise)
+        .map(|r| r.cmd.thrust_n)
+        .sum::<f64>()
+        / log.rows.iter().filter(|r| r.phase == Phase::Cruise).count() as f64;
+    assert!((mean_t - 4.5 * 9.80665).abs() < 2.0, "mean thrust {mean_t}");
+}
+
+#[test]
+fn gusty_wind_full_payload_meets_the_targets() {
+    let b = synthetic_block(30.0, 2.8, 0.4);
+    let cfg = QuadConfig {
+        airframe: AirframeConfig {
+            payload_kg: 3.0,
+            ..Default::default()
+        },
+        wind: WindConfig::gusty(3.0, 2.0),
+        ..Default::default()
+    };
+    let log = fly_passes(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 7).expect("flight");
+    check_targets("gusty", &log.metrics);
+    // the wind really blew: mean speed near 3 m/s, gusts above it
+    let airborne: Vec<_> = log
+        .rows
+        .iter()
+        .filter(|r| r.x[idx::Z] - r.ground_z > 0.5)
+        .collect();
+    let speeds: Vec<f64> = airborne
+        .iter()
+        .map(|r| r.wind[0].hypot(r.wind[1]))
+        .collect();
+    let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
+    let max = speeds.iter().cloned().fold(0.0, f64::max);
+    assert!(
+        mean > 2.5 && mean < 4.5 && max > 3.8,
+        "wind mean {mean} max {max}"
+    );
+}
+
+#[test]
+fn same_seed_same_flight_and_stepwise_api_matches() {
+    let b = synthetic_block(12.0, 2.8, 0.4);
+    let cfg = QuadConfig {
+        wind: WindConfig::gusty(3.0, 1.0),
+        ..Default::default()
+    };
+    let a = fly_passes(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 3).expect("a");
+    let mut f = Flight::new(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 3).expect("f");
+    let mut steps = 0;
+    let mut last_progress = 0.0;
+    while !f.is_done() {
+        let rep = f.step().expect("step");
+        assert!(rep.progress >= last_progress);
+        last_progress = rep.progress;
+        steps += 1;
+    }
+    assert!(steps > 100);
+    let b2 = f.finish();
+    assert_eq!(a.metrics, b2.metrics);
+    let c = fly_passes(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 4).expect("c");
+    assert_ne!(a.metrics.pos_dev_rms_m, c.metrics.pos_dev_rms_m);
+}
+
+#[test]
+fn bad_inputs_are_errors_not_panics() {
+    let b = synthetic_block(12.0, 2.8, 0.4);
+    let heavy = QuadConfig {
+        airframe: AirframeConfig {
+            payload_kg: 3.5,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    assert!(matches!(
+        fly_passes(&b.path, b.home, &heavy, &synthetic_terrain, &b.rows, 1),
+        Err(QuadError::Overweight { .. })
+    ));
+    let mut small = b.path.clone();
+    small.bounds.max[0] = 10.0;
+    assert!(matches!(
+        fly_passes(
+            &small,
+            b.home,
+            &QuadConfig::default(),
+            &synthetic_terrain,
+            &b.rows,
+            1
+        ),
+        Err(QuadError::ReferenceOutOfMap { .. })
+    ));
+    let bad_mpc = QuadConfig {
+        mpc: MpcConfig {
+            horizon: 0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    assert!(fly_passes(&b.path, b.home, &bad_mpc, &synthetic_terrain, &b.rows, 1).is_err());
+}
+
+/// A plant wrapper that corrupts one measurement (a glitching attitude estimate), through the
+/// same `Plant` trait an autopilot bridge would implement.
+struct Glitch<'a> {
+    inner: SimPlant<'a>,
+    k: usize,
+    at: usize,
+}
+
+impl Plant for Glitch<'_> {
+    fn measure(&mut self) -> Result<State12, QuadError> {
+        let mut m = self.inner.measure()?;
+        self.k += 1;
+        if self.k == self.at {
+            m[idx::PHI] = 1.4; // 80° roll, far outside the state box: the QP is infeasible
+            m[idx::P] = 3.9;
+        }
+        Ok(m)
+    }
+    fn apply(&mut self, cmd: &Command, dt_s: f64) -> Result<(), QuadError> {
+        self.inner.apply(cmd, dt_s)
+    }
+}
+
+#[test]
+fn infeasible_step_falls_back_to_hover_then_lands() {
+    let b = synthetic_block(12.0, 2.8, 0.4);
+    let af = Airframe::new(&AirframeConfig::default()).expect("af");
+    let reference = Reference::build(
+        &b.path,
+        b.home,
+        &ReferenceConfig::default(),
+        &synthetic_terrain,
+    )
+    .expect("ref");
+    let mut ctrl = QuadController::new(
+        &af,
+        &MpcConfig::default(),
+        &ControllerConfig::default(),
+        reference,
+    )
+    .expect("ctrl");
+    let inner = SimPlant::new(
+        af.clone(),
+        b.home,
+        &WindConfig::calm(),
+        &SensorNoise::default(),
+        &synthetic_terrain,
+        0.005,
+        9,
+    )
+    .expect("plant");
+    let glitch_step = 400; // 8 s: cruising in the first row
+    let mut plant = Glitch {
+        inner,
+        k: 0,
+        at: glitch_step,
+    };
+    let dt = ctrl.dt_s();
+    let mut t = 0.0;
+    let mut fallback_seen = None;
+    let mut hold = None;
+    let mut max_hold_dev: f64 = 0.0;
+    for _ in 0..3000 {
+        let x = plant.measure().expect("measure");
+        let out = ctrl.step(t, &x);
+        assert!(af.limits.thrust_ok(&out.cmd, 1e-9) && af.limits.torque_ok(&out.cmd, 1e-9));
+        if let ControlMode::Fallback { reason, since_s } = &out.mode {
+            if fallback_seen.is_none() {
+                assert!(reason.contains("infeasible"), "{reason}");
+                assert!(out.failure.is_some());
+                fallback_seen = Some(*since_s);
+                hold = Some(out.reference.p);
+            }
+            // during the hover part, the vehicle stays near the hold point
+            let tx = plant.inner.true_state();
+            if let Some(h) = hold
+                && t - since_s < 2.0
+                && t - since_s > 1.5
+            {
+                max_hold_dev = max_hold_dev.max((tx[0] - h[0]).hypot(tx[1] - h[1]));
+            }
+        }
+        if ctrl.is_landed() {
+            break;
+        }
+        plant.apply(&out.cmd, dt).expect("apply");
+        t += dt;
+    }
+    let since = fallback_seen.expect("fallback must be reported");
+    assert!((since - (glitch_step - 1) as f64 * dt).abs() < 1e-6);
+    assert!(ctrl.is_landed(), "must land after the fallback");
+    assert_eq!(ctrl.mode(), ControlMode::Landed);
+    // it stopped from 3 m/s within a couple of metres and landed near the hold point
+    assert!(max_hold_dev < 2.5, "drift while holding {max_hold_dev}");
+    let tx = plant.inner.true_state();
+    let h = hold.expect("hold");
+    assert!(
+        (tx[0] - h[0]).hypot(tx[1] - h[1]) < 2.5,
+        "landed at {:?}, hold {h:?}, t {t}, max_hold_dev {max_hold_dev}",
+        tx
+    );
+    assert!((tx[idx::Z] - synthetic_terrain(tx[0], tx[1])).abs() < 0.1);
+}

@@ -1,0 +1,82 @@
+//! Drives a synthetic 6-row block (rows 30 m, 6 m headlands) and prints the report metrics.
+//! `cargo run -p vigna-ugv --release --example drive_block -- [seed]`
+use serde_json::json;
+use vigna_ugv::mission::{Pass, UgvConfig, drive_passes};
+use vigna_ugv::world::{PlanningWorld, Pose2};
+
+fn main() {
+    let seed: u64 = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(42);
+    let rows: Vec<Vec<[f64; 2]>> = (0..6)
+        .map(|i| {
+            let y = 2.5 * i as f64;
+            vec![
+                [0.0, y - 0.3],
+                [30.0, y - 0.3],
+                [30.0, y + 0.3],
+                [0.0, y + 0.3],
+            ]
+        })
+        .collect();
+    let (x0, x1, y0, y1) = (-6.0, 36.0, -1.5, 14.0);
+    let fence = vec![
+        [[x0, y0], [x1, y0]],
+        [[x1, y0], [x1, y1]],
+        [[x1, y1], [x0, y1]],
+        [[x0, y1], [x0, y0]],
+    ];
+    let areas = vec![
+        vec![[30.0, y0], [x1, y0], [x1, y1], [30.0, y1]],
+        vec![[x0, y0], [0.0, y0], [0.0, y1], [x0, y1]],
+    ];
+    let world = match PlanningWorld::new(&rows, &fence, &areas) {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("world: {e}");
+            return;
+        }
+    };
+    // all five inter-rows; 0 → 2 → 4 skip a row, 4 → 3 → 1 include an adjacent-row turn
+    let order = [0usize, 2, 4, 3, 1];
+    let passes: Vec<Pass> = order
+        .iter()
+        .enumerate()
+        .map(|(k, &j)| {
+            let y = 1.25 + 2.5 * j as f64;
+            Pass {
+                centerline: vec![[0.0, y], [30.0, y]],
+                reversed: k % 2 == 1,
+            }
+        })
+        .collect();
+    let cfg = UgvConfig::default();
+    let t0 = std::time::Instant::now();
+    match drive_passes(
+        &world,
+        &passes,
+        Pose2::new(-cfg.headland_extension, 1.25, 0.0),
+        &cfg,
+        seed,
+    ) {
+        Ok(log) => {
+            let turns: Vec<_> = log
+                .turns
+                .iter()
+                .map(|t| json!({"to_pass": t.to_pass, "rrt_length_m": t.rrt_length_m, "cusps": t.cusps,
+                    "rrt_iterations": t.rrt_iterations, "dwa_reference": t.dwa_reference, "dwa_failure": t.dwa_failure}))
+                .collect();
+            let out = json!({
+                "passes_done": log.passes_done, "passes": passes.len(), "distance_m": log.distance_m,
+                "cte_max_m": log.cte_max_m, "cte_rms_m": log.cte_rms_m, "collisions": log.collisions,
+                "turning_area_exits": log.turning_area_exits, "slip_max": log.slip_max,
+                "slip_end_of_step_max": log.slip_end_of_step_max, "limit_violations": log.limit_violations,
+                "sim_time_s": log.sim_time_s, "wall_time_s": t0.elapsed().as_secs_f64(),
+                "failure": log.failure, "turns": turns,
+            });
+            println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
+        }
+        Err(e) => eprintln!("drive: {e}"),
+    }
+}

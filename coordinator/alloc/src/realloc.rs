@@ -1,0 +1,260 @@
+//! Re-allocation of the remaining work when vehicles go offline (or progress changes the
+//! picture): done tasks are dropped, partly done tasks are cut to what is left from the last
+//! reported progress, tasks in hand by vehicles that are still online stay first in their routes,
+//! the surviving routes are kept as a warm start, and the orphaned tasks are inserted and the
+//! whole improved by the same search as [`crate::allocate`]. Deterministic for a given seed.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use serde::{Deserialize, Serialize};
+
+use crate::cost::TravelCost;
+use crate::error::AllocError;
+use crate::model::{Direction, PassDirection, Task, Vehicle, validate};
+use crate::plan::Plan;
+use crate::problem::{Problem, Visit};
+use crate::solve::{AllocConfig, Sol, finish, search_with_tasks};
+
+/// Last reported progress on a task in hand.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    pub task_id: String,
+    pub vehicle_id: String,
+    /// Metres of the pass already done.
+    pub done_m: f64,
+    /// Direction being driven; `None` = as in the previous plan.
+    #[serde(default)]
+    pub direction: Option<Direction>,
+}
+
+/// Everything the coordinator knows when it re-plans.
+#[derive(Debug, Clone, Copy)]
+pub struct ReallocRequest<'a> {
+    /// The mission's tasks, as originally allocated.
+    pub tasks: &'a [Task],
+    /// The whole fleet with current positions (`start`, `start_inter_row`) and remaining
+    /// endurance; offline vehicles may be included, they are left out of the new plan.
+    pub vehicles: &'a [Vehicle],
+    pub previous: &'a Plan,
+    /// Ids of completed tasks (a completion wins over a progress report on the same task).
+    pub done: &'a BTreeSet<String>,
+    pub in_progress: &'a [Progress],
+    /// Ids of vehicles gone offline.
+    pub offline: &'a BTreeSet<String>,
+}
+
+/// The new plan for the remaining work.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reallocation {
+    /// Routes of the online vehicles only; times count from now.
+    pub plan: Plan,
+    /// The remaining tasks the plan refers to (partly done ones cut to what is left, same ids).
+    pub tasks: Vec<Task>,
+    /// Ids of tasks whose vehicle changed from the previous plan (or that it did not assign).
+    pub reassigned: Vec<String>,
+}
+
+/// What is left of `t` after `done_m` metres driven in direction `dir`.
+fn remainder(t: &Task, done_m: f64, dir: Direction) -> Task {
+    let len = t.length_m;
+    let f = if len > 0.0 {
+        (done_m / len).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let mut out = t.clone();
+    out.length_m = (len - done_m).max(0.0);
+    let [s0, s1] = t.segment.unwrap_or([0.0, len]);
+    match dir {
+        Direction::Forward => {
+            out.entry = t.entry.lerp(t.exit, f);
+            out.segment = Some([s0 + f * (s1 - s0), s1]);
+        }
+        Direction::Reverse => {
+            out.exit = t.exit.lerp(t.entry, f);
+            out.segment = Some([s0, s1 - f * (s1 - s0)]);
+        }
+    }
+    out
+}
+
+/// Re-plan the remaining work among the online vehicles.
+pub fn reallocate(
+    req: &ReallocRequest<'_>,
+    cost: &dyn TravelCost,
+    cfg: &AllocConfig,
+) -> Result<Reallocation, AllocError> {
+    validate(req.tasks, req.vehicles)?;
+    let task_ix: BTreeMap<&str, usize> = req
+        .tasks
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (t.id.as_str(), i))
+        .collect();
+    let veh_ids: BTreeSet<&str> = req.vehicles.iter().map(|v| v.id.as_str()).collect();
+    for id in req.done {
+        if !task_ix.contains_key(id.as_str()) {
+            return Err(AllocError::UnknownTask(id.clone()));
+        }
+    }
+    for id in req.offline {
+        if !veh_ids.contains(id.as_str()) {
+            return Err(AllocError::UnknownVehicle(id.clone()));
+        }
+    }
+    let mut progress: BTreeMap<&str, &Progress> = BTreeMap::new();
+    for pr in req.in_progress {
+        if !task_ix.contains_key(pr.task_id.as_str()) {
+            return Err(AllocError::UnknownTask(pr.task_id.clone()));
+        }
+        if !veh_ids.contains(pr.vehicle_id.as_str()) {
+            return Err(AllocError::UnknownVehicle(pr.vehicle_id.clone()));
+        }
+        if !pr.done_m.is_finite() || pr.done_m < 0.0 {
+            return Err(AllocError::InvalidInput(format!(
+                "progress of task {} must be finite and non-negative, got {}",
+                pr.task_id, pr.done_m
+            )));
+        }
+        if progress.insert(pr.task_id.as_str(), pr).is_some() {
+            return Err(AllocError::InvalidInput(format!(
+                "two progress reports for task {}",
+                pr.task_id
+            )));
+        }
+    }
+    for r in &req.previous.routes {
+        if !veh_ids.contains(r.vehicle_id.as_str()) {
+            return Err(AllocError::UnknownVehicle(r.vehicle_id.clone()));
+        }
+        for l in &r.legs {
+            if !task_ix.contains_key(l.task_id.as_str()) {
+                return Err(AllocError::UnknownTask(l.task_id.clone()));
+            }
+        }
+    }
+    let prev_leg = |id: &str| {
+        req.previous.routes.iter().find_map(|r| {
+            r.legs
+                .iter()
+                .find(|l| l.task_id == id)
+                .map(|l| (r.vehicle_id.as_str(), l.direction))
+        })
+    };
+
+    // The remaining work.
+    let mut remaining: Vec<Task> = Vec::new();
+    for t in req.tasks {
+        if req.done.contains(&t.id) {
+            continue;
+        }
+        match progress.get(t.id.as_str()) {
+            Some(pr) => {
+                let dir = pr
+                    .direction
+                    .or_else(|| prev_leg(&t.id).map(|x| x.1))
+                    .unwrap_or(if t.direction.allows(Direction::Forward) {
+                        Direction::Forward
+                    } else {
+                        Direction::Reverse
+                    });
+                // Progress at or past the end leaves a zero-length task: its completion is
+                // still allocated and reported, never dropped.
+                let mut cut = remainder(t, pr.done_m.min(t.length_m), dir);
+                if !req.offline.contains(&pr.vehicle_id) {
+                    // The vehicle carries on in the direction it is driving.
+                    cut.direction = match dir {
+                        Direction::Forward => PassDirection::Forward,
+                        Direction::Reverse => PassDirection::Reverse,
+                    };
+                }
+                remaining.push(cut);
+            }
+            None => remaining.push(t.clone()),
+        }
+    }
+    cost.check(&remaining)?;
+    let online: Vec<Vehicle> = req
+        .vehicles
+        .iter()
+        .filter(|v| !req.offline.contains(&v.id))
+        .cloned()
+        .collect();
+    let all: Vec<usize> = (0..remaining.len()).collect();
+    let (p, pre) = Problem::new(&remaining, &online, cost, cfg.return_to_start, &all)?;
+    let internal: BTreeMap<&str, u32> = p
+        .tasks
+        .iter()
+        .enumerate()
+        .map(|(k, d)| (remaining[d.orig].id.as_str(), k as u32))
+        .collect();
+
+    // Warm start.
+    let mut init = Sol::empty(&p);
+    let mut claimed = vec![false; p.n()];
+    let visit = |k: u32, d: Direction| -> Visit {
+        let rev = d == Direction::Reverse;
+        let ok = p.dirs(k).any(|r| r == rev);
+        (k, if ok { rev } else { !rev })
+    };
+    for (v, veh) in online.iter().enumerate() {
+        for pr in req.in_progress {
+            if pr.vehicle_id != veh.id {
+                continue;
+            }
+            if let Some(&k) = internal.get(pr.task_id.as_str())
+                && p.can(v, k)
+                && !claimed[k as usize]
+            {
+                let d = pr
+                    .direction
+                    .or_else(|| prev_leg(&pr.task_id).map(|x| x.1))
+                    .unwrap_or(Direction::Forward);
+                init.routes[v].push(visit(k, d));
+                init.pinned[v] = init.routes[v].len();
+                claimed[k as usize] = true;
+            }
+        }
+    }
+    for (v, veh) in online.iter().enumerate() {
+        if let Some(r) = req.previous.route(&veh.id) {
+            for l in &r.legs {
+                if let Some(&k) = internal.get(l.task_id.as_str())
+                    && p.can(v, k)
+                    && !claimed[k as usize]
+                {
+                    init.routes[v].push(visit(k, l.direction));
+                    claimed[k as usize] = true;
+                }
+            }
+        }
+        // Trim to the remaining endurance (unpinning the task in hand if even that does not fit).
+        let cap = p.endurance(v);
+        while !init.routes[v].is_empty() && p.route_time(v, &init.routes[v]) > cap {
+            if let Some((k, _)) = init.routes[v].pop() {
+                claimed[k as usize] = false;
+            }
+            init.pinned[v] = init.pinned[v].min(init.routes[v].len());
+        }
+        init.time[v] = p.route_time(v, &init.routes[v]);
+    }
+    init.unassigned = (0..p.n() as u32)
+        .filter(|&k| !claimed[k as usize])
+        .collect();
+    let sol = search_with_tasks(&p, init, cfg, Some(&remaining));
+    let plan = finish(&p, &remaining, sol, pre, cfg);
+    let mut reassigned = Vec::new();
+    for r in &plan.routes {
+        for l in &r.legs {
+            if prev_leg(&l.task_id).map(|x| x.0) != Some(r.vehicle_id.as_str()) {
+                reassigned.push(l.task_id.clone());
+            }
+        }
+    }
+    reassigned.sort();
+    Ok(Reallocation {
+        plan,
+        tasks: remaining,
+        reassigned,
+    })
+}
