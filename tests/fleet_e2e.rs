@@ -13,7 +13,9 @@ use nix::sys::signal::Signal;
 fn five_agents_come_up_and_status_lists_them_fresh() {
     let h = Harness::fleet(&DEFAULT_FLEET);
     let (s, _) = h.wait_until("all five hold the map", Duration::from_secs(20), |s| {
-        DEFAULT_FLEET.iter().all(|(id, _)| agent(s, id).is_some_and(|a| a["last_status"]["map_version"] == 1))
+        DEFAULT_FLEET
+            .iter()
+            .all(|(id, _)| agent(s, id).is_some_and(|a| a["last_status"]["map_version"] == 1))
     });
     assert_eq!(s["agents"].as_array().unwrap().len(), 5);
     for (id, kind) in DEFAULT_FLEET {
@@ -22,11 +24,17 @@ fn five_agents_come_up_and_status_lists_them_fresh() {
         assert_eq!(a["last_status"]["kind"], kind, "{id}");
         assert!(fresh(a, 1500), "{id} status is stale: {a}");
         let lat = a["last_status"]["pose"]["geo"]["lat_deg"].as_f64().unwrap();
-        assert!((44.6150..44.6157).contains(&lat), "{id} reports latitude {lat}");
+        assert!(
+            (44.6150..44.6157).contains(&lat),
+            "{id} reports latitude {lat}"
+        );
     }
     assert_eq!(s["mission"]["map_version"], 1);
     // The table form works too and names every agent.
-    let out = run_with_timeout(Command::new(VIGNA).args(["status", "--connect", &h.endpoint, "--fleet", "test"]), Duration::from_secs(10));
+    let out = run_with_timeout(
+        Command::new(VIGNA).args(["status", "--connect", &h.endpoint, "--fleet", "test"]),
+        Duration::from_secs(10),
+    );
     let table = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success());
     for (id, _) in DEFAULT_FLEET {
@@ -40,7 +48,9 @@ fn sigkill_is_offline_within_3s_and_others_stay_online() {
     let victim = h.group.get_mut("ugv-2").unwrap();
     let t0 = Instant::now();
     victim.signal(Signal::SIGKILL).unwrap();
-    let (s, _) = h.wait_until("ugv-2 offline", Duration::from_secs(10), |s| agent(s, "ugv-2").is_some_and(|a| a["online"] == false));
+    let (s, _) = h.wait_until("ugv-2 offline", Duration::from_secs(10), |s| {
+        agent(s, "ugv-2").is_some_and(|a| a["online"] == false)
+    });
     let seen = t0.elapsed();
     assert!(seen < Duration::from_secs(3), "SIGKILL seen after {seen:?}");
     for (id, _) in DEFAULT_FLEET.iter().filter(|(id, _)| *id != "ugv-2") {
@@ -57,30 +67,57 @@ fn sigstop_is_offline_within_lease_plus_1s_and_back_after_sigcont() {
     let victim = h.group.get_mut("quad-1").unwrap();
     let t0 = Instant::now();
     victim.signal(Signal::SIGSTOP).unwrap();
-    h.wait_until("quad-1 offline", lease + Duration::from_secs(10), |s| agent(s, "quad-1").is_some_and(|a| a["online"] == false));
-    let seen = t0.elapsed();
-    assert!(seen <= lease + Duration::from_secs(1), "SIGSTOP seen after {seen:?} (lease {lease:?})");
-    let (s, _) = h.wait_until("status shows ugv-1 still online", Duration::from_secs(5), |_| true);
-    assert_eq!(agent(&s, "ugv-1").unwrap()["online"], true);
-    h.group.get_mut("quad-1").unwrap().signal(Signal::SIGCONT).unwrap();
-    h.wait_until("quad-1 back online with a fresh status", Duration::from_secs(20), |s| {
-        agent(s, "quad-1").is_some_and(|a| a["online"] == true && fresh(a, 1500))
+    h.wait_until("quad-1 offline", lease + Duration::from_secs(10), |s| {
+        agent(s, "quad-1").is_some_and(|a| a["online"] == false)
     });
+    let seen = t0.elapsed();
+    assert!(
+        seen <= lease + Duration::from_secs(1),
+        "SIGSTOP seen after {seen:?} (lease {lease:?})"
+    );
+    let (s, _) = h.wait_until(
+        "status shows ugv-1 still online",
+        Duration::from_secs(5),
+        |_| true,
+    );
+    assert_eq!(agent(&s, "ugv-1").unwrap()["online"], true);
+    h.group
+        .get_mut("quad-1")
+        .unwrap()
+        .signal(Signal::SIGCONT)
+        .unwrap();
+    h.wait_until(
+        "quad-1 back online with a fresh status",
+        Duration::from_secs(20),
+        |s| agent(s, "quad-1").is_some_and(|a| a["online"] == true && fresh(a, 1500)),
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn garbage_on_status_and_events_is_counted_and_survived() {
-    let h = tokio::task::spawn_blocking(|| Harness::fleet(&[("ugv-1", "ugv4ws")])).await.unwrap();
+    let h = tokio::task::spawn_blocking(|| Harness::fleet(&[("ugv-1", "ugv4ws")]))
+        .await
+        .unwrap();
     let mut config = zenoh::Config::default();
     config.insert_json5("mode", r#""client""#).unwrap();
-    config.insert_json5("scouting/multicast/enabled", "false").unwrap();
-    config.insert_json5("connect/endpoints", &format!(r#"["{}"]"#, h.endpoint)).unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    config
+        .insert_json5("connect/endpoints", &format!(r#"["{}"]"#, h.endpoint))
+        .unwrap();
     let session = zenoh::open(config).await.unwrap();
     let status_key = "vigna/test/agent/ugv-1/status";
     let events_key = "vigna/test/agent/ugv-1/events";
     let mut oversized = vec![vigna_wire::WIRE_VERSION];
     oversized.resize(1 << 20, 0xff);
-    let garbage: Vec<Vec<u8>> = vec![vec![], vec![0xde, 0xad, 0xbe, 0xef], vec![vigna_wire::WIRE_VERSION], vec![9, 1, 2, 3], oversized];
+    let garbage: Vec<Vec<u8>> = vec![
+        vec![],
+        vec![0xde, 0xad, 0xbe, 0xef],
+        vec![vigna_wire::WIRE_VERSION],
+        vec![9, 1, 2, 3],
+        oversized,
+    ];
     for g in &garbage {
         session.put(status_key, g.clone()).await.unwrap();
         session.put(events_key, g.clone()).await.unwrap();
@@ -90,9 +127,14 @@ async fn garbage_on_status_and_events_is_counted_and_survived() {
             s["dropped"]["status"].as_u64() >= Some(5) && s["dropped"]["events"].as_u64() >= Some(5)
         });
         // The coordinator keeps serving and the real agent's status keeps arriving.
-        let ok = h.wait_until("ugv-1 still fresh", Duration::from_secs(5), |s| agent(s, "ugv-1").is_some_and(|a| fresh(a, 1500)));
+        let ok = h.wait_until("ugv-1 still fresh", Duration::from_secs(5), |s| {
+            agent(s, "ugv-1").is_some_and(|a| fresh(a, 1500))
+        });
         let log = std::fs::read_to_string(h.logs().join("coordinator.log")).unwrap_or_default();
-        assert!(log.contains("dropped status") && log.contains("dropped event"), "{log}");
+        assert!(
+            log.contains("dropped status") && log.contains("dropped event"),
+            "{log}"
+        );
         (r.0, ok)
     })
     .await
@@ -118,18 +160,34 @@ fn bad_configs_give_one_line_and_a_non_zero_exit() {
     let dir = tempfile::tempdir().unwrap();
     let unknown = dir.path().join("unknown.toml");
     std::fs::write(&unknown, "fleet = \"demo\"\nrate = 5\n").unwrap();
-    let out = run_with_timeout(Command::new(VIGNA).args(["coordinator", "--fleet-file", unknown.to_str().unwrap()]), Duration::from_secs(10));
+    let out = run_with_timeout(
+        Command::new(VIGNA).args(["coordinator", "--fleet-file", unknown.to_str().unwrap()]),
+        Duration::from_secs(10),
+    );
     one_line_failure(&out, &["unknown.toml", "line 2", "rate"]);
 
     let missing = dir.path().join("nope.toml");
-    let out = run_with_timeout(Command::new(VIGNA).args(["coordinator", "--fleet-file", missing.to_str().unwrap()]), Duration::from_secs(10));
+    let out = run_with_timeout(
+        Command::new(VIGNA).args(["coordinator", "--fleet-file", missing.to_str().unwrap()]),
+        Duration::from_secs(10),
+    );
     one_line_failure(&out, &["nope.toml"]);
 
-    let out = run_with_timeout(Command::new(VIGNA).args(["coordinator", "--listen", "tcp/127.0.0.1"]), Duration::from_secs(10));
+    let out = run_with_timeout(
+        Command::new(VIGNA).args(["coordinator", "--listen", "tcp/127.0.0.1"]),
+        Duration::from_secs(10),
+    );
     one_line_failure(&out, &["tcp/127.0.0.1", "PORT"]);
 
     let out = run_with_timeout(
-        Command::new(AGENT).args(["--kind", "ugv4ws", "--id", "ugv-1", "--connect", "udp:127.0.0.1:7447"]),
+        Command::new(AGENT).args([
+            "--kind",
+            "ugv4ws",
+            "--id",
+            "ugv-1",
+            "--connect",
+            "udp:127.0.0.1:7447",
+        ]),
         Duration::from_secs(10),
     );
     one_line_failure(&out, &["udp:127.0.0.1:7447"]);
@@ -147,6 +205,9 @@ fn bad_configs_give_one_line_and_a_non_zero_exit() {
 fn status_without_a_coordinator_says_so_and_fails() {
     let port = vigna_coordinator::procs::free_port().unwrap();
     let ep = format!("tcp/127.0.0.1:{port}");
-    let out = run_with_timeout(Command::new(VIGNA).args(["status", "--connect", &ep, "--timeout-ms", "1000"]), Duration::from_secs(15));
+    let out = run_with_timeout(
+        Command::new(VIGNA).args(["status", "--connect", &ep, "--timeout-ms", "1000"]),
+        Duration::from_secs(15),
+    );
     one_line_failure(&out, &[&ep]);
 }

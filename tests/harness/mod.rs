@@ -15,8 +15,13 @@ pub const VIGNA: &str = env!("CARGO_BIN_EXE_vigna");
 pub const AGENT: &str = env!("CARGO_BIN_EXE_vigna-agent");
 
 /// The default fleet of the case study: 1 fixed-wing, 2 UGVs, 2 quadrotors.
-pub const DEFAULT_FLEET: [(&str, &str); 5] =
-    [("uav-1", "fixed-wing"), ("ugv-1", "ugv4ws"), ("ugv-2", "ugv4ws"), ("quad-1", "quadrotor"), ("quad-2", "quadrotor")];
+pub const DEFAULT_FLEET: [(&str, &str); 5] = [
+    ("uav-1", "fixed-wing"),
+    ("ugv-1", "ugv4ws"),
+    ("ugv-2", "ugv4ws"),
+    ("quad-1", "quadrotor"),
+    ("quad-2", "quadrotor"),
+];
 
 pub struct Harness {
     pub group: ChildGroup,
@@ -28,7 +33,11 @@ pub struct Harness {
 
 /// Runs a command to completion with a time limit; the child is killed past it.
 pub fn run_with_timeout(cmd: &mut Command, limit: Duration) -> Output {
-    let mut child = cmd.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn().expect("spawn");
+    let mut child = cmd
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
     let deadline = Instant::now() + limit;
     loop {
         if child.try_wait().expect("try_wait").is_some() {
@@ -37,16 +46,23 @@ pub fn run_with_timeout(cmd: &mut Command, limit: Duration) -> Output {
         if Instant::now() > deadline {
             let _ = child.kill();
             let out = child.wait_with_output().expect("output");
-            panic!("{cmd:?} did not finish within {limit:?}; stderr: {}", String::from_utf8_lossy(&out.stderr));
+            panic!(
+                "{cmd:?} did not finish within {limit:?}; stderr: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
         }
         std::thread::sleep(Duration::from_millis(10));
     }
 }
 
 pub fn fleet_toml(fleet: &str, vehicles: &[(&str, &str)], lease_ms: u64) -> String {
-    let mut s = format!("fleet = \"{fleet}\"\nwait_for_fleet_s = 30.0\nstatus_rate_hz = 5.0\nlease_ms = {lease_ms}\n");
+    let mut s = format!(
+        "fleet = \"{fleet}\"\nwait_for_fleet_s = 30.0\nstatus_rate_hz = 5.0\nlease_ms = {lease_ms}\n"
+    );
     for (id, kind) in vehicles {
-        s.push_str(&format!("\n[[vehicle]]\nid = \"{id}\"\nkind = \"{kind}\"\n"));
+        s.push_str(&format!(
+            "\n[[vehicle]]\nid = \"{id}\"\nkind = \"{kind}\"\n"
+        ));
     }
     s
 }
@@ -60,7 +76,13 @@ impl Harness {
         let lease_ms = 2000;
         let fleet_file = dir.path().join("fleet.toml");
         std::fs::write(&fleet_file, fleet_toml("test", vehicles, lease_ms)).expect("write fleet");
-        let mut h = Harness { group: ChildGroup::new(), endpoint, fleet: "test".into(), dir, lease_ms };
+        let mut h = Harness {
+            group: ChildGroup::new(),
+            endpoint,
+            fleet: "test".into(),
+            dir,
+            lease_ms,
+        };
         let args = vec![
             "coordinator".to_string(),
             "--listen".into(),
@@ -69,7 +91,9 @@ impl Harness {
             fleet_file.display().to_string(),
         ];
         let logs = h.logs();
-        h.group.spawn("coordinator", Path::new(VIGNA), &args, &logs).expect("start coordinator");
+        h.group
+            .spawn("coordinator", Path::new(VIGNA), &args, &logs)
+            .expect("start coordinator");
         h.wait_until("the coordinator answers", Duration::from_secs(20), |_| true);
         h
     }
@@ -81,9 +105,14 @@ impl Harness {
             h.start_agent(id, kind, slot);
         }
         let ids: Vec<String> = vehicles.iter().map(|(id, _)| id.to_string()).collect();
-        h.wait_until("every agent online with a fresh status", Duration::from_secs(20), |s| {
-            ids.iter().all(|id| agent(s, id).is_some_and(|a| a["online"] == true && fresh(a, 1500)))
-        });
+        h.wait_until(
+            "every agent online with a fresh status",
+            Duration::from_secs(20),
+            |s| {
+                ids.iter()
+                    .all(|id| agent(s, id).is_some_and(|a| a["online"] == true && fresh(a, 1500)))
+            },
+        );
         h
     }
 
@@ -93,7 +122,17 @@ impl Harness {
 
     pub fn start_agent(&mut self, id: &str, kind: &str, slot: usize) {
         let args: Vec<String> = [
-            "--kind", kind, "--id", id, "--fleet", &self.fleet, "--connect", &self.endpoint, "--rate", "5", "--lease-ms",
+            "--kind",
+            kind,
+            "--id",
+            id,
+            "--fleet",
+            &self.fleet,
+            "--connect",
+            &self.endpoint,
+            "--rate",
+            "5",
+            "--lease-ms",
         ]
         .iter()
         .map(|s| s.to_string())
@@ -106,13 +145,24 @@ impl Harness {
         ])
         .collect();
         let logs = self.logs();
-        self.group.spawn(id, Path::new(AGENT), &args, &logs).expect("start agent");
+        self.group
+            .spawn(id, Path::new(AGENT), &args, &logs)
+            .expect("start agent");
     }
 
     /// `vigna status --json` against this harness's coordinator; `None` when it fails.
     pub fn status(&self) -> Option<Value> {
         let out = run_with_timeout(
-            Command::new(VIGNA).args(["status", "--json", "--connect", &self.endpoint, "--fleet", &self.fleet, "--timeout-ms", "1000"]),
+            Command::new(VIGNA).args([
+                "status",
+                "--json",
+                "--connect",
+                &self.endpoint,
+                "--fleet",
+                &self.fleet,
+                "--timeout-ms",
+                "1000",
+            ]),
             Duration::from_secs(10),
         );
         if !out.status.success() {
@@ -123,7 +173,12 @@ impl Harness {
 
     /// Polls the status until `pred` holds; panics with the last status and the logs' tails
     /// after `limit`. Returns the status and how long it took.
-    pub fn wait_until(&self, what: &str, limit: Duration, pred: impl Fn(&Value) -> bool) -> (Value, Duration) {
+    pub fn wait_until(
+        &self,
+        what: &str,
+        limit: Duration,
+        pred: impl Fn(&Value) -> bool,
+    ) -> (Value, Duration) {
         let t0 = Instant::now();
         let mut last = None;
         while t0.elapsed() < limit {
@@ -135,7 +190,10 @@ impl Harness {
             }
             std::thread::sleep(Duration::from_millis(50));
         }
-        panic!("timed out after {limit:?} waiting until {what}; last status: {last:#?}\n{}", self.log_tails());
+        panic!(
+            "timed out after {limit:?} waiting until {what}; last status: {last:#?}\n{}",
+            self.log_tails()
+        );
     }
 
     pub fn log_tails(&self) -> String {
@@ -157,7 +215,10 @@ impl Harness {
 
 /// The entry of agent `id` in a status JSON.
 pub fn agent<'a>(status: &'a Value, id: &str) -> Option<&'a Value> {
-    status["agents"].as_array()?.iter().find(|a| a["agent"] == id)
+    status["agents"]
+        .as_array()?
+        .iter()
+        .find(|a| a["agent"] == id)
 }
 
 /// Whether an agent entry's last status is younger than `max_ms`.

@@ -60,12 +60,17 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     if !(args.time_scale.is_finite() && args.time_scale > 0.0) {
-        anyhow::bail!("--time-scale must be a positive number, got {}", args.time_scale);
+        anyhow::bail!(
+            "--time-scale must be a positive number, got {}",
+            args.time_scale
+        );
     }
     let spec = match &args.scenario {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            ScenarioSpec::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            ScenarioSpec::from_toml(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
         }
         None => ScenarioSpec::barolo(),
     };
@@ -93,5 +98,12 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
         time_scale: args.time_scale,
         frame: scenario.frame,
     };
-    run(vigna_net::open(config), setup, plant, Arc::new(SystemClock), vigna_net::shutdown_signal()).await
+    run(
+        vigna_net::open(config),
+        setup,
+        plant,
+        Arc::new(SystemClock),
+        vigna_net::shutdown_signal(),
+    )
+    .await
 }

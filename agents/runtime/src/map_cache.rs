@@ -20,7 +20,10 @@ pub fn verify(resource: &MapResource) -> Result<(), String> {
     if actual == resource.hash {
         Ok(())
     } else {
-        Err(format!("map v{} hash mismatch: announced {}, content {}", resource.map.version, resource.hash, actual))
+        Err(format!(
+            "map v{} hash mismatch: announced {}, content {}",
+            resource.map.version, resource.hash, actual
+        ))
     }
 }
 
@@ -32,7 +35,9 @@ pub struct MapCache {
 impl MapCache {
     /// The cache file of agent `id` under `dir`.
     pub fn new(dir: &Path, id: &str) -> Self {
-        Self { path: dir.join(format!("{id}.vmap")) }
+        Self {
+            path: dir.join(format!("{id}.vmap")),
+        }
     }
 
     pub fn path(&self) -> &Path {
@@ -46,20 +51,34 @@ impl MapCache {
         let bytes = match std::fs::read(&self.path) {
             Ok(b) => b,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(CacheError::Io { path: name, reason: e.to_string() }),
+            Err(e) => {
+                return Err(CacheError::Io {
+                    path: name,
+                    reason: e.to_string(),
+                });
+            }
         };
-        let resource = decode::<MapResource>(&bytes).map_err(|e| CacheError::Corrupt { path: name.clone(), reason: e.to_string() })?;
+        let resource = decode::<MapResource>(&bytes).map_err(|e| CacheError::Corrupt {
+            path: name.clone(),
+            reason: e.to_string(),
+        })?;
         verify(&resource).map_err(|reason| CacheError::Corrupt { path: name, reason })?;
         Ok(Some(resource))
     }
 
     pub fn store(&self, resource: &MapResource) -> Result<(), CacheError> {
         let name = self.path.display().to_string();
-        let io = |e: std::io::Error| CacheError::Io { path: name.clone(), reason: e.to_string() };
+        let io = |e: std::io::Error| CacheError::Io {
+            path: name.clone(),
+            reason: e.to_string(),
+        };
         if let Some(dir) = self.path.parent() {
             std::fs::create_dir_all(dir).map_err(io)?;
         }
-        let bytes = encode(resource).map_err(|e| CacheError::Corrupt { path: name.clone(), reason: e.to_string() })?;
+        let bytes = encode(resource).map_err(|e| CacheError::Corrupt {
+            path: name.clone(),
+            reason: e.to_string(),
+        })?;
         let tmp = self.path.with_extension("vmap.tmp");
         std::fs::write(&tmp, &bytes).map_err(io)?;
         std::fs::rename(&tmp, &self.path).map_err(io)?;

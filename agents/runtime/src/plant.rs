@@ -46,7 +46,15 @@ pub struct ParkedVehicle {
 
 impl ParkedVehicle {
     pub fn new(kind: VehicleKind, home: Enu, yaw_rad: f64) -> Self {
-        Self { kind, state: PlantState { position: home, yaw_rad, speed_mps: 0.0, battery: 1.0 } }
+        Self {
+            kind,
+            state: PlantState {
+                position: home,
+                yaw_rad,
+                speed_mps: 0.0,
+                battery: 1.0,
+            },
+        }
     }
 }
 

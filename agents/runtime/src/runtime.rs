@@ -12,7 +12,8 @@ use tracing::{debug, info, warn};
 use vigna_domain::{AgentId, Enu, FleetId, LocalFrame, VehicleKind};
 use vigna_net::{Clock, NetError, get_one, reply};
 use vigna_wire::messages::{
-    AgentEvent, AgentState, AgentStatus, EventBody, MapResource, MissionStatus, Pose, TaskAssignment,
+    AgentEvent, AgentState, AgentStatus, EventBody, MapResource, MissionStatus, Pose,
+    TaskAssignment,
 };
 use vigna_wire::{AgentKey, FleetKeys, decode, encode};
 use zenoh::query::Query;
@@ -62,7 +63,11 @@ struct Agent {
 impl Agent {
     fn status(&self) -> AgentStatus {
         let s = self.plant.state();
-        let state = if self.map.is_none() { AgentState::Starting } else { AgentState::Idle };
+        let state = if self.map.is_none() {
+            AgentState::Starting
+        } else {
+            AgentState::Idle
+        };
         AgentStatus {
             agent: self.setup.id.clone(),
             kind: self.setup.kind,
@@ -74,7 +79,11 @@ impl Agent {
             task_epoch: self.task_epoch,
             progress: 0.0,
             battery: s.battery as f32,
-            pose: Pose { enu: s.position, geo: self.setup.frame.to_geo(s.position), yaw_deg: s.yaw_rad.to_degrees() },
+            pose: Pose {
+                enu: s.position,
+                geo: self.setup.frame.to_geo(s.position),
+                yaw_deg: s.yaw_rad.to_degrees(),
+            },
             speed_mps: s.speed_mps,
             map_version: self.map.as_ref().map(|m| m.map.version),
             held_events: 0,
@@ -84,7 +93,13 @@ impl Agent {
 
     fn event(&mut self, body: EventBody) -> AgentEvent {
         self.event_seq += 1;
-        AgentEvent { agent: self.setup.id.clone(), incarnation: self.incarnation, seq: self.event_seq, sim_time_s: self.sim_time_s, body }
+        AgentEvent {
+            agent: self.setup.id.clone(),
+            incarnation: self.incarnation,
+            seq: self.event_seq,
+            sim_time_s: self.sim_time_s,
+            body,
+        }
     }
 
     /// Whether the announced map is newer than the one held.
@@ -104,12 +119,20 @@ impl Agent {
         if let Err(why) = verify(&resource) {
             return warn!("refused map: {why}");
         }
-        if let Some((v, h)) = &self.announced {
-            if *v == resource.map.version && h != &resource.hash {
-                return warn!(version = v, "refused map: hash differs from the mission's announcement");
-            }
+        if let Some((v, h)) = &self.announced
+            && *v == resource.map.version
+            && h != &resource.hash
+        {
+            return warn!(
+                version = v,
+                "refused map: hash differs from the mission's announcement"
+            );
         }
-        info!(version = resource.map.version, rows = resource.map.rows.len(), "map received");
+        info!(
+            version = resource.map.version,
+            rows = resource.map.rows.len(),
+            "map received"
+        );
         if let Err(e) = self.setup.cache.store(&resource) {
             warn!("{e}");
         }
@@ -172,11 +195,27 @@ pub async fn run(
     let id = agent.setup.id.clone();
     let status_key = keys.agent(&id, AgentKey::Status);
     let events_key = keys.agent(&id, AgentKey::Events);
-    let _token = session.liveliness().declare_token(keys.agent(&id, AgentKey::Alive)).await.map_err(z)?;
-    let status_pub = session.declare_publisher(status_key.clone()).await.map_err(z)?;
-    let status_q = session.declare_queryable(status_key.clone()).await.map_err(z)?;
-    let mission_sub = session.declare_subscriber(keys.mission()).await.map_err(z)?;
-    let task_sub = session.declare_subscriber(keys.agent(&id, AgentKey::Task)).await.map_err(z)?;
+    let _token = session
+        .liveliness()
+        .declare_token(keys.agent(&id, AgentKey::Alive))
+        .await
+        .map_err(z)?;
+    let status_pub = session
+        .declare_publisher(status_key.clone())
+        .await
+        .map_err(z)?;
+    let status_q = session
+        .declare_queryable(status_key.clone())
+        .await
+        .map_err(z)?;
+    let mission_sub = session
+        .declare_subscriber(keys.mission())
+        .await
+        .map_err(z)?;
+    let task_sub = session
+        .declare_subscriber(keys.agent(&id, AgentKey::Task))
+        .await
+        .map_err(z)?;
     let (fetched_tx, mut fetched_rx) = tokio::sync::mpsc::channel::<Result<MapResource, String>>(2);
     let (mission_tx, mut mission_rx) = tokio::sync::mpsc::channel::<MissionStatus>(2);
     info!(agent = %id, kind = %agent.setup.kind, "agent online");
@@ -209,10 +248,11 @@ pub async fn run(
                 // Ask for the mission now and then while it has not announced a map we hold,
                 // in case its last announcement came before we connected.
                 let needs_mission = agent.announced.is_none() || agent.wants_map().is_some();
-                if needs_mission && (ticks == 1 || ticks % 10 == 0) && !agent.fetching {
+                if needs_mission && (ticks == 1 || ticks.is_multiple_of(10)) && !agent.fetching {
                     let (session, key, tx) = (session.clone(), keys.mission(), mission_tx.clone());
                     tokio::spawn(async move {
-                        match get_one::<MissionStatus>(&session, &key, Duration::from_secs(2)).await {
+                        match get_one::<MissionStatus>(&session, &key, Duration::from_secs(2)).await
+                        {
                             Ok(Some(m)) => {
                                 let _ = tx.send(m).await;
                             }
@@ -229,14 +269,23 @@ pub async fn run(
             },
             Event::Task(s) => match decode::<TaskAssignment>(&s.payload().to_bytes()) {
                 Ok(a) if a.agent != id => warn!("dropped an assignment addressed to {}", a.agent),
-                Ok(a) if a.epoch < agent.task_epoch => info!(epoch = a.epoch, held = agent.task_epoch, "ignored a stale assignment"),
+                Ok(a) if a.epoch < agent.task_epoch => info!(
+                    epoch = a.epoch,
+                    held = agent.task_epoch,
+                    "ignored a stale assignment"
+                ),
                 Ok(a) => {
                     agent.task_epoch = a.epoch;
                     if let Some(task) = a.task {
                         // No task executor is in this build yet (issues 3, 5, 6): refuse plainly.
-                        let reason = format!("this build has no executor for {} tasks", agent.setup.kind);
+                        let reason =
+                            format!("this build has no executor for {} tasks", agent.setup.kind);
                         warn!(task = %task.id, "{reason}");
-                        let ev = agent.event(EventBody::TaskFailed { task: task.id, epoch: a.epoch, reason });
+                        let ev = agent.event(EventBody::TaskFailed {
+                            task: task.id,
+                            epoch: a.epoch,
+                            reason,
+                        });
                         match encode(&ev) {
                             Ok(bytes) => {
                                 if let Err(e) = session.put(&events_key, bytes).await {
@@ -263,7 +312,8 @@ pub async fn run(
             agent.fetching = true;
             let (session, key, tx) = (session.clone(), keys.map(v), fetched_tx.clone());
             tokio::spawn(async move {
-                let r = match get_one::<MapResource>(&session, &key, Duration::from_secs(10)).await {
+                let r = match get_one::<MapResource>(&session, &key, Duration::from_secs(10)).await
+                {
                     Ok(Some(m)) => Ok(m),
                     Ok(None) => Err(format!("nobody answered {key}")),
                     Err(e) => Err(e),

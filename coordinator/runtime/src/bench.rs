@@ -27,9 +27,15 @@ pub async fn echo_server(listen: &str) -> anyhow::Result<()> {
     if !vigna_net::exit_with_parent() {
         return Ok(());
     }
-    let spec = SessionSpec { listen: vec![listen.to_owned()], ..Default::default() };
+    let spec = SessionSpec {
+        listen: vec![listen.to_owned()],
+        ..Default::default()
+    };
     let session = vigna_net::open(build_config(profiles::COORDINATOR, &spec)?).await?;
-    let q = session.declare_queryable(ECHO_KEY).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let q = session
+        .declare_queryable(ECHO_KEY)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let payload = vec![7u8; 64];
     let shutdown = vigna_net::shutdown_signal();
     tokio::pin!(shutdown);
@@ -46,16 +52,25 @@ pub async fn echo_server(listen: &str) -> anyhow::Result<()> {
 }
 
 async fn client(endpoint: &str) -> anyhow::Result<zenoh::Session> {
-    let spec = SessionSpec { connect: vec![endpoint.to_owned()], ..Default::default() };
+    let spec = SessionSpec {
+        connect: vec![endpoint.to_owned()],
+        ..Default::default()
+    };
     let mut config = build_config(profiles::CLIENT, &spec)?;
-    config.insert_json5("connect/timeout_ms", "{ client: 10000 }").map_err(|e| anyhow::anyhow!("{e}"))?;
+    config
+        .insert_json5("connect/timeout_ms", "{ client: 10000 }")
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(vigna_net::open(config).await?)
 }
 
 /// One `get` round trip in µs, and the reply's size.
 async fn round_trip(session: &zenoh::Session, selector: &str) -> anyhow::Result<(f64, usize)> {
     let t = Instant::now();
-    let replies = session.get(selector).timeout(Duration::from_secs(5)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let replies = session
+        .get(selector)
+        .timeout(Duration::from_secs(5))
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut size = 0;
     while let Ok(r) = replies.recv_async().await {
         if let Ok(s) = r.result() {
@@ -85,11 +100,23 @@ fn summary(mut v: Vec<f64>) -> serde_json::Value {
 fn cpu_seconds(pid: u32) -> anyhow::Result<f64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))?;
     // Fields after the command name (which may hold spaces) start after the last ')'.
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).ok_or_else(|| anyhow::anyhow!("bad /proc stat"))?;
+    let rest = stat
+        .rsplit_once(')')
+        .map(|(_, r)| r)
+        .ok_or_else(|| anyhow::anyhow!("bad /proc stat"))?;
     let fields: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = fields.get(11).and_then(|u| u.parse::<f64>().ok()).unwrap_or(0.0)
-        + fields.get(12).and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
-    let hz = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK).ok().flatten().unwrap_or(100) as f64;
+    let ticks: f64 = fields
+        .get(11)
+        .and_then(|u| u.parse::<f64>().ok())
+        .unwrap_or(0.0)
+        + fields
+            .get(12)
+            .and_then(|s| s.parse::<f64>().ok())
+            .unwrap_or(0.0);
+    let hz = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK)
+        .ok()
+        .flatten()
+        .unwrap_or(100) as f64;
     Ok(ticks / hz)
 }
 
@@ -107,7 +134,11 @@ fn sim_status(id: &AgentId, seq: u64) -> AgentStatus {
         task_epoch: 0,
         progress: 0.5,
         battery: 0.8,
-        pose: Pose { enu: Enu::new(1.0, 2.0, 280.0), geo: GeoPoint::new(44.6, 7.9, 280.0), yaw_deg: 10.0 },
+        pose: Pose {
+            enu: Enu::new(1.0, 2.0, 280.0),
+            geo: GeoPoint::new(44.6, 7.9, 280.0),
+            yaw_deg: 10.0,
+        },
         speed_mps: 1.2,
         map_version: Some(1),
         held_events: 0,
@@ -121,14 +152,45 @@ pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
     let (p1, p2) = (free_port()?, free_port()?);
     let (coord_ep, echo_ep) = (format!("tcp/127.0.0.1:{p1}"), format!("tcp/127.0.0.1:{p2}"));
     let mut group = ChildGroup::new();
-    let coord_pid = group.spawn("coordinator", &vigna, &["coordinator".into(), "--listen".into(), coord_ep.clone()], &logs)?.child.id();
-    group.spawn("echo", &vigna, &["bench".into(), "echo-server".into(), "--listen".into(), echo_ep.clone()], &logs)?;
+    let coord_pid = group
+        .spawn(
+            "coordinator",
+            &vigna,
+            &["coordinator".into(), "--listen".into(), coord_ep.clone()],
+            &logs,
+        )?
+        .child
+        .id();
+    group.spawn(
+        "echo",
+        &vigna,
+        &[
+            "bench".into(),
+            "echo-server".into(),
+            "--listen".into(),
+            echo_ep.clone(),
+        ],
+        &logs,
+    )?;
     let s_coord = client(&coord_ep).await?;
     let s_echo = client(&echo_ep).await?;
     let fleet = FleetId::new("demo")?;
     let keys = FleetKeys::new(&fleet);
     let status_key = keys.status();
 
+    // The routers accept connections a moment before their queryables are declared.
+    let ready = Instant::now();
+    while round_trip(&s_coord, &status_key).await.is_err()
+        || round_trip(&s_echo, ECHO_KEY).await.is_err()
+    {
+        if ready.elapsed() > Duration::from_secs(15) {
+            anyhow::bail!(
+                "the coordinator or the echo server did not answer within 15 s (logs in {})",
+                logs.display()
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
     // Warm up both paths, then alternate so both see the same machine state.
     for _ in 0..200 {
         round_trip(&s_coord, &status_key).await?;
@@ -162,8 +224,15 @@ pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
     for (i, s) in sessions.iter().enumerate() {
         let id = AgentId::new(format!("sim-{i:03}"))?;
         let key = keys.agent(&id, AgentKey::Status);
-        let token = s.liveliness().declare_token(keys.agent(&id, AgentKey::Alive)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-        let publisher = s.declare_publisher(key).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let token = s
+            .liveliness()
+            .declare_token(keys.agent(&id, AgentKey::Alive))
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let publisher = s
+            .declare_publisher(key)
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         let stop = stop.clone();
         tasks.push(tokio::spawn(async move {
             let _token = token;

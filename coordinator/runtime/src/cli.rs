@@ -208,7 +208,13 @@ async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
     };
     let config = build_config(profiles::COORDINATOR, &spec)?;
     let session = vigna_net::open(config).await?;
-    crate::runtime::run(session, CoordinatorSetup { fleet, scenario }, Arc::new(SystemClock), vigna_net::shutdown_signal()).await
+    crate::runtime::run(
+        session,
+        CoordinatorSetup { fleet, scenario },
+        Arc::new(SystemClock),
+        vigna_net::shutdown_signal(),
+    )
+    .await
 }
 
 fn scenario_cmd(file: Option<PathBuf>, toml: bool, svg: Option<PathBuf>) -> anyhow::Result<()> {
@@ -216,15 +222,25 @@ fn scenario_cmd(file: Option<PathBuf>, toml: bool, svg: Option<PathBuf>) -> anyh
         Some(p) => crate::config::load_scenario_spec(p)?,
         None => vigna_domain::ScenarioSpec::barolo(),
     };
-    let name = file.as_ref().map_or("built-in scenario".into(), |p| p.display().to_string());
+    let name = file
+        .as_ref()
+        .map_or("built-in scenario".into(), |p| p.display().to_string());
     let s = vigna_domain::Scenario::build(spec).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
     if toml {
         print!("{}", s.spec.to_toml());
     } else {
         let lengths: Vec<f64> = s.rows.iter().map(|r| r.length()).collect();
         let plants: usize = s.rows.iter().map(|r| r.plants.len()).sum();
-        let missing = s.rows.iter().flat_map(|r| &r.plants).filter(|p| !p.present).count();
-        println!("scenario {} (origin {:.5}° N, {:.5}° E)", s.spec.name, s.spec.origin.lat_deg, s.spec.origin.lon_deg);
+        let missing = s
+            .rows
+            .iter()
+            .flat_map(|r| &r.plants)
+            .filter(|p| !p.present)
+            .count();
+        println!(
+            "scenario {} (origin {:.5}° N, {:.5}° E)",
+            s.spec.name, s.spec.origin.lat_deg, s.spec.origin.lon_deg
+        );
         println!("  boundary: {} vertices", s.boundary.len());
         println!(
             "  rows: {}, {:.1}–{:.1} m long, {} m apart; {} plants, {} missing",
@@ -246,23 +262,86 @@ fn scenario_cmd(file: Option<PathBuf>, toml: bool, svg: Option<PathBuf>) -> anyh
 pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Coordinator(args) => coordinator(args).await,
-        Command::Status { connect, fleet, json, watch, timeout_ms } => {
-            crate::status_cmd::run(crate::status_cmd::StatusArgs { connect, fleet, json, watch, timeout: Duration::from_millis(timeout_ms) }).await
+        Command::Status {
+            connect,
+            fleet,
+            json,
+            watch,
+            timeout_ms,
+        } => {
+            crate::status_cmd::run(crate::status_cmd::StatusArgs {
+                connect,
+                fleet,
+                json,
+                watch,
+                timeout: Duration::from_millis(timeout_ms),
+            })
+            .await
         }
-        Command::Demo { listen, out, fleet_file, time_scale, timeout_s } => {
+        Command::Demo {
+            listen,
+            out,
+            fleet_file,
+            time_scale,
+            timeout_s,
+        } => {
             if !(time_scale.is_finite() && time_scale > 0.0) {
                 anyhow::bail!("--time-scale must be a positive number, got {time_scale}");
             }
-            crate::demo::run(crate::demo::DemoArgs { listen, out, fleet_file, time_scale, timeout: Duration::from_secs(timeout_s) }).await
+            crate::demo::run(crate::demo::DemoArgs {
+                listen,
+                out,
+                fleet_file,
+                time_scale,
+                timeout: Duration::from_secs(timeout_s),
+            })
+            .await
         }
         Command::Scenario { file, toml, svg } => scenario_cmd(file, toml, svg),
-        Command::Survey { which: SurveyCommand::Plan { scenario, boundary, gsd, agl, overlap, sidelap, amsl, out, plan, json } } => {
-            crate::survey_cmd::plan(crate::survey_cmd::SurveyPlanArgs { scenario, boundary, gsd, agl, overlap, sidelap, amsl, out, plan, json })
-        }
-        Command::Mission { which: MissionCommand::Show { file, json } } => crate::survey_cmd::show(&file, json),
+        Command::Survey {
+            which:
+                SurveyCommand::Plan {
+                    scenario,
+                    boundary,
+                    gsd,
+                    agl,
+                    overlap,
+                    sidelap,
+                    amsl,
+                    out,
+                    plan,
+                    json,
+                },
+        } => crate::survey_cmd::plan(crate::survey_cmd::SurveyPlanArgs {
+            scenario,
+            boundary,
+            gsd,
+            agl,
+            overlap,
+            sidelap,
+            amsl,
+            out,
+            plan,
+            json,
+        }),
+        Command::Mission {
+            which: MissionCommand::Show { file, json },
+        } => crate::survey_cmd::show(&file, json),
         Command::Bench { which } => match which {
-            BenchCommand::Runtime { json: _, queries, agents, rate, seconds } => {
-                crate::bench::runtime(crate::bench::RuntimeBench { queries, agents, rate_hz: rate, seconds }).await
+            BenchCommand::Runtime {
+                json: _,
+                queries,
+                agents,
+                rate,
+                seconds,
+            } => {
+                crate::bench::runtime(crate::bench::RuntimeBench {
+                    queries,
+                    agents,
+                    rate_hz: rate,
+                    seconds,
+                })
+                .await
             }
             BenchCommand::EchoServer { listen } => crate::bench::echo_server(&listen).await,
         },

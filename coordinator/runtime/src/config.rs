@@ -76,29 +76,47 @@ pub fn one_line_toml_error(e: &toml::de::Error, text: &str) -> String {
 
 impl FleetConfig {
     pub fn builtin() -> Self {
-        Self::parse(DEFAULT_FLEET_TOML, "built-in fleet", Path::new("."))
-            .unwrap_or_else(|e| unreachable!("the built-in fleet file is valid (a test checks it): {e}"))
+        Self::parse(DEFAULT_FLEET_TOML, "built-in fleet", Path::new(".")).unwrap_or_else(|e| {
+            unreachable!("the built-in fleet file is valid (a test checks it): {e}")
+        })
     }
 
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: name.clone(), reason: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
+            path: name.clone(),
+            reason: e.to_string(),
+        })?;
         Self::parse(&text, &name, path.parent().unwrap_or(Path::new(".")))
     }
 
     pub fn parse(text: &str, name: &str, base_dir: &Path) -> Result<Self, ConfigError> {
-        let mut cfg: FleetConfig =
-            toml::from_str(text).map_err(|e| ConfigError::Parse { path: name.into(), reason: one_line_toml_error(&e, text) })?;
+        let mut cfg: FleetConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: name.into(),
+            reason: one_line_toml_error(&e, text),
+        })?;
         cfg.base_dir = base_dir.to_path_buf();
-        let invalid = |reason: String| ConfigError::Invalid { path: name.into(), reason };
+        let invalid = |reason: String| ConfigError::Invalid {
+            path: name.into(),
+            reason,
+        };
         if !(cfg.status_rate_hz.is_finite() && (0.1..=100.0).contains(&cfg.status_rate_hz)) {
-            return Err(invalid(format!("status_rate_hz must be in 0.1..=100, got {}", cfg.status_rate_hz)));
+            return Err(invalid(format!(
+                "status_rate_hz must be in 0.1..=100, got {}",
+                cfg.status_rate_hz
+            )));
         }
         if !(200..=60_000).contains(&cfg.lease_ms) {
-            return Err(invalid(format!("lease_ms must be in 200..=60000, got {}", cfg.lease_ms)));
+            return Err(invalid(format!(
+                "lease_ms must be in 200..=60000, got {}",
+                cfg.lease_ms
+            )));
         }
         if !(cfg.wait_for_fleet_s.is_finite() && cfg.wait_for_fleet_s >= 0.0) {
-            return Err(invalid(format!("wait_for_fleet_s must be >= 0, got {}", cfg.wait_for_fleet_s)));
+            return Err(invalid(format!(
+                "wait_for_fleet_s must be >= 0, got {}",
+                cfg.wait_for_fleet_s
+            )));
         }
         let mut seen = std::collections::BTreeSet::new();
         for v in &cfg.vehicles {
@@ -118,15 +136,27 @@ impl FleetConfig {
                 load_scenario_spec(&path)?
             }
         };
-        let name = self.scenario.as_ref().map_or("built-in scenario".to_string(), |p| p.display().to_string());
-        Scenario::build(spec).map_err(|e| ConfigError::Invalid { path: name, reason: e.to_string() })
+        let name = self
+            .scenario
+            .as_ref()
+            .map_or("built-in scenario".to_string(), |p| p.display().to_string());
+        Scenario::build(spec).map_err(|e| ConfigError::Invalid {
+            path: name,
+            reason: e.to_string(),
+        })
     }
 }
 
 pub fn load_scenario_spec(path: &Path) -> Result<ScenarioSpec, ConfigError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read { path: name.clone(), reason: e.to_string() })?;
-    toml::from_str(&text).map_err(|e| ConfigError::Parse { path: name, reason: one_line_toml_error(&e, &text) })
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
+        path: name.clone(),
+        reason: e.to_string(),
+    })?;
+    toml::from_str(&text).map_err(|e| ConfigError::Parse {
+        path: name,
+        reason: one_line_toml_error(&e, &text),
+    })
 }
 
 #[cfg(test)]
@@ -137,21 +167,47 @@ mod tests {
     fn builtin_fleet_is_the_papers() {
         let f = FleetConfig::builtin();
         let count = |k| f.vehicles.iter().filter(|v| v.kind == k).count();
-        assert_eq!((count(VehicleKind::FixedWing), count(VehicleKind::Ugv4ws), count(VehicleKind::Quadrotor)), (1, 2, 2));
+        assert_eq!(
+            (
+                count(VehicleKind::FixedWing),
+                count(VehicleKind::Ugv4ws),
+                count(VehicleKind::Quadrotor)
+            ),
+            (1, 2, 2)
+        );
         assert_eq!(f.scenario().unwrap().rows.len(), 16);
     }
 
     #[test]
     fn unknown_fields_and_bad_values_are_one_line_errors() {
-        let e = FleetConfig::parse("fleet = \"demo\"\ncolour = 3\n", "f.toml", Path::new(".")).unwrap_err().to_string();
-        assert!(e.starts_with("f.toml: line 2") && e.contains("colour") && !e.contains('\n'), "{e}");
-        let e = FleetConfig::parse("fleet = \"Demo/1\"\n", "f.toml", Path::new(".")).unwrap_err().to_string();
+        let e = FleetConfig::parse("fleet = \"demo\"\ncolour = 3\n", "f.toml", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("f.toml: line 2") && e.contains("colour") && !e.contains('\n'),
+            "{e}"
+        );
+        let e = FleetConfig::parse("fleet = \"Demo/1\"\n", "f.toml", Path::new("."))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("fleet id") && !e.contains('\n'), "{e}");
-        let e = FleetConfig::parse("fleet = \"d\"\nlease_ms = 5\n", "f.toml", Path::new(".")).unwrap_err().to_string();
+        let e = FleetConfig::parse("fleet = \"d\"\nlease_ms = 5\n", "f.toml", Path::new("."))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("lease_ms"), "{e}");
         let twice = "fleet = \"d\"\n[[vehicle]]\nid = \"a\"\nkind = \"ugv4ws\"\n[[vehicle]]\nid = \"a\"\nkind = \"quadrotor\"\n";
-        assert!(FleetConfig::parse(twice, "f.toml", Path::new(".")).unwrap_err().to_string().contains("twice"));
+        assert!(
+            FleetConfig::parse(twice, "f.toml", Path::new("."))
+                .unwrap_err()
+                .to_string()
+                .contains("twice")
+        );
         let kind = "fleet = \"d\"\n[[vehicle]]\nid = \"a\"\nkind = \"tank\"\n";
-        assert!(FleetConfig::parse(kind, "f.toml", Path::new(".")).unwrap_err().to_string().contains("tank"));
+        assert!(
+            FleetConfig::parse(kind, "f.toml", Path::new("."))
+                .unwrap_err()
+                .to_string()
+                .contains("tank")
+        );
     }
 }

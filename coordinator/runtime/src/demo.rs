@@ -57,10 +57,13 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let vigna = sibling_binary("vigna")?;
     let agent_bin = sibling_binary("vigna-agent")?;
     vigna_net::check_endpoint(&args.listen)?;
-    if let Some(addr) = args.listen.strip_prefix("tcp/") {
-        if std::net::TcpListener::bind(addr).is_err() {
-            anyhow::bail!("{} is already in use: is another coordinator running? choose another with --listen", args.listen);
-        }
+    if let Some(addr) = args.listen.strip_prefix("tcp/")
+        && std::net::TcpListener::bind(addr).is_err()
+    {
+        anyhow::bail!(
+            "{} is already in use: is another coordinator running? choose another with --listen",
+            args.listen
+        );
     }
     let logs = args.out.join("logs");
     let cache = args.out.join("cache");
@@ -69,19 +72,38 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&cache);
 
     let mut group = ChildGroup::new();
-    let mut coord_args = vec!["coordinator".to_string(), "--listen".into(), args.listen.clone()];
+    let mut coord_args = vec![
+        "coordinator".to_string(),
+        "--listen".into(),
+        args.listen.clone(),
+    ];
     if let Some(f) = &args.fleet_file {
         coord_args.extend(["--fleet-file".into(), f.display().to_string()]);
     }
     group.spawn("coordinator", &vigna, &coord_args, &logs)?;
-    println!("{} coordinator started on {} (log: {})", elapsed(t0), args.listen, logs.join("coordinator.log").display());
+    println!(
+        "{} coordinator started on {} (log: {})",
+        elapsed(t0),
+        args.listen,
+        logs.join("coordinator.log").display()
+    );
 
-    let spec = SessionSpec { connect: vec![args.listen.clone()], ..Default::default() };
+    let spec = SessionSpec {
+        connect: vec![args.listen.clone()],
+        ..Default::default()
+    };
     let mut config = build_config(profiles::CLIENT, &spec)?;
-    config.insert_json5("connect/timeout_ms", "{ client: -1 }").map_err(|e| anyhow::anyhow!("{e}"))?;
+    config
+        .insert_json5("connect/timeout_ms", "{ client: -1 }")
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let session = tokio::time::timeout(Duration::from_secs(15), open(config))
         .await
-        .map_err(|_| anyhow::anyhow!("the coordinator did not come up within 15 s; see {}", logs.join("coordinator.log").display()))??;
+        .map_err(|_| {
+            anyhow::anyhow!(
+                "the coordinator did not come up within 15 s; see {}",
+                logs.join("coordinator.log").display()
+            )
+        })??;
 
     for (slot, v) in fleet.vehicles.iter().enumerate() {
         let a = vec![
@@ -106,7 +128,17 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         ];
         group.spawn(v.id.as_str(), &agent_bin, &a, &logs)?;
     }
-    println!("{} started {} agents: {}", elapsed(t0), fleet.vehicles.len(), fleet.vehicles.iter().map(|v| format!("{} ({})", v.id, v.kind)).collect::<Vec<_>>().join(", "));
+    println!(
+        "{} started {} agents: {}",
+        elapsed(t0),
+        fleet.vehicles.len(),
+        fleet
+            .vehicles
+            .iter()
+            .map(|v| format!("{} ({})", v.id, v.kind))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
 
     let key = FleetKeys::new(&fleet.fleet).status();
     let deadline = Instant::now() + args.timeout;
@@ -115,15 +147,24 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let mut ctrl_c = std::pin::pin!(tokio::signal::ctrl_c());
     let outcome: anyhow::Result<FleetStatus> = loop {
         if let Some((name, status)) = group.first_exited() {
-            break Err(anyhow::anyhow!("{name} exited early ({status}); see {}", logs.join(format!("{name}.log")).display()));
+            break Err(anyhow::anyhow!(
+                "{name} exited early ({status}); see {}",
+                logs.join(format!("{name}.log")).display()
+            ));
         }
         if Instant::now() > deadline {
-            break Err(anyhow::anyhow!("the mission did not finish within {:?}", args.timeout));
+            break Err(anyhow::anyhow!(
+                "the mission did not finish within {:?}",
+                args.timeout
+            ));
         }
         let status = match get_one::<FleetStatus>(&session, &key, Duration::from_secs(2)).await {
             Ok(Some(s)) => s,
             Ok(None) => {
-                println!("{} waiting for the coordinator to answer on {key}", elapsed(t0));
+                println!(
+                    "{} waiting for the coordinator to answer on {key}",
+                    elapsed(t0)
+                );
                 continue;
             }
             Err(e) => break Err(anyhow::anyhow!("bad status reply: {e}")),
@@ -133,7 +174,12 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         let mapped = status
             .agents
             .iter()
-            .filter(|a| a.online && a.last_status.as_ref().is_some_and(|s| s.map_version.is_some() && s.map_version == status.mission.map_version))
+            .filter(|a| {
+                a.online
+                    && a.last_status.as_ref().is_some_and(|s| {
+                        s.map_version.is_some() && s.map_version == status.mission.map_version
+                    })
+            })
             .count();
         if online == n && all_online_s.is_none() {
             all_online_s = Some(t0.elapsed().as_secs_f64());
@@ -141,8 +187,18 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         if mapped == n && all_mapped_s.is_none() {
             all_mapped_s = Some(t0.elapsed().as_secs_f64());
         }
-        let phase = status.mission.phase.map_or(if status.mission.finished { "finished" } else { "waiting for the fleet" }, |p| p.as_str());
-        let line = format!("agents online {online}/{n}, holding map v{} {mapped}/{n}, mission: {phase}", status.mission.map_version.unwrap_or(0));
+        let phase = status.mission.phase.map_or(
+            if status.mission.finished {
+                "finished"
+            } else {
+                "waiting for the fleet"
+            },
+            |p| p.as_str(),
+        );
+        let line = format!(
+            "agents online {online}/{n}, holding map v{} {mapped}/{n}, mission: {phase}",
+            status.mission.map_version.unwrap_or(0)
+        );
         if line != last_line {
             println!("{} {line}", elapsed(t0));
             last_line = line;
@@ -164,7 +220,11 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let killed = group.stop_all(Duration::from_secs(5));
     let status = outcome?;
     if !killed.is_empty() {
-        println!("{} had to kill {} after the grace period", elapsed(t0), killed.join(", "));
+        println!(
+            "{} had to kill {} after the grace period",
+            elapsed(t0),
+            killed.join(", ")
+        );
     }
 
     let svg = args.out.join("scenario.svg");
@@ -199,13 +259,26 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     report.insert("mission".into(), serde_json::to_value(&status.mission)?);
     report.extend(phase_sections(&status));
     let report_path = args.out.join("report.json");
-    std::fs::write(&report_path, serde_json::to_string_pretty(&serde_json::Value::Object(report))?)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", report_path.display()))?;
+    std::fs::write(
+        &report_path,
+        serde_json::to_string_pretty(&serde_json::Value::Object(report))?,
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", report_path.display()))?;
     for r in &status.mission.phases {
         if let PhaseState::NotRun(why) = &r.state {
-            println!("{} phase {:<10} not run: {why}", elapsed(t0), r.phase.as_str());
+            println!(
+                "{} phase {:<10} not run: {why}",
+                elapsed(t0),
+                r.phase.as_str()
+            );
         }
     }
-    println!("{} done: report {}, plot {}, logs {}", elapsed(t0), report_path.display(), svg.display(), logs.display());
+    println!(
+        "{} done: report {}, plot {}, logs {}",
+        elapsed(t0),
+        report_path.display(),
+        svg.display(),
+        logs.display()
+    );
     Ok(())
 }

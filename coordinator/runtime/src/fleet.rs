@@ -35,10 +35,22 @@ impl FleetBook {
         let agents = expected
             .into_iter()
             .map(|(id, kind)| {
-                (id, Agent { expected_kind: Some(kind), online: false, last_status: None, last_status_ms: None, since_ms: 0 })
+                (
+                    id,
+                    Agent {
+                        expected_kind: Some(kind),
+                        online: false,
+                        last_status: None,
+                        last_status_ms: None,
+                        since_ms: 0,
+                    },
+                )
             })
             .collect();
-        Self { agents, dropped: DropCounters::default() }
+        Self {
+            agents,
+            dropped: DropCounters::default(),
+        }
     }
 
     fn entry(&mut self, id: &AgentId) -> &mut Agent {
@@ -52,30 +64,50 @@ impl FleetBook {
     }
 
     /// The agent's liveliness token appeared (`true`) or went away (`false`).
-    pub fn set_presence(&mut self, id: &AgentId, online: bool, now_ms: u64) -> Option<PresenceChange> {
+    pub fn set_presence(
+        &mut self,
+        id: &AgentId,
+        online: bool,
+        now_ms: u64,
+    ) -> Option<PresenceChange> {
         let a = self.entry(id);
         if a.online == online {
             return None;
         }
         a.online = online;
         a.since_ms = now_ms;
-        Some(if online { PresenceChange::Joined(id.clone()) } else { PresenceChange::Left(id.clone()) })
+        Some(if online {
+            PresenceChange::Joined(id.clone())
+        } else {
+            PresenceChange::Left(id.clone())
+        })
     }
 
     /// A decoded status from the agent's status key. A status whose agent field disagrees with
     /// the key, or whose kind disagrees with the fleet file, or an older sequence number than
     /// the one held, is refused and counted.
-    pub fn record_status(&mut self, key_agent: &AgentId, status: AgentStatus, now_ms: u64) -> Result<(), String> {
+    pub fn record_status(
+        &mut self,
+        key_agent: &AgentId,
+        status: AgentStatus,
+        now_ms: u64,
+    ) -> Result<(), String> {
         if &status.agent != key_agent {
             self.dropped.status += 1;
-            return Err(format!("status for {} published on {key_agent}'s key", status.agent));
+            return Err(format!(
+                "status for {} published on {key_agent}'s key",
+                status.agent
+            ));
         }
         let a = self.entry(key_agent);
-        if let Some(kind) = a.expected_kind {
-            if kind != status.kind {
-                self.dropped.status += 1;
-                return Err(format!("{key_agent} reports kind {} but the fleet file says {kind}", status.kind));
-            }
+        if let Some(kind) = a.expected_kind
+            && kind != status.kind
+        {
+            self.dropped.status += 1;
+            return Err(format!(
+                "{key_agent} reports kind {} but the fleet file says {kind}",
+                status.kind
+            ));
         }
         if let Some(prev) = &a.last_status {
             // Out of order within one incarnation, or from an older process: keep what we have.
@@ -143,7 +175,11 @@ mod tests {
             task_epoch: 0,
             progress: 0.0,
             battery: 1.0,
-            pose: Pose { enu: Enu::default(), geo: GeoPoint::new(0.0, 0.0, 0.0), yaw_deg: 0.0 },
+            pose: Pose {
+                enu: Enu::default(),
+                geo: GeoPoint::new(0.0, 0.0, 0.0),
+                yaw_deg: 0.0,
+            },
             speed_mps: 0.0,
             map_version: None,
             held_events: 0,
@@ -156,13 +192,19 @@ mod tests {
         let a = AgentId::new("ugv-1").unwrap();
         let mut book = FleetBook::new([(a.clone(), VehicleKind::Ugv4ws)]);
         assert_eq!(book.expected_online(), (0, 1));
-        assert_eq!(book.set_presence(&a, true, 10), Some(PresenceChange::Joined(a.clone())));
+        assert_eq!(
+            book.set_presence(&a, true, 10),
+            Some(PresenceChange::Joined(a.clone()))
+        );
         assert_eq!(book.set_presence(&a, true, 11), None);
         book.record_status(&a, status("ugv-1", 1), 100).unwrap();
         let e = book.entries(350);
         assert_eq!(e[0].age_ms, Some(250));
         assert!(e[0].online);
-        assert_eq!(book.set_presence(&a, false, 400), Some(PresenceChange::Left(a.clone())));
+        assert_eq!(
+            book.set_presence(&a, false, 400),
+            Some(PresenceChange::Left(a.clone()))
+        );
         assert!(!book.is_online(&a));
     }
 

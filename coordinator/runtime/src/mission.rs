@@ -7,10 +7,16 @@ use vigna_wire::messages::{MissionStatus, Phase, PhaseReport, PhaseState, TaskCo
 /// Why a phase does not run in this build. Each names the issue that brings it.
 pub fn unavailable_reason(phase: Phase) -> &'static str {
     match phase {
-        Phase::Survey => "survey planning and the fixed-wing flight are not in this build yet (issue 3)",
-        Phase::MapBuild => "the map-build pipeline is not in this build yet (issue 4); agents hold the prior map (boundary and terrain only)",
+        Phase::Survey => {
+            "survey planning and the fixed-wing flight are not in this build yet (issue 3)"
+        }
+        Phase::MapBuild => {
+            "the map-build pipeline is not in this build yet (issue 4); agents hold the prior map (boundary and terrain only)"
+        }
         Phase::Allocation => "task allocation is not in this build yet (issue 7)",
-        Phase::InField => "in-field planning and control are not in this build yet (issues 5 and 6)",
+        Phase::InField => {
+            "in-field planning and control are not in this build yet (issues 5 and 6)"
+        }
     }
 }
 
@@ -23,7 +29,14 @@ pub struct Mission {
 
 impl Mission {
     pub fn new(fleet: FleetId, scenario: &str) -> Self {
-        let phases = Phase::ALL.iter().map(|&phase| PhaseReport { phase, state: PhaseState::Pending, progress: 0.0 }).collect();
+        let phases = Phase::ALL
+            .iter()
+            .map(|&phase| PhaseReport {
+                phase,
+                state: PhaseState::Pending,
+                progress: 0.0,
+            })
+            .collect();
         Self {
             status: MissionStatus {
                 fleet,
@@ -87,12 +100,20 @@ impl Mission {
 
     /// The first phase still pending, in order.
     pub fn next_pending(&self) -> Option<Phase> {
-        self.status.phases.iter().find(|r| r.state == PhaseState::Pending).map(|r| r.phase)
+        self.status
+            .phases
+            .iter()
+            .find(|r| r.state == PhaseState::Pending)
+            .map(|r| r.phase)
     }
 
     /// Marks the mission finished once no phase is pending or running.
     pub fn finish_if_concluded(&mut self, now_ms: u64) -> bool {
-        let open = self.status.phases.iter().any(|r| matches!(r.state, PhaseState::Pending | PhaseState::Running));
+        let open = self
+            .status
+            .phases
+            .iter()
+            .any(|r| matches!(r.state, PhaseState::Pending | PhaseState::Running));
         if !open && !self.status.finished {
             self.status.finished = true;
             self.status.finished_ms = Some(now_ms);

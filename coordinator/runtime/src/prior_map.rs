@@ -7,7 +7,11 @@ use vigna_domain::{Scenario, Terrain, VineyardMap};
 
 /// Samples the scenario's terrain every `cell_m` metres over the boundary's bounding box.
 pub fn prior_map(scenario: &Scenario, version: u64, cell_m: f64) -> VineyardMap {
-    let cell_m = if cell_m.is_finite() && cell_m > 0.0 { cell_m } else { 2.0 };
+    let cell_m = if cell_m.is_finite() && cell_m > 0.0 {
+        cell_m
+    } else {
+        2.0
+    };
     let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
     for p in &scenario.boundary {
         for k in 0..2 {
@@ -20,7 +24,12 @@ pub fn prior_map(scenario: &Scenario, version: u64, cell_m: f64) -> VineyardMap 
     let mut heights = Vec::with_capacity((cols * rows) as usize);
     for j in 0..rows {
         for i in 0..cols {
-            heights.push(scenario.terrain.height(lo[0] + i as f64 * cell_m, lo[1] + j as f64 * cell_m) as f32);
+            heights.push(
+                scenario
+                    .terrain
+                    .height(lo[0] + i as f64 * cell_m, lo[1] + j as f64 * cell_m)
+                    as f32,
+            );
         }
     }
     VineyardMap {
@@ -28,7 +37,13 @@ pub fn prior_map(scenario: &Scenario, version: u64, cell_m: f64) -> VineyardMap 
         source: MapSource::Prior,
         origin: scenario.frame.origin(),
         boundary: scenario.boundary.clone(),
-        terrain: TerrainGrid { origin: lo, cell_m, cols, rows, heights },
+        terrain: TerrainGrid {
+            origin: lo,
+            cell_m,
+            cols,
+            rows,
+            heights,
+        },
         rows: vec![],
         virtual_obstacles: vec![],
         turning_areas: vec![],

@@ -44,7 +44,13 @@ impl ChildGroup {
     }
 
     /// Starts `program args`, its stdout and stderr in `log_dir/NAME.log`.
-    pub fn spawn(&mut self, name: &str, program: &Path, args: &[String], log_dir: &Path) -> std::io::Result<&mut Proc> {
+    pub fn spawn(
+        &mut self,
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log_dir: &Path,
+    ) -> std::io::Result<&mut Proc> {
         std::fs::create_dir_all(log_dir)?;
         let log = log_dir.join(format!("{name}.log"));
         let out = File::create(&log)?;
@@ -56,8 +62,14 @@ impl ChildGroup {
             .stdout(out)
             .stderr(err)
             .spawn()
-            .map_err(|e| std::io::Error::new(e.kind(), format!("cannot start {}: {e}", program.display())))?;
-        self.procs.push(Proc { name: name.to_owned(), child, log });
+            .map_err(|e| {
+                std::io::Error::new(e.kind(), format!("cannot start {}: {e}", program.display()))
+            })?;
+        self.procs.push(Proc {
+            name: name.to_owned(),
+            child,
+            log,
+        });
         let last = self.procs.len() - 1;
         Ok(&mut self.procs[last])
     }
@@ -68,7 +80,9 @@ impl ChildGroup {
 
     /// The first process that exited, with its status.
     pub fn first_exited(&mut self) -> Option<(String, ExitStatus)> {
-        self.procs.iter_mut().find_map(|p| p.exited().map(|s| (p.name.clone(), s)))
+        self.procs
+            .iter_mut()
+            .find_map(|p| p.exited().map(|s| (p.name.clone(), s)))
     }
 
     /// SIGTERM to every process still running, then SIGKILL after `grace`. Returns the names of
@@ -108,13 +122,17 @@ impl Drop for ChildGroup {
 
 /// A free TCP port on 127.0.0.1 (bound then released; good enough on a test machine).
 pub fn free_port() -> std::io::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
 }
 
 /// The directory holding this executable, where `vigna` and `vigna-agent` are built side by side.
 pub fn sibling_binary(name: &str) -> std::io::Result<PathBuf> {
     let exe = std::env::current_exe()?;
-    let dir = exe.parent().ok_or_else(|| std::io::Error::other("the executable has no directory"))?;
+    let dir = exe
+        .parent()
+        .ok_or_else(|| std::io::Error::other("the executable has no directory"))?;
     let path = dir.join(name);
     if path.is_file() {
         Ok(path)

@@ -10,7 +10,9 @@ use anyhow::Context as _;
 use tracing::{debug, info, warn};
 use vigna_domain::{AgentId, Scenario, VineyardMap};
 use vigna_net::{Clock, reply};
-use vigna_wire::messages::{AgentEvent, AgentStatus, EventBody, FleetStatus, MapResource, PhaseState};
+use vigna_wire::messages::{
+    AgentEvent, AgentStatus, EventBody, FleetStatus, MapResource, PhaseState,
+};
 use vigna_wire::{AgentKey, FleetKeys, MapSelector, decode, encode, map_hash};
 use zenoh::query::Query;
 use zenoh::sample::{Sample, SampleKind};
@@ -32,7 +34,7 @@ enum Event {
     StatusQuery(Query),
     MapQuery(Query),
     Status(Sample),
-    AgentEvent(Sample),
+    AgentReport(Sample),
     Liveliness(Sample),
     Tick,
     Shutdown,
@@ -53,7 +55,7 @@ struct State {
 
 fn log_drop(count: u64, what: &str, key: &str, why: &str) {
     // The first few and then every hundredth, so a flood cannot drown the log.
-    if count <= 5 || count % 100 == 0 {
+    if count <= 5 || count.is_multiple_of(100) {
         warn!(key, total = count, "dropped {what}: {why}");
     }
 }
@@ -77,7 +79,12 @@ impl State {
 
     fn publish_map(&mut self, map: VineyardMap) {
         let hash = map_hash(&map);
-        info!(version = map.version, rows = map.rows.len(), hash = &hash[..12], "map published");
+        info!(
+            version = map.version,
+            rows = map.rows.len(),
+            hash = &hash[..12],
+            "map published"
+        );
         self.mission.set_map(map.version, hash.clone());
         self.maps.push(MapResource { hash, map });
     }
@@ -86,7 +93,12 @@ impl State {
         let key = sample.key_expr().as_str();
         let Some((agent, AgentKey::Status)) = self.keys.parse_agent_key(key) else {
             self.book.dropped.other += 1;
-            return log_drop(self.book.dropped.other, "sample", key, "not an agent status key");
+            return log_drop(
+                self.book.dropped.other,
+                "sample",
+                key,
+                "not an agent status key",
+            );
         };
         if sample.kind() == SampleKind::Delete {
             return;
@@ -110,14 +122,24 @@ impl State {
             Some((agent, AgentKey::Events)) => agent,
             _ => {
                 self.book.dropped.other += 1;
-                return log_drop(self.book.dropped.other, "sample", key, "not an agent events key");
+                return log_drop(
+                    self.book.dropped.other,
+                    "sample",
+                    key,
+                    "not an agent events key",
+                );
             }
         };
         let event = match decode::<AgentEvent>(&sample.payload().to_bytes()) {
             Ok(e) if e.agent == agent => e,
             Ok(e) => {
                 self.book.dropped.events += 1;
-                return log_drop(self.book.dropped.events, "event", key, &format!("event from {} on {agent}'s key", e.agent));
+                return log_drop(
+                    self.book.dropped.events,
+                    "event",
+                    key,
+                    &format!("event from {} on {agent}'s key", e.agent),
+                );
             }
             Err(e) => {
                 self.book.dropped.events += 1;
@@ -141,7 +163,10 @@ impl State {
         let Some((agent, AgentKey::Alive)) = self.keys.parse_agent_key(key) else {
             return debug!(key, "liveliness token outside the agent key space ignored");
         };
-        match self.book.set_presence(&agent, sample.kind() == SampleKind::Put, now_ms) {
+        match self
+            .book
+            .set_presence(&agent, sample.kind() == SampleKind::Put, now_ms)
+        {
             Some(PresenceChange::Joined(a)) => info!(agent = %a, "agent online"),
             Some(PresenceChange::Left(a)) => warn!(agent = %a, "agent offline"),
             None => {}
@@ -165,10 +190,20 @@ impl State {
             self.mission.start(now_ms);
         }
         while let Some(phase) = self.mission.next_pending() {
-            info!(phase = phase.as_str(), "phase not run: {}", unavailable_reason(phase));
-            self.mission.set_phase(phase, PhaseState::NotRun(unavailable_reason(phase).into()), 0.0);
+            info!(
+                phase = phase.as_str(),
+                "phase not run: {}",
+                unavailable_reason(phase)
+            );
+            self.mission.set_phase(
+                phase,
+                PhaseState::NotRun(unavailable_reason(phase).into()),
+                0.0,
+            );
         }
-        if self.mission.finish_if_concluded(now_ms) && self.published_revision != Some(self.mission.revision()) {
+        if self.mission.finish_if_concluded(now_ms)
+            && self.published_revision != Some(self.mission.revision())
+        {
             info!("mission finished");
         }
     }
@@ -183,12 +218,36 @@ pub async fn run(
 ) -> anyhow::Result<()> {
     let keys = FleetKeys::new(&setup.fleet.fleet);
     let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
-    let mission_q = session.declare_queryable(keys.mission()).await.map_err(z).context("declaring the mission queryable")?;
-    let status_q = session.declare_queryable(keys.status()).await.map_err(z).context("declaring the status queryable")?;
-    let map_q = session.declare_queryable(keys.map_any()).complete(true).await.map_err(z).context("declaring the map queryable")?;
-    let status_sub = session.declare_subscriber(keys.every_agent(AgentKey::Status)).await.map_err(z)?;
-    let events_sub = session.declare_subscriber(keys.every_agent(AgentKey::Events)).await.map_err(z)?;
-    let alive_sub = session.liveliness().declare_subscriber(keys.every_agent(AgentKey::Alive)).history(true).await.map_err(z)?;
+    let mission_q = session
+        .declare_queryable(keys.mission())
+        .await
+        .map_err(z)
+        .context("declaring the mission queryable")?;
+    let status_q = session
+        .declare_queryable(keys.status())
+        .await
+        .map_err(z)
+        .context("declaring the status queryable")?;
+    let map_q = session
+        .declare_queryable(keys.map_any())
+        .complete(true)
+        .await
+        .map_err(z)
+        .context("declaring the map queryable")?;
+    let status_sub = session
+        .declare_subscriber(keys.every_agent(AgentKey::Status))
+        .await
+        .map_err(z)?;
+    let events_sub = session
+        .declare_subscriber(keys.every_agent(AgentKey::Events))
+        .await
+        .map_err(z)?;
+    let alive_sub = session
+        .liveliness()
+        .declare_subscriber(keys.every_agent(AgentKey::Alive))
+        .history(true)
+        .await
+        .map_err(z)?;
 
     let now = clock.now_ms();
     let expected = setup.fleet.vehicles.iter().map(|v| (v.id.clone(), v.kind));
@@ -215,7 +274,7 @@ pub async fn run(
             q = status_q.recv_async() => q.map(Event::StatusQuery).unwrap_or(Event::Shutdown),
             q = map_q.recv_async() => q.map(Event::MapQuery).unwrap_or(Event::Shutdown),
             s = status_sub.recv_async() => s.map(Event::Status).unwrap_or(Event::Shutdown),
-            s = events_sub.recv_async() => s.map(Event::AgentEvent).unwrap_or(Event::Shutdown),
+            s = events_sub.recv_async() => s.map(Event::AgentReport).unwrap_or(Event::Shutdown),
             s = alive_sub.recv_async() => s.map(Event::Liveliness).unwrap_or(Event::Shutdown),
             _ = ticker.tick() => Event::Tick,
             () = &mut shutdown => Event::Shutdown,
@@ -233,7 +292,7 @@ pub async fn run(
                 }
             }
             Event::Status(s) => state.on_status(&s, now),
-            Event::AgentEvent(s) => state.on_event(&s),
+            Event::AgentReport(s) => state.on_event(&s),
             Event::Liveliness(s) => state.on_liveliness(&s, now),
             Event::Tick => state.tick(now),
             Event::Shutdown => break,

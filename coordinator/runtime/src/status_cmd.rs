@@ -19,7 +19,11 @@ pub struct StatusArgs {
 pub fn render_table(s: &FleetStatus) -> String {
     let m = &s.mission;
     let mut out = String::new();
-    let phase = m.phase.map_or(if m.finished { "finished" } else { "waiting" }, |p| p.as_str());
+    let phase = m
+        .phase
+        .map_or(if m.finished { "finished" } else { "waiting" }, |p| {
+            p.as_str()
+        });
     out.push_str(&format!(
         "fleet {}  scenario {}  phase {}  map v{}  tasks {}/{} done, {} failed  dropped payloads: status {}, events {}, other {}\n",
         m.fleet,
@@ -45,7 +49,16 @@ pub fn render_table(s: &FleetStatus) -> String {
     }
     out.push_str(&format!(
         "{:<10} {:<11} {:<8} {:<9} {:<10} {:>5} {:>5} {:>22} {:>6} {:>7}\n",
-        "AGENT", "KIND", "ONLINE", "STATE", "TASK", "PROG", "BATT", "POSITION (E, N, U) m", "MAP", "AGE"
+        "AGENT",
+        "KIND",
+        "ONLINE",
+        "STATE",
+        "TASK",
+        "PROG",
+        "BATT",
+        "POSITION (E, N, U) m",
+        "MAP",
+        "AGE"
     ));
     for a in &s.agents {
         let (kind, state, task, prog, batt, pos, map) = match &a.last_status {
@@ -55,12 +68,25 @@ pub fn render_table(s: &FleetStatus) -> String {
                 st.task.as_ref().map_or("-".into(), |t| t.to_string()),
                 format!("{:.0}%", st.progress * 100.0),
                 format!("{:.0}%", st.battery * 100.0),
-                format!("{:.1}, {:.1}, {:.1}", st.pose.enu.east, st.pose.enu.north, st.pose.enu.up),
+                format!(
+                    "{:.1}, {:.1}, {:.1}",
+                    st.pose.enu.east, st.pose.enu.north, st.pose.enu.up
+                ),
                 st.map_version.map_or("-".into(), |v| format!("v{v}")),
             ),
-            None => ("?".into(), "-".into(), "-".into(), "-".into(), "-".into(), "-".into(), "-".into()),
+            None => (
+                "?".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+                "-".into(),
+            ),
         };
-        let age = a.age_ms.map_or("-".into(), |ms| format!("{:.1}s", ms as f64 / 1000.0));
+        let age = a
+            .age_ms
+            .map_or("-".into(), |ms| format!("{:.1}s", ms as f64 / 1000.0));
         out.push_str(&format!(
             "{:<10} {:<11} {:<8} {:<9} {:<10} {:>5} {:>5} {:>22} {:>6} {:>7}\n",
             a.agent.as_str(),
@@ -80,12 +106,26 @@ pub fn render_table(s: &FleetStatus) -> String {
 
 /// Runs the command; the error is the one line the operator sees.
 pub async fn run(args: StatusArgs) -> anyhow::Result<()> {
-    let spec = SessionSpec { connect: vec![args.connect.clone()], ..Default::default() };
+    let spec = SessionSpec {
+        connect: vec![args.connect.clone()],
+        ..Default::default()
+    };
     let config = build_config(profiles::CLIENT, &spec)?;
     let session = tokio::time::timeout(args.timeout + Duration::from_secs(1), open(config))
         .await
-        .map_err(|_| anyhow::anyhow!("no zenoh router at {} answered within {:?}", args.connect, args.timeout))?
-        .map_err(|_| anyhow::anyhow!("no zenoh router answered at {} (is the coordinator running?)", args.connect))?;
+        .map_err(|_| {
+            anyhow::anyhow!(
+                "no zenoh router at {} answered within {:?}",
+                args.connect,
+                args.timeout
+            )
+        })?
+        .map_err(|_| {
+            anyhow::anyhow!(
+                "no zenoh router answered at {} (is the coordinator running?)",
+                args.connect
+            )
+        })?;
     let key = FleetKeys::new(&args.fleet).status();
     let result = loop {
         match get_one::<FleetStatus>(&session, &key, args.timeout).await {

@@ -42,7 +42,11 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
         Some(p) => {
             let b = vigna_survey::geojson_boundary::boundary_from_geojson(&read(p)?)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            let first = b.lat_lon.first().copied().ok_or_else(|| anyhow::anyhow!("{}: empty boundary", p.display()))?;
+            let first = b
+                .lat_lon
+                .first()
+                .copied()
+                .ok_or_else(|| anyhow::anyhow!("{}: empty boundary", p.display()))?;
             let frame = LocalFrame::new(GeoPoint::new(first[0], first[1], 0.0));
             let ring = b.lat_lon.iter().map(|&[lat, lon]| {
                 let e = frame.to_enu(GeoPoint::new(lat, lon, 0.0));
@@ -52,7 +56,13 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
         }
         None => (scenario.frame, scenario.boundary.clone(), false),
     };
-    let terrain = |e: f64, n: f64| if flat { 0.0 } else { scenario.terrain.height(e, n) };
+    let terrain = |e: f64, n: f64| {
+        if flat {
+            0.0
+        } else {
+            scenario.terrain.height(e, n)
+        }
+    };
     let mut req = SurveyRequest::new(&boundary, &terrain);
     req.altitude = match (args.gsd, args.agl) {
         (Some(_), Some(_)) => anyhow::bail!("give --gsd or --agl, not both"),
@@ -62,7 +72,11 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
     };
     req.front_overlap_pct = args.overlap;
     req.side_overlap_pct = args.sidelap;
-    let home = if flat { boundary.first().copied().unwrap_or_default() } else { scenario.spec.home };
+    let home = if flat {
+        boundary.first().copied().unwrap_or_default()
+    } else {
+        scenario.spec.home
+    };
     req.start_near = Some(home);
     let plan = plan_survey(&req)?;
     let origin_alt = frame.origin().alt_m;
@@ -71,7 +85,11 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
         (g.lat_deg, g.lon_deg, a)
     };
     let mut opts = MissionOptions::new(home, terrain(home[0], home[1]));
-    opts.altitude_frame = if args.amsl { AltitudeFrame::Amsl } else { AltitudeFrame::Terrain };
+    opts.altitude_frame = if args.amsl {
+        AltitudeFrame::Amsl
+    } else {
+        AltitudeFrame::Terrain
+    };
     let m = mission::mission_from_plan(&plan, &opts, &to_geo)?;
     write(&args.out, &mission::to_wpl(&m)?)?;
     if let Some(p) = &args.plan {
@@ -87,24 +105,49 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
         );
         println!(
             "  {:.1} m above ground for {:.3} m/px; footprint {:.0} × {:.0} m; spacing {:.1} m; trigger every {:.1} m",
-            f.agl_m, f.gsd_m, f.footprint_across_m, f.footprint_along_m, f.spacing_m, f.trigger_distance_m
+            f.agl_m,
+            f.gsd_m,
+            f.footprint_across_m,
+            f.footprint_along_m,
+            f.spacing_m,
+            f.trigger_distance_m
         );
         println!(
             "  speed ≤ {:.1} m/s for {:.0} % front overlap; cruise {:.1} m/s gives {:.1} %; AGL error ≤ {:.2} m (tolerance {:.1})",
-            f.speed_max_mps, args.overlap, plan.cruise_speed_mps, plan.front_overlap_pct_at_cruise, f.agl_error_max_m, f.agl_tolerance_m
+            f.speed_max_mps,
+            args.overlap,
+            plan.cruise_speed_mps,
+            plan.front_overlap_pct_at_cruise,
+            f.agl_error_max_m,
+            f.agl_tolerance_m
         );
         if flat {
-            println!("  note: no terrain model for a GeoJSON boundary: the ground is taken as flat");
+            println!(
+                "  note: no terrain model for a GeoJSON boundary: the ground is taken as flat"
+            );
         }
-        println!("  wrote {} ({} items){}", args.out.display(), m.items.len(), args.plan.as_ref().map_or(String::new(), |p| format!(" and {}", p.display())));
+        println!(
+            "  wrote {} ({} items){}",
+            args.out.display(),
+            m.items.len(),
+            args.plan
+                .as_ref()
+                .map_or(String::new(), |p| format!(" and {}", p.display()))
+        );
     }
     Ok(())
 }
 
 pub fn show(file: &Path, json: bool) -> anyhow::Result<()> {
-    let m = mission::parse_mission(&read(file)?).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    let m = mission::parse_mission(&read(file)?)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "summary": m.summary(), "items": m.sequence() }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "summary": m.summary(), "items": m.sequence() })
+            )?
+        );
     } else {
         print!("{}", m.summary());
         for it in m.sequence() {

@@ -22,7 +22,11 @@ pub struct GeoPoint {
 
 impl GeoPoint {
     pub fn new(lat_deg: f64, lon_deg: f64, alt_m: f64) -> Self {
-        Self { lat_deg, lon_deg, alt_m }
+        Self {
+            lat_deg,
+            lon_deg,
+            alt_m,
+        }
     }
 
     /// True when the latitude and longitude are finite and in range.
@@ -59,7 +63,11 @@ impl GeoPoint {
             h = r / lat.cos() - n;
             lat = z.atan2(r * (1.0 - WGS84_E2 * n / (n + h)));
         }
-        Self { lat_deg: lat.to_degrees(), lon_deg: lon.to_degrees(), alt_m: h }
+        Self {
+            lat_deg: lat.to_degrees(),
+            lon_deg: lon.to_degrees(),
+            alt_m: h,
+        }
     }
 }
 
@@ -94,7 +102,11 @@ impl LocalFrame {
         Self {
             origin,
             origin_ecef: origin.to_ecef(),
-            axes: [[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]],
+            axes: [
+                [-so, co, 0.0],
+                [-sl * co, -sl * so, cl],
+                [cl * co, cl * so, sl],
+            ],
         }
     }
 
@@ -104,9 +116,17 @@ impl LocalFrame {
 
     pub fn to_enu(&self, p: GeoPoint) -> Enu {
         let e = p.to_ecef();
-        let d = [e[0] - self.origin_ecef[0], e[1] - self.origin_ecef[1], e[2] - self.origin_ecef[2]];
+        let d = [
+            e[0] - self.origin_ecef[0],
+            e[1] - self.origin_ecef[1],
+            e[2] - self.origin_ecef[2],
+        ];
         let dot = |a: [f64; 3]| a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
-        Enu { east: dot(self.axes[0]), north: dot(self.axes[1]), up: dot(self.axes[2]) }
+        Enu {
+            east: dot(self.axes[0]),
+            north: dot(self.axes[1]),
+            up: dot(self.axes[2]),
+        }
     }
 
     pub fn to_geo(&self, p: Enu) -> GeoPoint {
@@ -149,9 +169,16 @@ mod tests {
         for (lat, lon, alt, e, n, u) in reference {
             let p = f.to_enu(GeoPoint::new(lat, lon, alt));
             let err = ((p.east - e).powi(2) + (p.north - n).powi(2) + (p.up - u).powi(2)).sqrt();
-            assert!(err < 0.01, "{lat},{lon}: {p:?} vs ({e}, {n}, {u}), error {err} m");
+            assert!(
+                err < 0.01,
+                "{lat},{lon}: {p:?} vs ({e}, {n}, {u}), error {err} m"
+            );
             let back = f.to_geo(Enu::new(e, n, u));
-            assert!((back.lat_deg - lat).abs() < 1e-7 && (back.lon_deg - lon).abs() < 1e-7 && (back.alt_m - alt).abs() < 0.01);
+            assert!(
+                (back.lat_deg - lat).abs() < 1e-7
+                    && (back.lon_deg - lon).abs() < 1e-7
+                    && (back.alt_m - alt).abs() < 0.01
+            );
         }
     }
 
@@ -159,7 +186,12 @@ mod tests {
     fn round_trip_over_a_kilometre_is_sub_centimetre() {
         let o = GeoPoint::new(44.6153, 7.9253, 280.0);
         let f = LocalFrame::new(o);
-        for &(e, n, u) in &[(1000.0, 0.0, 0.0), (-700.0, 700.0, 30.0), (0.0, -1000.0, -15.0), (120.0, 60.0, 150.0)] {
+        for &(e, n, u) in &[
+            (1000.0, 0.0, 0.0),
+            (-700.0, 700.0, 30.0),
+            (0.0, -1000.0, -15.0),
+            (120.0, 60.0, 150.0),
+        ] {
             let p = Enu::new(e, n, u);
             let q = f.to_enu(f.to_geo(p));
             let err = ((q.east - e).powi(2) + (q.north - n).powi(2) + (q.up - u).powi(2)).sqrt();

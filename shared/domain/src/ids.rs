@@ -15,8 +15,15 @@ pub enum IdError {
     Empty { kind: &'static str },
     #[error("{kind} id {id:?} is longer than 63 characters")]
     TooLong { kind: &'static str, id: String },
-    #[error("{kind} id {id:?} has {bad:?} at position {at}: only lowercase letters, digits and '-' are allowed")]
-    BadChar { kind: &'static str, id: String, bad: char, at: usize },
+    #[error(
+        "{kind} id {id:?} has {bad:?} at position {at}: only lowercase letters, digits and '-' are allowed"
+    )]
+    BadChar {
+        kind: &'static str,
+        id: String,
+        bad: char,
+        at: usize,
+    },
     #[error("{kind} id {id:?} must start with a letter or a digit")]
     LeadingDash { kind: &'static str, id: String },
 }
@@ -26,13 +33,28 @@ fn check(kind: &'static str, id: &str) -> Result<(), IdError> {
         return Err(IdError::Empty { kind });
     }
     if id.len() > 63 {
-        return Err(IdError::TooLong { kind, id: id.to_owned() });
+        return Err(IdError::TooLong {
+            kind,
+            id: id.to_owned(),
+        });
     }
-    if let Some((at, bad)) = id.chars().enumerate().find(|(_, c)| !(c.is_ascii_lowercase() || c.is_ascii_digit() || *c == '-')) {
-        return Err(IdError::BadChar { kind, id: id.to_owned(), bad, at });
+    if let Some((at, bad)) = id
+        .chars()
+        .enumerate()
+        .find(|(_, c)| !(c.is_ascii_lowercase() || c.is_ascii_digit() || *c == '-'))
+    {
+        return Err(IdError::BadChar {
+            kind,
+            id: id.to_owned(),
+            bad,
+            at,
+        });
     }
     if id.starts_with('-') {
-        return Err(IdError::LeadingDash { kind, id: id.to_owned() });
+        return Err(IdError::LeadingDash {
+            kind,
+            id: id.to_owned(),
+        });
     }
     Ok(())
 }
@@ -112,7 +134,9 @@ mod tests {
     fn accepts_plain_ids_and_refuses_metacharacters() {
         assert!(AgentId::new("ugv-1").is_ok());
         assert!(FleetId::new("demo").is_ok());
-        for bad in ["", "UGV", "a/b", "a*", "$x", "a@b", "q?", "a b", "-x", "é", "a#b"] {
+        for bad in [
+            "", "UGV", "a/b", "a*", "$x", "a@b", "q?", "a b", "-x", "é", "a#b",
+        ] {
             assert!(AgentId::new(bad).is_err(), "{bad:?} accepted");
         }
         let e = AgentId::new("ugv/1").unwrap_err().to_string();

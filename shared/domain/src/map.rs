@@ -30,7 +30,10 @@ pub struct TerrainGrid {
 impl TerrainGrid {
     /// Bilinear height at an ENU position, clamped to the grid's edge; `None` for an empty grid.
     pub fn height(&self, east: f64, north: f64) -> Option<f64> {
-        if self.cols == 0 || self.rows == 0 || self.heights.len() != (self.cols * self.rows) as usize {
+        if self.cols == 0
+            || self.rows == 0
+            || self.heights.len() != (self.cols * self.rows) as usize
+        {
             return None;
         }
         let fx = ((east - self.origin[0]) / self.cell_m).clamp(0.0, (self.cols - 1) as f64);
@@ -88,7 +91,9 @@ impl OccupancyGrid {
         if cx < 0.0 || cy < 0.0 || cx >= self.cols as f64 || cy >= self.rows as f64 {
             return None;
         }
-        self.cells.get(cy as usize * self.cols as usize + cx as usize).copied()
+        self.cells
+            .get(cy as usize * self.cols as usize + cx as usize)
+            .copied()
     }
 }
 

@@ -29,7 +29,10 @@ pub fn validate_simple_polygon(ring: &[[f64; 2]]) -> Result<Vec<[f64; 2]>, Polyg
     if ring.is_empty() {
         return Err(PolygonError::Empty);
     }
-    if let Some(i) = ring.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+    if let Some(i) = ring
+        .iter()
+        .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+    {
         return Err(PolygonError::NonFinite(i));
     }
     let mut pts: Vec<[f64; 2]> = Vec::with_capacity(ring.len());
@@ -60,10 +63,13 @@ pub fn validate_simple_polygon(ring: &[[f64; 2]]) -> Result<Vec<[f64; 2]>, Polyg
 /// Shoelace area, positive for counter-clockwise rings.
 pub fn signed_area(ring: &[[f64; 2]]) -> f64 {
     let n = ring.len();
-    (0..n).map(|i| {
-        let (a, b) = (ring[i], ring[(i + 1) % n]);
-        a[0] * b[1] - b[0] * a[1]
-    }).sum::<f64>() / 2.0
+    (0..n)
+        .map(|i| {
+            let (a, b) = (ring[i], ring[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f64>()
+        / 2.0
 }
 
 /// True when `p` lies strictly inside the ring.
@@ -72,7 +78,9 @@ pub fn contains(ring: &[[f64; 2]], p: [f64; 2]) -> bool {
 }
 
 pub fn polyline_length(line: &[[f64; 2]]) -> f64 {
-    line.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum()
+    line.windows(2)
+        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+        .sum()
 }
 
 /// The point at arc length `s` along a polyline, clamped to its ends.
@@ -82,7 +90,10 @@ pub fn point_at(line: &[[f64; 2]], s: f64) -> [f64; 2] {
         let d = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
         if left <= d && d > 0.0 {
             let t = left / d;
-            return [w[0][0] + t * (w[1][0] - w[0][0]), w[0][1] + t * (w[1][1] - w[0][1])];
+            return [
+                w[0][0] + t * (w[1][0] - w[0][0]),
+                w[0][1] + t * (w[1][1] - w[0][1]),
+            ];
         }
         left -= d;
     }
@@ -96,12 +107,24 @@ mod tests {
     #[test]
     fn refuses_bad_rings_and_orients_good_ones() {
         assert_eq!(validate_simple_polygon(&[]), Err(PolygonError::Empty));
-        assert_eq!(validate_simple_polygon(&[[0.0, 0.0], [1.0, 0.0], [0.0, 0.0]]), Err(PolygonError::TooFewVertices(2)));
-        assert_eq!(validate_simple_polygon(&[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]), Err(PolygonError::ZeroArea));
-        assert_eq!(validate_simple_polygon(&[[0.0, 0.0], [f64::NAN, 0.0], [2.0, 1.0]]), Err(PolygonError::NonFinite(1)));
+        assert_eq!(
+            validate_simple_polygon(&[[0.0, 0.0], [1.0, 0.0], [0.0, 0.0]]),
+            Err(PolygonError::TooFewVertices(2))
+        );
+        assert_eq!(
+            validate_simple_polygon(&[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]),
+            Err(PolygonError::ZeroArea)
+        );
+        assert_eq!(
+            validate_simple_polygon(&[[0.0, 0.0], [f64::NAN, 0.0], [2.0, 1.0]]),
+            Err(PolygonError::NonFinite(1))
+        );
         // (A symmetric bow-tie has zero signed area and is refused as such; this one is lopsided.)
         let bowtie = [[0.0, 0.0], [3.0, 3.0], [3.0, 0.0], [0.0, 1.0]];
-        assert!(matches!(validate_simple_polygon(&bowtie), Err(PolygonError::Invalid(_))));
+        assert!(matches!(
+            validate_simple_polygon(&bowtie),
+            Err(PolygonError::Invalid(_))
+        ));
         let cw = [[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]];
         let ok = validate_simple_polygon(&cw).unwrap();
         assert_eq!(ok.len(), 4);

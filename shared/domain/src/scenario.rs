@@ -19,7 +19,10 @@ pub enum ScenarioError {
     #[error("scenario: cannot parse TOML: {0}")]
     Toml(String),
     #[error("scenario: {field}: {problem}")]
-    Invalid { field: &'static str, problem: String },
+    Invalid {
+        field: &'static str,
+        problem: String,
+    },
     #[error("scenario: boundary: {0}")]
     Boundary(#[from] PolygonError),
     #[error("scenario: row {row} reaches outside the boundary at ({east:.1}, {north:.1}) m")]
@@ -38,7 +41,11 @@ pub struct Canopy {
 
 impl Default for Canopy {
     fn default() -> Self {
-        Self { width_m: 0.6, bottom_m: 0.6, top_m: 2.0 }
+        Self {
+            width_m: 0.6,
+            bottom_m: 0.6,
+            top_m: 2.0,
+        }
     }
 }
 
@@ -123,7 +130,8 @@ impl ScenarioSpec {
     }
 
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
-        toml::from_str(text).map_err(|e| ScenarioError::Toml(e.to_string().trim().replace('\n', " ")))
+        toml::from_str(text)
+            .map_err(|e| ScenarioError::Toml(e.to_string().trim().replace('\n', " ")))
     }
 
     pub fn to_toml(&self) -> String {
@@ -185,14 +193,20 @@ impl Scenario {
 
     pub fn build(spec: ScenarioSpec) -> Result<Self, ScenarioError> {
         if !spec.origin.is_valid() {
-            return Err(ScenarioError::Invalid { field: "origin", problem: "latitude/longitude out of range".into() });
+            return Err(ScenarioError::Invalid {
+                field: "origin",
+                problem: "latitude/longitude out of range".into(),
+            });
         }
         let frame = LocalFrame::new(spec.origin);
         let mut boundary = Vec::with_capacity(spec.boundary.len());
         for (i, &[lat, lon]) in spec.boundary.iter().enumerate() {
             let g = GeoPoint::new(lat, lon, spec.origin.alt_m);
             if !g.is_valid() {
-                return Err(ScenarioError::Invalid { field: "boundary", problem: format!("vertex {i} ({lat}, {lon}) is not a valid lat/lon") });
+                return Err(ScenarioError::Invalid {
+                    field: "boundary",
+                    problem: format!("vertex {i} ({lat}, {lon}) is not a valid lat/lon"),
+                });
             }
             let p = frame.to_enu(g);
             boundary.push([p.east, p.north]);
@@ -200,34 +214,66 @@ impl Scenario {
         let boundary = polygon::validate_simple_polygon(&boundary)?;
         let r = &spec.rows;
         let positive = |field: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(ScenarioError::Invalid { field, problem: format!("must be a positive number, got {v}") }) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ScenarioError::Invalid {
+                    field,
+                    problem: format!("must be a positive number, got {v}"),
+                })
+            }
         };
         positive("rows.length_m", r.length_m)?;
         positive("rows.spacing_m", r.spacing_m)?;
         positive("rows.plant_spacing_m", r.plant_spacing_m)?;
         positive("rows.canopy.width_m", r.canopy.width_m)?;
         if r.count == 0 || r.count > 10_000 {
-            return Err(ScenarioError::Invalid { field: "rows.count", problem: format!("must be 1..=10000, got {}", r.count) });
+            return Err(ScenarioError::Invalid {
+                field: "rows.count",
+                problem: format!("must be 1..=10000, got {}", r.count),
+            });
         }
         if !(0.0..1.0).contains(&r.missing_fraction) {
-            return Err(ScenarioError::Invalid { field: "rows.missing_fraction", problem: format!("must be in [0, 1), got {}", r.missing_fraction) });
+            return Err(ScenarioError::Invalid {
+                field: "rows.missing_fraction",
+                problem: format!("must be in [0, 1), got {}", r.missing_fraction),
+            });
         }
         if !(r.canopy.bottom_m >= 0.0 && r.canopy.top_m > r.canopy.bottom_m) {
-            return Err(ScenarioError::Invalid { field: "rows.canopy", problem: "need 0 <= bottom_m < top_m".into() });
+            return Err(ScenarioError::Invalid {
+                field: "rows.canopy",
+                problem: "need 0 <= bottom_m < top_m".into(),
+            });
         }
-        if !(r.bow_m.is_finite() && r.direction_deg.is_finite() && r.center.iter().all(|c| c.is_finite())) {
-            return Err(ScenarioError::Invalid { field: "rows", problem: "direction, centre and bow must be finite".into() });
+        if !(r.bow_m.is_finite()
+            && r.direction_deg.is_finite()
+            && r.center.iter().all(|c| c.is_finite()))
+        {
+            return Err(ScenarioError::Invalid {
+                field: "rows",
+                problem: "direction, centre and bow must be finite".into(),
+            });
         }
         let rows = layout_rows(r);
         for row in &rows {
             for &p in &row.centerline {
                 if !polygon::contains(&boundary, p) {
-                    return Err(ScenarioError::RowOutside { row: row.index, east: p[0], north: p[1] });
+                    return Err(ScenarioError::RowOutside {
+                        row: row.index,
+                        east: p[0],
+                        north: p[1],
+                    });
                 }
             }
         }
         let terrain = SyntheticTerrain::new(spec.terrain.clone());
-        Ok(Self { spec, frame, boundary, terrain, rows })
+        Ok(Self {
+            spec,
+            frame,
+            boundary,
+            terrain,
+            rows,
+        })
     }
 
     /// Ground height (m AMSL) at an ENU position.
@@ -252,19 +298,32 @@ fn layout_rows(r: &RowLayout) -> Vec<VineRow> {
                 // t in [0, 1] along the row; the bow is a parabola, zero at both ends.
                 let along = (t - 0.5) * r.length_m;
                 let lateral = offset + r.bow_m * 4.0 * t * (1.0 - t);
-                [r.center[0] + u[0] * along + v[0] * lateral, r.center[1] + u[1] * along + v[1] * lateral]
+                [
+                    r.center[0] + u[0] * along + v[0] * lateral,
+                    r.center[1] + u[1] * along + v[1] * lateral,
+                ]
             };
-            let centerline: Vec<[f64; 2]> = (0..=pieces).map(|k| at(k as f64 / pieces as f64)).collect();
+            let centerline: Vec<[f64; 2]> =
+                (0..=pieces).map(|k| at(k as f64 / pieces as f64)).collect();
             let length = polygon::polyline_length(&centerline);
             let n_plants = (length / r.plant_spacing_m).floor() as usize + 1;
             let start = (length - (n_plants - 1) as f64 * r.plant_spacing_m) / 2.0;
             let plants = (0..n_plants)
                 .map(|k| {
                     let s = start + k as f64 * r.plant_spacing_m;
-                    Plant { s_m: s, position: polygon::point_at(&centerline, s), present: rng.random::<f64>() >= r.missing_fraction }
+                    Plant {
+                        s_m: s,
+                        position: polygon::point_at(&centerline, s),
+                        present: rng.random::<f64>() >= r.missing_fraction,
+                    }
                 })
                 .collect();
-            VineRow { index: i, centerline, canopy: r.canopy, plants }
+            VineRow {
+                index: i,
+                centerline,
+                canopy: r.canopy,
+                plants,
+            }
         })
         .collect()
 }
@@ -278,13 +337,26 @@ mod tests {
         let s = Scenario::barolo();
         assert_eq!(s.rows.len(), 16);
         for row in &s.rows {
-            assert!((row.length() - 118.0).abs() < 0.5, "row {} is {} m", row.index, row.length());
+            assert!(
+                (row.length() - 118.0).abs() < 0.5,
+                "row {} is {} m",
+                row.index,
+                row.length()
+            );
         }
         let d = |a: [f64; 2], b: [f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
         assert!((d(s.rows[0].centerline[0], s.rows[1].centerline[0]) - 2.5).abs() < 1e-9);
-        let missing = s.rows.iter().flat_map(|r| &r.plants).filter(|p| !p.present).count();
+        let missing = s
+            .rows
+            .iter()
+            .flat_map(|r| &r.plants)
+            .filter(|p| !p.present)
+            .count();
         let total: usize = s.rows.iter().map(|r| r.plants.len()).sum();
-        assert!((0.02..0.09).contains(&(missing as f64 / total as f64)), "{missing}/{total}");
+        assert!(
+            (0.02..0.09).contains(&(missing as f64 / total as f64)),
+            "{missing}/{total}"
+        );
         // Extent about 143 m E-W by 78 m N-S, relief about 30 m.
         let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
         for p in &s.boundary {
@@ -293,9 +365,13 @@ mod tests {
                 hi[k] = hi[k].max(p[k]);
             }
         }
-        assert!((130.0..150.0).contains(&(hi[0] - lo[0])) && (70.0..80.0).contains(&(hi[1] - lo[1])), "{lo:?} {hi:?}");
+        assert!(
+            (130.0..150.0).contains(&(hi[0] - lo[0])) && (70.0..80.0).contains(&(hi[1] - lo[1])),
+            "{lo:?} {hi:?}"
+        );
         let hs: Vec<f64> = s.boundary.iter().map(|p| s.ground(p[0], p[1])).collect();
-        let relief = hs.iter().cloned().fold(f64::MIN, f64::max) - hs.iter().cloned().fold(f64::MAX, f64::min);
+        let relief = hs.iter().cloned().fold(f64::MIN, f64::max)
+            - hs.iter().cloned().fold(f64::MAX, f64::min);
         assert!((24.0..36.0).contains(&relief), "relief {relief}");
         assert!(polygon::contains(&s.boundary, s.spec.home));
     }
@@ -314,12 +390,23 @@ mod tests {
     fn bad_scenarios_are_refused_with_a_reason() {
         let mut spec = ScenarioSpec::barolo();
         spec.rows.length_m = 400.0;
-        assert!(matches!(Scenario::build(spec), Err(ScenarioError::RowOutside { .. })));
+        assert!(matches!(
+            Scenario::build(spec),
+            Err(ScenarioError::RowOutside { .. })
+        ));
         let mut spec = ScenarioSpec::barolo();
         spec.boundary.truncate(2);
-        assert!(matches!(Scenario::build(spec), Err(ScenarioError::Boundary(_))));
+        assert!(matches!(
+            Scenario::build(spec),
+            Err(ScenarioError::Boundary(_))
+        ));
         let mut spec = ScenarioSpec::barolo();
         spec.rows.spacing_m = f64::NAN;
-        assert!(Scenario::build(spec).unwrap_err().to_string().contains("spacing_m"));
+        assert!(
+            Scenario::build(spec)
+                .unwrap_err()
+                .to_string()
+                .contains("spacing_m")
+        );
     }
 }

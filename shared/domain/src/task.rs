@@ -20,7 +20,11 @@ pub enum VehicleKind {
 }
 
 impl VehicleKind {
-    pub const ALL: [VehicleKind; 3] = [VehicleKind::FixedWing, VehicleKind::Ugv4ws, VehicleKind::Quadrotor];
+    pub const ALL: [VehicleKind; 3] = [
+        VehicleKind::FixedWing,
+        VehicleKind::Ugv4ws,
+        VehicleKind::Quadrotor,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -47,7 +51,9 @@ impl FromStr for VehicleKind {
         VehicleKind::ALL
             .into_iter()
             .find(|k| k.as_str() == s)
-            .ok_or_else(|| format!("unknown vehicle kind {s:?}: expected fixed-wing, ugv4ws or quadrotor"))
+            .ok_or_else(|| {
+                format!("unknown vehicle kind {s:?}: expected fixed-wing, ugv4ws or quadrotor")
+            })
     }
 }
 
@@ -86,10 +92,19 @@ pub struct Waypoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum TaskKind {
     /// Fly a survey grid, triggering the camera at `trigger_hz`.
-    Survey { waypoints: Vec<Waypoint>, speed_mps: f64, trigger_hz: f64 },
+    Survey {
+        waypoints: Vec<Waypoint>,
+        speed_mps: f64,
+        trigger_hz: f64,
+    },
     /// Drive or fly one inter-row (between rows `inter_row` and `inter_row + 1` of the map),
     /// optionally only the stretch `[s0, s1]` metres along it.
-    Pass { inter_row: u32, direction: Direction, work: WorkKind, segment: Option<[f64; 2]> },
+    Pass {
+        inter_row: u32,
+        direction: Direction,
+        work: WorkKind,
+        segment: Option<[f64; 2]>,
+    },
 }
 
 /// A unit of work with its id and the vehicles allowed to do it.

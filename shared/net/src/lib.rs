@@ -23,7 +23,11 @@ pub enum NetError {
     #[error("zenoh config {source_name}: {reason}")]
     Config { source_name: String, reason: String },
     #[error("zenoh setting {key}={value}: {reason}")]
-    Patch { key: String, value: String, reason: String },
+    Patch {
+        key: String,
+        value: String,
+        reason: String,
+    },
     #[error("endpoint {endpoint:?}: {reason}")]
     Endpoint { endpoint: String, reason: String },
     #[error("cannot open a zenoh session: {0}")]
@@ -50,15 +54,26 @@ pub struct SessionSpec {
 /// Checks the shape of an endpoint (`proto/address:port`) so a typo fails before zenoh starts,
 /// with a message naming it.
 pub fn check_endpoint(endpoint: &str) -> Result<(), NetError> {
-    let bad = |reason: &str| NetError::Endpoint { endpoint: endpoint.to_owned(), reason: reason.to_owned() };
-    let (proto, addr) = endpoint.split_once('/').ok_or_else(|| bad("expected PROTO/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447"))?;
-    if !matches!(proto, "tcp" | "udp" | "tls" | "quic" | "ws" | "unixsock-stream") {
-        return Err(bad("unknown protocol (tcp, udp, tls, quic, ws, unixsock-stream)"));
+    let bad = |reason: &str| NetError::Endpoint {
+        endpoint: endpoint.to_owned(),
+        reason: reason.to_owned(),
+    };
+    let (proto, addr) = endpoint
+        .split_once('/')
+        .ok_or_else(|| bad("expected PROTO/ADDRESS:PORT, e.g. tcp/127.0.0.1:7447"))?;
+    if !matches!(
+        proto,
+        "tcp" | "udp" | "tls" | "quic" | "ws" | "unixsock-stream"
+    ) {
+        return Err(bad(
+            "unknown protocol (tcp, udp, tls, quic, ws, unixsock-stream)",
+        ));
     }
     if proto != "unixsock-stream" {
         let addr = addr.split('#').next().unwrap_or(addr);
         let (_, port) = addr.rsplit_once(':').ok_or_else(|| bad("missing :PORT"))?;
-        port.parse::<u16>().map_err(|_| bad("the port is not a number in 0..=65535"))?;
+        port.parse::<u16>()
+            .map_err(|_| bad("the port is not a number in 0..=65535"))?;
     }
     Ok(())
 }
@@ -71,13 +86,19 @@ fn json_list(items: &[String]) -> String {
 pub fn build_config(profile: &str, spec: &SessionSpec) -> Result<zenoh::Config, NetError> {
     let mut config = match &spec.config_file {
         Some(path) => load_file(path)?,
-        None => zenoh::Config::from_json5(profile)
-            .map_err(|e| NetError::Config { source_name: "built-in profile".into(), reason: e.to_string() })?,
+        None => zenoh::Config::from_json5(profile).map_err(|e| NetError::Config {
+            source_name: "built-in profile".into(),
+            reason: e.to_string(),
+        })?,
     };
     let mut set = |key: &str, value: String| {
         config
             .insert_json5(key, &value)
-            .map_err(|e| NetError::Patch { key: key.into(), value: value.clone(), reason: e.to_string() })
+            .map_err(|e| NetError::Patch {
+                key: key.into(),
+                value: value.clone(),
+                reason: e.to_string(),
+            })
     };
     if let Some(mode) = &spec.mode {
         set("mode", format!("{mode:?}"))?;
@@ -107,18 +128,30 @@ pub fn build_config(profile: &str, spec: &SessionSpec) -> Result<zenoh::Config, 
 
 fn load_file(path: &Path) -> Result<zenoh::Config, NetError> {
     let source_name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| NetError::Config { source_name: source_name.clone(), reason: e.to_string() })?;
-    zenoh::Config::from_json5(&text).map_err(|e| NetError::Config { source_name, reason: e.to_string().replace('\n', " ") })
+    let text = std::fs::read_to_string(path).map_err(|e| NetError::Config {
+        source_name: source_name.clone(),
+        reason: e.to_string(),
+    })?;
+    zenoh::Config::from_json5(&text).map_err(|e| NetError::Config {
+        source_name,
+        reason: e.to_string().replace('\n', " "),
+    })
 }
 
 pub async fn open(config: zenoh::Config) -> Result<zenoh::Session, NetError> {
-    zenoh::open(config).await.map_err(|e| NetError::Open(e.to_string()))
+    zenoh::open(config)
+        .await
+        .map_err(|e| NetError::Open(e.to_string()))
 }
 
 /// Answers a query with `msg`, as JSON when the selector asks for `format=json`, else through
 /// the codec. Errors are logged, never raised: a query that cannot be answered times out.
 pub async fn reply<T: WireMessage>(query: &Query, key: &str, msg: &T) {
-    let payload = if wants_json(query.parameters().as_str()) { vigna_wire::to_json(msg) } else { vigna_wire::encode(msg) };
+    let payload = if wants_json(query.parameters().as_str()) {
+        vigna_wire::to_json(msg)
+    } else {
+        vigna_wire::encode(msg)
+    };
     match payload {
         Ok(bytes) => {
             if let Err(e) = query.reply(key, bytes).await {
@@ -130,18 +163,29 @@ pub async fn reply<T: WireMessage>(query: &Query, key: &str, msg: &T) {
 }
 
 /// Gets one value and decodes it; `Ok(None)` when nobody answered within `timeout`.
-pub async fn get_one<T: WireMessage>(session: &zenoh::Session, selector: &str, timeout: Duration) -> Result<Option<T>, String> {
-    let replies = session.get(selector).timeout(timeout).await.map_err(|e| e.to_string())?;
-    while let Ok(reply) = replies.recv_async().await {
-        match reply.result() {
-            Ok(sample) => {
-                let bytes = sample.payload().to_bytes();
-                return vigna_wire::decode::<T>(&bytes).map(Some).map_err(|e| e.to_string());
-            }
-            Err(e) => return Err(format!("error reply: {}", String::from_utf8_lossy(&e.payload().to_bytes()))),
-        }
+pub async fn get_one<T: WireMessage>(
+    session: &zenoh::Session,
+    selector: &str,
+    timeout: Duration,
+) -> Result<Option<T>, String> {
+    let replies = session
+        .get(selector)
+        .timeout(timeout)
+        .await
+        .map_err(|e| e.to_string())?;
+    // The first reply is the answer (one queryable serves each of our keys).
+    let Ok(reply) = replies.recv_async().await else {
+        return Ok(None);
+    };
+    match reply.result() {
+        Ok(sample) => vigna_wire::decode::<T>(&sample.payload().to_bytes())
+            .map(Some)
+            .map_err(|e| e.to_string()),
+        Err(e) => Err(format!(
+            "error reply: {}",
+            String::from_utf8_lossy(&e.payload().to_bytes())
+        )),
     }
-    Ok(None)
 }
 
 #[cfg(test)]
@@ -164,13 +208,29 @@ mod tests {
 
     #[test]
     fn bad_endpoints_and_patches_are_named() {
-        for bad in ["127.0.0.1:7447", "tcp/127.0.0.1", "tcp/127.0.0.1:99999", "smtp/x:1"] {
+        for bad in [
+            "127.0.0.1:7447",
+            "tcp/127.0.0.1",
+            "tcp/127.0.0.1:99999",
+            "smtp/x:1",
+        ] {
             let e = check_endpoint(bad).unwrap_err().to_string();
             assert!(e.contains(bad), "{e}");
         }
-        let spec = SessionSpec { patches: vec!["nonsense".into()], ..Default::default() };
-        assert!(build_config(profiles::AGENT, &spec).unwrap_err().to_string().contains("KEY=JSON5"));
-        let spec = SessionSpec { patches: vec!["transport/link/tx/lease=\"soon\"".into()], ..Default::default() };
+        let spec = SessionSpec {
+            patches: vec!["nonsense".into()],
+            ..Default::default()
+        };
+        assert!(
+            build_config(profiles::AGENT, &spec)
+                .unwrap_err()
+                .to_string()
+                .contains("KEY=JSON5")
+        );
+        let spec = SessionSpec {
+            patches: vec!["transport/link/tx/lease=\"soon\"".into()],
+            ..Default::default()
+        };
         assert!(build_config(profiles::AGENT, &spec).is_err());
     }
 }
@@ -198,7 +258,10 @@ impl Clock for SystemClock {
 /// process asks the kernel for SIGTERM when its parent dies, so a killed launcher leaves no
 /// orphans. Returns `false` when the parent is already gone (the caller should exit).
 pub fn exit_with_parent() -> bool {
-    let Some(parent) = std::env::var("VIGNA_PARENT_PID").ok().and_then(|v| v.parse::<i32>().ok()) else {
+    let Some(parent) = std::env::var("VIGNA_PARENT_PID")
+        .ok()
+        .and_then(|v| v.parse::<i32>().ok())
+    else {
         return true;
     };
     if let Err(e) = nix::sys::prctl::set_pdeathsig(nix::sys::signal::Signal::SIGTERM) {
@@ -216,13 +279,22 @@ pub const COMMAND_LOG: &str = "warn,zenoh=off,zenoh_transport=off";
 pub fn init_tracing(default_filter: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(ansi)
+        .with_target(false)
+        .try_init();
 }
 
 /// Resolves on SIGINT or SIGTERM: the shutdown signal of every vigna process.
 pub async fn shutdown_signal() {
     use tokio::signal::unix::{SignalKind, signal};
-    match (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
+    match (
+        signal(SignalKind::interrupt()),
+        signal(SignalKind::terminate()),
+    ) {
         (Ok(mut int), Ok(mut term)) => {
             tokio::select! {
                 _ = int.recv() => {}

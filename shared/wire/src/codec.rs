@@ -25,7 +25,11 @@ pub enum CodecError {
     #[error("{what}: unknown wire version {found} (this build speaks {WIRE_VERSION})")]
     UnknownVersion { what: &'static str, found: u8 },
     #[error("{what}: payload of {len} bytes is over the {max}-byte limit")]
-    TooLarge { what: &'static str, len: usize, max: usize },
+    TooLarge {
+        what: &'static str,
+        len: usize,
+        max: usize,
+    },
     #[error("{what}: cannot decode: {reason}")]
     Malformed { what: &'static str, reason: String },
     #[error("{what}: {extra} trailing bytes after the message")]
@@ -36,10 +40,17 @@ pub enum CodecError {
 
 pub fn encode<T: WireMessage>(msg: &T) -> Result<Vec<u8>, CodecError> {
     let mut out = vec![WIRE_VERSION];
-    let body = postcard::to_stdvec(msg).map_err(|e| CodecError::Encode { what: T::NAME, reason: e.to_string() })?;
+    let body = postcard::to_stdvec(msg).map_err(|e| CodecError::Encode {
+        what: T::NAME,
+        reason: e.to_string(),
+    })?;
     out.extend_from_slice(&body);
     if out.len() > T::MAX_BYTES {
-        return Err(CodecError::TooLarge { what: T::NAME, len: out.len(), max: T::MAX_BYTES });
+        return Err(CodecError::TooLarge {
+            what: T::NAME,
+            len: out.len(),
+            max: T::MAX_BYTES,
+        });
     }
     Ok(out)
 }
@@ -48,19 +59,35 @@ pub fn decode<T: WireMessage>(bytes: &[u8]) -> Result<T, CodecError> {
     let what = T::NAME;
     let (&version, body) = bytes.split_first().ok_or(CodecError::Empty { what })?;
     if version != WIRE_VERSION {
-        return Err(CodecError::UnknownVersion { what, found: version });
+        return Err(CodecError::UnknownVersion {
+            what,
+            found: version,
+        });
     }
     if bytes.len() > T::MAX_BYTES {
-        return Err(CodecError::TooLarge { what, len: bytes.len(), max: T::MAX_BYTES });
+        return Err(CodecError::TooLarge {
+            what,
+            len: bytes.len(),
+            max: T::MAX_BYTES,
+        });
     }
-    let (msg, rest) = postcard::take_from_bytes::<T>(body).map_err(|e| CodecError::Malformed { what, reason: e.to_string() })?;
+    let (msg, rest) = postcard::take_from_bytes::<T>(body).map_err(|e| CodecError::Malformed {
+        what,
+        reason: e.to_string(),
+    })?;
     if !rest.is_empty() {
-        return Err(CodecError::TrailingBytes { what, extra: rest.len() });
+        return Err(CodecError::TrailingBytes {
+            what,
+            extra: rest.len(),
+        });
     }
     Ok(msg)
 }
 
 /// The same message as JSON, for `?format=json` replies.
 pub fn to_json<T: WireMessage>(msg: &T) -> Result<Vec<u8>, CodecError> {
-    serde_json::to_vec(msg).map_err(|e| CodecError::Encode { what: T::NAME, reason: e.to_string() })
+    serde_json::to_vec(msg).map_err(|e| CodecError::Encode {
+        what: T::NAME,
+        reason: e.to_string(),
+    })
 }

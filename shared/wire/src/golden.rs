@@ -5,7 +5,9 @@ use std::collections::BTreeMap;
 
 use vigna_domain::map::{MapSource, TerrainGrid};
 use vigna_domain::task::{Direction, Requirement, WorkKind};
-use vigna_domain::{AgentId, Enu, FleetId, GeoPoint, Task, TaskId, TaskKind, VehicleKind, VineyardMap};
+use vigna_domain::{
+    AgentId, Enu, FleetId, GeoPoint, Task, TaskId, TaskKind, VehicleKind, VineyardMap,
+};
 
 use crate::codec::{CodecError, WireMessage, decode, encode};
 use crate::messages::*;
@@ -19,7 +21,11 @@ fn task_id() -> TaskId {
 }
 
 fn pose() -> Pose {
-    Pose { enu: Enu::new(1.5, -2.0, 0.25), geo: GeoPoint::new(44.5, 7.5, 280.0), yaw_deg: 90.0 }
+    Pose {
+        enu: Enu::new(1.5, -2.0, 0.25),
+        geo: GeoPoint::new(44.5, 7.5, 280.0),
+        yaw_deg: 90.0,
+    }
 }
 
 fn status() -> AgentStatus {
@@ -45,7 +51,17 @@ fn status() -> AgentStatus {
 }
 
 fn event() -> AgentEvent {
-    AgentEvent { agent: agent(), incarnation: 1_700_000_000_000, seq: 9, sim_time_s: 3.0, body: EventBody::TaskProgress { task: task_id(), epoch: 2, progress: 0.25 } }
+    AgentEvent {
+        agent: agent(),
+        incarnation: 1_700_000_000_000,
+        seq: 9,
+        sim_time_s: 3.0,
+        body: EventBody::TaskProgress {
+            task: task_id(),
+            epoch: 2,
+            progress: 0.25,
+        },
+    }
 }
 
 fn capture_event() -> AgentEvent {
@@ -72,7 +88,12 @@ fn assignment() -> TaskAssignment {
         epoch: 2,
         task: Some(Task {
             id: task_id(),
-            kind: TaskKind::Pass { inter_row: 3, direction: Direction::Reverse, work: WorkKind::Spraying, segment: None },
+            kind: TaskKind::Pass {
+                inter_row: 3,
+                direction: Direction::Reverse,
+                work: WorkKind::Spraying,
+                segment: None,
+            },
             requirement: Requirement::Either,
         }),
     }
@@ -84,13 +105,27 @@ fn mission() -> MissionStatus {
         scenario: "barolo".into(),
         phase: Some(Phase::MapBuild),
         phases: vec![
-            PhaseReport { phase: Phase::Survey, state: PhaseState::NotRun("not built".into()), progress: 0.0 },
-            PhaseReport { phase: Phase::MapBuild, state: PhaseState::Running, progress: 0.5 },
+            PhaseReport {
+                phase: Phase::Survey,
+                state: PhaseState::NotRun("not built".into()),
+                progress: 0.0,
+            },
+            PhaseReport {
+                phase: Phase::MapBuild,
+                state: PhaseState::Running,
+                progress: 0.5,
+            },
         ],
         finished: false,
         map_version: Some(1),
         map_hash: Some("ab".into()),
-        tasks: TaskCounts { total: 4, pending: 1, assigned: 1, done: 2, failed: 0 },
+        tasks: TaskCounts {
+            total: 4,
+            pending: 1,
+            assigned: 1,
+            done: 2,
+            failed: 0,
+        },
         started_ms: Some(1000),
         finished_ms: None,
     }
@@ -99,8 +134,17 @@ fn mission() -> MissionStatus {
 fn fleet() -> FleetStatus {
     FleetStatus {
         mission: mission(),
-        agents: vec![AgentEntry { agent: agent(), online: true, last_status: None, age_ms: Some(120) }],
-        dropped: DropCounters { status: 1, events: 2, other: 0 },
+        agents: vec![AgentEntry {
+            agent: agent(),
+            online: true,
+            last_status: None,
+            age_ms: Some(120),
+        }],
+        dropped: DropCounters {
+            status: 1,
+            events: 2,
+            other: 0,
+        },
         now_ms: 5000,
     }
 }
@@ -111,26 +155,47 @@ fn map_resource() -> MapResource {
         source: MapSource::Prior,
         origin: GeoPoint::new(44.5, 7.5, 280.0),
         boundary: vec![[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]],
-        terrain: TerrainGrid { origin: [0.0, 0.0], cell_m: 5.0, cols: 1, rows: 1, heights: vec![280.0] },
+        terrain: TerrainGrid {
+            origin: [0.0, 0.0],
+            cell_m: 5.0,
+            cols: 1,
+            rows: 1,
+            heights: vec![280.0],
+        },
         rows: vec![],
         virtual_obstacles: vec![],
         turning_areas: vec![],
         grid: None,
     };
-    MapResource { hash: crate::map_hash(&map), map }
+    MapResource {
+        hash: crate::map_hash(&map),
+        map,
+    }
 }
 
 fn check<T: WireMessage + PartialEq + std::fmt::Debug>(msg: T, golden: &str) {
     let bytes = encode(&msg).unwrap();
-    assert_eq!(hex::encode(&bytes), golden, "{} layout changed; new bytes: {}", T::NAME, hex::encode(&bytes));
+    assert_eq!(
+        hex::encode(&bytes),
+        golden,
+        "{} layout changed; new bytes: {}",
+        T::NAME,
+        hex::encode(&bytes)
+    );
     assert_eq!(decode::<T>(&bytes).unwrap(), msg);
     // The same bytes with one more byte, under another version, or cut short are refused.
     let mut longer = bytes.clone();
     longer.push(0);
-    assert!(matches!(decode::<T>(&longer), Err(CodecError::TrailingBytes { extra: 1, .. })));
+    assert!(matches!(
+        decode::<T>(&longer),
+        Err(CodecError::TrailingBytes { extra: 1, .. })
+    ));
     let mut other = bytes.clone();
     other[0] = 2;
-    assert!(matches!(decode::<T>(&other), Err(CodecError::UnknownVersion { found: 2, .. })));
+    assert!(matches!(
+        decode::<T>(&other),
+        Err(CodecError::UnknownVersion { found: 2, .. })
+    ));
     assert!(decode::<T>(&bytes[..bytes.len() - 1]).is_err());
     assert!(matches!(decode::<T>(&[]), Err(CodecError::Empty { .. })));
 }
@@ -168,14 +233,20 @@ fn bad_ids_on_the_wire_are_refused() {
     assert_eq!(&bytes[2..7], b"ugv-1");
     bytes[5] = b'/';
     // postcard reports a validation failure as a generic serde error; it is refused all the same.
-    assert!(matches!(decode::<AgentEvent>(&bytes), Err(CodecError::Malformed { .. })));
+    assert!(matches!(
+        decode::<AgentEvent>(&bytes),
+        Err(CodecError::Malformed { .. })
+    ));
 }
 
 #[test]
 fn oversized_payloads_are_refused_before_decoding() {
     let mut big = vec![crate::WIRE_VERSION];
     big.resize(AgentStatus::MAX_BYTES + 1, 0);
-    assert!(matches!(decode::<AgentStatus>(&big), Err(CodecError::TooLarge { .. })));
+    assert!(matches!(
+        decode::<AgentStatus>(&big),
+        Err(CodecError::TooLarge { .. })
+    ));
 }
 
 #[test]

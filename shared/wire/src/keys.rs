@@ -50,7 +50,10 @@ pub enum MapSelector {
 
 impl FleetKeys {
     pub fn new(fleet: &FleetId) -> Self {
-        Self { fleet: fleet.clone(), prefix: format!("{ROOT}/{fleet}") }
+        Self {
+            fleet: fleet.clone(),
+            prefix: format!("{ROOT}/{fleet}"),
+        }
     }
 
     pub fn fleet(&self) -> &FleetId {
@@ -92,9 +95,14 @@ impl FleetKeys {
     pub fn parse_agent_key(&self, key: &str) -> Option<(AgentId, AgentKey)> {
         let rest = key.strip_prefix(&self.prefix)?.strip_prefix("/agent/")?;
         let (id, suffix) = rest.split_once('/')?;
-        let which = [AgentKey::Status, AgentKey::Alive, AgentKey::Task, AgentKey::Events]
-            .into_iter()
-            .find(|k| k.suffix() == suffix)?;
+        let which = [
+            AgentKey::Status,
+            AgentKey::Alive,
+            AgentKey::Task,
+            AgentKey::Events,
+        ]
+        .into_iter()
+        .find(|k| k.suffix() == suffix)?;
         Some((AgentId::new(id).ok()?, which))
     }
 
@@ -111,7 +119,9 @@ impl FleetKeys {
 /// True when a query's parameters (the part of the selector after `?`) ask for JSON:
 /// `format=json`, among other `;`- or `&`-separated parameters.
 pub fn wants_json(parameters: &str) -> bool {
-    parameters.split([';', '&']).any(|p| p.trim() == "format=json")
+    parameters
+        .split([';', '&'])
+        .any(|p| p.trim() == "format=json")
 }
 
 #[cfg(test)]
@@ -126,16 +136,31 @@ mod tests {
         assert_eq!(k.status(), "vigna/demo/status");
         assert_eq!(k.map(3), "vigna/demo/map/3");
         assert_eq!(k.map_latest(), "vigna/demo/map/latest");
-        assert_eq!(k.agent(&a, AgentKey::Status), "vigna/demo/agent/ugv-1/status");
+        assert_eq!(
+            k.agent(&a, AgentKey::Status),
+            "vigna/demo/agent/ugv-1/status"
+        );
         assert_eq!(k.agent(&a, AgentKey::Alive), "vigna/demo/agent/ugv-1/alive");
         assert_eq!(k.agent(&a, AgentKey::Task), "vigna/demo/agent/ugv-1/task");
-        assert_eq!(k.agent(&a, AgentKey::Events), "vigna/demo/agent/ugv-1/events");
+        assert_eq!(
+            k.agent(&a, AgentKey::Events),
+            "vigna/demo/agent/ugv-1/events"
+        );
         assert_eq!(k.every_agent(AgentKey::Events), "vigna/demo/agent/*/events");
-        assert_eq!(k.parse_agent_key("vigna/demo/agent/ugv-1/events"), Some((a, AgentKey::Events)));
+        assert_eq!(
+            k.parse_agent_key("vigna/demo/agent/ugv-1/events"),
+            Some((a, AgentKey::Events))
+        );
         assert_eq!(k.parse_agent_key("vigna/demo/agent/UGV/events"), None);
         assert_eq!(k.parse_agent_key("vigna/other/agent/ugv-1/events"), None);
-        assert_eq!(k.parse_map_key("vigna/demo/map/latest"), Some(MapSelector::Latest));
-        assert_eq!(k.parse_map_key("vigna/demo/map/12"), Some(MapSelector::Version(12)));
+        assert_eq!(
+            k.parse_map_key("vigna/demo/map/latest"),
+            Some(MapSelector::Latest)
+        );
+        assert_eq!(
+            k.parse_map_key("vigna/demo/map/12"),
+            Some(MapSelector::Version(12))
+        );
         assert_eq!(k.parse_map_key("vigna/demo/map/x"), None);
     }
 

@@ -86,10 +86,25 @@ pub mod agent_to_coordinator {
     /// What happened, as reported on `vigna/FLEET/agent/ID/events`.
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
     pub enum EventBody {
-        TaskAccepted { task: TaskId, epoch: u64 },
-        TaskProgress { task: TaskId, epoch: u64, progress: f32 },
-        TaskDone { task: TaskId, epoch: u64, figures: BTreeMap<String, f64> },
-        TaskFailed { task: TaskId, epoch: u64, reason: String },
+        TaskAccepted {
+            task: TaskId,
+            epoch: u64,
+        },
+        TaskProgress {
+            task: TaskId,
+            epoch: u64,
+            progress: f32,
+        },
+        TaskDone {
+            task: TaskId,
+            epoch: u64,
+            figures: BTreeMap<String, f64>,
+        },
+        TaskFailed {
+            task: TaskId,
+            epoch: u64,
+            reason: String,
+        },
         SurveyCapture(Capture),
     }
 
@@ -130,7 +145,12 @@ pub mod coordinator_to_agent {
     }
 
     impl Phase {
-        pub const ALL: [Phase; 4] = [Phase::Survey, Phase::MapBuild, Phase::Allocation, Phase::InField];
+        pub const ALL: [Phase; 4] = [
+            Phase::Survey,
+            Phase::MapBuild,
+            Phase::Allocation,
+            Phase::InField,
+        ];
 
         pub fn as_str(self) -> &'static str {
             match self {
@@ -226,8 +246,8 @@ pub mod coordinator_to_agent {
 
 pub use agent_to_coordinator::{AgentEvent, AgentState, AgentStatus, Capture, EventBody};
 pub use coordinator_to_agent::{
-    AgentEntry, DropCounters, FleetStatus, MapResource, MissionStatus, Phase, PhaseReport, PhaseState, TaskAssignment,
-    TaskCounts,
+    AgentEntry, DropCounters, FleetStatus, MapResource, MissionStatus, Phase, PhaseReport,
+    PhaseState, TaskAssignment, TaskCounts,
 };
 
 const KIB: usize = 1024;
