@@ -122,7 +122,7 @@ async fn garbage_on_status_and_events_is_counted_and_survived() {
         session.put(status_key, g.clone()).await.unwrap();
         session.put(events_key, g.clone()).await.unwrap();
     }
-    let (s, _) = tokio::task::spawn_blocking(move || {
+    let (s, _, h) = tokio::task::spawn_blocking(move || {
         let r = h.wait_until("the garbage is counted", Duration::from_secs(10), |s| {
             s["dropped"]["status"].as_u64() >= Some(5) && s["dropped"]["events"].as_u64() >= Some(5)
         });
@@ -135,13 +135,109 @@ async fn garbage_on_status_and_events_is_counted_and_survived() {
             log.contains("dropped status") && log.contains("dropped event"),
             "{log}"
         );
-        (r.0, ok)
+        (r.0, ok, h)
     })
     .await
     .unwrap();
     assert_eq!(s["dropped"]["status"], 5);
     assert_eq!(s["dropped"]["events"], 5);
+
+    // A plain zenoh client reads the fleet and an agent as JSON, without our types.
+    for (selector, check) in [
+        ("vigna/test/status?format=json", "agents"),
+        ("vigna/test/agent/ugv-1/status?format=json", "pose"),
+    ] {
+        let replies = session
+            .get(selector)
+            .timeout(Duration::from_secs(3))
+            .await
+            .unwrap();
+        let reply = replies
+            .recv_async()
+            .await
+            .unwrap_or_else(|_| panic!("no reply to {selector}"));
+        let bytes = reply.result().unwrap().payload().to_bytes();
+        let v: serde_json::Value =
+            serde_json::from_slice(&bytes).unwrap_or_else(|e| panic!("{selector}: not JSON ({e})"));
+        assert!(v.get(check).is_some(), "{selector}: {v}");
+    }
     session.close().await.unwrap();
+    drop(h);
+}
+
+async fn agent_status_via(endpoint: &str, key: &str) -> Option<serde_json::Value> {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", r#""client""#).unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    config
+        .insert_json5("connect/endpoints", &format!(r#"["{endpoint}"]"#))
+        .unwrap();
+    let session = zenoh::open(config).await.unwrap();
+    let mut found = None;
+    for _ in 0..100 {
+        let replies = session
+            .get(format!("{key}?format=json"))
+            .timeout(Duration::from_secs(1))
+            .await
+            .unwrap();
+        if let Ok(reply) = replies.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                found = serde_json::from_slice(&sample.payload().to_bytes()).ok();
+                break;
+            }
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    session.close().await.unwrap();
+    found
+}
+
+/// An agent restarted while its coordinator is gone starts from its cached map.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn agent_starts_from_its_cached_map_without_a_coordinator() {
+    let first = tokio::task::spawn_blocking(|| {
+        let h = Harness::fleet(&[("ugv-1", "ugv4ws")]);
+        h.wait_until("ugv-1 holds map v1", Duration::from_secs(15), |s| {
+            agent(s, "ugv-1").is_some_and(|a| a["last_status"]["map_version"] == 1)
+        });
+        h
+    })
+    .await
+    .unwrap();
+    let cache = first.dir.path().join("cache");
+    assert!(cache.join("ugv-1.vmap").is_file());
+    // A router that is not this fleet's coordinator: the agent reaches the network, not its map's source.
+    let mut other = tokio::task::spawn_blocking(|| Harness::coordinator_for("other", &[]))
+        .await
+        .unwrap();
+    drop(first);
+    let args: Vec<String> = [
+        "--kind",
+        "ugv4ws",
+        "--id",
+        "ugv-1",
+        "--fleet",
+        "test",
+        "--connect",
+        &other.endpoint,
+        "--cache-dir",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([cache.display().to_string()])
+    .collect();
+    let logs = other.logs();
+    other
+        .group
+        .spawn("ugv-1", std::path::Path::new(AGENT), &args, &logs)
+        .unwrap();
+    let status = agent_status_via(&other.endpoint, "vigna/test/agent/ugv-1/status")
+        .await
+        .expect("the restarted agent answers");
+    assert_eq!(status["map_version"], 1, "{status}");
+    assert_eq!(status["state"], "idle", "{status}");
 }
 
 fn one_line_failure(out: &std::process::Output, must_contain: &[&str]) {

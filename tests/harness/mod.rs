@@ -70,6 +70,11 @@ pub fn fleet_toml(fleet: &str, vehicles: &[(&str, &str)], lease_ms: u64) -> Stri
 impl Harness {
     /// Starts a coordinator for `vehicles` and waits until it answers status queries.
     pub fn coordinator(vehicles: &[(&str, &str)]) -> Self {
+        Self::coordinator_for("test", vehicles)
+    }
+
+    /// The same for a fleet of another name.
+    pub fn coordinator_for(fleet: &str, vehicles: &[(&str, &str)]) -> Self {
         let dir = tempfile::tempdir().expect("tempdir");
         let port = free_port().expect("free port");
         let endpoint = format!("tcp/127.0.0.1:{port}");

@@ -22,6 +22,12 @@ pub struct RuntimeBench {
 
 const ECHO_KEY: &str = "bench/echo";
 
+/// Prints a phase crate's benchmark figures as JSON on stdout.
+pub fn print<T: serde::Serialize>(figures: &T) -> anyhow::Result<()> {
+    println!("{}", serde_json::to_string_pretty(figures)?);
+    Ok(())
+}
+
 /// A router with one queryable answering 64 bytes: the baseline.
 pub async fn echo_server(listen: &str) -> anyhow::Result<()> {
     if !vigna_net::exit_with_parent() {

@@ -111,6 +111,51 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
     },
+    /// Tube-MPC step time (p50/p99) and the offline tube computation, on the fixed-wing's
+    /// synthetic survey under 1 m/s turbulence.
+    Survey {
+        #[arg(long)]
+        json: bool,
+        /// Control steps per run.
+        #[arg(long, default_value_t = 5000)]
+        steps: usize,
+        /// Identical replays (the per-step minimum over replays filters pre-emption).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
+    /// RRT* on the vineyard U-turn problem (geometric and kinematic), the DWA step and the
+    /// wheel-speed QP. About a minute with the defaults.
+    Planner {
+        #[arg(long)]
+        json: bool,
+        /// Seeded runs per mode.
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Time limit of each run (ms).
+        #[arg(long, default_value_t = 1000)]
+        time_limit_ms: u64,
+    },
+    /// Quadrotor MPC step time, 12 states, 4 inputs, horizon 20, box limits.
+    Mpc {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 3000)]
+        steps: usize,
+    },
+    /// Task allocation: 17 passes / 4 vehicles against the exact optimum, 2000 tasks / 100
+    /// vehicles with the gap to a lower bound.
+    Alloc {
+        #[arg(long)]
+        json: bool,
+    },
+    /// The map-build pipeline on a simulated Barolo cloud: points per second and peak memory.
+    Map {
+        #[arg(long)]
+        json: bool,
+        /// Points per square metre of the simulated cloud (the paper's is 1500).
+        #[arg(long, default_value_t = 1500.0)]
+        density: f64,
+    },
     /// (internal) A trivial zenoh queryable in router mode: the raw baseline of `bench runtime`.
     #[command(hide = true)]
     EchoServer {
@@ -344,6 +389,36 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
                 .await
             }
             BenchCommand::EchoServer { listen } => crate::bench::echo_server(&listen).await,
+            BenchCommand::Survey {
+                json: _,
+                steps,
+                runs,
+            } => crate::bench::print(
+                &vigna_fixedwing::bench::tube_mpc_bench(steps, runs, 1)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?,
+            ),
+            BenchCommand::Planner {
+                json: _,
+                runs,
+                time_limit_ms,
+            } => {
+                let cfg = vigna_ugv::bench::BenchConfig {
+                    runs,
+                    time_limit: Duration::from_millis(time_limit_ms),
+                    ..Default::default()
+                };
+                crate::bench::print(&vigna_ugv::bench::bench_planner(&cfg))
+            }
+            BenchCommand::Mpc { json: _, steps } => crate::bench::print(
+                &vigna_quadrotor::bench::bench_mpc(steps, 1).map_err(|e| anyhow::anyhow!("{e}"))?,
+            ),
+            BenchCommand::Alloc { json: _ } => {
+                crate::bench::print(&vigna_alloc::bench::run().map_err(|e| anyhow::anyhow!("{e}"))?)
+            }
+            BenchCommand::Map { json: _, density } => crate::bench::print(
+                &vigna_mapping::bench::run_map_bench(density, 1)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?,
+            ),
         },
     }
 }
