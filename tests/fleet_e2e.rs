@@ -1,6 +1,8 @@
 //! End-to-end tests of the runtime with real processes: the fleet comes up, failures are seen
 //! within their bounds, garbage on the wire is counted and survived, bad configs fail cleanly.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may panic on setup failures
+
 mod harness;
 
 use std::process::Command;
@@ -27,6 +29,11 @@ fn five_agents_come_up_and_status_lists_them_fresh() {
         assert!(
             (44.6150..44.6157).contains(&lat),
             "{id} reports latitude {lat}"
+        );
+        let alt = a["last_status"]["pose"]["geo"]["alt_m"].as_f64().unwrap();
+        assert!(
+            (240.0..320.0).contains(&alt),
+            "{id} reports altitude {alt} m"
         );
     }
     assert_eq!(s["mission"]["map_version"], 1);
@@ -182,11 +189,11 @@ async fn agent_status_via(endpoint: &str, key: &str) -> Option<serde_json::Value
             .timeout(Duration::from_secs(1))
             .await
             .unwrap();
-        if let Ok(reply) = replies.recv_async().await {
-            if let Ok(sample) = reply.result() {
-                found = serde_json::from_slice(&sample.payload().to_bytes()).ok();
-                break;
-            }
+        if let Ok(reply) = replies.recv_async().await
+            && let Ok(sample) = reply.result()
+        {
+            found = serde_json::from_slice(&sample.payload().to_bytes()).ok();
+            break;
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
@@ -206,12 +213,18 @@ async fn agent_starts_from_its_cached_map_without_a_coordinator() {
     })
     .await
     .unwrap();
-    let cache = first.dir.path().join("cache");
-    assert!(cache.join("ugv-1.vmap").is_file());
     // A router that is not this fleet's coordinator: the agent reaches the network, not its map's source.
     let mut other = tokio::task::spawn_blocking(|| Harness::coordinator_for("other", &[]))
         .await
         .unwrap();
+    // The first fleet's processes and directory go away; its agent's cache file is kept.
+    let cache = other.dir.path().join("kept-cache");
+    std::fs::create_dir_all(&cache).unwrap();
+    std::fs::copy(
+        first.dir.path().join("cache").join("ugv-1.vmap"),
+        cache.join("ugv-1.vmap"),
+    )
+    .unwrap();
     drop(first);
     let args: Vec<String> = [
         "--kind",
@@ -306,4 +319,33 @@ fn status_without_a_coordinator_says_so_and_fails() {
         Duration::from_secs(15),
     );
     one_line_failure(&out, &[&ep]);
+}
+
+/// The map-build phase runs the pipeline on a simulated cloud, publishes map v2 with the rows, and
+/// every agent fetches, checks and holds it.
+#[test]
+fn map_build_publishes_the_rows_and_agents_take_them() {
+    let vehicles = [("ugv-1", "ugv4ws"), ("quad-1", "quadrotor")];
+    let mut h = Harness::coordinator_with("test", &vehicles, 100.0);
+    for (slot, (id, kind)) in vehicles.iter().enumerate() {
+        h.start_agent(id, kind, slot);
+    }
+    let (s, _) = h.wait_until("both agents hold map v2", Duration::from_secs(60), |s| {
+        s["mission"]["map_version"] == 2
+            && vehicles
+                .iter()
+                .all(|(id, _)| agent(s, id).is_some_and(|a| a["last_status"]["map_version"] == 2))
+    });
+    let phases = s["mission"]["phases"].as_array().unwrap();
+    let phase = phases.iter().find(|p| p["phase"] == "map-build").unwrap();
+    assert_eq!(phase["state"], "done", "{phase}");
+    let f = &phase["figures"];
+    assert_eq!(f["rows_detected"], 16.0, "{phase}");
+    assert_eq!(f["rows_truth"], 16.0, "{phase}");
+    assert!(f["centerline_rms_m"].as_f64().unwrap() <= 0.10, "{phase}");
+    assert!(f["length_err_max_m"].as_f64().unwrap() <= 1.0, "{phase}");
+    let cache = std::fs::metadata(h.dir.path().join("cache").join("ugv-1.vmap"))
+        .unwrap()
+        .len();
+    assert!(cache > 100_000, "the cached map is only {cache} bytes");
 }

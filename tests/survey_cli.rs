@@ -1,5 +1,7 @@
 //! `vigna survey plan` and `vigna mission show` as a user runs them.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // tests may panic on setup failures
+
 mod harness;
 
 use std::process::Command;
@@ -12,7 +14,10 @@ fn vigna(args: &[&str]) -> std::process::Output {
 }
 
 fn shared(path: &str) -> String {
-    format!("{}/../shared/data/{path}", env!("CARGO_MANIFEST_DIR"))
+    format!(
+        "{}/coordinator/survey/data/{path}",
+        env!("CARGO_MANIFEST_DIR")
+    )
 }
 
 #[test]

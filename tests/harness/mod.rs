@@ -56,8 +56,19 @@ pub fn run_with_timeout(cmd: &mut Command, limit: Duration) -> Output {
 }
 
 pub fn fleet_toml(fleet: &str, vehicles: &[(&str, &str)], lease_ms: u64) -> String {
+    fleet_toml_with_map(fleet, vehicles, lease_ms, 0.0)
+}
+
+/// A fleet file whose map-build phase runs on a simulated cloud of `density` points per m²
+/// (0 skips it, which keeps the timing tests free of a CPU-heavy phase).
+pub fn fleet_toml_with_map(
+    fleet: &str,
+    vehicles: &[(&str, &str)],
+    lease_ms: u64,
+    density: f64,
+) -> String {
     let mut s = format!(
-        "fleet = \"{fleet}\"\nwait_for_fleet_s = 30.0\nstatus_rate_hz = 5.0\nlease_ms = {lease_ms}\n"
+        "fleet = \"{fleet}\"\nwait_for_fleet_s = 30.0\nstatus_rate_hz = 5.0\nlease_ms = {lease_ms}\nmap_density_per_m2 = {density:?}\n"
     );
     for (id, kind) in vehicles {
         s.push_str(&format!(
@@ -75,16 +86,25 @@ impl Harness {
 
     /// The same for a fleet of another name.
     pub fn coordinator_for(fleet: &str, vehicles: &[(&str, &str)]) -> Self {
+        Self::coordinator_with(fleet, vehicles, 0.0)
+    }
+
+    /// A coordinator whose map-build phase runs on a simulated cloud of `density` points per m².
+    pub fn coordinator_with(fleet: &str, vehicles: &[(&str, &str)], density: f64) -> Self {
         let dir = tempfile::tempdir().expect("tempdir");
         let port = free_port().expect("free port");
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let lease_ms = 2000;
         let fleet_file = dir.path().join("fleet.toml");
-        std::fs::write(&fleet_file, fleet_toml("test", vehicles, lease_ms)).expect("write fleet");
+        std::fs::write(
+            &fleet_file,
+            fleet_toml_with_map(fleet, vehicles, lease_ms, density),
+        )
+        .expect("write fleet");
         let mut h = Harness {
             group: ChildGroup::new(),
             endpoint,
-            fleet: "test".into(),
+            fleet: fleet.into(),
             dir,
             lease_ms,
         };

@@ -86,8 +86,9 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
     let home = scenario.spec.home;
     let spot = parking_spot(home, args.slot, 0.0);
     let ground = scenario.ground(spot.east, spot.north);
+    // ENU `up` is relative to the frame's origin; the terrain model gives heights AMSL.
     let mut position = spot;
-    position.up = ground;
+    position.up = ground - scenario.spec.origin.alt_m;
     let plant = Box::new(ParkedVehicle::new(args.kind, position, 0.0));
     let setup = AgentSetup {
         cache: MapCache::new(&args.cache_dir, args.id.as_str()),

@@ -2021,7 +2021,7 @@ mod tests {
     #[test]
     fn a_real_lidar_file_and_determinism() {
         let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/pointclouds/simple.las");
+            .join("data/pointclouds/simple.las");
         let c = crate::readers::read_cloud(&path).unwrap().cloud;
         let b = c.bounds();
         let ring = [

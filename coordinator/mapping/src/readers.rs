@@ -884,8 +884,7 @@ mod tests {
 
     fn data(f: &str) -> PathBuf {
         // Tests run from the crate directory; the shared data lives beside the workspace.
-        let base =
-            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/pointclouds");
+        let base = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/pointclouds");
         base.join(f)
     }
 

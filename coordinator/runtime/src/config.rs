@@ -33,6 +33,10 @@ pub struct FleetConfig {
     /// Agents' link lease (ms): how fast a hung agent is noticed.
     #[serde(default = "default_lease")]
     pub lease_ms: u64,
+    /// Density (points per m²) of the simulated photogrammetric cloud the map-build phase runs
+    /// on (the paper's cloud has about 1500); 0 skips the phase.
+    #[serde(default = "default_density")]
+    pub map_density_per_m2: f64,
     #[serde(default, rename = "vehicle")]
     pub vehicles: Vec<VehicleEntry>,
     #[serde(skip)]
@@ -47,6 +51,9 @@ fn default_rate() -> f64 {
 }
 fn default_lease() -> u64 {
     2000
+}
+fn default_density() -> f64 {
+    150.0
 }
 
 /// A bad fleet or scenario file, with where it is.
@@ -116,6 +123,13 @@ impl FleetConfig {
             return Err(invalid(format!(
                 "wait_for_fleet_s must be >= 0, got {}",
                 cfg.wait_for_fleet_s
+            )));
+        }
+        if !(cfg.map_density_per_m2.is_finite() && (0.0..=5000.0).contains(&cfg.map_density_per_m2))
+        {
+            return Err(invalid(format!(
+                "map_density_per_m2 must be in 0..=5000, got {}",
+                cfg.map_density_per_m2
             )));
         }
         let mut seen = std::collections::BTreeSet::new();

@@ -42,6 +42,14 @@ fn phase_sections(status: &FleetStatus) -> serde_json::Map<String, serde_json::V
             PhaseState::Running => json!({ "state": "running", "progress": r.progress }),
             PhaseState::Pending => json!({ "state": "pending" }),
         };
+        let mut v = v;
+        if !r.figures.is_empty()
+            && let Some(obj) = v.as_object_mut()
+        {
+            for (k, x) in &r.figures {
+                obj.insert(k.clone(), json!(x));
+            }
+        }
         out.insert(name.into(), v);
     }
     out
@@ -184,8 +192,15 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         if online == n && all_online_s.is_none() {
             all_online_s = Some(t0.elapsed().as_secs_f64());
         }
+        // Time until every agent holds the *current* map version (reset when a new one is announced).
+        if all_mapped_s.is_some_and(|(v, _)| Some(v) != status.mission.map_version) {
+            all_mapped_s = None;
+        }
         if mapped == n && all_mapped_s.is_none() {
-            all_mapped_s = Some(t0.elapsed().as_secs_f64());
+            all_mapped_s = status
+                .mission
+                .map_version
+                .map(|v| (v, t0.elapsed().as_secs_f64()));
         }
         let phase = status.mission.phase.map_or(
             if status.mission.finished {
@@ -251,7 +266,8 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
                 "battery": a.last_status.as_ref().map(|s| s.battery),
             })).collect::<Vec<_>>(),
             "all_online_s": all_online_s,
-            "all_holding_map_s": all_mapped_s,
+            "all_holding_map_s": all_mapped_s.map(|(_, t)| t),
+            "map_version_held": all_mapped_s.map(|(v, _)| v),
             "dropped_payloads": status.dropped,
             "processes_killed_after_grace": killed,
         }),

@@ -11,6 +11,7 @@ pub mod cli;
 pub mod config;
 pub mod demo;
 pub mod fleet;
+pub mod map_phase;
 pub mod mission;
 pub mod plots;
 pub mod prior_map;

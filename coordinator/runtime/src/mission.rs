@@ -11,7 +11,7 @@ pub fn unavailable_reason(phase: Phase) -> &'static str {
             "survey planning and the fixed-wing flight are not in this build yet (issue 3)"
         }
         Phase::MapBuild => {
-            "the map-build pipeline is not in this build yet (issue 4); agents hold the prior map (boundary and terrain only)"
+            "skipped: map_density_per_m2 = 0 in the fleet file; agents hold the prior map (boundary and terrain only)"
         }
         Phase::Allocation => "task allocation is not in this build yet (issue 7)",
         Phase::InField => {
@@ -35,6 +35,7 @@ impl Mission {
                 phase,
                 state: PhaseState::Pending,
                 progress: 0.0,
+                figures: Default::default(),
             })
             .collect();
         Self {
@@ -95,6 +96,12 @@ impl Mission {
         } else if self.status.phase == Some(phase) {
             self.status.phase = None;
         }
+        self.revision += 1;
+    }
+
+    /// Attaches result figures to a phase.
+    pub fn set_figures(&mut self, phase: Phase, figures: std::collections::BTreeMap<String, f64>) {
+        self.report(phase).figures = figures;
         self.revision += 1;
     }
 

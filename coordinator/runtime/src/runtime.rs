@@ -11,7 +11,7 @@ use tracing::{debug, info, warn};
 use vigna_domain::{AgentId, Scenario, VineyardMap};
 use vigna_net::{Clock, reply};
 use vigna_wire::messages::{
-    AgentEvent, AgentStatus, EventBody, FleetStatus, MapResource, PhaseState,
+    AgentEvent, AgentStatus, EventBody, FleetStatus, MapResource, Phase, PhaseState,
 };
 use vigna_wire::{AgentKey, FleetKeys, MapSelector, decode, encode, map_hash};
 use zenoh::query::Query;
@@ -19,6 +19,7 @@ use zenoh::sample::{Sample, SampleKind};
 
 use crate::config::FleetConfig;
 use crate::fleet::{FleetBook, PresenceChange};
+use crate::map_phase::{BuiltMap, build_from_simulated_cloud};
 use crate::mission::{Mission, unavailable_reason};
 use crate::prior_map::prior_map;
 
@@ -30,6 +31,7 @@ pub struct CoordinatorSetup {
 
 /// What the loop reacts to.
 enum Event {
+    MapBuilt(Result<BuiltMap, String>),
     MissionQuery(Query),
     StatusQuery(Query),
     MapQuery(Query),
@@ -41,6 +43,11 @@ enum Event {
 }
 
 struct State {
+    scenario: Arc<Scenario>,
+    map_density: f64,
+    /// Where a finished map build is sent back to the loop.
+    map_built: tokio::sync::mpsc::Sender<Result<BuiltMap, String>>,
+    map_build_running: bool,
     keys: FleetKeys,
     book: FleetBook,
     mission: Mission,
@@ -87,6 +94,27 @@ impl State {
         );
         self.mission.set_map(map.version, hash.clone());
         self.maps.push(MapResource { hash, map });
+    }
+
+    fn on_map_built(&mut self, result: Result<BuiltMap, String>, now_ms: u64) {
+        self.map_build_running = false;
+        match result {
+            Ok(built) => {
+                let mut map = built.map;
+                map.version = self.maps.last().map_or(1, |m| m.map.version + 1);
+                info!(rows = map.rows.len(), "map build done");
+                self.publish_map(map);
+                self.mission.set_figures(Phase::MapBuild, built.figures);
+                self.mission
+                    .set_phase(Phase::MapBuild, PhaseState::Done, 1.0);
+            }
+            Err(e) => {
+                warn!("map build failed: {e}");
+                self.mission
+                    .set_phase(Phase::MapBuild, PhaseState::Failed(e), 0.0);
+            }
+        }
+        self.tick(now_ms);
     }
 
     fn on_status(&mut self, sample: &Sample, now_ms: u64) {
@@ -190,6 +218,25 @@ impl State {
             self.mission.start(now_ms);
         }
         while let Some(phase) = self.mission.next_pending() {
+            if phase == Phase::MapBuild && self.map_density > 0.0 {
+                if !self.map_build_running {
+                    self.map_build_running = true;
+                    info!(
+                        density = self.map_density,
+                        "map build: simulated cloud of the whole parcel (no survey captures)"
+                    );
+                    self.mission.set_phase(phase, PhaseState::Running, 0.0);
+                    let (scenario, density, tx) = (
+                        self.scenario.clone(),
+                        self.map_density,
+                        self.map_built.clone(),
+                    );
+                    tokio::task::spawn_blocking(move || {
+                        let _ = tx.blocking_send(build_from_simulated_cloud(&scenario, density, 1));
+                    });
+                }
+                return;
+            }
             info!(
                 phase = phase.as_str(),
                 "phase not run: {}",
@@ -200,6 +247,9 @@ impl State {
                 PhaseState::NotRun(unavailable_reason(phase).into()),
                 0.0,
             );
+        }
+        if self.map_build_running {
+            return;
         }
         if self.mission.finish_if_concluded(now_ms)
             && self.published_revision != Some(self.mission.revision())
@@ -251,7 +301,12 @@ pub async fn run(
 
     let now = clock.now_ms();
     let expected = setup.fleet.vehicles.iter().map(|v| (v.id.clone(), v.kind));
+    let (map_built_tx, mut map_built_rx) = tokio::sync::mpsc::channel(1);
     let mut state = State {
+        scenario: Arc::new(setup.scenario.clone()),
+        map_density: setup.fleet.map_density_per_m2,
+        map_built: map_built_tx,
+        map_build_running: false,
         book: FleetBook::new(expected),
         mission: Mission::new(setup.fleet.fleet.clone(), &setup.scenario.spec.name),
         maps: vec![],
@@ -276,6 +331,7 @@ pub async fn run(
             s = status_sub.recv_async() => s.map(Event::Status).unwrap_or(Event::Shutdown),
             s = events_sub.recv_async() => s.map(Event::AgentReport).unwrap_or(Event::Shutdown),
             s = alive_sub.recv_async() => s.map(Event::Liveliness).unwrap_or(Event::Shutdown),
+            Some(r) = map_built_rx.recv() => Event::MapBuilt(r),
             _ = ticker.tick() => Event::Tick,
             () = &mut shutdown => Event::Shutdown,
         };
@@ -295,6 +351,7 @@ pub async fn run(
             Event::AgentReport(s) => state.on_event(&s),
             Event::Liveliness(s) => state.on_liveliness(&s, now),
             Event::Tick => state.tick(now),
+            Event::MapBuilt(r) => state.on_map_built(r, now),
             Event::Shutdown => break,
         }
         if state.published_revision != Some(state.mission.revision()) {

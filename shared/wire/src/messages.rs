@@ -178,6 +178,8 @@ pub mod coordinator_to_agent {
         pub phase: Phase,
         pub state: PhaseState,
         pub progress: f32,
+        /// The phase's result figures by name (for the map build: rows found, errors, sizes).
+        pub figures: BTreeMap<String, f64>,
     }
 
     #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
