@@ -168,38 +168,7 @@ pub enum BenchCommand {
 pub enum SurveyCommand {
     /// Plan the snake grid over the parcel from the camera, the overlaps and the terrain, and
     /// write it as a mission file.
-    Plan {
-        /// Scenario TOML file (boundary and terrain); the built-in Barolo parcel when absent.
-        #[arg(long, conflicts_with = "boundary")]
-        scenario: Option<PathBuf>,
-        /// A GeoJSON parcel boundary instead of a scenario (terrain then taken as flat).
-        #[arg(long)]
-        boundary: Option<PathBuf>,
-        /// Target ground sample distance (m/px); default 0.10.
-        #[arg(long, conflicts_with = "agl")]
-        gsd: Option<f64>,
-        /// Height above ground (m) instead of a GSD.
-        #[arg(long)]
-        agl: Option<f64>,
-        /// Front overlap (%).
-        #[arg(long, default_value_t = 85.0)]
-        overlap: f64,
-        /// Side overlap (%).
-        #[arg(long, default_value_t = 70.0)]
-        sidelap: f64,
-        /// Write waypoint altitudes AMSL (frame 0) instead of above terrain (frame 10).
-        #[arg(long)]
-        amsl: bool,
-        /// The QGC WPL 110 file to write.
-        #[arg(long)]
-        out: PathBuf,
-        /// Also write a QGC `.plan` file.
-        #[arg(long)]
-        plan: Option<PathBuf>,
-        /// Print the plan's figures as JSON (the names of report.json's `survey` section).
-        #[arg(long)]
-        json: bool,
-    },
+    Plan(crate::survey_cmd::SurveyPlanArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -344,31 +313,8 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Scenario { file, toml, svg } => scenario_cmd(file, toml, svg),
         Command::Survey {
-            which:
-                SurveyCommand::Plan {
-                    scenario,
-                    boundary,
-                    gsd,
-                    agl,
-                    overlap,
-                    sidelap,
-                    amsl,
-                    out,
-                    plan,
-                    json,
-                },
-        } => crate::survey_cmd::plan(crate::survey_cmd::SurveyPlanArgs {
-            scenario,
-            boundary,
-            gsd,
-            agl,
-            overlap,
-            sidelap,
-            amsl,
-            out,
-            plan,
-            json,
-        }),
+            which: SurveyCommand::Plan(args),
+        } => crate::survey_cmd::plan(args),
         Command::Mission {
             which: MissionCommand::Show { file, json },
         } => crate::survey_cmd::show(&file, json),

@@ -7,16 +7,38 @@ use vigna_domain::{GeoPoint, LocalFrame, Scenario, Terrain};
 use vigna_survey::mission::{self, AltitudeFrame, MissionOptions};
 use vigna_survey::{AltitudeSpec, SurveyRequest, plan_survey};
 
+/// `vigna survey plan`'s arguments.
+#[derive(Debug, clap::Args)]
 pub struct SurveyPlanArgs {
+    /// Scenario TOML file (boundary and terrain); the built-in Barolo parcel when absent.
+    #[arg(long, conflicts_with = "boundary")]
     pub scenario: Option<PathBuf>,
+    /// A GeoJSON parcel boundary instead of a scenario (terrain then taken as flat).
+    #[arg(long)]
     pub boundary: Option<PathBuf>,
+    /// Target ground sample distance (m/px); default 0.10.
+    #[arg(long, conflicts_with = "agl")]
     pub gsd: Option<f64>,
+    /// Height above ground (m) instead of a GSD.
+    #[arg(long)]
     pub agl: Option<f64>,
+    /// Front overlap (%).
+    #[arg(long, default_value_t = 85.0)]
     pub overlap: f64,
+    /// Side overlap (%).
+    #[arg(long, default_value_t = 70.0)]
     pub sidelap: f64,
+    /// Write waypoint altitudes AMSL (frame 0) instead of above terrain (frame 10).
+    #[arg(long)]
     pub amsl: bool,
+    /// The QGC WPL 110 file to write.
+    #[arg(long)]
     pub out: PathBuf,
+    /// Also write a QGC `.plan` file.
+    #[arg(long)]
     pub plan: Option<PathBuf>,
+    /// Print the plan's figures as JSON (the names of report.json's `survey` section).
+    #[arg(long)]
     pub json: bool,
 }
 
