@@ -563,7 +563,17 @@ mod tests {
             let i = ((x / 0.1).floor() as usize).min(99);
             let j = ((y / 0.1).floor() as usize).min(99);
             let c = r.center(i, j);
-            prop_assert_eq!(r.data[j * 100 + i] == 1, polygon_contains(&poly, c));
+            // A centre on an edge (to rounding) may fall either way: the scanline and the
+            // containment test round differently, and both answers are right.
+            let on_edge = (0..poly.len()).any(|e| {
+                let (a, b) = (poly[e], poly[(e + 1) % poly.len()]);
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let t = (((c[0] - a[0]) * dx + (c[1] - a[1]) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+                (a[0] + t * dx - c[0]).hypot(a[1] + t * dy - c[1]) < 1e-9
+            });
+            if !on_edge {
+                prop_assert_eq!(r.data[j * 100 + i] == 1, polygon_contains(&poly, c));
+            }
         }
     }
 
