@@ -48,6 +48,7 @@ impl Mission {
                 map_version: None,
                 map_hash: None,
                 tasks: TaskCounts::default(),
+                survey_plan: vec![],
                 started_ms: None,
                 finished_ms: None,
             },

@@ -72,6 +72,8 @@ impl State {
         FleetStatus {
             mission: self.mission.status().clone(),
             agents: self.book.entries(now_ms),
+            tasks: vec![],
+            alerts: vec![],
             dropped: self.book.dropped,
             now_ms,
         }

@@ -204,6 +204,8 @@ pub mod coordinator_to_agent {
         /// Hex SHA-256 of the map's content, to check a fetched copy against.
         pub map_hash: Option<String>,
         pub tasks: TaskCounts,
+        /// The planned survey grid (ENU metres east, north, up AMSL), empty until planned.
+        pub survey_plan: Vec<[f64; 3]>,
         /// Unix milliseconds.
         pub started_ms: Option<u64>,
         pub finished_ms: Option<u64>,
@@ -227,11 +229,62 @@ pub mod coordinator_to_agent {
         pub other: u64,
     }
 
+    /// Where a task stands in the coordinator's ledger.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+    #[serde(rename_all = "kebab-case")]
+    pub enum TaskState {
+        /// Not given to any vehicle yet (or taken back from one that was lost).
+        Pending,
+        /// Sent to a vehicle that has not confirmed it yet.
+        Assigned,
+        /// The vehicle accepted it and is working on it.
+        Running,
+        Done,
+        Failed,
+    }
+
+    /// One task of the mission, as the coordinator's ledger holds it.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub struct TaskEntry {
+        pub task: TaskId,
+        /// What it is, for people: `survey grid`, `pass 3 forward (scouting)`.
+        pub label: String,
+        pub agent: Option<AgentId>,
+        pub state: TaskState,
+        pub progress: f32,
+        /// How many times it was taken from one vehicle and given to another.
+        pub reassignments: u32,
+        /// Why it failed, or the last thing worth knowing about it.
+        pub note: Option<String>,
+    }
+
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+    #[serde(rename_all = "kebab-case")]
+    pub enum AlertLevel {
+        Info,
+        Warning,
+    }
+
+    /// Something an operator should see as it happens: a vehicle lost, a task reassigned, a
+    /// constraint violated.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub struct Alert {
+        /// Unix milliseconds.
+        pub at_ms: u64,
+        pub level: AlertLevel,
+        pub agent: Option<AgentId>,
+        pub text: String,
+    }
+
     /// Served on `vigna/FLEET/status`.
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
     pub struct FleetStatus {
         pub mission: MissionStatus,
         pub agents: Vec<AgentEntry>,
+        /// The task ledger, in task order.
+        pub tasks: Vec<TaskEntry>,
+        /// The most recent alerts, oldest first (at most [`FleetStatus::MAX_ALERTS`]).
+        pub alerts: Vec<Alert>,
         pub dropped: DropCounters,
         /// Unix milliseconds when the reply was made.
         pub now_ms: u64,
@@ -248,9 +301,14 @@ pub mod coordinator_to_agent {
 
 pub use agent_to_coordinator::{AgentEvent, AgentState, AgentStatus, Capture, EventBody};
 pub use coordinator_to_agent::{
-    AgentEntry, DropCounters, FleetStatus, MapResource, MissionStatus, Phase, PhaseReport,
-    PhaseState, TaskAssignment, TaskCounts,
+    AgentEntry, Alert, AlertLevel, DropCounters, FleetStatus, MapResource, MissionStatus, Phase,
+    PhaseReport, PhaseState, TaskAssignment, TaskCounts, TaskEntry, TaskState,
 };
+
+impl FleetStatus {
+    /// How many alerts the status carries.
+    pub const MAX_ALERTS: usize = 50;
+}
 
 const KIB: usize = 1024;
 
