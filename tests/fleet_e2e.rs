@@ -125,9 +125,16 @@ async fn garbage_on_status_and_events_is_counted_and_survived() {
         vec![9, 1, 2, 3],
         oversized,
     ];
+    // Blocking congestion control: on a loaded machine the default (drop) may lose a sample,
+    // and the counts below must be exact.
     for g in &garbage {
-        session.put(status_key, g.clone()).await.unwrap();
-        session.put(events_key, g.clone()).await.unwrap();
+        for key in [status_key, events_key] {
+            session
+                .put(key, g.clone())
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .await
+                .unwrap();
+        }
     }
     let (s, _, h) = tokio::task::spawn_blocking(move || {
         let r = h.wait_until("the garbage is counted", Duration::from_secs(10), |s| {

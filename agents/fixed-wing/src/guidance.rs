@@ -411,6 +411,26 @@ impl Guidance {
                         self.phase = Phase::Approach;
                         continue;
                     }
+                    // flown past the end of the leg (its perpendicular through the next
+                    // waypoint) without coming within the acceptance radius, as after a wide
+                    // turn onto a short leg: take the next leg rather than fly on for ever
+                    let (a, b) = (self.wp(i), self.wp(i + 1));
+                    let len = dist(a, b);
+                    let along = if len > 0.0 {
+                        ((p.0 - a.0) * (b.0 - a.0) + (p.1 - a.1) * (b.1 - a.1)) / len
+                    } else {
+                        0.0
+                    };
+                    if self.phase == Phase::Straight && along > len {
+                        if i + 1 == last {
+                            self.phase = Phase::Done;
+                        } else {
+                            self.phase = Phase::Turn;
+                            self.leg = Some(i + 1);
+                            self.target = i + 2;
+                        }
+                        continue;
+                    }
                     if self.phase == Phase::Straight
                         && dn < self.cfg.approach_factor * self.acceptance[i + 1]
                     {

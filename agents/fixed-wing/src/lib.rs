@@ -50,7 +50,10 @@ pub use control::{
 };
 pub use guidance::{Guidance, GuidanceConfig, Phase, Reference, Waypoint};
 pub use model::{Actuators, AircraftState, Airframe, Commands, State, Trim};
-pub use sim::{CameraConfig, Capture, FlightConfig, FlightLog, FlightMetrics, fly_mission};
+pub use sim::{
+    CameraConfig, Capture, FlightConfig, FlightLog, FlightMetrics, FlightStep, fly_mission,
+    fly_mission_paced,
+};
 pub use tube_mpc::{TubeFigures, TubeMpcConfig};
 pub use wind::WindConfig;
 

@@ -257,6 +257,22 @@ pub fn synthetic_survey() -> Vec<Waypoint> {
     snake_grid(4, 300.0, 80.0, 150.0, &gentle_slope)
 }
 
+/// What [`fly_mission_paced`] tells its caller after each control step.
+#[derive(Debug, Clone, Copy)]
+pub struct FlightStep<'a> {
+    /// Flight time at the start of the step, s.
+    pub time_s: f64,
+    /// The true aircraft state.
+    pub state: &'a AircraftState,
+    /// The guidance reference of the step.
+    pub reference: &'a Reference,
+    /// The camera trigger of this step, if any.
+    pub capture: Option<&'a Capture>,
+    /// The leg being flown (index of its first waypoint) and the number of legs.
+    pub leg: Option<usize>,
+    pub legs: usize,
+}
+
 /// Fly `waypoints` in closed loop (controller at `controller.control_dt_s`, plant at
 /// `sim_dt_s`), starting trimmed on the first waypoint heading for the second.
 pub fn fly_mission(
@@ -264,6 +280,19 @@ pub fn fly_mission(
     cfg: &FlightConfig,
     terrain: &dyn Fn(f64, f64) -> f64,
     seed: u64,
+) -> Result<FlightLog, FlightError> {
+    fly_mission_paced(waypoints, cfg, terrain, seed, &mut |_| true)
+}
+
+/// [`fly_mission`] with a hook called after every control step, before the commands are
+/// applied: an agent runtime paces the flight to its clock there and forwards captures. The
+/// flight stops early (not completed) when the hook returns `false`.
+pub fn fly_mission_paced(
+    waypoints: &[Waypoint],
+    cfg: &FlightConfig,
+    terrain: &dyn Fn(f64, f64) -> f64,
+    seed: u64,
+    on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
 ) -> Result<FlightLog, FlightError> {
     if cfg.log_every == 0 {
         return Err(FlightError::BadConfig("log_every must be at least 1"));
@@ -383,6 +412,7 @@ pub fn fly_mission(
         let wind = plant.wind();
         wind_max = wind_max.max((wind[0] * wind[0] + wind[1] * wind[1] + wind[2] * wind[2]).sqrt());
         // camera
+        let captures_before = captures.len();
         while now + 1e-9 >= next_capture {
             let pitch = truth.pitch();
             let pos = [truth.east, truth.north, truth.up];
@@ -410,6 +440,17 @@ pub fn fly_mission(
                 actuators: act,
                 feasible: info.feasible,
             });
+        }
+        let step = FlightStep {
+            time_s: now,
+            state: &truth,
+            reference: &r,
+            capture: captures[captures_before..].last(),
+            leg: r.leg,
+            legs: waypoints.len().saturating_sub(1),
+        };
+        if !on_step(&step) {
+            break;
         }
         plant.apply(&cmd, dt)?;
         k += 1;

@@ -46,6 +46,10 @@ pub struct AgentArgs {
     /// Simulated seconds per wall-clock second.
     #[arg(long, default_value_t = 1.0)]
     pub time_scale: f64,
+    /// Mean wind of the simulated aerial flights, east and north components in m/s (the
+    /// turbulence of about 1 m/s comes on top), e.g. `--mean-wind 5,0`.
+    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.0, 0.0], allow_negative_numbers = true)]
+    pub mean_wind: Vec<f64>,
     /// A zenoh JSON5 config file replacing the built-in agent profile (deploy/zenoh/agent.json5).
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
@@ -63,6 +67,17 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
         anyhow::bail!(
             "--time-scale must be a positive number, got {}",
             args.time_scale
+        );
+    }
+    if args.mean_wind.len() != 2
+        || args
+            .mean_wind
+            .iter()
+            .any(|w| !w.is_finite() || w.abs() > 30.0)
+    {
+        anyhow::bail!(
+            "--mean-wind takes two components in m/s, each within ±30, got {:?}",
+            args.mean_wind
         );
     }
     let spec = match &args.scenario {
@@ -98,6 +113,7 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
         status_rate_hz: args.rate,
         time_scale: args.time_scale,
         frame: scenario.frame,
+        mean_wind_enu_mps: [args.mean_wind[0], args.mean_wind[1], 0.0],
     };
     run(
         vigna_net::open(config),

@@ -1,11 +1,15 @@
 //! The agent side of vigna: the vehicle plant interface ([`plant`]: simulated today, a real
 //! vehicle bridge later), the on-disk map cache ([`map_cache`]), the zenoh runtime ([`runtime`])
-//! and the `vigna-agent` command line ([`cli`]).
+//! the sorties that run a kind's planning and control through its tasks on a thread of their
+//! own ([`sortie`], with the map-to-planner glue in [`field`]) and the `vigna-agent` command line
+//! ([`cli`]).
 //!
 //! Planning and control for each vehicle kind live in their own pure crates (`vigna-fixedwing`,
 //! `vigna-ugv`, `vigna-quadrotor`).
 
 pub mod cli;
+pub mod field;
 pub mod map_cache;
 pub mod plant;
 pub mod runtime;
+pub mod sortie;

@@ -23,6 +23,10 @@ pub trait VehiclePlant: Send {
     /// model; a real-vehicle bridge reads the latest navigation solution.
     fn step(&mut self, dt_s: f64);
     fn state(&self) -> PlantState;
+    /// A sortie (see [`crate::sortie`]) has ended with the vehicle in `state`. A simulated
+    /// plant takes that state over; a real-vehicle bridge ignores it, since its navigation
+    /// solution already says where the vehicle is.
+    fn sortie_ended(&mut self, state: PlantState);
 }
 
 /// Endurance of each kind (s), from PAPER-FACTS.md: MH900 30 min, DiSAFA 8 h; the Q4T's is
@@ -35,9 +39,9 @@ pub fn endurance_s(kind: VehicleKind) -> f64 {
     }
 }
 
-/// A simulated vehicle standing at its home position with its systems on: it draws a tenth of
-/// its cruise power. This is the plant of every kind until the kind's motion model lands
-/// (issues 3, 5 and 6); it moves nothing and claims nothing.
+/// A simulated vehicle standing still with its systems on, between sorties: it draws a tenth
+/// of its cruise power. While a sortie runs, the kind's own simulated plant (inside the phase
+/// crate's closed loop) moves the vehicle; when it ends, the parked vehicle takes its state.
 #[derive(Debug, Clone)]
 pub struct ParkedVehicle {
     kind: VehicleKind,
@@ -70,6 +74,13 @@ impl VehiclePlant for ParkedVehicle {
 
     fn state(&self) -> PlantState {
         self.state
+    }
+
+    fn sortie_ended(&mut self, state: PlantState) {
+        self.state = PlantState {
+            speed_mps: 0.0,
+            ..state
+        };
     }
 }
 

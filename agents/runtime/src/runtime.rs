@@ -1,6 +1,8 @@
 //! The agent's zenoh runtime: it steps its vehicle plant, publishes and serves its status,
 //! declares its liveliness token, follows the mission for new map versions, fetches, verifies and
-//! caches them, and answers task assignments. It takes its session (as a future: the router may
+//! caches them, and works through the route it is assigned: each stretch of its tasks is a
+//! [`crate::sortie`] on a thread of its own, paced to the agent's simulated time, whose reports
+//! become task events and the status's pose. It takes its session (as a future: the router may
 //! not be up yet), its clock and its shutdown signal as arguments.
 
 use std::collections::BTreeMap;
@@ -9,7 +11,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use tracing::{debug, info, warn};
-use vigna_domain::{AgentId, Enu, FleetId, LocalFrame, VehicleKind};
+use vigna_domain::{AgentId, Enu, FleetId, LocalFrame, Task, TaskId, TaskKind, VehicleKind};
 use vigna_net::{Clock, NetError, get_one, reply};
 use vigna_wire::messages::{
     AgentEvent, AgentState, AgentStatus, EventBody, MapResource, MissionStatus, Pose,
@@ -20,7 +22,8 @@ use zenoh::query::Query;
 use zenoh::sample::Sample;
 
 use crate::map_cache::{MapCache, verify};
-use crate::plant::VehiclePlant;
+use crate::plant::{PlantState, VehiclePlant, endurance_s};
+use crate::sortie::{Sortie, SortiePlan, SortieReport};
 
 /// Everything an agent needs besides its session, clock and shutdown signal.
 pub struct AgentSetup {
@@ -33,6 +36,8 @@ pub struct AgentSetup {
     pub cache: MapCache,
     /// The local frame positions are reported in (WGS84 alongside ENU).
     pub frame: LocalFrame,
+    /// Mean wind the aerial vehicles' simulations fly in, ENU m/s.
+    pub mean_wind_enu_mps: [f64; 3],
 }
 
 enum Event {
@@ -42,7 +47,17 @@ enum Event {
     Task(Sample),
     MapFetched(Result<MapResource, String>),
     MissionReply(MissionStatus),
+    Sortie(SortieReport),
     Shutdown,
+}
+
+/// The sortie under way: its thread, when (agent time) it started, and what it last said.
+struct Running {
+    sortie: Sortie,
+    started_s: f64,
+    state: PlantState,
+    task: Option<TaskId>,
+    progress: f32,
 }
 
 struct Agent {
@@ -58,16 +73,32 @@ struct Agent {
     fetching: bool,
     task_epoch: u64,
     figures: BTreeMap<String, f64>,
+    /// The assigned route and what became of its tasks.
+    route: Vec<Task>,
+    finished: BTreeMap<TaskId, bool>,
+    /// The last progress sent per task, so progress events stay few.
+    progress_sent: BTreeMap<TaskId, f32>,
+    running: Option<Running>,
+    /// Battery drawn by the running sortie beyond the parked plant's idle draw.
+    work_drain: f64,
+    sorties: u64,
+    sink: crate::sortie::ReportSink,
 }
 
 impl Agent {
     fn status(&self) -> AgentStatus {
-        let s = self.plant.state();
-        let state = if self.map.is_none() {
+        let s = self.vehicle_state();
+        let state = if self.running.is_some() {
+            AgentState::Working
+        } else if self.map.is_none() {
             AgentState::Starting
         } else {
             AgentState::Idle
         };
+        let (task, progress) = self
+            .running
+            .as_ref()
+            .map_or((None, 0.0), |r| (r.task.clone(), r.progress));
         AgentStatus {
             agent: self.setup.id.clone(),
             kind: self.setup.kind,
@@ -75,9 +106,9 @@ impl Agent {
             seq: self.seq,
             sim_time_s: self.sim_time_s,
             state,
-            task: None,
+            task,
             task_epoch: self.task_epoch,
-            progress: 0.0,
+            progress,
             battery: s.battery as f32,
             pose: Pose {
                 enu: s.position,
@@ -88,6 +119,175 @@ impl Agent {
             map_version: self.map.as_ref().map(|m| m.map.version),
             held_events: 0,
             figures: self.figures.clone(),
+        }
+    }
+
+    /// Where the vehicle is: the running sortie's last report, else the parked plant.
+    fn vehicle_state(&self) -> PlantState {
+        let parked = self.plant.state();
+        match &self.running {
+            Some(r) => PlantState {
+                battery: (parked.battery - self.work_drain).max(0.0),
+                ..r.state
+            },
+            None => parked,
+        }
+    }
+
+    /// The route's tasks not yet reported done or failed, in order.
+    fn open_tasks(&self) -> Vec<Task> {
+        self.route
+            .iter()
+            .filter(|t| !self.finished.contains_key(&t.id))
+            .cloned()
+            .collect()
+    }
+
+    /// Takes a new route. A running sortie goes on if the route still holds every task it has
+    /// not finished; otherwise it is stopped where it is.
+    fn on_route(&mut self, route: Vec<Task>) {
+        self.route = route;
+        let keep = self.running.as_ref().is_some_and(|r| {
+            r.sortie
+                .tasks
+                .iter()
+                .filter(|t| !self.finished.contains_key(*t))
+                .all(|t| self.route.iter().any(|x| &x.id == t))
+        });
+        if !keep && self.running.is_some() {
+            let state = self.vehicle_state();
+            if let Some(r) = self.running.take() {
+                info!(
+                    tasks = r.sortie.tasks.len(),
+                    "route changed: stopping the sortie"
+                );
+            }
+            self.end_sortie(state);
+        }
+        self.start_sortie();
+    }
+
+    /// Hands the vehicle back to the parked plant in `state` (the sortie is gone).
+    fn end_sortie(&mut self, state: PlantState) {
+        self.work_drain = 0.0;
+        self.plant.sortie_ended(state);
+    }
+
+    /// Starts a sortie on the next open tasks, if there are any and none is running. Returns the
+    /// events to send for tasks that cannot start.
+    fn start_sortie(&mut self) {
+        if self.running.is_some() {
+            return;
+        }
+        let mut tasks = self.open_tasks();
+        if tasks.is_empty() {
+            return;
+        }
+        let Some(map) = self.map.as_ref() else {
+            return info!("tasks wait for a map");
+        };
+        if self.setup.kind == VehicleKind::FixedWing {
+            tasks.truncate(1);
+        } else {
+            // one sortie runs consecutive passes; a survey task is not for this vehicle
+            tasks.retain(|t| matches!(t.kind, TaskKind::Pass { .. }));
+        }
+        self.sorties += 1;
+        let plan = SortiePlan {
+            kind: self.setup.kind,
+            tasks: tasks.clone(),
+            map: Arc::new(map.map.clone()),
+            start: self.plant.state(),
+            seed: seed_for(&self.setup.id, self.incarnation, self.sorties),
+            mean_wind_enu_mps: self.setup.mean_wind_enu_mps,
+        };
+        match crate::sortie::start(plan, self.sink.clone()) {
+            Ok(sortie) => {
+                info!(tasks = tasks.len(), first = %tasks[0].id, "sortie started");
+                self.running = Some(Running {
+                    sortie,
+                    started_s: self.sim_time_s,
+                    state: self.plant.state(),
+                    task: None,
+                    progress: 0.0,
+                });
+            }
+            Err(e) => warn!("cannot start a sortie thread: {e}"),
+        }
+    }
+
+    /// Turns a sortie report into the agent's state and, for task changes, an event to send.
+    fn on_sortie(&mut self, report: SortieReport) -> Option<EventBody> {
+        let epoch = self.task_epoch;
+        match report {
+            SortieReport::Moved { state, progress } => {
+                if let Some(r) = &mut self.running {
+                    r.state = state;
+                    r.progress = progress;
+                }
+                None
+            }
+            SortieReport::Started(task) => {
+                if let Some(r) = &mut self.running {
+                    r.task = Some(task.clone());
+                }
+                self.progress_sent.insert(task.clone(), 0.0);
+                Some(EventBody::TaskAccepted { task, epoch })
+            }
+            SortieReport::Progress { task, progress } => {
+                let last = self.progress_sent.get(&task).copied().unwrap_or(0.0);
+                if progress >= last + 0.1 {
+                    self.progress_sent.insert(task.clone(), progress);
+                    Some(EventBody::TaskProgress {
+                        task,
+                        epoch,
+                        progress,
+                    })
+                } else {
+                    None
+                }
+            }
+            SortieReport::Capture(c) => Some(EventBody::SurveyCapture(c)),
+            SortieReport::Done { task, figures } => {
+                info!(%task, "task done");
+                self.finished.insert(task.clone(), true);
+                Some(EventBody::TaskDone {
+                    task,
+                    epoch,
+                    figures,
+                })
+            }
+            SortieReport::Failed { task, reason } => {
+                warn!(%task, "task failed: {reason}");
+                self.finished.insert(task.clone(), false);
+                Some(EventBody::TaskFailed {
+                    task,
+                    epoch,
+                    reason,
+                })
+            }
+            SortieReport::Ended { state, figures } => {
+                self.figures.extend(figures);
+                let battery = self.vehicle_state().battery;
+                if let Some(r) = self.running.take() {
+                    debug!(tasks = r.sortie.tasks.len(), "sortie ended");
+                }
+                self.end_sortie(PlantState { battery, ..state });
+                self.start_sortie();
+                None
+            }
+        }
+    }
+
+    /// Moves the agent's time on by `dt_s`: the parked plant steps, a running sortie may
+    /// simulate that far, and the battery drains at cruise power while it does.
+    fn advance(&mut self, dt_s: f64) {
+        self.plant.step(dt_s);
+        self.sim_time_s += dt_s;
+        if let Some(r) = &self.running {
+            r.sortie.allow_until(self.sim_time_s - r.started_s);
+            // the parked plant drew a tenth of cruise power over dt: the sortie draws the rest
+            self.work_drain += 0.9 * dt_s / endurance_s(self.setup.kind);
         }
     }
 
@@ -160,6 +360,7 @@ pub async fn run(
             None
         }
     };
+    let (sortie_tx, mut sortie_rx) = tokio::sync::mpsc::unbounded_channel::<SortieReport>();
     let mut agent = Agent {
         plant,
         incarnation: clock.now_ms(),
@@ -171,6 +372,13 @@ pub async fn run(
         fetching: false,
         task_epoch: 0,
         figures: BTreeMap::new(),
+        route: vec![],
+        finished: BTreeMap::new(),
+        progress_sent: BTreeMap::new(),
+        running: None,
+        work_drain: 0.0,
+        sorties: 0,
+        sink: sortie_tx,
         setup,
     };
     let period = Duration::from_secs_f64(1.0 / agent.setup.status_rate_hz.clamp(0.1, 100.0));
@@ -184,10 +392,7 @@ pub async fn run(
     let session = loop {
         tokio::select! {
             s = &mut session => break s?,
-            _ = ticker.tick() => {
-                agent.plant.step(dt_sim);
-                agent.sim_time_s += dt_sim;
-            }
+            _ = ticker.tick() => agent.advance(dt_sim),
             () = &mut shutdown => return Ok(()),
         }
     };
@@ -229,12 +434,12 @@ pub async fn run(
             s = task_sub.recv_async() => s.map(Event::Task).unwrap_or(Event::Shutdown),
             Some(r) = fetched_rx.recv() => Event::MapFetched(r),
             Some(m) = mission_rx.recv() => Event::MissionReply(m),
+            Some(r) = sortie_rx.recv() => Event::Sortie(r),
             () = &mut shutdown => Event::Shutdown,
         };
         match event {
             Event::Tick => {
-                agent.plant.step(dt_sim);
-                agent.sim_time_s += dt_sim;
+                agent.advance(dt_sim);
                 agent.seq += 1;
                 match encode(&agent.status()) {
                     Ok(bytes) => {
@@ -275,34 +480,26 @@ pub async fn run(
                     "ignored a stale assignment"
                 ),
                 Ok(a) => {
+                    info!(epoch = a.epoch, tasks = a.route.len(), "route assigned");
                     agent.task_epoch = a.epoch;
-                    if let Some(task) = a.task {
-                        // No task executor is in this build yet (issues 3, 5, 6): refuse plainly.
-                        let reason =
-                            format!("this build has no executor for {} tasks", agent.setup.kind);
-                        warn!(task = %task.id, "{reason}");
-                        let ev = agent.event(EventBody::TaskFailed {
-                            task: task.id,
-                            epoch: a.epoch,
-                            reason,
-                        });
-                        match encode(&ev) {
-                            Ok(bytes) => {
-                                if let Err(e) = session.put(&events_key, bytes).await {
-                                    warn!("event not sent: {e}");
-                                }
-                            }
-                            Err(e) => warn!("cannot encode event: {e}"),
-                        }
-                    }
+                    agent.on_route(a.route);
                 }
                 Err(e) => warn!("dropped task sample: {e}"),
             },
             Event::MissionReply(m) => agent.on_mission(&m),
+            Event::Sortie(r) => {
+                if let Some(body) = agent.on_sortie(r) {
+                    let ev = agent.event(body);
+                    send_event(&session, &events_key, &ev).await;
+                }
+            }
             Event::MapFetched(r) => {
                 agent.fetching = false;
                 match r {
-                    Ok(m) => agent.on_map(m),
+                    Ok(m) => {
+                        agent.on_map(m);
+                        agent.start_sortie();
+                    }
                     Err(e) => warn!("map fetch failed: {e}"),
                 }
             }
@@ -323,9 +520,32 @@ pub async fn run(
         }
     }
     info!(agent = %id, "agent stopping");
+    agent.running = None;
     drop(_token);
     session.close().await.map_err(z)?;
     Ok(())
+}
+
+/// Sends one event on the agent's events key; a failure is logged (the event is lost: the
+/// ledger's acknowledgements come with issue 7).
+async fn send_event(session: &zenoh::Session, key: &str, ev: &AgentEvent) {
+    match encode(ev) {
+        Ok(bytes) => {
+            if let Err(e) = session.put(key, bytes).await {
+                warn!("event not sent: {e}");
+            }
+        }
+        Err(e) => warn!("cannot encode event: {e}"),
+    }
+}
+
+/// A sortie's seed: the same agent, incarnation and sortie number give the same simulation.
+fn seed_for(id: &AgentId, incarnation: u64, sortie: u64) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in id.as_str().bytes() {
+        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+    }
+    h ^ incarnation.rotate_left(17) ^ sortie.wrapping_mul(0x9E37_79B9_7F4A_7C15)
 }
 
 /// Where a vehicle parks: `home` plus a few metres per vehicle so the fleet does not overlap.

@@ -984,6 +984,22 @@ pub struct DriveLog {
     pub failure: Option<String>,
 }
 
+/// What [`drive_passes_paced`] tells its caller after each control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveStep {
+    /// Time after the step, s.
+    pub t: f64,
+    /// True pose after the step.
+    pub pose: Pose2,
+    /// Speed of the centre of gravity over the step, m/s.
+    pub speed_mps: f64,
+    pub phase: Phase,
+    /// Passes driven end to end so far.
+    pub passes_done: usize,
+    /// Progress along the current phase's reference, 0..1.
+    pub progress: f64,
+}
+
 /// Drives `passes` in order from `start` against the simulated plant (seeded) and returns the
 /// log with the report's metrics.
 pub fn drive_passes(
@@ -992,6 +1008,20 @@ pub fn drive_passes(
     start: Pose2,
     cfg: &UgvConfig,
     seed: u64,
+) -> Result<DriveLog, MissionError> {
+    drive_passes_paced(world, passes, start, cfg, seed, &mut |_| true)
+}
+
+/// [`drive_passes`] with a hook called after every control step: an agent runtime paces the
+/// drive to its clock there and reports the vehicle. The drive stops early (with a failure in
+/// the log) when the hook returns `false`.
+pub fn drive_passes_paced(
+    world: &PlanningWorld,
+    passes: &[Pass],
+    start: Pose2,
+    cfg: &UgvConfig,
+    seed: u64,
+    on_step: &mut dyn FnMut(&DriveStep) -> bool,
 ) -> Result<DriveLog, MissionError> {
     let mut ap = UgvAutopilot::new(world, passes, start, cfg, seed)?;
     let mut plant = SimPlant::new(cfg.vehicle, cfg.noise, start, seed ^ 0x0005_EED0_F1A7);
@@ -1072,8 +1102,21 @@ pub fn drive_passes(
             break;
         };
         let pose = truth.pose;
-        log.distance_m += (pose.x - prev_pose.x).hypot(pose.y - prev_pose.y);
+        let moved = (pose.x - prev_pose.x).hypot(pose.y - prev_pose.y);
+        log.distance_m += moved;
         prev_pose = pose;
+        let view = DriveStep {
+            t: step as f64 * cfg.dt,
+            pose,
+            speed_mps: moved / cfg.dt,
+            phase: out.phase,
+            passes_done: out.passes_done,
+            progress: out.progress,
+        };
+        if !on_step(&view) {
+            log.failure = Some("stopped by the caller".into());
+            break;
+        }
         log.slip_end_of_step_max = log
             .slip_end_of_step_max
             .max(slip_residual(&truth.wheel_angles, &speeds));

@@ -26,6 +26,7 @@ pub mod geojson_boundary;
 pub mod grid;
 pub mod mission;
 pub mod plan;
+pub mod turns;
 
 pub use camera::{Camera, CameraError};
 pub use grid::{BoundaryError, GridError, PointKind, Transect};
@@ -37,3 +38,4 @@ pub use plan::{
     Airframe, AltitudeSpec, SurveyError, SurveyFigures, SurveyPlan, SurveyRequest, SurveyWaypoint,
     plan_survey,
 };
+pub use turns::{contour_bearing_deg, with_bulb_turns};

@@ -6,6 +6,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::geodesy::GeoPoint;
+pub use crate::polygon::polyline_length;
+use crate::task::Direction;
 
 /// Where a map's content came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -113,4 +115,97 @@ pub struct VineyardMap {
     /// One polygon per headland turning area.
     pub turning_areas: Vec<Vec<[f64; 2]>>,
     pub grid: Option<OccupancyGrid>,
+}
+
+/// Why the map cannot give a vehicle what it asked for.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FieldError {
+    #[error("the map (version {version}) has no rows {a} and {b} around inter-row {inter_row}")]
+    NoSuchInterRow {
+        version: u64,
+        inter_row: u32,
+        a: u32,
+        b: u32,
+    },
+    #[error("row {0} of the map has a degenerate centre line")]
+    BadRow(u32),
+    #[error("cannot build the planning world from the map: {0}")]
+    World(String),
+}
+
+/// `n ≥ 2` points evenly spaced by arc length along `line` (≥ 2 points, positive length).
+pub fn resample(line: &[[f64; 2]], n: usize) -> Option<Vec<[f64; 2]>> {
+    let total = polyline_length(line);
+    if line.len() < 2 || !(total.is_finite() && total > 0.0) || n < 2 {
+        return None;
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut seg = 0;
+    let mut seg_start = 0.0;
+    for k in 0..n {
+        let s = total * k as f64 / (n - 1) as f64;
+        loop {
+            let (a, b) = (line[seg], line[seg + 1]);
+            let l = (b[0] - a[0]).hypot(b[1] - a[1]);
+            if s <= seg_start + l || seg + 2 == line.len() {
+                let t = if l > 0.0 {
+                    ((s - seg_start) / l).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                out.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
+                break;
+            }
+            seg_start += l;
+            seg += 1;
+        }
+    }
+    Some(out)
+}
+
+impl VineyardMap {
+    /// The row with this index.
+    pub fn row(&self, index: u32) -> Option<&MappedRow> {
+        self.rows.iter().find(|r| r.index == index)
+    }
+
+    /// How many inter-rows the map has (corridors between consecutive rows).
+    pub fn inter_row_count(&self) -> u32 {
+        self.rows.len().saturating_sub(1) as u32
+    }
+
+    /// The centre line of inter-row `i` (between rows `i` and `i + 1`), half way between
+    /// them, oriented like row `i` (from its first end to its last) and reversed for
+    /// [`Direction::Reverse`].
+    pub fn inter_row_line(
+        &self,
+        inter_row: u32,
+        direction: Direction,
+    ) -> Result<Vec<[f64; 2]>, FieldError> {
+        let map = self;
+        let missing = || FieldError::NoSuchInterRow {
+            version: map.version,
+            inter_row,
+            a: inter_row,
+            b: inter_row + 1,
+        };
+        let ra = map.row(inter_row).ok_or_else(missing)?;
+        let rb = map.row(inter_row + 1).ok_or_else(missing)?;
+        let n = ra.centerline.len().max(rb.centerline.len()).clamp(2, 200) * 2;
+        let a = resample(&ra.centerline, n).ok_or(FieldError::BadRow(ra.index))?;
+        let mut b = resample(&rb.centerline, n).ok_or(FieldError::BadRow(rb.index))?;
+        let d = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+        if d(a[0], b[n - 1]) + d(a[n - 1], b[0]) < d(a[0], b[0]) + d(a[n - 1], b[n - 1]) {
+            b.reverse();
+        }
+        let mut mid: Vec<[f64; 2]> = a
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0])
+            .collect();
+        if direction == Direction::Reverse {
+            mid.reverse();
+        }
+        Ok(mid)
+    }
 }

@@ -1,7 +1,10 @@
 //! Plane polygons and polylines in local ENU metres, with validity and containment from the
 //! `geo` crate (OGC validity rules) rather than hand-written intersection tests.
 
-use geo::{Contains, Coord, LineString, Orient, Polygon, Validation, orient::Direction};
+use geo::{
+    Contains, ConvexHull, Coord, LineString, MultiPoint, Orient, Polygon, Validation,
+    orient::Direction,
+};
 
 /// Why a polygon was refused.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -75,6 +78,21 @@ pub fn signed_area(ring: &[[f64; 2]]) -> f64 {
 /// True when `p` lies strictly inside the ring.
 pub fn contains(ring: &[[f64; 2]], p: [f64; 2]) -> bool {
     to_geo(ring).contains(&Coord { x: p[0], y: p[1] })
+}
+
+/// The convex hull of `points`, counter-clockwise, not closed (empty for no points).
+pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mp: MultiPoint<f64> = points.iter().map(|p| geo::Point::new(p[0], p[1])).collect();
+    let mut ring: Vec<[f64; 2]> = mp
+        .convex_hull()
+        .exterior()
+        .coords()
+        .map(|c| [c.x, c.y])
+        .collect();
+    if ring.len() > 1 && ring.first() == ring.last() {
+        ring.pop();
+    }
+    ring
 }
 
 pub fn polyline_length(line: &[[f64; 2]]) -> f64 {

@@ -86,7 +86,7 @@ fn assignment() -> TaskAssignment {
     TaskAssignment {
         agent: agent(),
         epoch: 2,
-        task: Some(Task {
+        route: vec![Task {
             id: task_id(),
             kind: TaskKind::Pass {
                 inter_row: 3,
@@ -95,7 +95,7 @@ fn assignment() -> TaskAssignment {
                 segment: None,
             },
             requirement: Requirement::Either,
-        }),
+        }],
     }
 }
 

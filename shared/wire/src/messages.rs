@@ -125,13 +125,15 @@ pub mod agent_to_coordinator {
 pub mod coordinator_to_agent {
     use super::*;
 
-    /// Put on `vigna/FLEET/agent/ID/task`. An agent ignores an epoch lower than the one it holds.
+    /// Put on `vigna/FLEET/agent/ID/task`: the agent's whole route, in the order to do it. A
+    /// higher epoch replaces the route; an agent ignores an epoch lower than the one it holds.
+    /// Tasks the agent already reported done may be left out; an empty route withdraws
+    /// everything (the agent stops and holds where it is).
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
     pub struct TaskAssignment {
         pub agent: AgentId,
         pub epoch: u64,
-        /// `None` withdraws the agent's task (it returns to idle).
-        pub task: Option<Task>,
+        pub route: Vec<Task>,
     }
 
     /// The mission's phases, in order.

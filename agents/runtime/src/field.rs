@@ -1,0 +1,202 @@
+//! From the published map to what each vehicle's planner needs: inter-row centre lines, row
+//! canopy footprints, the UGV's planning world and the quadrotor's inter-row path. Pure code.
+
+use vigna_domain::VineyardMap;
+use vigna_domain::map::MappedRow;
+use vigna_domain::task::Direction;
+
+pub use vigna_domain::map::{FieldError, polyline_length as length, resample};
+
+/// The canopy footprint of a row: its centre line widened by half the row width each side.
+pub fn row_footprint(row: &MappedRow) -> Option<Vec<[f64; 2]>> {
+    let line = &row.centerline;
+    if line.len() < 2 || length(line) <= 0.0 {
+        return None;
+    }
+    let half = row.width_m.max(0.05) / 2.0;
+    let n = line.len();
+    let normal = |k: usize| {
+        let (a, b) = (line[k.saturating_sub(1)], line[(k + 1).min(n - 1)]);
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l = dx.hypot(dy).max(1e-12);
+        [-dy / l, dx / l]
+    };
+    let mut left = Vec::with_capacity(n);
+    let mut right = Vec::with_capacity(n);
+    for (k, p) in line.iter().enumerate() {
+        let m = normal(k);
+        left.push([p[0] + half * m[0], p[1] + half * m[1]]);
+        right.push([p[0] - half * m[0], p[1] - half * m[1]]);
+    }
+    right.reverse();
+    right.extend(left);
+    Some(right)
+}
+
+/// Every row's canopy footprint.
+pub fn row_footprints(map: &VineyardMap) -> Vec<Vec<[f64; 2]>> {
+    map.rows.iter().filter_map(row_footprint).collect()
+}
+
+/// The headland turning areas for the UGV: the map's per-gap areas (each closed by the
+/// virtual row-end obstacles) merged per headland into one area, the convex hull of that end's
+/// gaps. The map keeps one area per gap, as the paper describes; but a vehicle turning from one
+/// inter-row into another has to cross the row-end lines, so its planner is given the whole
+/// headland, with the canopy and the parcel fence as the obstacles.
+pub fn headland_areas(map: &VineyardMap) -> Vec<Vec<[f64; 2]>> {
+    let Some(first) = map.rows.first() else {
+        return map.turning_areas.clone();
+    };
+    let [a, b] = first.ends;
+    let (ux, uy) = (b[0] - a[0], b[1] - a[1]);
+    let l = ux.hypot(uy);
+    if l <= 0.0 {
+        return map.turning_areas.clone();
+    }
+    let mid = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+    let (mut low, mut high) = (Vec::new(), Vec::new());
+    for area in &map.turning_areas {
+        let n = area.len().max(1) as f64;
+        let c = area
+            .iter()
+            .fold([0.0, 0.0], |s, p| [s[0] + p[0] / n, s[1] + p[1] / n]);
+        let along = ((c[0] - mid[0]) * ux + (c[1] - mid[1]) * uy) / l;
+        if along < 0.0 {
+            low.extend_from_slice(area);
+        } else {
+            high.extend_from_slice(area);
+        }
+    }
+    [low, high]
+        .iter()
+        .filter(|pts| pts.len() >= 3)
+        .map(|pts| vigna_domain::polygon::convex_hull(pts))
+        .collect()
+}
+
+/// The UGV's planning world: the canopy footprints as obstacles, the parcel fence as segments,
+/// and the headland turning areas of [`headland_areas`].
+pub fn ugv_world(map: &VineyardMap) -> Result<vigna_ugv::world::PlanningWorld, FieldError> {
+    let b = &map.boundary;
+    let segments: Vec<[[f64; 2]; 2]> = (0..b.len()).map(|k| [b[k], b[(k + 1) % b.len()]]).collect();
+    vigna_ugv::world::PlanningWorld::new(&row_footprints(map), &segments, &headland_areas(map))
+        .map_err(|e| FieldError::World(e.to_string()))
+}
+
+/// The parcel's bounding box grown by `margin_m`.
+pub fn map_bounds(map: &VineyardMap, margin_m: f64) -> ([f64; 2], [f64; 2]) {
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    for p in map
+        .boundary
+        .iter()
+        .chain(map.rows.iter().flat_map(|r| r.centerline.iter()))
+    {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (
+        [lo[0] - margin_m, lo[1] - margin_m],
+        [hi[0] + margin_m, hi[1] + margin_m],
+    )
+}
+
+/// The quadrotor's path through its passes in order: each pass's inter-row line, joined end to
+/// start by straight headland legs.
+pub fn quad_path(
+    map: &VineyardMap,
+    passes: &[(u32, Direction)],
+) -> Result<vigna_quadrotor::InterRowPath, FieldError> {
+    let mut points: Vec<[f64; 2]> = Vec::new();
+    let mut spans = Vec::new();
+    for &(i, dir) in passes {
+        let line = map.inter_row_line(i, dir)?;
+        // a few vertices are enough for the reference: it interpolates between them
+        let line = resample(&line, 6).unwrap_or(line);
+        let start = points.len();
+        points.extend_from_slice(&line);
+        spans.push(vigna_quadrotor::PassSpan {
+            start,
+            end: points.len() - 1,
+        });
+    }
+    let (min, max) = map_bounds(map, 15.0);
+    Ok(vigna_quadrotor::InterRowPath {
+        points,
+        passes: spans,
+        bounds: vigna_quadrotor::MapBounds { min, max },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vigna_domain::GeoPoint;
+    use vigna_domain::map::{MapSource, Mesh, TerrainGrid};
+
+    fn map() -> VineyardMap {
+        let rows = (0..3)
+            .map(|i| MappedRow {
+                index: i,
+                centerline: vec![
+                    [0.0, 2.5 * i as f64],
+                    [15.0, 2.5 * i as f64 + 0.2],
+                    [30.0, 2.5 * i as f64],
+                ],
+                ends: [[0.0, 2.5 * i as f64], [30.0, 2.5 * i as f64]],
+                width_m: 0.6,
+                height_m: 1.8,
+                mesh: Mesh::default(),
+            })
+            .collect();
+        VineyardMap {
+            version: 2,
+            source: MapSource::PointCloud,
+            origin: GeoPoint::new(44.6, 7.9, 280.0),
+            boundary: vec![[-8.0, -3.0], [38.0, -3.0], [38.0, 8.0], [-8.0, 8.0]],
+            terrain: TerrainGrid {
+                origin: [0.0, 0.0],
+                cell_m: 5.0,
+                cols: 1,
+                rows: 1,
+                heights: vec![280.0],
+            },
+            rows,
+            virtual_obstacles: vec![],
+            turning_areas: vec![],
+            grid: None,
+        }
+    }
+
+    #[test]
+    fn resampling_keeps_the_ends_and_spacing() {
+        let r = resample(&[[0.0, 0.0], [3.0, 0.0], [3.0, 4.0]], 8).unwrap();
+        assert_eq!(r.len(), 8);
+        assert_eq!(r[0], [0.0, 0.0]);
+        assert!((r[7][0] - 3.0).abs() < 1e-12 && (r[7][1] - 4.0).abs() < 1e-12);
+        assert!((length(&r) - 7.0).abs() < 1e-9);
+        assert!(resample(&[[1.0, 1.0], [1.0, 1.0]], 4).is_none());
+    }
+
+    #[test]
+    fn inter_rows_lie_half_way_and_follow_the_direction() {
+        let m = map();
+        let f = m.inter_row_line(1, Direction::Forward).unwrap();
+        assert!((f[0][0]).abs() < 1e-9 && (f[0][1] - 3.75).abs() < 1e-9);
+        let r = m.inter_row_line(1, Direction::Reverse).unwrap();
+        assert!((r[0][0] - 30.0).abs() < 1e-9);
+        assert!(matches!(
+            m.inter_row_line(2, Direction::Forward),
+            Err(FieldError::NoSuchInterRow { inter_row: 2, .. })
+        ));
+        let fp = row_footprint(&m.rows[0]).unwrap();
+        assert_eq!(fp.len(), 6);
+        assert!(fp.iter().all(|p| p[1].abs() <= 0.5));
+        let path = quad_path(&m, &[(0, Direction::Forward), (1, Direction::Reverse)]).unwrap();
+        assert_eq!(path.passes.len(), 2);
+        assert!(path.bounds.contains(-20.0, 0.0) && !path.bounds.contains(60.0, 0.0));
+        ugv_world(&m).unwrap();
+    }
+}

@@ -1,0 +1,195 @@
+//! Each kind's sortie on the Barolo map, run at full speed: the closed loops complete their
+//! tasks and the reports come in the promised order.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::sync::Arc;
+
+use vigna_agents::plant::PlantState;
+use vigna_agents::sortie::{self, SortiePlan, SortieReport};
+use vigna_domain::task::Waypoint;
+use vigna_domain::task::{Direction, Requirement, WorkKind};
+use vigna_domain::terrain::Terrain;
+use vigna_domain::{Enu, Scenario, Task, TaskId, TaskKind, VehicleKind, VineyardMap};
+
+fn barolo_map() -> (Scenario, VineyardMap) {
+    let s = Scenario::barolo();
+    let sim = vigna_mapping::SimConfig {
+        density_per_m2: 60.0,
+        seed: 1,
+        ..Default::default()
+    };
+    let cloud = vigna_mapping::simulate_cloud(&s, &[], &sim).unwrap();
+    let cfg = vigna_mapping::MapConfig {
+        origin: s.spec.origin,
+        ..Default::default()
+    };
+    let (mut map, _) = vigna_mapping::build_map(&cloud, Some(&s.boundary), &cfg).unwrap();
+    map.version = 2;
+    (s, map)
+}
+
+fn pass(i: u32, direction: Direction) -> Task {
+    Task {
+        id: TaskId::new(&format!("pass-{i:02}")).unwrap(),
+        kind: TaskKind::Pass {
+            inter_row: i,
+            direction,
+            work: WorkKind::Scouting,
+            segment: None,
+        },
+        requirement: Requirement::Either,
+    }
+}
+
+/// Runs a sortie to its end and returns every report.
+fn run(plan: SortiePlan) -> Vec<SortieReport> {
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let s = sortie::start(plan, tx).unwrap();
+    s.allow_until(f64::INFINITY);
+    let mut out = Vec::new();
+    while let Some(r) = rx.blocking_recv() {
+        let end = matches!(r, SortieReport::Ended { .. });
+        out.push(r);
+        if end {
+            break;
+        }
+    }
+    out
+}
+
+fn ended(reports: &[SortieReport]) -> &std::collections::BTreeMap<String, f64> {
+    match reports.last() {
+        Some(SortieReport::Ended { figures, .. }) => figures,
+        other => panic!("no end report: {other:?}"),
+    }
+}
+
+fn done(reports: &[SortieReport]) -> Vec<String> {
+    reports
+        .iter()
+        .filter_map(|r| match r {
+            SortieReport::Done { task, .. } => Some(task.to_string()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn failed(reports: &[SortieReport]) -> Vec<String> {
+    reports
+        .iter()
+        .filter_map(|r| match r {
+            SortieReport::Failed { task, reason } => Some(format!("{task}: {reason}")),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_ugv_drives_two_passes_with_a_turn_between() {
+    let (_, map) = barolo_map();
+    let line = map.inter_row_line(0, Direction::Forward).unwrap();
+    let (a, b) = (line[0], line[1]);
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let l = dx.hypot(dy);
+    let ground = map.terrain.height(a[0], a[1]).unwrap() - map.origin.alt_m;
+    let start = PlantState {
+        position: Enu::new(a[0] - 2.5 * dx / l, a[1] - 2.5 * dy / l, ground),
+        yaw_rad: dy.atan2(dx),
+        speed_mps: 0.0,
+        battery: 1.0,
+    };
+    let reports = run(SortiePlan {
+        kind: VehicleKind::Ugv4ws,
+        tasks: vec![pass(0, Direction::Forward), pass(1, Direction::Reverse)],
+        map: Arc::new(map),
+        start,
+        seed: 3,
+        mean_wind_enu_mps: [0.0; 3],
+    });
+    let f = ended(&reports);
+    assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
+    assert_eq!(done(&reports), ["pass-00", "pass-01"]);
+    assert_eq!(f["passes_done"], 2.0);
+    assert_eq!(f["collisions"], 0.0, "{f:?}");
+    assert_eq!(f["limit_violations"], 0.0, "{f:?}");
+    assert!(f["cte_max_m"] < 0.3, "{f:?}");
+}
+
+#[test]
+fn a_quadrotor_flies_two_passes_and_lands() {
+    let (s, map) = barolo_map();
+    let home = s.spec.home;
+    let ground = map.terrain.height(home[0], home[1]).unwrap() - map.origin.alt_m;
+    let reports = run(SortiePlan {
+        kind: VehicleKind::Quadrotor,
+        tasks: vec![pass(4, Direction::Forward), pass(5, Direction::Reverse)],
+        map: Arc::new(map),
+        start: PlantState {
+            position: Enu::new(home[0], home[1], ground),
+            yaw_rad: 0.0,
+            speed_mps: 0.0,
+            battery: 1.0,
+        },
+        seed: 4,
+        mean_wind_enu_mps: [0.0; 3],
+    });
+    let f = ended(&reports);
+    assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
+    assert_eq!(done(&reports), ["pass-04", "pass-05"]);
+    assert_eq!(f["landed"], 1.0, "{f:?}");
+    assert_eq!(f["thrust_limit_violations"], 0.0, "{f:?}");
+}
+
+#[test]
+fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
+    let (s, map) = barolo_map();
+    let terrain = |e: f64, n: f64| s.terrain.height(e, n);
+    let mut req = vigna_survey::SurveyRequest::new(&s.boundary, &terrain);
+    req.start_near = Some(s.spec.home);
+    req.grid_angle_deg = vigna_survey::contour_bearing_deg(&s.boundary, &terrain);
+    let plan = vigna_survey::plan_survey(&req).unwrap();
+    let r = vigna_fixedwing::GuidanceConfig::default().turn_radius_m();
+    let waypoints = vigna_survey::with_bulb_turns(&plan.waypoints, r)
+        .iter()
+        .map(|w| Waypoint {
+            east: w[0],
+            north: w[1],
+            up: w[2],
+        })
+        .collect();
+    let task = Task {
+        id: TaskId::new("survey-1").unwrap(),
+        kind: TaskKind::Survey {
+            waypoints,
+            speed_mps: plan.cruise_speed_mps,
+            trigger_hz: 1.0,
+        },
+        requirement: Requirement::UavOnly,
+    };
+    let reports = run(SortiePlan {
+        kind: VehicleKind::FixedWing,
+        tasks: vec![task],
+        map: Arc::new(map),
+        start: PlantState {
+            position: Enu::new(s.spec.home[0], s.spec.home[1], 0.0),
+            yaw_rad: 0.0,
+            speed_mps: 0.0,
+            battery: 1.0,
+        },
+        seed: 5,
+        mean_wind_enu_mps: [0.0; 3],
+    });
+    let f = ended(&reports);
+    assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
+    assert_eq!(done(&reports), ["survey-1"]);
+    let captures = reports
+        .iter()
+        .filter(|r| matches!(r, SortieReport::Capture(_)))
+        .count();
+    assert!(captures > 10 && captures as f64 == f["captures"], "{f:?}");
+    // Barolo's 13 % slopes: the paper's ±10 % holds for altitude and heading here, airspeed
+    // peaks a little above it in the climbing cross-overs (issue 3's note has the figures)
+    assert!(f["max_dev_altitude_pct"] <= 10.0, "{f:?}");
+    assert!(f["max_dev_heading_pct"] <= 10.0, "{f:?}");
+    assert!(f["max_dev_pct"] <= 15.0, "{f:?}");
+}
