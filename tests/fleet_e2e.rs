@@ -25,16 +25,16 @@ fn five_agents_come_up_and_status_lists_them_fresh() {
         assert_eq!(a["online"], true, "{id}");
         assert_eq!(a["last_status"]["kind"], kind, "{id}");
         assert!(fresh(a, 1500), "{id} status is stale: {a}");
+        // the fixed-wing may already be flying its survey (150 m up, turns outside the parcel)
+        let (lats, alts) = if kind == "fixed-wing" {
+            (44.6130..44.6177, 240.0..480.0)
+        } else {
+            (44.6150..44.6157, 240.0..320.0)
+        };
         let lat = a["last_status"]["pose"]["geo"]["lat_deg"].as_f64().unwrap();
-        assert!(
-            (44.6150..44.6157).contains(&lat),
-            "{id} reports latitude {lat}"
-        );
+        assert!(lats.contains(&lat), "{id} reports latitude {lat}");
         let alt = a["last_status"]["pose"]["geo"]["alt_m"].as_f64().unwrap();
-        assert!(
-            (240.0..320.0).contains(&alt),
-            "{id} reports altitude {alt} m"
-        );
+        assert!(alts.contains(&alt), "{id} reports altitude {alt} m");
     }
     assert_eq!(s["mission"]["map_version"], 1);
     // The table form works too and names every agent.

@@ -91,6 +91,16 @@ impl Harness {
 
     /// A coordinator whose map-build phase runs on a simulated cloud of `density` points per m².
     pub fn coordinator_with(fleet: &str, vehicles: &[(&str, &str)], density: f64) -> Self {
+        Self::coordinator_http(fleet, vehicles, density, None)
+    }
+
+    /// The same with the dashboard on `http` (`None`: off).
+    pub fn coordinator_http(
+        fleet: &str,
+        vehicles: &[(&str, &str)],
+        density: f64,
+        http: Option<u16>,
+    ) -> Self {
         let dir = tempfile::tempdir().expect("tempdir");
         let port = free_port().expect("free port");
         let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -114,6 +124,8 @@ impl Harness {
             h.endpoint.clone(),
             "--fleet-file".into(),
             fleet_file.display().to_string(),
+            "--http".into(),
+            http.map_or("off".into(), |p| format!("127.0.0.1:{p}")),
         ];
         let logs = h.logs();
         h.group
@@ -125,9 +137,24 @@ impl Harness {
 
     /// Starts the coordinator and every vehicle's agent, and waits for all of them online.
     pub fn fleet(vehicles: &[(&str, &str)]) -> Self {
-        let mut h = Self::coordinator(vehicles);
+        Self::fleet_with(vehicles, 0.0, &[])
+    }
+
+    /// [`Harness::fleet`] with a map-build density and extra agent arguments.
+    pub fn fleet_with(vehicles: &[(&str, &str)], density: f64, agent_args: &[&str]) -> Self {
+        Self::fleet_http(vehicles, density, agent_args, None)
+    }
+
+    /// [`Harness::fleet_with`] with the dashboard on `http`.
+    pub fn fleet_http(
+        vehicles: &[(&str, &str)],
+        density: f64,
+        agent_args: &[&str],
+        http: Option<u16>,
+    ) -> Self {
+        let mut h = Self::coordinator_http("test", vehicles, density, http);
         for (slot, (id, kind)) in vehicles.iter().enumerate() {
-            h.start_agent(id, kind, slot);
+            h.start_agent_with(id, kind, slot, agent_args);
         }
         let ids: Vec<String> = vehicles.iter().map(|(id, _)| id.to_string()).collect();
         h.wait_until(
@@ -146,6 +173,10 @@ impl Harness {
     }
 
     pub fn start_agent(&mut self, id: &str, kind: &str, slot: usize) {
+        self.start_agent_with(id, kind, slot, &[]);
+    }
+
+    pub fn start_agent_with(&mut self, id: &str, kind: &str, slot: usize, extra: &[&str]) {
         let args: Vec<String> = [
             "--kind",
             kind,
@@ -168,6 +199,7 @@ impl Harness {
             "--slot".into(),
             slot.to_string(),
         ])
+        .chain(extra.iter().map(|s| s.to_string()))
         .collect();
         let logs = self.logs();
         self.group

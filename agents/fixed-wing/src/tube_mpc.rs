@@ -26,7 +26,8 @@
 //! - Solver: clarabel on the sparse form (states and inputs as variables, the dynamics as
 //!   equality rows). The matrices are built once; each step only `q` and `b` change, passed
 //!   with `update_q`/`update_b` (presolve off, structural zeros kept, iterative refinement
-//!   off: it tripled the solve time without changing v* beyond 1e-8 on our problem).
+//!   off: it tripled the solve time without changing v* beyond 1e-8 on our problem;
+//!   equilibration off: it cost iterations, see [`TubeMpcConfig::equilibrate`]).
 //! - The nominal state z runs alongside the plant (z⁺ = A z + B v*); when the measured error
 //!   x − z leaves the tube in a constrained direction (model mismatch larger than W, sensor
 //!   noise) z is reset to x and the reset counted.
@@ -91,6 +92,12 @@ pub struct TubeMpcConfig {
     pub max_iter: u32,
     /// clarabel iterative-refinement steps per KKT solve (0: off; clarabel's default is 10)
     pub refinement_max_iter: u32,
+    /// clarabel's Ruiz equilibration of the QP data. Off by default: the sparse QP is already
+    /// scaled by the weights, and without it clarabel needs fewer interior-point iterations
+    /// on the benchmark survey (measured: 5.4 instead of 5.8 per step, with `tol_feas` 1e-7;
+    /// unequilibrated, clarabel's residual test is on the raw data, so `tol_feas` went from
+    /// 1e-6 to 1e-7 to keep the solutions at least as feasible as before).
+    pub equilibrate: bool,
 }
 
 impl Default for TubeMpcConfig {
@@ -126,9 +133,10 @@ impl Default for TubeMpcConfig {
             w_n_sigma: 0.25,
             w_model_margin: 0.02,
             tol_gap: 1e-4,
-            tol_feas: 1e-6,
+            tol_feas: 1e-7,
             max_iter: 60,
             refinement_max_iter: 0,
+            equilibrate: false,
         }
     }
 }
@@ -578,6 +586,7 @@ impl NominalMpc {
             .max_iter(cfg.max_iter)
             .iterative_refinement_max_iter(cfg.refinement_max_iter)
             .iterative_refinement_enable(cfg.refinement_max_iter > 0)
+            .equilibrate_enable(cfg.equilibrate)
             .build()
             .map_err(|_| MpcError::BadConfig("clarabel settings"))?;
         let cones = [

@@ -40,7 +40,7 @@ pub struct AgentArgs {
     /// Scenario TOML file (the built-in Barolo parcel when absent).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// Parking slot: the vehicle starts this many 3 m steps east of the scenario's home.
+    /// Parking slot: the vehicle starts this many 3 m steps north of the scenario's home.
     #[arg(long, default_value_t = 0)]
     pub slot: usize,
     /// Simulated seconds per wall-clock second.

@@ -75,11 +75,37 @@ pub fn headland_areas(map: &VineyardMap) -> Vec<Vec<[f64; 2]>> {
 }
 
 /// The UGV's planning world: the canopy footprints as obstacles, the parcel fence as segments,
-/// and the headland turning areas of [`headland_areas`].
-pub fn ugv_world(map: &VineyardMap) -> Result<vigna_ugv::world::PlanningWorld, FieldError> {
+/// and the headland turning areas of [`headland_areas`]. The headland nearest to `parked` (the
+/// vehicle's position, when it is parked outside the headlands, e.g. in the yard by the
+/// parcel's corner) is grown to take it in, so the approach to the first pass is planned like
+/// any other turn.
+pub fn ugv_world(
+    map: &VineyardMap,
+    parked: Option<[f64; 2]>,
+) -> Result<vigna_ugv::world::PlanningWorld, FieldError> {
     let b = &map.boundary;
     let segments: Vec<[[f64; 2]; 2]> = (0..b.len()).map(|k| [b[k], b[(k + 1) % b.len()]]).collect();
-    vigna_ugv::world::PlanningWorld::new(&row_footprints(map), &segments, &headland_areas(map))
+    let mut areas = headland_areas(map);
+    if let Some(p) = parked {
+        let inside = areas.iter().any(|a| vigna_domain::polygon::contains(a, p));
+        let nearest = areas.iter_mut().min_by(|a, b| {
+            let d = |x: &Vec<[f64; 2]>| {
+                x.iter()
+                    .map(|q| (q[0] - p[0]).hypot(q[1] - p[1]))
+                    .fold(f64::INFINITY, f64::min)
+            };
+            d(a).total_cmp(&d(b))
+        });
+        if !inside && let Some(area) = nearest {
+            // a margin for the vehicle's body around the parked position
+            let mut pts = area.clone();
+            for (dx, dy) in [(-1.5, -1.5), (1.5, -1.5), (1.5, 1.5), (-1.5, 1.5)] {
+                pts.push([p[0] + dx, p[1] + dy]);
+            }
+            *area = vigna_domain::polygon::convex_hull(&pts);
+        }
+    }
+    vigna_ugv::world::PlanningWorld::new(&row_footprints(map), &segments, &areas)
         .map_err(|e| FieldError::World(e.to_string()))
 }
 
@@ -103,24 +129,59 @@ pub fn map_bounds(map: &VineyardMap, margin_m: f64) -> ([f64; 2], [f64; 2]) {
     )
 }
 
+/// How far beyond the row ends the quadrotor turns between passes (m).
+pub const HEADLAND_M: f64 = 3.0;
+
 /// The quadrotor's path through its passes in order: each pass's inter-row line, joined end to
-/// start by straight headland legs.
+/// start by straight legs [`HEADLAND_M`] beyond the row ends.
 pub fn quad_path(
     map: &VineyardMap,
     passes: &[(u32, Direction)],
+    home: [f64; 2],
 ) -> Result<vigna_quadrotor::InterRowPath, FieldError> {
     let mut points: Vec<[f64; 2]> = Vec::new();
     let mut spans = Vec::new();
+    let mut last_line: Option<Vec<[f64; 2]>> = None;
     for &(i, dir) in passes {
         let line = map.inter_row_line(i, dir)?;
         // a few vertices are enough for the reference: it interpolates between them
         let line = resample(&line, 6).unwrap_or(line);
+        // enter and leave HEADLAND_M beyond the row ends, so the legs between passes run in
+        // the headland and not across the row ends
+        let n = line.len();
+        let out = |a: [f64; 2], b: [f64; 2]| {
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let l = dx.hypot(dy).max(1e-9);
+            [b[0] + HEADLAND_M * dx / l, b[1] + HEADLAND_M * dy / l]
+        };
+        let entry = out(line[1], line[0]);
+        // the next pass starts at the other end: fly back along the inter-row just flown (it
+        // is clear of the canopy) rather than straight across the rows
+        if let Some(prev) = &last_line
+            && let Some(&here) = points.last()
+            && (here[0] - entry[0]).hypot(here[1] - entry[1]) > 0.5 * length(prev)
+        {
+            points.extend(prev.iter().rev());
+        }
+        // the first pass starts at the end away from home: reach it along its own inter-row
+        // from the near end, not straight across the rows
+        if last_line.is_none() {
+            let exit = out(line[n - 2], line[n - 1]);
+            let d = |p: [f64; 2]| (p[0] - home[0]).hypot(p[1] - home[1]);
+            if d(entry) > d(exit) {
+                points.push(exit);
+                points.extend(line.iter().rev());
+            }
+        }
+        points.push(entry);
         let start = points.len();
         points.extend_from_slice(&line);
         spans.push(vigna_quadrotor::PassSpan {
             start,
             end: points.len() - 1,
         });
+        points.push(out(line[n - 2], line[n - 1]));
+        last_line = Some(line);
     }
     let (min, max) = map_bounds(map, 15.0);
     Ok(vigna_quadrotor::InterRowPath {
@@ -194,9 +255,25 @@ mod tests {
         let fp = row_footprint(&m.rows[0]).unwrap();
         assert_eq!(fp.len(), 6);
         assert!(fp.iter().all(|p| p[1].abs() <= 0.5));
-        let path = quad_path(&m, &[(0, Direction::Forward), (1, Direction::Reverse)]).unwrap();
+        let path = quad_path(
+            &m,
+            &[(0, Direction::Forward), (1, Direction::Reverse)],
+            [-5.0, 0.0],
+        )
+        .unwrap();
         assert_eq!(path.passes.len(), 2);
+        // two passes the same way: the second is reached back along the first inter-row
+        let same = quad_path(
+            &m,
+            &[(0, Direction::Forward), (1, Direction::Forward)],
+            [-5.0, 0.0],
+        )
+        .unwrap();
+        // starting from the far end: first along the inter-row from the near one
+        let far = quad_path(&m, &[(0, Direction::Reverse)], [-5.0, 0.0]).unwrap();
+        assert_eq!(far.points.len(), 1 + 6 + 1 + 6 + 1);
+        assert_eq!(same.points.len(), path.points.len() + 6);
         assert!(path.bounds.contains(-20.0, 0.0) && !path.bounds.contains(60.0, 0.0));
-        ugv_world(&m).unwrap();
+        ugv_world(&m, Some([-5.0, 0.0])).unwrap();
     }
 }

@@ -186,11 +186,30 @@ impl Agent {
         let Some(map) = self.map.as_ref() else {
             return info!("tasks wait for a map");
         };
+        if let Some((v, _)) = &self.announced
+            && *v > map.map.version
+        {
+            return info!(
+                held = map.map.version,
+                announced = v,
+                "tasks wait for the announced map"
+            );
+        }
         if self.setup.kind == VehicleKind::FixedWing {
             tasks.truncate(1);
         } else {
             // one sortie runs consecutive passes; a survey task is not for this vehicle
             tasks.retain(|t| matches!(t.kind, TaskKind::Pass { .. }));
+        }
+        if tasks.is_empty() {
+            return;
+        }
+        let passes = tasks
+            .iter()
+            .any(|t| matches!(t.kind, TaskKind::Pass { .. }));
+        if passes && map.map.rows.len() < 2 {
+            // the coordinator allocates passes from a map with rows: it is on its way
+            return info!(held = map.map.version, "passes wait for a map with rows");
         }
         self.sorties += 1;
         let plan = SortiePlan {
@@ -198,7 +217,7 @@ impl Agent {
             tasks: tasks.clone(),
             map: Arc::new(map.map.clone()),
             start: self.plant.state(),
-            seed: seed_for(&self.setup.id, self.incarnation, self.sorties),
+            seed: seed_for(&self.setup.id, self.sorties),
             mean_wind_enu_mps: self.setup.mean_wind_enu_mps,
         };
         match crate::sortie::start(plan, self.sink.clone()) {
@@ -539,16 +558,18 @@ async fn send_event(session: &zenoh::Session, key: &str, ev: &AgentEvent) {
     }
 }
 
-/// A sortie's seed: the same agent, incarnation and sortie number give the same simulation.
-fn seed_for(id: &AgentId, incarnation: u64, sortie: u64) -> u64 {
+/// A sortie's seed: the same agent and sortie number give the same simulation.
+fn seed_for(id: &AgentId, sortie: u64) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in id.as_str().bytes() {
         h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
     }
-    h ^ incarnation.rotate_left(17) ^ sortie.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+    h ^ sortie.wrapping_mul(0x9E37_79B9_7F4A_7C15)
 }
 
-/// Where a vehicle parks: `home` plus a few metres per vehicle so the fleet does not overlap.
+/// Where a vehicle parks: `home` plus 3 m north per slot. The Barolo home is in the south-west
+/// corner, west of the row ends, so the parked vehicles line up in the west headland and reach
+/// their first pass without crossing a row.
 pub fn parking_spot(home: [f64; 2], slot: usize, ground: f64) -> Enu {
-    Enu::new(home[0] + 3.0 * slot as f64, home[1], ground)
+    Enu::new(home[0], home[1] + 3.0 * slot as f64, ground)
 }

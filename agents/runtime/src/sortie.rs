@@ -396,7 +396,8 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     use vigna_ugv::mission::{Pass, Phase, UgvConfig, drive_passes_paced};
     use vigna_ugv::world::Pose2;
     let map = &plan.map;
-    let world = field::ugv_world(map).map_err(|e| e.to_string())?;
+    let here = [plan.start.position.east, plan.start.position.north];
+    let world = field::ugv_world(map, Some(here)).map_err(|e| e.to_string())?;
     let mut passes = Vec::new();
     for t in &plan.tasks {
         let (i, dir) = pass_of(t)?;
@@ -484,7 +485,8 @@ fn fly_passes(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> Sort
     for t in &plan.tasks {
         passes.push(pass_of(t)?);
     }
-    let path = field::quad_path(map, &passes).map_err(|e| e.to_string())?;
+    let home = [plan.start.position.east, plan.start.position.north];
+    let path = field::quad_path(map, &passes, home).map_err(|e| e.to_string())?;
     let footprints = field::row_footprints(map);
     let mut cfg = vigna_quadrotor::QuadConfig::default();
     let [we, wn, _] = plan.mean_wind_enu_mps;
@@ -493,7 +495,6 @@ fn fly_passes(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> Sort
         cfg.wind.toward_rad = wn.atan2(we);
     }
     let terrain = terrain_of(map);
-    let home = [plan.start.position.east, plan.start.position.north];
     let origin_alt = map.origin.alt_m;
     let mut flight =
         vigna_quadrotor::Flight::new(&path, home, &cfg, &terrain, &footprints, plan.seed)

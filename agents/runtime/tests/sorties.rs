@@ -30,7 +30,7 @@ fn barolo_map() -> (Scenario, VineyardMap) {
 
 fn pass(i: u32, direction: Direction) -> Task {
     Task {
-        id: TaskId::new(&format!("pass-{i:02}")).unwrap(),
+        id: TaskId::new(format!("pass-{i:02}")).unwrap(),
         kind: TaskKind::Pass {
             inter_row: i,
             direction,
@@ -116,6 +116,30 @@ fn a_ugv_drives_two_passes_with_a_turn_between() {
 }
 
 #[test]
+fn a_ugv_leaves_its_parking_spot_for_its_first_pass() {
+    let (s, map) = barolo_map();
+    let home = s.spec.home;
+    let ground = map.terrain.height(home[0], home[1]).unwrap() - map.origin.alt_m;
+    let reports = run(SortiePlan {
+        kind: VehicleKind::Ugv4ws,
+        tasks: vec![pass(0, Direction::Forward)],
+        map: Arc::new(map),
+        start: PlantState {
+            position: Enu::new(home[0] + 3.0, home[1], ground),
+            yaw_rad: 0.0,
+            speed_mps: 0.0,
+            battery: 1.0,
+        },
+        seed: 6,
+        mean_wind_enu_mps: [0.0; 3],
+    });
+    let f = ended(&reports);
+    assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
+    assert_eq!(done(&reports), ["pass-00"]);
+    assert_eq!(f["collisions"], 0.0, "{f:?}");
+}
+
+#[test]
 fn a_quadrotor_flies_two_passes_and_lands() {
     let (s, map) = barolo_map();
     let home = s.spec.home;
@@ -138,6 +162,7 @@ fn a_quadrotor_flies_two_passes_and_lands() {
     assert_eq!(done(&reports), ["pass-04", "pass-05"]);
     assert_eq!(f["landed"], 1.0, "{f:?}");
     assert_eq!(f["thrust_limit_violations"], 0.0, "{f:?}");
+    assert!(f["row_clearance_min_m"] > 0.3, "{f:?}");
 }
 
 #[test]
@@ -192,4 +217,49 @@ fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
     assert!(f["max_dev_altitude_pct"] <= 10.0, "{f:?}");
     assert!(f["max_dev_heading_pct"] <= 10.0, "{f:?}");
     assert!(f["max_dev_pct"] <= 15.0, "{f:?}");
+}
+
+/// Whatever the directions, the quadrotor's path from home through its passes never crosses a
+/// row's canopy at cruise height: legs run in the headlands or along inter-rows.
+#[test]
+fn quadrotor_paths_stay_clear_of_the_canopy() {
+    let (s, map) = barolo_map();
+    let home = s.spec.home;
+    for dirs in [
+        [Direction::Forward, Direction::Reverse],
+        [Direction::Reverse, Direction::Forward],
+    ] {
+        let passes: Vec<(u32, Direction)> = [14u32, 11, 10, 9, 8, 7]
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| (i, dirs[k % 2]))
+            .collect();
+        let path = vigna_agents::field::quad_path(&map, &passes, home).unwrap();
+        let fp = vigna_agents::field::row_footprints(&map);
+        let mut worst = (f64::INFINITY, [0.0, 0.0]);
+        let pts: Vec<[f64; 2]> = std::iter::once(home)
+            .chain(path.points.iter().copied())
+            .collect();
+        for w in pts.windows(2) {
+            for k in 0..=100 {
+                let t = k as f64 / 100.0;
+                let p = [
+                    w[0][0] + t * (w[1][0] - w[0][0]),
+                    w[0][1] + t * (w[1][1] - w[0][1]),
+                ];
+                for f in &fp {
+                    let d = vigna_quadrotor::sim::point_polygon_distance(p, f);
+                    if d < worst.0 {
+                        worst = (d, p);
+                    }
+                }
+            }
+        }
+        assert!(
+            worst.0 > 0.5,
+            "{dirs:?}: {:.2} m from a row at {:?}",
+            worst.0,
+            worst.1
+        );
+    }
 }

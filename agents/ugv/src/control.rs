@@ -138,6 +138,10 @@ pub struct WheelQp {
     epsilon: f64,
     lambda: f64,
     solver: DefaultSolver<f64>,
+    // per-step data buffers, reused (no allocation per solve)
+    p_nz: Vec<f64>,
+    q_buf: Vec<f64>,
+    a_nz: Vec<f64>,
 }
 
 impl std::fmt::Debug for WheelQp {
@@ -194,38 +198,50 @@ fn constraint_matrix(a: &[[f64; 4]; 4]) -> CscMatrix<f64> {
     CscMatrix::new(16, 4, colptr, rowval, nzval)
 }
 
-fn constraint_values(a: &[[f64; 4]; 4]) -> Vec<f64> {
-    let mut nz = Vec::with_capacity(24);
-    for j in 0..4 {
-        for &r in &A_ROWS[j] {
-            nz.push(a[r][j]);
+/// The 24 non-zeros of [`constraint_matrix`], in its column-major order (no allocation).
+fn constraint_values(a: &[[f64; 4]; 4], nz: &mut [f64]) {
+    let mut k = 0;
+    for (j, rows) in A_ROWS.iter().enumerate() {
+        for &r in rows {
+            nz[k] = a[r][j];
+            k += 1;
         }
-        for &r in &A_ROWS[j] {
-            nz.push(-a[r][j]);
+        for &r in rows {
+            nz[k] = -a[r][j];
+            k += 1;
         }
-        nz.push(1.0);
-        nz.push(-1.0);
+        nz[k] = 1.0;
+        nz[k + 1] = -1.0;
+        k += 2;
     }
-    nz
+}
+
+/// The 10 non-zeros of the upper triangle of `2(ααᵀ + λI)`, column-major.
+fn hessian_values(alpha: &[f64; 4], lambda: f64, nz: &mut [f64]) {
+    let mut k = 0;
+    for j in 0..4 {
+        for i in 0..=j {
+            let mut v = 2.0 * alpha[i] * alpha[j];
+            if i == j {
+                v += 2.0 * lambda;
+            }
+            nz[k] = v;
+            k += 1;
+        }
+    }
 }
 
 fn hessian(alpha: &[f64; 4], lambda: f64) -> CscMatrix<f64> {
     // upper triangle, column-major: column j has rows 0..=j
     let mut colptr = vec![0usize];
     let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
     for j in 0..4 {
-        for i in 0..=j {
-            rowval.push(i);
-            let mut v = 2.0 * alpha[i] * alpha[j];
-            if i == j {
-                v += 2.0 * lambda;
-            }
-            nzval.push(v);
-        }
+        rowval.extend(0..=j);
         colptr.push(rowval.len());
     }
-    CscMatrix::new(4, 4, colptr, rowval, nzval)
+    let mut nz = [0.0; 10];
+    hessian_values(alpha, lambda, &mut nz);
+    CscMatrix::new(4, 4, colptr, rowval, nz.to_vec())
 }
 
 fn settings() -> Result<DefaultSettings<f64>, QpError> {
@@ -238,6 +254,12 @@ fn settings() -> Result<DefaultSettings<f64>, QpError> {
         .tol_gap_abs(1e-7)
         .tol_gap_rel(1e-7)
         .tol_feas(1e-7)
+        // clarabel's iterative refinement (on by default) re-solves every KKT system up to 10
+        // times; on this 4-variable problem it took about a third of the solve time. Without
+        // it the iteration count is unchanged and the speeds move by a median 5e-9 m/s (at
+        // most 2e-3 m/s, in saturated cases where the cost is nearly flat along the wheel
+        // limit), measured over a 400-point sweep of speeds and axle angles.
+        .iterative_refinement_enable(false)
         .build()
         .map_err(|e| QpError::Setup(e.to_string()))
 }
@@ -264,6 +286,9 @@ impl WheelQp {
             epsilon,
             lambda,
             solver,
+            p_nz: vec![0.0; 10],
+            q_buf: vec![0.0; 4],
+            a_nz: vec![0.0; 24],
         })
     }
 
@@ -302,20 +327,20 @@ impl WheelQp {
         let peak = ws.speeds.iter().fold(0.0f64, |m, s| m.max(s.abs()));
         let scale = if peak > vmax { vmax / peak } else { 1.0 };
         let beta = beta * scale;
-        let target: Vec<f64> = ws.speeds.iter().map(|s| s * scale).collect();
-        let pm = hessian(&alpha, self.lambda);
-        let q: Vec<f64> = (0..4)
-            .map(|i| -2.0 * beta * alpha[i] - 2.0 * self.lambda * target[i])
-            .collect();
-        let amat = no_slip_matrix(&ws.angles);
+        let target = ws.speeds.map(|s| s * scale);
+        hessian_values(&alpha, self.lambda, &mut self.p_nz);
+        for (i, q) in self.q_buf.iter_mut().enumerate() {
+            *q = -2.0 * beta * alpha[i] - 2.0 * self.lambda * target[i];
+        }
+        constraint_values(&no_slip_matrix(&ws.angles), &mut self.a_nz);
         self.solver
-            .update_P(&pm.nzval)
+            .update_P(&self.p_nz)
             .map_err(|e| QpError::Setup(format!("{e:?}")))?;
         self.solver
-            .update_q(&q)
+            .update_q(&self.q_buf)
             .map_err(|e| QpError::Setup(format!("{e:?}")))?;
         self.solver
-            .update_A(&constraint_values(&amat))
+            .update_A(&self.a_nz)
             .map_err(|e| QpError::Setup(format!("{e:?}")))?;
         self.solver.solve();
         let sol = &self.solver.solution;

@@ -162,7 +162,13 @@ pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
         .spawn(
             "coordinator",
             &vigna,
-            &["coordinator".into(), "--listen".into(), coord_ep.clone()],
+            &[
+                "coordinator".into(),
+                "--listen".into(),
+                coord_ep.clone(),
+                "--http".into(),
+                "off".into(),
+            ],
             &logs,
         )?
         .child

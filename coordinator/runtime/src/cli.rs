@@ -60,6 +60,9 @@ pub enum Command {
         /// Give up after this many seconds.
         #[arg(long, default_value_t = 180)]
         timeout_s: u64,
+        /// Address of the coordinator's browser dashboard, or `off`.
+        #[arg(long, default_value = vigna_dashboard::DEFAULT_HTTP_ADDR)]
+        http: String,
     },
     /// Describe the scenario: the built-in Barolo parcel, or a scenario file.
     Scenario {
@@ -201,6 +204,9 @@ pub struct CoordinatorArgs {
     /// Patch the zenoh config: KEY=JSON5 (repeatable).
     #[arg(long = "zenoh-set")]
     pub zenoh_set: Vec<String>,
+    /// Address of the browser dashboard (the map, the vehicles, the mission, live), or `off`.
+    #[arg(long, default_value = vigna_dashboard::DEFAULT_HTTP_ADDR)]
+    pub http: String,
 }
 
 async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
@@ -221,14 +227,62 @@ async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let config = build_config(profiles::COORDINATOR, &spec)?;
+    let http = vigna_dashboard::parse_http_flag(&args.http).map_err(anyhow::Error::msg)?;
+    // bind before anything else starts, so a busy port is a plain error at start
+    let listener = match http {
+        Some(addr) => Some(
+            tokio::net::TcpListener::bind(addr)
+                .await
+                .map_err(|e| anyhow::anyhow!("--http {addr}: {e}"))?,
+        ),
+        None => None,
+    };
     let session = vigna_net::open(config).await?;
-    crate::runtime::run(
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let mut server = None;
+    let mut feeds = None;
+    if let Some(listener) = listener {
+        let initial = crate::runtime::initial_status(&fleet, &scenario);
+        let (status_tx, status_rx) = tokio::sync::watch::channel(Arc::new(initial));
+        let (map_tx, map_rx) = tokio::sync::watch::channel(None);
+        let addr = listener.local_addr()?;
+        tracing::info!("dashboard on http://{addr}/");
+        let feed = vigna_dashboard::DashboardFeed {
+            status: status_rx,
+            map: map_rx,
+        };
+        server = Some(tokio::spawn(vigna_dashboard::serve(
+            listener,
+            feed,
+            async {
+                let _ = stop_rx.await;
+            },
+        )));
+        feeds = Some(crate::runtime::DashboardFeeds {
+            status: status_tx,
+            map: map_tx,
+        });
+    }
+    let result = crate::runtime::run(
         session,
-        CoordinatorSetup { fleet, scenario },
+        CoordinatorSetup {
+            fleet,
+            scenario,
+            dashboard: feeds,
+        },
         Arc::new(SystemClock),
         vigna_net::shutdown_signal(),
     )
-    .await
+    .await;
+    let _ = stop_tx.send(());
+    if let Some(server) = server {
+        match server.await {
+            Ok(Err(e)) => tracing::warn!("dashboard: {e}"),
+            Err(e) => tracing::warn!("dashboard task: {e}"),
+            Ok(Ok(())) => {}
+        }
+    }
+    result
 }
 
 fn scenario_cmd(file: Option<PathBuf>, toml: bool, svg: Option<PathBuf>) -> anyhow::Result<()> {
@@ -298,7 +352,9 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
             fleet_file,
             time_scale,
             timeout_s,
+            http,
         } => {
+            vigna_dashboard::parse_http_flag(&http).map_err(anyhow::Error::msg)?;
             if !(time_scale.is_finite() && time_scale > 0.0) {
                 anyhow::bail!("--time-scale must be a positive number, got {time_scale}");
             }
@@ -308,6 +364,7 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
                 fleet_file,
                 time_scale,
                 timeout: Duration::from_secs(timeout_s),
+                http,
             })
             .await
         }

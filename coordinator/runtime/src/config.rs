@@ -37,6 +37,10 @@ pub struct FleetConfig {
     /// on (the paper's cloud has about 1500); 0 skips the phase.
     #[serde(default = "default_density")]
     pub map_density_per_m2: f64,
+    /// How long a running phase (the survey flight, the in-field work) may take before it is
+    /// reported failed (s, wall clock).
+    #[serde(default = "default_phase_timeout")]
+    pub phase_timeout_s: f64,
     #[serde(default, rename = "vehicle")]
     pub vehicles: Vec<VehicleEntry>,
     #[serde(skip)]
@@ -51,6 +55,9 @@ fn default_rate() -> f64 {
 }
 fn default_lease() -> u64 {
     2000
+}
+fn default_phase_timeout() -> f64 {
+    900.0
 }
 fn default_density() -> f64 {
     150.0

@@ -19,6 +19,8 @@ pub struct DemoArgs {
     pub fleet_file: Option<PathBuf>,
     pub time_scale: f64,
     pub timeout: Duration,
+    /// The dashboard's address, or `off`.
+    pub http: String,
 }
 
 fn elapsed(t0: Instant) -> String {
@@ -55,6 +57,45 @@ fn phase_sections(status: &FleetStatus) -> serde_json::Map<String, serde_json::V
     out
 }
 
+/// The `ugv` and `quadrotor` sections of `report.json`: each vehicle's closed-loop figures,
+/// taken from the in-field phase's `ID.figure` entries.
+fn vehicle_sections(
+    status: &FleetStatus,
+    sections: &serde_json::Map<String, serde_json::Value>,
+) -> serde_json::Map<String, serde_json::Value> {
+    let kind_of = |id: &str| {
+        status
+            .agents
+            .iter()
+            .find(|a| a.agent.as_str() == id)
+            .and_then(|a| a.last_status.as_ref())
+            .map(|s| s.kind)
+    };
+    let mut ugv = serde_json::Map::new();
+    let mut quad = serde_json::Map::new();
+    if let Some(serde_json::Value::Object(f)) = sections.get("in_field") {
+        for (k, v) in f {
+            let Some((id, name)) = k.split_once('.') else {
+                continue;
+            };
+            let section = match kind_of(id) {
+                Some(vigna_domain::VehicleKind::Ugv4ws) => &mut ugv,
+                Some(vigna_domain::VehicleKind::Quadrotor) => &mut quad,
+                _ => continue,
+            };
+            if let serde_json::Value::Object(o) =
+                section.entry(id.to_owned()).or_insert_with(|| json!({}))
+            {
+                o.insert(name.to_owned(), v.clone());
+            }
+        }
+    }
+    let mut out = serde_json::Map::new();
+    out.insert("ugv".into(), serde_json::Value::Object(ugv));
+    out.insert("quadrotor".into(), serde_json::Value::Object(quad));
+    out
+}
+
 pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let fleet = match &args.fleet_file {
@@ -84,6 +125,8 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         "coordinator".to_string(),
         "--listen".into(),
         args.listen.clone(),
+        "--http".into(),
+        args.http.clone(),
     ];
     if let Some(f) = &args.fleet_file {
         coord_args.extend(["--fleet-file".into(), f.display().to_string()]);
@@ -95,6 +138,9 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         args.listen,
         logs.join("coordinator.log").display()
     );
+    if !args.http.eq_ignore_ascii_case("off") {
+        println!("{} dashboard: http://{}/", elapsed(t0), args.http);
+    }
 
     let spec = SessionSpec {
         connect: vec![args.listen.clone()],
@@ -169,10 +215,12 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         let status = match get_one::<FleetStatus>(&session, &key, Duration::from_secs(2)).await {
             Ok(Some(s)) => s,
             Ok(None) => {
-                println!(
-                    "{} waiting for the coordinator to answer on {key}",
-                    elapsed(t0)
-                );
+                let line = format!("waiting for the coordinator to answer on {key}");
+                if line != last_line {
+                    println!("{} {line}", elapsed(t0));
+                    last_line = line;
+                }
+                tokio::time::sleep(Duration::from_millis(200)).await;
                 continue;
             }
             Err(e) => break Err(anyhow::anyhow!("bad status reply: {e}")),
@@ -210,9 +258,25 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
             },
             |p| p.as_str(),
         );
+        let progress = status
+            .mission
+            .phase
+            .and_then(|p| status.mission.phases.iter().find(|r| r.phase == p))
+            // in steps of 10 %, so the line changes now and then, not at every poll
+            .map_or(String::new(), |r| {
+                format!(" {:.0} %", (r.progress * 10.0).floor() * 10.0)
+            });
+        let t = status.mission.tasks;
         let line = format!(
-            "agents online {online}/{n}, holding map v{} {mapped}/{n}, mission: {phase}",
-            status.mission.map_version.unwrap_or(0)
+            "agents online {online}/{n}, holding map v{} {mapped}/{n}, mission: {phase}{progress}, tasks done {}/{}{}",
+            status.mission.map_version.unwrap_or(0),
+            t.done,
+            t.total,
+            if t.failed > 0 {
+                format!(" ({} failed)", t.failed)
+            } else {
+                String::new()
+            }
         );
         if line != last_line {
             println!("{} {line}", elapsed(t0));
@@ -273,7 +337,9 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         }),
     );
     report.insert("mission".into(), serde_json::to_value(&status.mission)?);
-    report.extend(phase_sections(&status));
+    let sections = phase_sections(&status);
+    report.extend(vehicle_sections(&status, &sections));
+    report.extend(sections);
     let report_path = args.out.join("report.json");
     std::fs::write(
         &report_path,

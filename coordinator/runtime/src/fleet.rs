@@ -140,6 +140,18 @@ impl FleetBook {
         (on, all)
     }
 
+    /// The agents online now, with their kind (from their status, else the fleet file).
+    pub fn online_agents(&self) -> Vec<(AgentId, VehicleKind, Option<&AgentStatus>)> {
+        self.agents
+            .iter()
+            .filter(|(_, a)| a.online)
+            .filter_map(|(id, a)| {
+                let kind = a.last_status.as_ref().map(|s| s.kind).or(a.expected_kind)?;
+                Some((id.clone(), kind, a.last_status.as_ref()))
+            })
+            .collect()
+    }
+
     pub fn last_status(&self, id: &AgentId) -> Option<&AgentStatus> {
         self.agents.get(id).and_then(|a| a.last_status.as_ref())
     }

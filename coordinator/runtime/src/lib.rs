@@ -1,7 +1,8 @@
 //! The coordinator side of vigna and the `vigna` command line.
 //!
 //! Pure parts: the fleet file ([`config`]), the fleet book of agents' presence and status
-//! ([`fleet`]), the mission state machine ([`mission`]), the prior map ([`prior_map`]). Thin
+//! ([`fleet`]), the mission state machine ([`mission`]), the task ledger ([`ledger`]), the
+//! phases' glue to the survey and allocation crates ([`work`]), the prior map ([`prior_map`]). Thin
 //! runtimes over zenoh: the coordinator loop ([`runtime`]), `vigna status` ([`status_cmd`]),
 //! `vigna demo` ([`demo`]) and `vigna bench` ([`bench`]); child-process handling ([`procs`]) and
 //! SVG plots ([`plots`]).
@@ -11,6 +12,7 @@ pub mod cli;
 pub mod config;
 pub mod demo;
 pub mod fleet;
+pub mod ledger;
 pub mod map_phase;
 pub mod mission;
 pub mod plots;
@@ -19,3 +21,4 @@ pub mod procs;
 pub mod runtime;
 pub mod status_cmd;
 pub mod survey_cmd;
+pub mod work;

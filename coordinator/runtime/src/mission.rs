@@ -4,21 +4,8 @@
 use vigna_domain::FleetId;
 use vigna_wire::messages::{MissionStatus, Phase, PhaseReport, PhaseState, TaskCounts};
 
-/// Why a phase does not run in this build. Each names the issue that brings it.
-pub fn unavailable_reason(phase: Phase) -> &'static str {
-    match phase {
-        Phase::Survey => {
-            "survey planning and the fixed-wing flight are not in this build yet (issue 3)"
-        }
-        Phase::MapBuild => {
-            "skipped: map_density_per_m2 = 0 in the fleet file; agents hold the prior map (boundary and terrain only)"
-        }
-        Phase::Allocation => "task allocation is not in this build yet (issue 7)",
-        Phase::InField => {
-            "in-field planning and control are not in this build yet (issues 5 and 6)"
-        }
-    }
-}
+/// Why the map-build phase is skipped when the fleet file says so.
+pub const MAP_BUILD_SKIPPED: &str = "skipped: map_density_per_m2 = 0 in the fleet file; agents hold the prior map (boundary and terrain only)";
 
 #[derive(Debug, Clone)]
 pub struct Mission {
@@ -72,6 +59,35 @@ impl Mission {
         self.status.map_version = Some(version);
         self.status.map_hash = Some(hash);
         self.revision += 1;
+    }
+
+    /// The task counts, from the ledger.
+    pub fn set_tasks(&mut self, counts: vigna_wire::messages::TaskCounts) {
+        if self.status.tasks != counts {
+            self.status.tasks = counts;
+            self.revision += 1;
+        }
+    }
+
+    /// The planned survey grid, for the map views.
+    pub fn set_survey_plan(&mut self, grid: Vec<[f64; 3]>) {
+        self.status.survey_plan = grid;
+        self.revision += 1;
+    }
+
+    /// Progress of a running phase (published when it moved by a percent or more).
+    pub fn set_progress(&mut self, phase: Phase, progress: f32) {
+        let r = self.report(phase);
+        let p = progress.clamp(0.0, 1.0);
+        if (p - r.progress).abs() >= 0.01 || (p == 1.0 && r.progress != 1.0) {
+            r.progress = p;
+            self.revision += 1;
+        }
+    }
+
+    pub fn phase_state(&self, phase: Phase) -> &PhaseState {
+        let i = Phase::ALL.iter().position(|&p| p == phase).unwrap_or(0);
+        &self.status.phases[i].state
     }
 
     pub fn start(&mut self, now_ms: u64) {
@@ -148,7 +164,7 @@ mod tests {
         assert_eq!(m.status().phase, None);
         for p in [Phase::MapBuild, Phase::Allocation, Phase::InField] {
             assert_eq!(m.next_pending(), Some(p));
-            m.set_phase(p, PhaseState::NotRun(unavailable_reason(p).into()), 0.0);
+            m.set_phase(p, PhaseState::NotRun(MAP_BUILD_SKIPPED.into()), 0.0);
         }
         let rev = m.revision();
         assert!(m.finish_if_concluded(9));

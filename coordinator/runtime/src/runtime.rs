@@ -7,11 +7,14 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
+use std::collections::{BTreeMap, VecDeque};
 use tracing::{debug, info, warn};
-use vigna_domain::{AgentId, Scenario, VineyardMap};
+
+use vigna_domain::{AgentId, Scenario, TaskId, VehicleKind, VineyardMap};
 use vigna_net::{Clock, reply};
 use vigna_wire::messages::{
-    AgentEvent, AgentStatus, EventBody, FleetStatus, MapResource, Phase, PhaseState,
+    AgentEvent, AgentStatus, Alert, AlertLevel, Capture, EventBody, FleetStatus, MapResource,
+    Phase, PhaseState, TaskAssignment,
 };
 use vigna_wire::{AgentKey, FleetKeys, MapSelector, decode, encode, map_hash};
 use zenoh::query::Query;
@@ -19,14 +22,38 @@ use zenoh::sample::{Sample, SampleKind};
 
 use crate::config::FleetConfig;
 use crate::fleet::{FleetBook, PresenceChange};
+use crate::ledger::{Ledger, LedgerChange};
 use crate::map_phase::{BuiltMap, build_from_simulated_cloud};
-use crate::mission::{Mission, unavailable_reason};
+use crate::mission::{MAP_BUILD_SKIPPED, Mission};
 use crate::prior_map::prior_map;
+use crate::work;
 
 /// Everything the coordinator needs besides its session, clock and shutdown signal.
 pub struct CoordinatorSetup {
     pub fleet: FleetConfig,
     pub scenario: Scenario,
+    /// Where the browser dashboard reads the status and the map, if it runs.
+    pub dashboard: Option<DashboardFeeds>,
+}
+
+/// The sending ends of the dashboard's feed (see `vigna_dashboard::DashboardFeed`).
+pub struct DashboardFeeds {
+    pub status: tokio::sync::watch::Sender<Arc<FleetStatus>>,
+    pub map: tokio::sync::watch::Sender<Option<Arc<MapResource>>>,
+}
+
+/// The fleet status before the coordinator has heard from anybody.
+pub fn initial_status(fleet: &FleetConfig, scenario: &Scenario) -> FleetStatus {
+    FleetStatus {
+        mission: Mission::new(fleet.fleet.clone(), &scenario.spec.name)
+            .status()
+            .clone(),
+        agents: vec![],
+        tasks: vec![],
+        alerts: vec![],
+        dropped: Default::default(),
+        now_ms: 0,
+    }
 }
 
 /// What the loop reacts to.
@@ -54,10 +81,30 @@ struct State {
     maps: Vec<MapResource>,
     published_revision: Option<u64>,
     /// Highest (incarnation, seq) applied per agent: events are applied at most once.
-    applied: std::collections::BTreeMap<AgentId, (u64, u64)>,
-    captures: u64,
+    applied: BTreeMap<AgentId, (u64, u64)>,
+    ledger: Ledger,
+    /// Assignments to put, and the last one sent to each agent with when (for re-sending until
+    /// the agent's status shows it holds that epoch).
+    outbox: Vec<TaskAssignment>,
+    sent: BTreeMap<AgentId, (TaskAssignment, u64)>,
+    survey: Option<SurveyRun>,
+    captures: Vec<Capture>,
+    field_tasks: Vec<TaskId>,
+    /// Closed-loop figures per vehicle, from the `TaskDone` that ends each sortie.
+    vehicle_figures: BTreeMap<AgentId, BTreeMap<String, f64>>,
+    alerts: VecDeque<Alert>,
+    reassigned: u64,
+    phase_started_ms: u64,
+    phase_timeout_ms: u64,
     started_ms: u64,
     wait_ms: u64,
+}
+
+/// The survey phase under way: the task, who flies it, and the plan's figures.
+struct SurveyRun {
+    task: TaskId,
+    agent: AgentId,
+    figures: BTreeMap<String, f64>,
 }
 
 fn log_drop(count: u64, what: &str, key: &str, why: &str) {
@@ -72,8 +119,8 @@ impl State {
         FleetStatus {
             mission: self.mission.status().clone(),
             agents: self.book.entries(now_ms),
-            tasks: vec![],
-            alerts: vec![],
+            tasks: self.ledger.entries().to_vec(),
+            alerts: self.alerts.iter().cloned().collect(),
             dropped: self.book.dropped,
             now_ms,
         }
@@ -146,7 +193,7 @@ impl State {
         }
     }
 
-    fn on_event(&mut self, sample: &Sample) {
+    fn on_event(&mut self, sample: &Sample, now_ms: u64) {
         let key = sample.key_expr().as_str();
         let agent = match self.keys.parse_agent_key(key) {
             Some((agent, AgentKey::Events)) => agent,
@@ -182,9 +229,50 @@ impl State {
             return;
         }
         self.applied.insert(agent.clone(), stamp);
-        match &event.body {
-            EventBody::SurveyCapture(_) => self.captures += 1,
-            other => info!(%agent, seq = event.seq, "event: {other:?}"),
+        if let EventBody::SurveyCapture(c) = &event.body {
+            if self.survey.as_ref().is_some_and(|s| s.agent == agent) {
+                self.captures.push(c.clone());
+            }
+            return;
+        }
+        match self.ledger.apply(&agent, &event.body) {
+            Some(LedgerChange::Done { task, figures }) => {
+                info!(%agent, %task, "task done");
+                if !figures.is_empty() {
+                    self.vehicle_figures
+                        .entry(agent.clone())
+                        .or_default()
+                        .extend(figures);
+                }
+            }
+            Some(LedgerChange::Failed { task, reason }) => {
+                warn!(%agent, %task, "task failed: {reason}");
+                self.alert(
+                    now_ms,
+                    AlertLevel::Warning,
+                    Some(&agent),
+                    format!("{task} failed on {agent}: {reason}"),
+                );
+            }
+            Some(LedgerChange::Started(task)) => info!(%agent, %task, "task started"),
+            Some(LedgerChange::Stale(task)) => {
+                debug!(%agent, %task, "event about a task the agent no longer holds")
+            }
+            Some(LedgerChange::Progress(_)) | None => {}
+        }
+        self.mission.set_tasks(self.ledger.counts());
+        self.tick(now_ms);
+    }
+
+    fn alert(&mut self, now_ms: u64, level: AlertLevel, agent: Option<&AgentId>, text: String) {
+        self.alerts.push_back(Alert {
+            at_ms: now_ms,
+            level,
+            agent: agent.cloned(),
+            text,
+        });
+        while self.alerts.len() > FleetStatus::MAX_ALERTS {
+            self.alerts.pop_front();
         }
     }
 
@@ -197,14 +285,263 @@ impl State {
             .book
             .set_presence(&agent, sample.kind() == SampleKind::Put, now_ms)
         {
-            Some(PresenceChange::Joined(a)) => info!(agent = %a, "agent online"),
-            Some(PresenceChange::Left(a)) => warn!(agent = %a, "agent offline"),
+            Some(PresenceChange::Joined(a)) => {
+                info!(agent = %a, "agent online");
+                // a restarted agent has forgotten its route: give it back what it still holds
+                let open = self.ledger.open_tasks_of(&a);
+                if !open.is_empty() {
+                    info!(agent = %a, tasks = open.len(), "re-sending the route of a returning agent");
+                    let asg = self.ledger.assign(&a, &open);
+                    self.outbox.push(asg);
+                }
+            }
+            Some(PresenceChange::Left(a)) => {
+                warn!(agent = %a, "agent offline");
+                self.alert(now_ms, AlertLevel::Warning, Some(&a), format!("{a} lost"));
+                self.on_agent_lost(&a, now_ms);
+            }
             None => {}
         }
     }
 
-    /// Moves the mission on: waits for the fleet (or its deadline), then runs each phase this
-    /// build has and reports the others as not run.
+    /// A vehicle was lost: its unfinished passes go to the vehicles still online that can do
+    /// them, each to the one with the least work left; a lost survey aircraft fails the survey.
+    fn on_agent_lost(&mut self, lost: &AgentId, now_ms: u64) {
+        if self.survey.as_ref().is_some_and(|s| &s.agent == lost)
+            && self.mission.phase_state(Phase::Survey) == &PhaseState::Running
+        {
+            self.finish_survey(now_ms, Some(format!("{lost} was lost during the flight")));
+            return;
+        }
+        let open = self.ledger.open_tasks_of(lost);
+        if open.is_empty() || self.mission.phase_state(Phase::InField) != &PhaseState::Running {
+            return;
+        }
+        let mut takers: Vec<(AgentId, Vec<TaskId>)> = self
+            .book
+            .online_agents()
+            .into_iter()
+            .filter(|(id, kind, _)| {
+                id != lost && matches!(kind, VehicleKind::Ugv4ws | VehicleKind::Quadrotor)
+            })
+            .map(|(id, _, _)| {
+                let open = self.ledger.open_tasks_of(&id);
+                (id, open)
+            })
+            .collect();
+        if takers.is_empty() {
+            return self.alert(
+                now_ms,
+                AlertLevel::Warning,
+                Some(lost),
+                format!(
+                    "{} tasks of {lost} wait: no vehicle online to take them",
+                    open.len()
+                ),
+            );
+        }
+        for task in &open {
+            if let Some((_, route)) = takers.iter_mut().min_by_key(|(_, r)| r.len()) {
+                route.push(task.clone());
+            }
+        }
+        let mut given = Vec::new();
+        for (id, route) in takers {
+            if route.iter().any(|t| open.contains(t)) {
+                let n = route.iter().filter(|t| open.contains(t)).count();
+                given.push(format!("{n} to {id}"));
+                let asg = self.ledger.assign(&id, &route);
+                self.outbox.push(asg);
+            }
+        }
+        self.reassigned += open.len() as u64;
+        let text = format!(
+            "{} tasks of {lost} reassigned: {}",
+            open.len(),
+            given.join(", ")
+        );
+        info!("{text}");
+        self.alert(now_ms, AlertLevel::Info, Some(lost), text);
+        self.mission.set_tasks(self.ledger.counts());
+    }
+
+    /// Re-sends an assignment an agent has not taken up (its status shows an older epoch).
+    fn resend_unacknowledged(&mut self, now_ms: u64) {
+        let mut again = Vec::new();
+        for (id, (asg, at)) in &self.sent {
+            let held = self.book.last_status(id).map_or(0, |s| s.task_epoch);
+            if held < asg.epoch && now_ms.saturating_sub(*at) > 2000 && self.book.is_online(id) {
+                again.push(asg.clone());
+            }
+        }
+        for a in again {
+            debug!(agent = %a.agent, epoch = a.epoch, "re-sending an assignment not yet held");
+            self.outbox.push(a);
+        }
+    }
+
+    /// The survey phase: plan the grid, give it to a fixed-wing agent.
+    fn start_survey(&mut self, now_ms: u64) -> Result<(), PhaseState> {
+        let Some((uav, _, _)) = self
+            .book
+            .online_agents()
+            .into_iter()
+            .find(|(_, k, _)| *k == VehicleKind::FixedWing)
+        else {
+            return Err(PhaseState::NotRun("no fixed-wing vehicle online".into()));
+        };
+        let (task, figures, grid) =
+            work::survey_task(&self.scenario).map_err(PhaseState::Failed)?;
+        info!(agent = %uav, waypoints = grid.len(), "survey: grid planned, flight assigned");
+        self.mission.set_survey_plan(grid);
+        self.ledger.add(task.clone(), "survey grid".into());
+        let asg = self.ledger.assign(&uav, std::slice::from_ref(&task.id));
+        self.outbox.push(asg);
+        self.survey = Some(SurveyRun {
+            task: task.id,
+            agent: uav,
+            figures,
+        });
+        self.phase_started_ms = now_ms;
+        Ok(())
+    }
+
+    fn finish_survey(&mut self, _now_ms: u64, failure: Option<String>) {
+        let Some(run) = &self.survey else { return };
+        let mut figures = run.figures.clone();
+        if let Some(f) = self.vehicle_figures.get(&run.agent) {
+            figures.extend(f.iter().map(|(k, v)| (k.clone(), *v)));
+        }
+        let spacing = figures.get("spacing_m").copied().unwrap_or(0.0);
+        figures.extend(work::capture_overlaps(
+            &self.captures,
+            spacing,
+            &self.scenario.boundary,
+        ));
+        self.mission.set_figures(Phase::Survey, figures);
+        let failure = failure.or_else(|| {
+            self.ledger
+                .entry(&run.task)
+                .filter(|e| e.state == vigna_wire::messages::TaskState::Failed)
+                .map(|e| e.note.clone().unwrap_or_else(|| "the flight failed".into()))
+        });
+        match failure {
+            None => {
+                info!(captures = self.captures.len(), "survey done");
+                self.mission.set_phase(Phase::Survey, PhaseState::Done, 1.0);
+            }
+            Some(why) => {
+                warn!("survey failed: {why}");
+                self.mission
+                    .set_phase(Phase::Survey, PhaseState::Failed(why), 1.0);
+            }
+        }
+    }
+
+    /// Allocation: the map's passes shared out among the UGVs and quadrotors online.
+    fn run_allocation(&mut self) -> PhaseState {
+        let Some(map) = self.maps.last() else {
+            return PhaseState::NotRun("no map".into());
+        };
+        if map.map.rows.len() < 2 {
+            return PhaseState::NotRun(format!(
+                "the map (version {}) has no rows: {}",
+                map.map.version,
+                if self.map_density > 0.0 {
+                    "the map build found none"
+                } else {
+                    "the map build was skipped"
+                }
+            ));
+        }
+        let vehicles: Vec<work::FieldVehicle> = self
+            .book
+            .online_agents()
+            .into_iter()
+            .filter(|(_, k, _)| matches!(k, VehicleKind::Ugv4ws | VehicleKind::Quadrotor))
+            .map(|(id, kind, st)| work::FieldVehicle {
+                id,
+                kind,
+                position: st.map_or(self.scenario.spec.home, |s| {
+                    [s.pose.enu.east, s.pose.enu.north]
+                }),
+                battery: st.map_or(1.0, |s| f64::from(s.battery)),
+            })
+            .collect();
+        match work::allocate_passes(&map.map, &vehicles, 7) {
+            Ok((tasks, plan, figures)) => {
+                info!(
+                    tasks = tasks.len(),
+                    vehicles = vehicles.len(),
+                    makespan_s = plan.makespan_s,
+                    "allocation done"
+                );
+                for u in &plan.unassigned {
+                    self.alert(
+                        self.started_ms,
+                        AlertLevel::Warning,
+                        None,
+                        format!("{} unassigned: {:?}", u.task_id, u.reason),
+                    );
+                }
+                for t in &tasks {
+                    let label = match &t.kind {
+                        vigna_domain::TaskKind::Pass {
+                            inter_row,
+                            direction,
+                            work,
+                            ..
+                        } => {
+                            format!("inter-row {inter_row} {direction:?} ({work:?})").to_lowercase()
+                        }
+                        vigna_domain::TaskKind::Survey { .. } => "survey".into(),
+                    };
+                    self.ledger.add(t.clone(), label);
+                }
+                self.field_tasks = tasks.iter().map(|t| t.id.clone()).collect();
+                for v in &vehicles {
+                    let route = work::route_of(&plan, &v.id);
+                    if !route.is_empty() {
+                        let asg = self.ledger.assign(&v.id, &route);
+                        self.outbox.push(asg);
+                    }
+                }
+                self.mission.set_figures(Phase::Allocation, figures);
+                self.mission.set_tasks(self.ledger.counts());
+                PhaseState::Done
+            }
+            Err(e) => PhaseState::Failed(e),
+        }
+    }
+
+    /// The in-field phase's figures: task counts and every vehicle's closed-loop figures.
+    fn in_field_figures(&self) -> BTreeMap<String, f64> {
+        let mut f = BTreeMap::new();
+        let (mut done, mut failed) = (0.0, 0.0);
+        for id in &self.field_tasks {
+            match self.ledger.entry(id).map(|e| e.state) {
+                Some(vigna_wire::messages::TaskState::Done) => done += 1.0,
+                Some(vigna_wire::messages::TaskState::Failed) => failed += 1.0,
+                _ => {}
+            }
+        }
+        f.insert("passes".into(), self.field_tasks.len() as f64);
+        f.insert("passes_done".into(), done);
+        f.insert("passes_failed".into(), failed);
+        f.insert("reassigned".into(), self.reassigned as f64);
+        for (agent, figs) in &self.vehicle_figures {
+            if self.survey.as_ref().is_some_and(|s| &s.agent == agent) {
+                continue;
+            }
+            for (k, v) in figs {
+                f.insert(format!("{agent}.{k}"), *v);
+            }
+        }
+        f
+    }
+
+    /// Moves the mission on: waits for the fleet (or its deadline), then runs the phases in
+    /// order; a running phase is supervised until it ends or times out.
     fn tick(&mut self, now_ms: u64) {
         if !self.mission.started() {
             let (on, all) = self.book.expected_online();
@@ -219,39 +556,129 @@ impl State {
             }
             self.mission.start(now_ms);
         }
-        while let Some(phase) = self.mission.next_pending() {
-            if phase == Phase::MapBuild && self.map_density > 0.0 {
-                if !self.map_build_running {
-                    self.map_build_running = true;
-                    info!(
-                        density = self.map_density,
-                        "map build: simulated cloud of the whole parcel (no survey captures)"
-                    );
-                    self.mission.set_phase(phase, PhaseState::Running, 0.0);
-                    let (scenario, density, tx) = (
-                        self.scenario.clone(),
-                        self.map_density,
-                        self.map_built.clone(),
-                    );
-                    tokio::task::spawn_blocking(move || {
-                        let _ = tx.blocking_send(build_from_simulated_cloud(&scenario, density, 1));
-                    });
+        self.resend_unacknowledged(now_ms);
+        let timed_out = now_ms.saturating_sub(self.phase_started_ms) > self.phase_timeout_ms;
+        match self.mission.status().phase {
+            Some(Phase::MapBuild) => return,
+            Some(Phase::Survey) => {
+                let Some(run) = &self.survey else { return };
+                let task = run.task.clone();
+                if let Some(e) = self.ledger.entry(&task) {
+                    let p = e.progress;
+                    self.mission.set_progress(Phase::Survey, p);
                 }
-                return;
+                if self.ledger.is_finished(&task) {
+                    self.finish_survey(now_ms, None);
+                } else if timed_out {
+                    self.finish_survey(
+                        now_ms,
+                        Some(format!(
+                            "no end of flight after {} s",
+                            self.phase_timeout_ms / 1000
+                        )),
+                    );
+                } else {
+                    return;
+                }
             }
-            info!(
-                phase = phase.as_str(),
-                "phase not run: {}",
-                unavailable_reason(phase)
-            );
-            self.mission.set_phase(
-                phase,
-                PhaseState::NotRun(unavailable_reason(phase).into()),
-                0.0,
-            );
+            Some(Phase::InField) => {
+                let open = self
+                    .field_tasks
+                    .iter()
+                    .filter(|t| !self.ledger.is_finished(t))
+                    .count();
+                let n = self.field_tasks.len().max(1);
+                let progress: f32 = self
+                    .field_tasks
+                    .iter()
+                    .filter_map(|t| self.ledger.entry(t))
+                    .map(|e| e.progress)
+                    .sum::<f32>()
+                    / n as f32;
+                self.mission.set_progress(Phase::InField, progress);
+                if open == 0 || timed_out {
+                    let figures = self.in_field_figures();
+                    self.mission.set_figures(Phase::InField, figures);
+                    let state = if open == 0 {
+                        info!("in-field work done");
+                        PhaseState::Done
+                    } else {
+                        PhaseState::Failed(format!(
+                            "{open} passes not finished after {} s",
+                            self.phase_timeout_ms / 1000
+                        ))
+                    };
+                    self.mission.set_phase(Phase::InField, state, 1.0);
+                } else {
+                    // figures so far, for the status and the dashboard
+                    if now_ms.is_multiple_of(10) {
+                        let figures = self.in_field_figures();
+                        self.mission.set_figures(Phase::InField, figures);
+                    }
+                    return;
+                }
+            }
+            Some(Phase::Allocation) | None => {}
         }
-        if self.map_build_running {
-            return;
+        while let Some(phase) = self.mission.next_pending() {
+            self.phase_started_ms = now_ms;
+            match phase {
+                Phase::Survey => match self.start_survey(now_ms) {
+                    Ok(()) => {
+                        self.mission.set_phase(phase, PhaseState::Running, 0.0);
+                        return;
+                    }
+                    Err(state) => {
+                        info!(phase = phase.as_str(), "phase not run: {state:?}");
+                        self.mission.set_phase(phase, state, 0.0);
+                    }
+                },
+                Phase::MapBuild if self.map_density > 0.0 => {
+                    if !self.map_build_running {
+                        self.map_build_running = true;
+                        info!(
+                            density = self.map_density,
+                            "map build: simulated cloud of the whole parcel"
+                        );
+                        self.mission.set_phase(phase, PhaseState::Running, 0.0);
+                        let (scenario, density, tx) = (
+                            self.scenario.clone(),
+                            self.map_density,
+                            self.map_built.clone(),
+                        );
+                        tokio::task::spawn_blocking(move || {
+                            let _ =
+                                tx.blocking_send(build_from_simulated_cloud(&scenario, density, 1));
+                        });
+                    }
+                    return;
+                }
+                Phase::MapBuild => {
+                    info!("phase map-build not run: {MAP_BUILD_SKIPPED}");
+                    self.mission.set_phase(
+                        phase,
+                        PhaseState::NotRun(MAP_BUILD_SKIPPED.into()),
+                        0.0,
+                    );
+                }
+                Phase::Allocation => {
+                    let state = self.run_allocation();
+                    if state != PhaseState::Done {
+                        info!(phase = phase.as_str(), "phase not run: {state:?}");
+                    }
+                    self.mission.set_phase(phase, state, 1.0);
+                }
+                Phase::InField => {
+                    if self.field_tasks.is_empty() {
+                        let why = "no passes were allocated".to_string();
+                        self.mission.set_phase(phase, PhaseState::NotRun(why), 0.0);
+                    } else {
+                        info!(passes = self.field_tasks.len(), "in-field work starts");
+                        self.mission.set_phase(phase, PhaseState::Running, 0.0);
+                        return;
+                    }
+                }
+            }
         }
         if self.mission.finish_if_concluded(now_ms)
             && self.published_revision != Some(self.mission.revision())
@@ -301,6 +728,8 @@ pub async fn run(
         .await
         .map_err(z)?;
 
+    let setup_dashboard = setup.dashboard;
+    let mut dashboard_map_hash: Option<String> = None;
     let now = clock.now_ms();
     let expected = setup.fleet.vehicles.iter().map(|v| (v.id.clone(), v.kind));
     let (map_built_tx, mut map_built_rx) = tokio::sync::mpsc::channel(1);
@@ -314,7 +743,17 @@ pub async fn run(
         maps: vec![],
         published_revision: None,
         applied: Default::default(),
-        captures: 0,
+        ledger: Ledger::new(now),
+        outbox: vec![],
+        sent: BTreeMap::new(),
+        survey: None,
+        captures: vec![],
+        field_tasks: vec![],
+        vehicle_figures: BTreeMap::new(),
+        alerts: VecDeque::new(),
+        reassigned: 0,
+        phase_started_ms: now,
+        phase_timeout_ms: (setup.fleet.phase_timeout_s * 1000.0) as u64,
         started_ms: now,
         wait_ms: (setup.fleet.wait_for_fleet_s * 1000.0) as u64,
         keys: keys.clone(),
@@ -350,9 +789,19 @@ pub async fn run(
                 }
             }
             Event::Status(s) => state.on_status(&s, now),
-            Event::AgentReport(s) => state.on_event(&s),
+            Event::AgentReport(s) => state.on_event(&s, now),
             Event::Liveliness(s) => state.on_liveliness(&s, now),
-            Event::Tick => state.tick(now),
+            Event::Tick => {
+                state.tick(now);
+                if let Some(d) = &setup_dashboard {
+                    d.status.send_replace(Arc::new(state.fleet_status(now)));
+                    let latest = state.maps.last().map(|m| m.hash.clone());
+                    if latest != dashboard_map_hash {
+                        d.map.send_replace(state.maps.last().cloned().map(Arc::new));
+                        dashboard_map_hash = latest;
+                    }
+                }
+            }
             Event::MapBuilt(r) => state.on_map_built(r, now),
             Event::Shutdown => break,
         }
@@ -367,8 +816,26 @@ pub async fn run(
             }
             state.published_revision = Some(state.mission.revision());
         }
+        // routes after the mission, so an agent hears of a new map before the work on it
+        for asg in std::mem::take(&mut state.outbox) {
+            let key = keys.agent(&asg.agent, AgentKey::Task);
+            match encode(&asg) {
+                Ok(bytes) => {
+                    info!(agent = %asg.agent, epoch = asg.epoch, tasks = asg.route.len(), "route sent");
+                    if let Err(e) = session
+                        .put(&key, bytes)
+                        .congestion_control(zenoh::qos::CongestionControl::Block)
+                        .await
+                    {
+                        warn!(key, "cannot send the route: {e}");
+                    }
+                }
+                Err(e) => warn!("cannot encode a route: {e}"),
+            }
+            state.sent.insert(asg.agent.clone(), (asg, now));
+        }
     }
-    info!(captures = state.captures, "coordinator stopping");
+    info!(captures = state.captures.len(), "coordinator stopping");
     session.close().await.map_err(z)?;
     Ok(())
 }

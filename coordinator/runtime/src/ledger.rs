@@ -1,0 +1,289 @@
+//! The task ledger: every task of the mission, who has it, and what became of it. Routes go
+//! out as [`TaskAssignment`]s with a rising epoch; the agents' task events move the entries on.
+//! Pure: the runtime sends what it returns.
+
+use std::collections::BTreeMap;
+
+use vigna_domain::{AgentId, Task, TaskId};
+use vigna_wire::messages::{EventBody, TaskAssignment, TaskCounts, TaskEntry, TaskState};
+
+/// What an applied event changed, for the log and the alerts.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LedgerChange {
+    Started(TaskId),
+    Progress(TaskId),
+    Done {
+        task: TaskId,
+        figures: BTreeMap<String, f64>,
+    },
+    Failed {
+        task: TaskId,
+        reason: String,
+    },
+    /// An event about a task the agent does not hold (any more): ignored.
+    Stale(TaskId),
+}
+
+#[derive(Debug, Clone)]
+pub struct Ledger {
+    tasks: BTreeMap<TaskId, Task>,
+    entries: Vec<TaskEntry>,
+    routes: BTreeMap<AgentId, Vec<TaskId>>,
+    /// The next epoch to hand out; starts from the coordinator's start time so that a restarted
+    /// coordinator's assignments still supersede its predecessor's.
+    next_epoch: u64,
+}
+
+impl Ledger {
+    pub fn new(first_epoch: u64) -> Self {
+        Self {
+            tasks: BTreeMap::new(),
+            entries: Vec::new(),
+            routes: BTreeMap::new(),
+            next_epoch: first_epoch.max(1),
+        }
+    }
+
+    /// Adds a task, pending. A task id already in the ledger is left as it is.
+    pub fn add(&mut self, task: Task, label: String) {
+        if self.tasks.contains_key(&task.id) {
+            return;
+        }
+        self.entries.push(TaskEntry {
+            task: task.id.clone(),
+            label,
+            agent: None,
+            state: TaskState::Pending,
+            progress: 0.0,
+            reassignments: 0,
+            note: None,
+        });
+        self.tasks.insert(task.id.clone(), task);
+    }
+
+    pub fn entries(&self) -> &[TaskEntry] {
+        &self.entries
+    }
+
+    pub fn entry(&self, id: &TaskId) -> Option<&TaskEntry> {
+        self.entries.iter().find(|e| &e.task == id)
+    }
+
+    fn entry_mut(&mut self, id: &TaskId) -> Option<&mut TaskEntry> {
+        self.entries.iter_mut().find(|e| &e.task == id)
+    }
+
+    pub fn task(&self, id: &TaskId) -> Option<&Task> {
+        self.tasks.get(id)
+    }
+
+    pub fn is_finished(&self, id: &TaskId) -> bool {
+        self.entry(id)
+            .is_some_and(|e| matches!(e.state, TaskState::Done | TaskState::Failed))
+    }
+
+    /// Gives `agent` the route `ids` (in order; unknown ids are skipped), replacing its previous
+    /// one. Tasks taken from another agent count a reassignment. Returns the assignment to put.
+    pub fn assign(&mut self, agent: &AgentId, ids: &[TaskId]) -> TaskAssignment {
+        let mut route = Vec::new();
+        let mut kept = Vec::new();
+        for id in ids {
+            let Some(task) = self.tasks.get(id).cloned() else {
+                continue;
+            };
+            if let Some(e) = self.entry_mut(id) {
+                if matches!(e.state, TaskState::Done | TaskState::Failed) {
+                    continue;
+                }
+                if e.agent.as_ref().is_some_and(|a| a != agent) {
+                    e.reassignments += 1;
+                    e.progress = 0.0;
+                    e.state = TaskState::Pending;
+                }
+                if e.agent.as_ref() != Some(agent) {
+                    e.agent = Some(agent.clone());
+                    e.state = TaskState::Assigned;
+                }
+            }
+            kept.push(id.clone());
+            route.push(task);
+        }
+        // tasks this agent had and no longer has go back to pending
+        let before = self
+            .routes
+            .insert(agent.clone(), kept.clone())
+            .unwrap_or_default();
+        for id in before.iter().filter(|id| !kept.contains(id)) {
+            if let Some(e) = self.entry_mut(id)
+                && e.agent.as_ref() == Some(agent)
+                && !matches!(e.state, TaskState::Done | TaskState::Failed)
+            {
+                e.agent = None;
+                e.state = TaskState::Pending;
+                e.progress = 0.0;
+            }
+        }
+        let epoch = self.next_epoch;
+        self.next_epoch += 1;
+        TaskAssignment {
+            agent: agent.clone(),
+            epoch,
+            route,
+        }
+    }
+
+    /// The tasks `agent` holds that are not finished, in route order.
+    pub fn open_tasks_of(&self, agent: &AgentId) -> Vec<TaskId> {
+        self.routes
+            .get(agent)
+            .map(|r| {
+                r.iter()
+                    .filter(|id| {
+                        !self.is_finished(id)
+                            && self
+                                .entry(id)
+                                .is_some_and(|e| e.agent.as_ref() == Some(agent))
+                    })
+                    .cloned()
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    /// Applies one of `agent`'s events.
+    pub fn apply(&mut self, agent: &AgentId, body: &EventBody) -> Option<LedgerChange> {
+        let (id, change) = match body {
+            EventBody::TaskAccepted { task, .. } => (task, LedgerChange::Started(task.clone())),
+            EventBody::TaskProgress { task, .. } => (task, LedgerChange::Progress(task.clone())),
+            EventBody::TaskDone { task, figures, .. } => (
+                task,
+                LedgerChange::Done {
+                    task: task.clone(),
+                    figures: figures.clone(),
+                },
+            ),
+            EventBody::TaskFailed { task, reason, .. } => (
+                task,
+                LedgerChange::Failed {
+                    task: task.clone(),
+                    reason: reason.clone(),
+                },
+            ),
+            EventBody::SurveyCapture(_) => return None,
+        };
+        let Some(e) = self.entry_mut(id) else {
+            return Some(LedgerChange::Stale(id.clone()));
+        };
+        if e.agent.as_ref() != Some(agent) || matches!(e.state, TaskState::Done | TaskState::Failed)
+        {
+            return Some(LedgerChange::Stale(id.clone()));
+        }
+        match body {
+            EventBody::TaskAccepted { .. } => e.state = TaskState::Running,
+            EventBody::TaskProgress { progress, .. } => {
+                e.state = TaskState::Running;
+                e.progress = progress.clamp(0.0, 1.0);
+            }
+            EventBody::TaskDone { .. } => {
+                e.state = TaskState::Done;
+                e.progress = 1.0;
+            }
+            EventBody::TaskFailed { reason, .. } => {
+                e.state = TaskState::Failed;
+                e.note = Some(reason.clone());
+            }
+            EventBody::SurveyCapture(_) => {}
+        }
+        Some(change)
+    }
+
+    /// Counts over the tasks whose ids `filter` accepts.
+    pub fn counts(&self) -> TaskCounts {
+        let mut c = TaskCounts::default();
+        for e in &self.entries {
+            c.total += 1;
+            match e.state {
+                TaskState::Pending => c.pending += 1,
+                TaskState::Assigned | TaskState::Running => c.assigned += 1,
+                TaskState::Done => c.done += 1,
+                TaskState::Failed => c.failed += 1,
+            }
+        }
+        c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vigna_domain::TaskKind;
+    use vigna_domain::task::{Direction, Requirement, WorkKind};
+
+    fn pass(i: u32) -> Task {
+        Task {
+            id: TaskId::new(format!("pass-{i}")).unwrap(),
+            kind: TaskKind::Pass {
+                inter_row: i,
+                direction: Direction::Forward,
+                work: WorkKind::Scouting,
+                segment: None,
+            },
+            requirement: Requirement::Either,
+        }
+    }
+
+    fn id(s: &str) -> AgentId {
+        AgentId::new(s).unwrap()
+    }
+
+    #[test]
+    fn routes_events_and_reassignment() {
+        let mut l = Ledger::new(100);
+        for i in 0..3 {
+            l.add(pass(i), format!("pass {i}"));
+        }
+        let ids: Vec<TaskId> = (0..3).map(|i| pass(i).id).collect();
+        let a = l.assign(&id("ugv-1"), &ids);
+        assert_eq!((a.epoch, a.route.len()), (100, 3));
+        assert_eq!(l.counts().assigned, 3);
+        let done = EventBody::TaskDone {
+            task: ids[0].clone(),
+            epoch: 100,
+            figures: BTreeMap::new(),
+        };
+        assert!(matches!(
+            l.apply(&id("ugv-1"), &done),
+            Some(LedgerChange::Done { .. })
+        ));
+        // a duplicate or another agent's claim changes nothing
+        assert!(matches!(
+            l.apply(&id("ugv-1"), &done),
+            Some(LedgerChange::Stale(_))
+        ));
+        assert!(matches!(
+            l.apply(&id("quad-1"), &done),
+            Some(LedgerChange::Stale(_))
+        ));
+        assert_eq!(l.open_tasks_of(&id("ugv-1")), ids[1..].to_vec());
+        // ugv-1 is lost: its open tasks go to quad-1, with a higher epoch
+        let open = l.open_tasks_of(&id("ugv-1"));
+        let b = l.assign(&id("quad-1"), &open);
+        assert_eq!((b.epoch, b.route.len()), (101, 2));
+        assert_eq!(l.entry(&ids[1]).unwrap().reassignments, 1);
+        assert!(l.open_tasks_of(&id("ugv-1")).is_empty());
+        let late = EventBody::TaskProgress {
+            task: ids[1].clone(),
+            epoch: 100,
+            progress: 0.5,
+        };
+        assert!(matches!(
+            l.apply(&id("ugv-1"), &late),
+            Some(LedgerChange::Stale(_))
+        ));
+        let c = l.counts();
+        assert_eq!((c.total, c.done, c.assigned, c.pending), (3, 1, 2, 0));
+        // a route without a task hands it back to pending
+        l.assign(&id("quad-1"), &ids[2..]);
+        assert_eq!(l.entry(&ids[1]).unwrap().state, TaskState::Pending);
+    }
+}

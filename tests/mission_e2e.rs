@@ -1,0 +1,176 @@
+//! The whole mission as real processes: `vigna demo` through its four phases with the figures
+//! in `report.json`, and a vehicle lost in the middle of the in-field work.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod harness;
+
+use std::process::Command;
+use std::time::Duration;
+
+use harness::{Harness, VIGNA, agent, run_with_timeout};
+use nix::sys::signal::Signal;
+use serde_json::Value;
+
+fn num(v: &Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no figure {key} in {v}"))
+}
+
+/// Every `ID.key` figure of a section, by vehicle id prefix.
+fn per_vehicle<'a>(section: &'a Value, prefix: &str, key: &str) -> Vec<(&'a str, f64)> {
+    section
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter_map(|(k, v)| {
+            let (id, name) = k.split_once('.')?;
+            (id.starts_with(prefix) && name == key).then(|| (id, v.as_f64().unwrap()))
+        })
+        .collect()
+}
+
+#[test]
+fn the_demo_runs_every_phase_within_the_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    let port = vigna_coordinator_free_port();
+    let out = run_with_timeout(
+        Command::new(VIGNA).args([
+            "demo",
+            "--listen",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--out",
+            &dir.path().display().to_string(),
+            "--timeout-s",
+            "600",
+            "--http",
+            "off",
+        ]),
+        Duration::from_secs(700),
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
+            .unwrap();
+    let survey = &report["survey"];
+    assert_eq!(survey["state"], "done", "{survey}");
+    assert!(num(survey, "captures") >= 50.0, "{survey}");
+    assert!((num(survey, "agl_m") - 150.0).abs() <= 10.0, "{survey}");
+    assert!(num(survey, "speed_max_mps") <= 15.0, "{survey}");
+    // the paper's ±10 % holds for altitude and heading; on Barolo's 13 % slopes the airspeed
+    // peaks a little above it in the climbing cross-overs (see issue 3's note)
+    assert!(num(survey, "max_dev_altitude_pct") <= 10.0, "{survey}");
+    assert!(num(survey, "max_dev_heading_pct") <= 10.0, "{survey}");
+    assert!(num(survey, "max_dev_pct") <= 15.0, "{survey}");
+    assert_eq!(num(survey, "constraint_violations"), 0.0, "{survey}");
+    assert!(num(survey, "side_overlap_min_pct") >= 60.0, "{survey}");
+    let map = &report["map"];
+    assert_eq!(map["state"], "done", "{map}");
+    assert_eq!(num(map, "rows_detected"), 16.0, "{map}");
+    let alloc = &report["allocation"];
+    assert_eq!(alloc["state"], "done", "{alloc}");
+    assert_eq!(num(alloc, "tasks"), 15.0, "{alloc}");
+    assert_eq!(num(alloc, "unassigned"), 0.0, "{alloc}");
+    assert!(
+        num(alloc, "makespan_s") >= num(alloc, "lower_bound_s"),
+        "{alloc}"
+    );
+    let field = &report["in_field"];
+    assert_eq!(field["state"], "done", "{field}");
+    assert_eq!(num(field, "passes_done"), 15.0, "{field}");
+    for key in ["collisions", "turning_area_exits", "limit_violations"] {
+        let v = per_vehicle(field, "ugv", key);
+        assert_eq!(v.len(), 2, "{key}: {field}");
+        assert!(v.iter().all(|(_, x)| *x == 0.0), "{key}: {v:?}");
+    }
+    for (id, cte) in per_vehicle(field, "ugv", "cte_max_m") {
+        assert!(cte < 0.2, "{id} cross-track {cte}");
+    }
+    for key in [
+        "thrust_limit_violations",
+        "torque_limit_violations",
+        "mpc_failures",
+    ] {
+        let v = per_vehicle(field, "quad", key);
+        assert_eq!(v.len(), 2, "{key}: {field}");
+        assert!(v.iter().all(|(_, x)| *x == 0.0), "{key}: {v:?}");
+    }
+    for (id, landed) in per_vehicle(field, "quad", "landed") {
+        assert_eq!(landed, 1.0, "{id} did not land");
+    }
+    for (id, dev) in per_vehicle(field, "quad", "dev_max_pct") {
+        assert!(dev <= 10.0, "{id} deviation {dev} %");
+    }
+    // the same figures by vehicle in the `ugv` and `quadrotor` sections
+    for (section, id) in [
+        ("ugv", "ugv-1"),
+        ("ugv", "ugv-2"),
+        ("quadrotor", "quad-1"),
+        ("quadrotor", "quad-2"),
+    ] {
+        let v = &report[section][id];
+        assert!(v["passes_done"].as_f64().is_some(), "{section}.{id}: {v}");
+    }
+    for id in ["quad-1", "quad-2"] {
+        let c = num(&report["quadrotor"][id], "row_clearance_min_m");
+        assert!(c > 0.3, "{id} came within {c} m of a row");
+    }
+}
+
+fn vigna_coordinator_free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().port()
+}
+
+#[test]
+fn a_lost_ugv_s_passes_go_to_the_others_and_the_mission_ends() {
+    let fleet = [
+        ("ugv-1", "ugv4ws"),
+        ("ugv-2", "ugv4ws"),
+        ("quad-1", "quadrotor"),
+    ];
+    let mut h = Harness::fleet_with(&fleet, 60.0, &["--time-scale", "20"]);
+    // wait until ugv-1 is working on a pass, then kill it
+    h.wait_until("ugv-1 works on a pass", Duration::from_secs(120), |s| {
+        agent(s, "ugv-1").is_some_and(|a| a["last_status"]["state"] == "working")
+    });
+    h.group
+        .get_mut("ugv-1")
+        .unwrap()
+        .signal(Signal::SIGKILL)
+        .unwrap();
+    let (s, _) = h.wait_until("the mission ends", Duration::from_secs(400), |s| {
+        s["mission"]["finished"] == true
+    });
+    let phases = s["mission"]["phases"].as_array().unwrap();
+    let field = phases.iter().find(|p| p["phase"] == "in-field").unwrap();
+    assert_eq!(field["state"], "done", "{field}");
+    let f = &field["figures"];
+    assert!(num(f, "reassigned") >= 1.0, "{f}");
+    assert_eq!(num(f, "passes_done"), num(f, "passes"), "{f}");
+    let alerts: Vec<&str> = s["alerts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|a| a["text"].as_str())
+        .collect();
+    assert!(
+        alerts.iter().any(|t| t.contains("ugv-1 lost")),
+        "{alerts:?}"
+    );
+    assert!(
+        alerts.iter().any(|t| t.contains("of ugv-1 reassigned")),
+        "{alerts:?}"
+    );
+    let tasks = s["tasks"].as_array().unwrap();
+    assert!(
+        tasks.iter().any(|t| t["reassignments"].as_u64() >= Some(1)),
+        "{tasks:?}"
+    );
+    assert!(tasks.iter().all(|t| t["state"] == "done"), "{tasks:?}");
+}
