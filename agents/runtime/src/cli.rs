@@ -50,6 +50,9 @@ pub struct AgentArgs {
     /// turbulence of about 1 m/s comes on top), e.g. `--mean-wind 5,0`.
     #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.0, 0.0], allow_negative_numbers = true)]
     pub mean_wind: Vec<f64>,
+    /// Write each sortie's plots (track against reference, control signals) here as SVG.
+    #[arg(long)]
+    pub plot_dir: Option<PathBuf>,
     /// A zenoh JSON5 config file replacing the built-in agent profile (deploy/zenoh/agent.json5).
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
@@ -114,6 +117,7 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
         time_scale: args.time_scale,
         frame: scenario.frame,
         mean_wind_enu_mps: [args.mean_wind[0], args.mean_wind[1], 0.0],
+        plot_dir: args.plot_dir.clone(),
     };
     run(
         vigna_net::open(config),

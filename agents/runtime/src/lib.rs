@@ -11,5 +11,6 @@ pub mod cli;
 pub mod field;
 pub mod map_cache;
 pub mod plant;
+pub mod plots;
 pub mod runtime;
 pub mod sortie;

@@ -38,6 +38,8 @@ pub struct AgentSetup {
     pub frame: LocalFrame,
     /// Mean wind the aerial vehicles' simulations fly in, ENU m/s.
     pub mean_wind_enu_mps: [f64; 3],
+    /// Where each sortie's plots go (`ID-sortie-N.svg`), if anywhere.
+    pub plot_dir: Option<std::path::PathBuf>,
 }
 
 enum Event {
@@ -219,6 +221,11 @@ impl Agent {
             start: self.plant.state(),
             seed: seed_for(&self.setup.id, self.sorties),
             mean_wind_enu_mps: self.setup.mean_wind_enu_mps,
+            plot: self
+                .setup
+                .plot_dir
+                .as_ref()
+                .map(|d| d.join(format!("{}-sortie-{}.svg", self.setup.id, self.sorties))),
         };
         match crate::sortie::start(plan, self.sink.clone()) {
             Ok(sortie) => {

@@ -132,6 +132,21 @@ pub struct SortiePlan {
     pub seed: u64,
     /// Mean wind for the aerial vehicles, ENU m/s.
     pub mean_wind_enu_mps: [f64; 3],
+    /// Where to write the sortie's plots (SVG), if anywhere.
+    pub plot: Option<std::path::PathBuf>,
+}
+
+/// Writes a sortie's plots; a failure is logged (plots are not worth stopping the vehicle).
+fn plot(plan: &SortiePlan, title: &str, panels: &[crate::plots::Panel]) {
+    if let Some(path) = &plan.plot {
+        if let Some(dir) = path.parent() {
+            let _ = std::fs::create_dir_all(dir);
+        }
+        match crate::plots::write_panels(path, title, panels) {
+            Ok(()) => tracing::info!(path = %path.display(), "sortie plots written"),
+            Err(e) => tracing::warn!("sortie plots: {e}"),
+        }
+    }
 }
 
 /// Starts a sortie on its own thread. Its first report comes once the runtime allows time.
@@ -342,6 +357,11 @@ fn survey(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEn
         true
     })
     .map_err(|e| format!("survey flight: {e}"))?;
+    plot(
+        plan,
+        "survey flight: guidance + tube MPC (Figs. 9–11)",
+        &crate::plots::survey_panels(&log),
+    );
     let m = &log.metrics;
     let mut f = BTreeMap::new();
     let mut put = |k: &str, v: f64| {
@@ -449,6 +469,12 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
         true
     })
     .map_err(|e| format!("drive: {e}"))?;
+    let lines: Vec<Vec<[f64; 2]>> = passes.iter().map(|p| p.centerline.clone()).collect();
+    plot(
+        plan,
+        "UGV passes: steering law + wheel QP, RRT* + DWA turns (Figs. 18–19)",
+        &crate::plots::drive_panels(&log, &lines),
+    );
     let mut f = BTreeMap::new();
     let mut put = |k: &str, v: f64| {
         f.insert(k.to_owned(), v);
@@ -534,6 +560,11 @@ fn fly_passes(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> Sort
         }
     }
     let log = flight.finish();
+    plot(
+        plan,
+        "quadrotor passes: terrain following + linear MPC (Figs. 20–21)",
+        &crate::plots::quad_panels(&log, &footprints),
+    );
     let m = &log.metrics;
     let mut f = BTreeMap::new();
     let mut put = |k: &str, v: f64| {

@@ -105,6 +105,7 @@ fn a_ugv_drives_two_passes_with_a_turn_between() {
         start,
         seed: 3,
         mean_wind_enu_mps: [0.0; 3],
+        plot: None,
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
@@ -132,6 +133,7 @@ fn a_ugv_leaves_its_parking_spot_for_its_first_pass() {
         },
         seed: 6,
         mean_wind_enu_mps: [0.0; 3],
+        plot: None,
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
@@ -141,6 +143,7 @@ fn a_ugv_leaves_its_parking_spot_for_its_first_pass() {
 
 #[test]
 fn a_quadrotor_flies_two_passes_and_lands() {
+    let plots = tempfile::tempdir().unwrap();
     let (s, map) = barolo_map();
     let home = s.spec.home;
     let ground = map.terrain.height(home[0], home[1]).unwrap() - map.origin.alt_m;
@@ -156,6 +159,7 @@ fn a_quadrotor_flies_two_passes_and_lands() {
         },
         seed: 4,
         mean_wind_enu_mps: [0.0; 3],
+        plot: Some(plots.path().join("quad.svg")),
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
@@ -163,10 +167,13 @@ fn a_quadrotor_flies_two_passes_and_lands() {
     assert_eq!(f["landed"], 1.0, "{f:?}");
     assert_eq!(f["thrust_limit_violations"], 0.0, "{f:?}");
     assert!(f["row_clearance_min_m"] > 0.3, "{f:?}");
+    let svg = std::fs::read_to_string(plots.path().join("quad.svg")).unwrap();
+    assert!(svg.contains("thrust") && svg.contains("canopy"));
 }
 
 #[test]
 fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
+    let plots = tempfile::tempdir().unwrap();
     let (s, map) = barolo_map();
     let terrain = |e: f64, n: f64| s.terrain.height(e, n);
     let mut req = vigna_survey::SurveyRequest::new(&s.boundary, &terrain);
@@ -203,6 +210,7 @@ fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
         },
         seed: 5,
         mean_wind_enu_mps: [0.0; 3],
+        plot: Some(plots.path().join("survey.svg")),
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
@@ -217,6 +225,8 @@ fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
     assert!(f["max_dev_altitude_pct"] <= 10.0, "{f:?}");
     assert!(f["max_dev_heading_pct"] <= 10.0, "{f:?}");
     assert!(f["max_dev_pct"] <= 15.0, "{f:?}");
+    let svg = std::fs::read_to_string(plots.path().join("survey.svg")).unwrap();
+    assert!(svg.contains("flown") && svg.contains("aileron"));
 }
 
 /// Whatever the directions, the quadrotor's path from home through its passes never crosses a

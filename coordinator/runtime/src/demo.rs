@@ -179,6 +179,8 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
             slot.to_string(),
             "--time-scale".into(),
             args.time_scale.to_string(),
+            "--plot-dir".into(),
+            args.out.join("plots").display().to_string(),
         ];
         group.spawn(v.id.as_str(), &agent_bin, &a, &logs)?;
     }
@@ -356,10 +358,11 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         }
     }
     println!(
-        "{} done: report {}, plot {}, logs {}",
+        "{} done: report {}, plots {} and {}, logs {}",
         elapsed(t0),
         report_path.display(),
         svg.display(),
+        args.out.join("plots").display(),
         logs.display()
     );
     Ok(())
