@@ -23,9 +23,9 @@ slot=0
 for spec in uav-1:fixed-wing ugv-1:ugv4ws ugv-2:ugv4ws quad-1:quadrotor quad-2:quadrotor; do
   id=${spec%%:*}; kind=${spec##*:}
   "$bin/vigna-agent" --kind "$kind" --id "$id" --connect "$endpoint" --cache-dir "$out/cache" --slot $slot \
-    >"$out/logs/$id.log" 2>&1 &
+    --plot-dir "$out/plots" >"$out/logs/$id.log" 2>&1 &
   pids+=($!)
   slot=$((slot + 1))
 done
-echo "coordinator and 5 agents running on $endpoint; logs in $out/logs. Ctrl-C stops them."
+echo "coordinator and 5 agents running on $endpoint; dashboard on http://127.0.0.1:8080/; logs in $out/logs, plots in $out/plots. Ctrl-C stops them."
 "$bin/vigna" status --connect "$endpoint" --watch
