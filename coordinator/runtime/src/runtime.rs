@@ -244,6 +244,11 @@ impl State {
                         .or_default()
                         .extend(figures);
                 }
+                // the in-field figures so far, for the status and the dashboard
+                if self.mission.phase_state(Phase::InField) == &PhaseState::Running {
+                    let figures = self.in_field_figures();
+                    self.mission.set_figures(Phase::InField, figures);
+                }
             }
             Some(LedgerChange::Failed { task, reason }) => {
                 warn!(%agent, %task, "task failed: {reason}");
@@ -439,7 +444,7 @@ impl State {
     }
 
     /// Allocation: the map's passes shared out among the UGVs and quadrotors online.
-    fn run_allocation(&mut self) -> PhaseState {
+    fn run_allocation(&mut self, now_ms: u64) -> PhaseState {
         let Some(map) = self.maps.last() else {
             return PhaseState::NotRun("no map".into());
         };
@@ -478,7 +483,7 @@ impl State {
                 );
                 for u in &plan.unassigned {
                     self.alert(
-                        self.started_ms,
+                        now_ms,
                         AlertLevel::Warning,
                         None,
                         format!("{} unassigned: {:?}", u.task_id, u.reason),
@@ -610,11 +615,6 @@ impl State {
                     };
                     self.mission.set_phase(Phase::InField, state, 1.0);
                 } else {
-                    // figures so far, for the status and the dashboard
-                    if now_ms.is_multiple_of(10) {
-                        let figures = self.in_field_figures();
-                        self.mission.set_figures(Phase::InField, figures);
-                    }
                     return;
                 }
             }
@@ -662,7 +662,7 @@ impl State {
                     );
                 }
                 Phase::Allocation => {
-                    let state = self.run_allocation();
+                    let state = self.run_allocation(now_ms);
                     if state != PhaseState::Done {
                         info!(phase = phase.as_str(), "phase not run: {state:?}");
                     }
