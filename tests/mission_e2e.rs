@@ -123,8 +123,7 @@ fn the_demo_runs_every_phase_within_the_targets() {
 }
 
 fn vigna_coordinator_free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    l.local_addr().unwrap().port()
+    vigna_coordinator::procs::free_port().expect("free port")
 }
 
 #[test]

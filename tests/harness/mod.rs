@@ -102,8 +102,7 @@ impl Harness {
         http: Option<u16>,
     ) -> Self {
         let dir = tempfile::tempdir().expect("tempdir");
-        let port = free_port().expect("free port");
-        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port().expect("free port"));
         let lease_ms = 2000;
         let fleet_file = dir.path().join("fleet.toml");
         std::fs::write(
@@ -118,21 +117,51 @@ impl Harness {
             dir,
             lease_ms,
         };
-        let args = vec![
-            "coordinator".to_string(),
-            "--listen".into(),
-            h.endpoint.clone(),
-            "--fleet-file".into(),
-            fleet_file.display().to_string(),
-            "--http".into(),
-            http.map_or("off".into(), |p| format!("127.0.0.1:{p}")),
-        ];
-        let logs = h.logs();
-        h.group
-            .spawn("coordinator", Path::new(VIGNA), &args, &logs)
-            .expect("start coordinator");
-        h.wait_until("the coordinator answers", Duration::from_secs(20), |_| true);
+        // A port found free may be taken by another process before the coordinator binds it:
+        // on "address in use" the coordinator exits at once, and it is started again elsewhere.
+        for attempt in 1..=3 {
+            let args = vec![
+                "coordinator".to_string(),
+                "--listen".into(),
+                h.endpoint.clone(),
+                "--fleet-file".into(),
+                fleet_file.display().to_string(),
+                "--http".into(),
+                http.map_or("off".into(), |p| format!("127.0.0.1:{p}")),
+            ];
+            let logs = h.logs();
+            h.group
+                .spawn("coordinator", Path::new(VIGNA), &args, &logs)
+                .expect("start coordinator");
+            if h.wait_for_coordinator(Duration::from_secs(20)) || attempt == 3 {
+                break;
+            }
+            h.endpoint = format!("tcp/127.0.0.1:{}", free_port().expect("free port"));
+        }
+        h.wait_until("the coordinator answers", Duration::from_secs(5), |_| true);
         h
+    }
+
+    /// Waits until the coordinator answers (true), or until it exits because its zenoh port was
+    /// taken (false). Any other exit is left for the caller's wait to report with the logs.
+    fn wait_for_coordinator(&mut self, limit: Duration) -> bool {
+        let t0 = Instant::now();
+        while t0.elapsed() < limit {
+            if self.status().is_some() {
+                return true;
+            }
+            let proc = self
+                .group
+                .get_mut("coordinator")
+                .expect("coordinator started");
+            if proc.exited().is_some() {
+                let log = std::fs::read_to_string(self.logs().join("coordinator.log"))
+                    .unwrap_or_default();
+                return !log.contains("Address already in use");
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        true
     }
 
     /// Starts the coordinator and every vehicle's agent, and waits for all of them online.

@@ -74,8 +74,9 @@ impl ChildGroup {
         Ok(&mut self.procs[last])
     }
 
+    /// The process last started under `name`.
     pub fn get_mut(&mut self, name: &str) -> Option<&mut Proc> {
-        self.procs.iter_mut().find(|p| p.name == name)
+        self.procs.iter_mut().rev().find(|p| p.name == name)
     }
 
     /// The first process that exited, with its status.
@@ -120,11 +121,26 @@ impl Drop for ChildGroup {
     }
 }
 
-/// A free TCP port on 127.0.0.1 (bound then released; good enough on a test machine).
+/// A free TCP port on 127.0.0.1: bound then released, and never one this process handed out
+/// before. The kernel may give the same ephemeral port to two binds in a row once the first is
+/// released, so two callers asking back to back (a zenoh port and a dashboard port) could collide.
 pub fn free_port() -> std::io::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
+    use std::collections::HashSet;
+    use std::sync::Mutex;
+    static HANDED_OUT: Mutex<Option<HashSet<u16>>> = Mutex::new(None);
+    let mut handed_out = HANDED_OUT.lock().unwrap_or_else(|e| e.into_inner());
+    let handed_out = handed_out.get_or_insert_with(HashSet::new);
+    for _ in 0..64 {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port();
+        if handed_out.insert(port) {
+            return Ok(port);
+        }
+    }
+    Err(std::io::Error::other(
+        "no fresh free port on 127.0.0.1 after 64 tries",
+    ))
 }
 
 /// The directory holding this executable, where `vigna` and `vigna-agent` are built side by side.
