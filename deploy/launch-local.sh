@@ -16,7 +16,7 @@ fi
 pids=()
 cleanup() { kill "${pids[@]}" 2>/dev/null || true; wait 2>/dev/null || true; }
 trap cleanup EXIT INT TERM
-"$bin/vigna" coordinator --listen "$endpoint" >"$out/logs/coordinator.log" 2>&1 &
+"$bin/vigna" coordinator --listen "$endpoint" --ledger "$out/ledger.redb" >"$out/logs/coordinator.log" 2>&1 &
 pids+=($!)
 sleep 1
 slot=0

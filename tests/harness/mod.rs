@@ -4,6 +4,8 @@
 
 #![allow(dead_code)]
 
+pub mod proxy;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -29,6 +31,10 @@ pub struct Harness {
     pub fleet: String,
     pub dir: tempfile::TempDir,
     pub lease_ms: u64,
+    /// Where agents connect, when not straight to the coordinator (a link a test can cut).
+    pub agent_connect: Option<String>,
+    /// How the coordinator was started, to start it again on the same ledger.
+    coordinator_args: Vec<String>,
 }
 
 /// Runs a command to completion with a time limit; the child is killed past it.
@@ -116,6 +122,8 @@ impl Harness {
             fleet: fleet.into(),
             dir,
             lease_ms,
+            agent_connect: None,
+            coordinator_args: vec![],
         };
         // A port found free may be taken by another process before the coordinator binds it:
         // on "address in use" the coordinator exits at once, and it is started again elsewhere.
@@ -128,11 +136,14 @@ impl Harness {
                 fleet_file.display().to_string(),
                 "--http".into(),
                 http.map_or("off".into(), |p| format!("127.0.0.1:{p}")),
+                "--ledger".into(),
+                h.ledger().display().to_string(),
             ];
             let logs = h.logs();
             h.group
                 .spawn("coordinator", Path::new(VIGNA), &args, &logs)
                 .expect("start coordinator");
+            h.coordinator_args = args;
             if h.wait_for_coordinator(Duration::from_secs(20)) || attempt == 3 {
                 break;
             }
@@ -182,6 +193,33 @@ impl Harness {
         http: Option<u16>,
     ) -> Self {
         let mut h = Self::coordinator_http("test", vehicles, density, http);
+        h.start_fleet_agents(vehicles, agent_args);
+        h
+    }
+
+    /// [`Harness::fleet_with`] with the agents connected through a [`proxy::LinkProxy`] the
+    /// test can cut.
+    pub fn fleet_via_proxy(
+        vehicles: &[(&str, &str)],
+        density: f64,
+        agent_args: &[&str],
+    ) -> (Self, proxy::LinkProxy) {
+        let mut h = Self::coordinator_http("test", vehicles, density, None);
+        let port: u16 = h
+            .endpoint
+            .rsplit(':')
+            .next()
+            .and_then(|p| p.parse().ok())
+            .expect("the coordinator's port");
+        let link = proxy::LinkProxy::start(port);
+        h.agent_connect = Some(link.endpoint());
+        h.start_fleet_agents(vehicles, agent_args);
+        (h, link)
+    }
+
+    /// Starts every vehicle's agent and waits for all of them online.
+    pub fn start_fleet_agents(&mut self, vehicles: &[(&str, &str)], agent_args: &[&str]) {
+        let h = self;
         for (slot, (id, kind)) in vehicles.iter().enumerate() {
             h.start_agent_with(id, kind, slot, agent_args);
         }
@@ -194,7 +232,60 @@ impl Harness {
                     .all(|id| agent(s, id).is_some_and(|a| a["online"] == true && fresh(a, 1500)))
             },
         );
-        h
+    }
+
+    /// Starts the coordinator again, as it was started (same endpoint, same ledger), after it was
+    /// killed; its earlier log is kept as `coordinator-N.log`.
+    pub fn restart_coordinator(&mut self) {
+        let logs = self.logs();
+        for n in 1.. {
+            let kept = logs.join(format!("coordinator-{n}.log"));
+            if !kept.exists() {
+                let _ = std::fs::rename(logs.join("coordinator.log"), kept);
+                break;
+            }
+        }
+        let args = self.coordinator_args.clone();
+        self.group
+            .spawn("coordinator", Path::new(VIGNA), &args, &logs)
+            .expect("restart coordinator");
+    }
+
+    /// Stops the coordinator (SIGTERM, then SIGKILL after 10 s) so its ledger can be read.
+    pub fn stop_coordinator(&mut self) {
+        let p = self.group.get_mut("coordinator").expect("coordinator");
+        let _ = p.signal(nix::sys::signal::Signal::SIGTERM);
+        let t0 = Instant::now();
+        while p.exited().is_none() {
+            if t0.elapsed() > Duration::from_secs(10) {
+                let _ = p.signal(nix::sys::signal::Signal::SIGKILL);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// `vigna ledger show --json` on the coordinator's ledger (stop the coordinator first).
+    pub fn ledger_report(&self) -> Value {
+        let out = run_with_timeout(
+            Command::new(VIGNA).args([
+                "ledger",
+                "show",
+                "--json",
+                &self.ledger().display().to_string(),
+            ]),
+            Duration::from_secs(30),
+        );
+        assert!(
+            out.status.success(),
+            "vigna ledger show failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).expect("ledger JSON")
+    }
+
+    /// The coordinator's ledger file (kept across a restart of the coordinator).
+    pub fn ledger(&self) -> PathBuf {
+        self.dir.path().join("ledger.redb")
     }
 
     pub fn logs(&self) -> PathBuf {
@@ -214,7 +305,7 @@ impl Harness {
             "--fleet",
             &self.fleet,
             "--connect",
-            &self.endpoint,
+            self.agent_connect.as_ref().unwrap_or(&self.endpoint),
             "--rate",
             "5",
             "--lease-ms",

@@ -5,7 +5,7 @@
 //! become task events and the status's pose. It takes its session (as a future: the router may
 //! not be up yet), its clock and its shutdown signal as arguments.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
@@ -14,7 +14,7 @@ use tracing::{debug, info, warn};
 use vigna_domain::{AgentId, Enu, FleetId, LocalFrame, Task, TaskId, TaskKind, VehicleKind};
 use vigna_net::{Clock, NetError, get_one, reply};
 use vigna_wire::messages::{
-    AgentEvent, AgentState, AgentStatus, EventBody, MapResource, MissionStatus, Pose,
+    AgentEvent, AgentState, AgentStatus, EventAck, EventBody, MapResource, MissionStatus, Pose,
     TaskAssignment,
 };
 use vigna_wire::{AgentKey, FleetKeys, decode, encode};
@@ -47,6 +47,8 @@ enum Event {
     StatusQuery(Query),
     Mission(Sample),
     Task(Sample),
+    Ack(Sample),
+    Coordinator(Sample),
     MapFetched(Result<MapResource, String>),
     MissionReply(MissionStatus),
     Sortie(SortieReport),
@@ -85,7 +87,22 @@ struct Agent {
     work_drain: f64,
     sorties: u64,
     sink: crate::sortie::ReportSink,
+    /// Events sent and not yet acknowledged, oldest first: re-sent until the coordinator says
+    /// they are in its ledger.
+    outbox: VecDeque<AgentEvent>,
+    /// Whether the coordinator's liveliness token is seen. While it is not, the agent finishes
+    /// the sortie in hand and starts no other.
+    coordinator_present: bool,
 }
+
+/// Events kept for a coordinator that is away; past this the oldest are dropped (with a warning).
+const MAX_OUTBOX: usize = 100_000;
+
+/// How often unacknowledged events are sent again (seconds of wall clock).
+const RESEND_PERIOD_S: f64 = 1.0;
+
+/// At most this many events per re-send round, so a long outage does not flood the link at once.
+const RESEND_BATCH: usize = 500;
 
 impl Agent {
     fn status(&self) -> AgentStatus {
@@ -119,7 +136,7 @@ impl Agent {
             },
             speed_mps: s.speed_mps,
             map_version: self.map.as_ref().map(|m| m.map.version),
-            held_events: 0,
+            held_events: self.outbox.len().min(u32::MAX as usize) as u32,
             figures: self.figures.clone(),
         }
     }
@@ -184,6 +201,12 @@ impl Agent {
         let mut tasks = self.open_tasks();
         if tasks.is_empty() {
             return;
+        }
+        if !self.coordinator_present {
+            return info!(
+                tasks = tasks.len(),
+                "holding: no coordinator; work resumes when it is back"
+            );
         }
         let Some(map) = self.map.as_ref() else {
             return info!("tasks wait for a map");
@@ -317,14 +340,35 @@ impl Agent {
         }
     }
 
+    /// Numbers an event and keeps it until the coordinator acknowledges it.
     fn event(&mut self, body: EventBody) -> AgentEvent {
         self.event_seq += 1;
-        AgentEvent {
+        let ev = AgentEvent {
             agent: self.setup.id.clone(),
             incarnation: self.incarnation,
             seq: self.event_seq,
             sim_time_s: self.sim_time_s,
             body,
+        };
+        if self.outbox.len() >= MAX_OUTBOX {
+            if let Some(old) = self.outbox.pop_front() {
+                warn!(
+                    seq = old.seq,
+                    "event outbox full: the oldest event is dropped"
+                );
+            }
+        }
+        self.outbox.push_back(ev.clone());
+        ev
+    }
+
+    /// Forgets the events the coordinator has in its ledger.
+    fn on_ack(&mut self, ack: &EventAck) {
+        if ack.agent != self.setup.id || ack.incarnation != self.incarnation {
+            return;
+        }
+        while self.outbox.front().is_some_and(|e| e.seq <= ack.seq) {
+            self.outbox.pop_front();
         }
     }
 
@@ -405,6 +449,8 @@ pub async fn run(
         work_drain: 0.0,
         sorties: 0,
         sink: sortie_tx,
+        outbox: VecDeque::new(),
+        coordinator_present: false,
         setup,
     };
     let period = Duration::from_secs_f64(1.0 / agent.setup.status_rate_hz.clamp(0.1, 100.0));
@@ -447,6 +493,19 @@ pub async fn run(
         .declare_subscriber(keys.agent(&id, AgentKey::Task))
         .await
         .map_err(z)?;
+    let ack_sub = session
+        .declare_subscriber(keys.agent(&id, AgentKey::Ack))
+        .await
+        .map_err(z)?;
+    let coordinator_sub = session
+        .liveliness()
+        .declare_subscriber(keys.coordinator_alive())
+        .history(true)
+        .await
+        .map_err(z)?;
+    let resend_every = (RESEND_PERIOD_S * agent.setup.status_rate_hz.clamp(0.1, 100.0))
+        .ceil()
+        .max(1.0) as u64;
     let (fetched_tx, mut fetched_rx) = tokio::sync::mpsc::channel::<Result<MapResource, String>>(2);
     let (mission_tx, mut mission_rx) = tokio::sync::mpsc::channel::<MissionStatus>(2);
     info!(agent = %id, kind = %agent.setup.kind, "agent online");
@@ -458,6 +517,8 @@ pub async fn run(
             q = status_q.recv_async() => q.map(Event::StatusQuery).unwrap_or(Event::Shutdown),
             s = mission_sub.recv_async() => s.map(Event::Mission).unwrap_or(Event::Shutdown),
             s = task_sub.recv_async() => s.map(Event::Task).unwrap_or(Event::Shutdown),
+            s = ack_sub.recv_async() => s.map(Event::Ack).unwrap_or(Event::Shutdown),
+            s = coordinator_sub.recv_async() => s.map(Event::Coordinator).unwrap_or(Event::Shutdown),
             Some(r) = fetched_rx.recv() => Event::MapFetched(r),
             Some(m) = mission_rx.recv() => Event::MissionReply(m),
             Some(r) = sortie_rx.recv() => Event::Sortie(r),
@@ -476,6 +537,9 @@ pub async fn run(
                     Err(e) => warn!("cannot encode status: {e}"),
                 }
                 ticks += 1;
+                if ticks.is_multiple_of(resend_every) && agent.coordinator_present {
+                    resend(&session, &events_key, &agent.outbox).await;
+                }
                 // Ask for the mission now and then while it has not announced a map we hold,
                 // in case its last announcement came before we connected.
                 let needs_mission = agent.announced.is_none() || agent.wants_map().is_some();
@@ -512,11 +576,31 @@ pub async fn run(
                 }
                 Err(e) => warn!("dropped task sample: {e}"),
             },
+            Event::Ack(s) => match decode::<EventAck>(&s.payload().to_bytes()) {
+                Ok(ack) => agent.on_ack(&ack),
+                Err(e) => warn!("dropped acknowledgement sample: {e}"),
+            },
+            Event::Coordinator(s) => {
+                let present = s.kind() == zenoh::sample::SampleKind::Put;
+                if present != agent.coordinator_present {
+                    agent.coordinator_present = present;
+                    if present {
+                        info!(held = agent.outbox.len(), "coordinator present");
+                        resend(&session, &events_key, &agent.outbox).await;
+                        agent.start_sortie();
+                    } else {
+                        warn!("coordinator gone: finishing the sortie in hand, then holding");
+                    }
+                }
+            }
             Event::MissionReply(m) => agent.on_mission(&m),
             Event::Sortie(r) => {
                 if let Some(body) = agent.on_sortie(r) {
                     let ev = agent.event(body);
-                    send_event(&session, &events_key, &ev).await;
+                    // sent at once when the coordinator is there, else held for it
+                    if agent.coordinator_present {
+                        send_event(&session, &events_key, &ev).await;
+                    }
                 }
             }
             Event::MapFetched(r) => {
@@ -552,16 +636,32 @@ pub async fn run(
     Ok(())
 }
 
-/// Sends one event on the agent's events key; a failure is logged (the event is lost: the
-/// ledger's acknowledgements come with issue 7).
+/// Sends one event on the agent's events key. A failure is logged; the event stays in the outbox
+/// and goes again with the next re-send.
 async fn send_event(session: &zenoh::Session, key: &str, ev: &AgentEvent) {
     match encode(ev) {
         Ok(bytes) => {
+            // dropped under congestion rather than stalling the loop: the re-send covers it
             if let Err(e) = session.put(key, bytes).await {
-                warn!("event not sent: {e}");
+                debug!("event not sent: {e}");
             }
         }
         Err(e) => warn!("cannot encode event: {e}"),
+    }
+}
+
+/// Sends the oldest unacknowledged events again, in order.
+async fn resend(session: &zenoh::Session, key: &str, outbox: &VecDeque<AgentEvent>) {
+    if outbox.is_empty() {
+        return;
+    }
+    debug!(
+        held = outbox.len(),
+        first = outbox.front().map_or(0, |e| e.seq),
+        "re-sending unacknowledged events"
+    );
+    for ev in outbox.iter().take(RESEND_BATCH) {
+        send_event(session, key, ev).await;
     }
 }
 

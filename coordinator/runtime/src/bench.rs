@@ -168,6 +168,9 @@ pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
                 coord_ep.clone(),
                 "--http".into(),
                 "off".into(),
+                "--ledger".into(),
+                logs.join("ledger.redb").display().to_string(),
+                "--new-mission".into(),
             ],
             &logs,
         )?

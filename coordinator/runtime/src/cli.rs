@@ -81,6 +81,11 @@ pub enum Command {
         #[command(subcommand)]
         which: SurveyCommand,
     },
+    /// The coordinator's mission journal (the task ledger on disk).
+    Ledger {
+        #[command(subcommand)]
+        which: LedgerCommand,
+    },
     /// Mission files (QGC WPL 110 `.waypoints`, QGC `.plan`).
     Mission {
         #[command(subcommand)]
@@ -175,6 +180,17 @@ pub enum SurveyCommand {
 }
 
 #[derive(Debug, Subcommand)]
+pub enum LedgerCommand {
+    /// Replay a ledger file (not one a running coordinator holds open): every task's state, its
+    /// agent, how often it changed hands and how many completions were credited.
+    Show {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 pub enum MissionCommand {
     /// Print a mission file's items with their command and frame counts.
     Show {
@@ -207,6 +223,14 @@ pub struct CoordinatorArgs {
     /// Address of the browser dashboard (the map, the vehicles, the mission, live), or `off`.
     #[arg(long, default_value = vigna_dashboard::DEFAULT_HTTP_ADDR)]
     pub http: String,
+    /// The task ledger on disk. A missing file starts a new mission; one holding an unfinished
+    /// mission of this fleet resumes it (after a crash or a restart).
+    #[arg(long, default_value = "vigna-state/ledger.redb")]
+    pub ledger: PathBuf,
+    /// Start a new mission even if the ledger holds one (finished, unfinished or unreadable): the
+    /// old file is moved aside to LEDGER.<ms>.old, never deleted.
+    #[arg(long)]
+    pub new_mission: bool,
 }
 
 async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
@@ -228,6 +252,27 @@ async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
     };
     let config = build_config(profiles::COORDINATOR, &spec)?;
     let http = vigna_dashboard::parse_http_flag(&args.http).map_err(anyhow::Error::msg)?;
+    let (journal, resume) = match crate::journal::open(
+        &args.ledger,
+        &fleet.fleet,
+        args.new_mission,
+        vigna_net::Clock::now_ms(&SystemClock),
+    )? {
+        crate::journal::Opened::New { journal, set_aside } => {
+            if let Some(old) = set_aside {
+                tracing::info!(old = %old.display(), "new mission; the previous ledger is kept aside");
+            }
+            (journal, vec![])
+        }
+        crate::journal::Opened::Resumed { journal, records } => {
+            tracing::info!(
+                ledger = %args.ledger.display(),
+                records = records.len(),
+                "resuming the unfinished mission"
+            );
+            (journal, records)
+        }
+    };
     // bind before anything else starts, so a busy port is a plain error at start
     let listener = match http {
         Some(addr) => Some(
@@ -269,6 +314,8 @@ async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
             fleet,
             scenario,
             dashboard: feeds,
+            journal,
+            resume,
         },
         Arc::new(SystemClock),
         vigna_net::shutdown_signal(),
@@ -372,6 +419,9 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
         Command::Survey {
             which: SurveyCommand::Plan(args),
         } => crate::survey_cmd::plan(args),
+        Command::Ledger {
+            which: LedgerCommand::Show { file, json },
+        } => crate::ledger_cmd::show(&file, json),
         Command::Mission {
             which: MissionCommand::Show { file, json },
         } => crate::survey_cmd::show(&file, json),

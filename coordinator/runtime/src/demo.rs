@@ -96,6 +96,30 @@ fn vehicle_sections(
     out
 }
 
+/// The `faults` section of `report.json`: the in-field phase's `faults.*` figures (vehicles lost
+/// and rejoined, tasks reassigned, how long a lost vehicle was silent before it was detected,
+/// coordinator restarts, duplicate, stale and garbage events), moved out of `in_field`.
+fn faults_section(
+    sections: &mut serde_json::Map<String, serde_json::Value>,
+) -> serde_json::Map<String, serde_json::Value> {
+    let mut faults = serde_json::Map::new();
+    if let Some(serde_json::Value::Object(f)) = sections.get_mut("in_field") {
+        let keys: Vec<String> = f
+            .keys()
+            .filter(|k| k.starts_with("faults."))
+            .cloned()
+            .collect();
+        for k in keys {
+            if let Some(v) = f.remove(&k) {
+                faults.insert(k["faults.".len()..].to_owned(), v);
+            }
+        }
+    }
+    let mut out = serde_json::Map::new();
+    out.insert("faults".into(), serde_json::Value::Object(faults));
+    out
+}
+
 pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let fleet = match &args.fleet_file {
@@ -119,6 +143,8 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
     // A demo starts from nothing: an old cache would hide the map distribution.
     let _ = std::fs::remove_dir_all(&cache);
+    // nor does the last demo's mission ledger carry over: the demo is its output's only user
+    let _ = std::fs::remove_file(args.out.join("ledger.redb"));
 
     let mut group = ChildGroup::new();
     let mut coord_args = vec![
@@ -127,6 +153,9 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         args.listen.clone(),
         "--http".into(),
         args.http.clone(),
+        "--ledger".into(),
+        args.out.join("ledger.redb").display().to_string(),
+        "--new-mission".into(),
     ];
     if let Some(f) = &args.fleet_file {
         coord_args.extend(["--fleet-file".into(), f.display().to_string()]);
@@ -339,7 +368,8 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         }),
     );
     report.insert("mission".into(), serde_json::to_value(&status.mission)?);
-    let sections = phase_sections(&status);
+    let mut sections = phase_sections(&status);
+    report.extend(faults_section(&mut sections));
     report.extend(vehicle_sections(&status, &sections));
     report.extend(sections);
     let report_path = args.out.join("report.json");

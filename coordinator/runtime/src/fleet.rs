@@ -152,6 +152,11 @@ impl FleetBook {
             .collect()
     }
 
+    /// When the last status of `id` arrived.
+    pub fn last_status_ms(&self, id: &AgentId) -> Option<u64> {
+        self.agents.get(id).and_then(|a| a.last_status_ms)
+    }
+
     pub fn last_status(&self, id: &AgentId) -> Option<&AgentStatus> {
         self.agents.get(id).and_then(|a| a.last_status.as_ref())
     }

@@ -29,6 +29,9 @@ pub struct Ledger {
     tasks: BTreeMap<TaskId, Task>,
     entries: Vec<TaskEntry>,
     routes: BTreeMap<AgentId, Vec<TaskId>>,
+    /// The epoch of the assignment that gave each task to its current agent: that agent's
+    /// events about it must carry this epoch or a later one.
+    given_at: BTreeMap<TaskId, u64>,
     /// The next epoch to hand out; starts from the coordinator's start time so that a restarted
     /// coordinator's assignments still supersede its predecessor's.
     next_epoch: u64,
@@ -40,6 +43,7 @@ impl Ledger {
             tasks: BTreeMap::new(),
             entries: Vec::new(),
             routes: BTreeMap::new(),
+            given_at: BTreeMap::new(),
             next_epoch: first_epoch.max(1),
         }
     }
@@ -85,6 +89,8 @@ impl Ledger {
     /// Gives `agent` the route `ids` (in order; unknown ids are skipped), replacing its previous
     /// one. Tasks taken from another agent count a reassignment. Returns the assignment to put.
     pub fn assign(&mut self, agent: &AgentId, ids: &[TaskId]) -> TaskAssignment {
+        let epoch = self.next_epoch;
+        self.next_epoch += 1;
         let mut route = Vec::new();
         let mut kept = Vec::new();
         for id in ids {
@@ -103,6 +109,7 @@ impl Ledger {
                 if e.agent.as_ref() != Some(agent) {
                     e.agent = Some(agent.clone());
                     e.state = TaskState::Assigned;
+                    self.given_at.insert(id.clone(), epoch);
                 }
             }
             kept.push(id.clone());
@@ -123,13 +130,26 @@ impl Ledger {
                 e.progress = 0.0;
             }
         }
-        let epoch = self.next_epoch;
-        self.next_epoch += 1;
         TaskAssignment {
             agent: agent.clone(),
             epoch,
             route,
         }
+    }
+
+    /// Whether `agent` was ever given a route.
+    pub fn has_route(&self, agent: &AgentId) -> bool {
+        self.routes.contains_key(agent)
+    }
+
+    /// The epoch the next assignment gets.
+    pub fn next_epoch(&self) -> u64 {
+        self.next_epoch
+    }
+
+    /// Makes the next assignment get `epoch` (when replaying a journal), never going back.
+    pub fn resume_epochs_at(&mut self, epoch: u64) {
+        self.next_epoch = self.next_epoch.max(epoch);
     }
 
     /// The tasks `agent` holds that are not finished, in route order.
@@ -152,18 +172,32 @@ impl Ledger {
 
     /// Applies one of `agent`'s events.
     pub fn apply(&mut self, agent: &AgentId, body: &EventBody) -> Option<LedgerChange> {
-        let (id, change) = match body {
-            EventBody::TaskAccepted { task, .. } => (task, LedgerChange::Started(task.clone())),
-            EventBody::TaskProgress { task, .. } => (task, LedgerChange::Progress(task.clone())),
-            EventBody::TaskDone { task, figures, .. } => (
+        let (id, epoch, change) = match body {
+            EventBody::TaskAccepted { task, epoch } => {
+                (task, *epoch, LedgerChange::Started(task.clone()))
+            }
+            EventBody::TaskProgress { task, epoch, .. } => {
+                (task, *epoch, LedgerChange::Progress(task.clone()))
+            }
+            EventBody::TaskDone {
                 task,
+                epoch,
+                figures,
+            } => (
+                task,
+                *epoch,
                 LedgerChange::Done {
                     task: task.clone(),
                     figures: figures.clone(),
                 },
             ),
-            EventBody::TaskFailed { task, reason, .. } => (
+            EventBody::TaskFailed {
                 task,
+                epoch,
+                reason,
+            } => (
+                task,
+                *epoch,
                 LedgerChange::Failed {
                     task: task.clone(),
                     reason: reason.clone(),
@@ -171,10 +205,15 @@ impl Ledger {
             ),
             EventBody::SurveyCapture(_) => return None,
         };
+        // from an agent that held the task before it was taken away and given back, about
+        // work under the old assignment: refused
+        let stale_epoch = self.given_at.get(id).is_some_and(|&given| epoch < given);
         let Some(e) = self.entry_mut(id) else {
             return Some(LedgerChange::Stale(id.clone()));
         };
-        if e.agent.as_ref() != Some(agent) || matches!(e.state, TaskState::Done | TaskState::Failed)
+        if stale_epoch
+            || e.agent.as_ref() != Some(agent)
+            || matches!(e.state, TaskState::Done | TaskState::Failed)
         {
             return Some(LedgerChange::Stale(id.clone()));
         }
@@ -285,5 +324,28 @@ mod tests {
         // a route without a task hands it back to pending
         l.assign(&id("quad-1"), &ids[2..]);
         assert_eq!(l.entry(&ids[1]).unwrap().state, TaskState::Pending);
+        // given back to ugv-1 at epoch 103: its report under the old epoch 100 is refused,
+        // one under the new epoch (or a later re-send of the route) is taken
+        let c = l.assign(&id("ugv-1"), &ids[1..2]);
+        assert_eq!(c.epoch, 103);
+        let old = EventBody::TaskDone {
+            task: ids[1].clone(),
+            epoch: 100,
+            figures: BTreeMap::new(),
+        };
+        assert!(matches!(
+            l.apply(&id("ugv-1"), &old),
+            Some(LedgerChange::Stale(_))
+        ));
+        let resent = l.assign(&id("ugv-1"), &ids[1..2]);
+        let new = EventBody::TaskDone {
+            task: ids[1].clone(),
+            epoch: resent.epoch,
+            figures: BTreeMap::new(),
+        };
+        assert!(matches!(
+            l.apply(&id("ugv-1"), &new),
+            Some(LedgerChange::Done { .. })
+        ));
     }
 }

@@ -1,18 +1,22 @@
 //! The coordinator side of vigna and the `vigna` command line.
 //!
 //! Pure parts: the fleet file ([`config`]), the fleet book of agents' presence and status
-//! ([`fleet`]), the mission state machine ([`mission`]), the task ledger ([`ledger`]), the
+//! ([`fleet`]), the mission state machine ([`mission`]), the task ledger ([`ledger`]), exactly-once
+//! delivery of the agents' events ([`inbox`]), the
 //! phases' glue to the survey and allocation crates ([`work`]), the prior map ([`prior_map`]). Thin
 //! runtimes over zenoh: the coordinator loop ([`runtime`]), `vigna status` ([`status_cmd`]),
-//! `vigna demo` ([`demo`]) and `vigna bench` ([`bench`]); child-process handling ([`procs`]) and
-//! SVG plots ([`plots`]).
+//! `vigna demo` ([`demo`]) and `vigna bench` ([`bench`]); the mission journal on disk
+//! ([`journal`]), child-process handling ([`procs`]) and SVG plots ([`plots`]).
 
 pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod demo;
 pub mod fleet;
+pub mod inbox;
+pub mod journal;
 pub mod ledger;
+pub mod ledger_cmd;
 pub mod map_phase;
 pub mod mission;
 pub mod plots;

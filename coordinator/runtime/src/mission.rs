@@ -43,6 +43,24 @@ impl Mission {
         }
     }
 
+    /// The mission as a journal left it. A map build under way is run again (its cloud is
+    /// rebuilt, the result would be the same); any other running phase carries on.
+    pub fn resume(mut status: MissionStatus) -> Self {
+        for r in &mut status.phases {
+            if r.phase == Phase::MapBuild && r.state == PhaseState::Running {
+                r.state = PhaseState::Pending;
+                r.progress = 0.0;
+                if status.phase == Some(Phase::MapBuild) {
+                    status.phase = None;
+                }
+            }
+        }
+        Self {
+            status,
+            revision: 1,
+        }
+    }
+
     pub fn status(&self) -> &MissionStatus {
         &self.status
     }

@@ -7,14 +7,14 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use tracing::{debug, info, warn};
 
 use vigna_domain::{AgentId, Scenario, TaskId, VehicleKind, VineyardMap};
 use vigna_net::{Clock, reply};
 use vigna_wire::messages::{
-    AgentEvent, AgentStatus, Alert, AlertLevel, Capture, EventBody, FleetStatus, MapResource,
-    Phase, PhaseState, TaskAssignment,
+    AgentEvent, AgentStatus, Alert, AlertLevel, Capture, EventAck, EventBody, FleetStatus,
+    MapResource, MissionStatus, Phase, PhaseState, TaskAssignment,
 };
 use vigna_wire::{AgentKey, FleetKeys, MapSelector, decode, encode, map_hash};
 use zenoh::query::Query;
@@ -22,6 +22,8 @@ use zenoh::sample::{Sample, SampleKind};
 
 use crate::config::FleetConfig;
 use crate::fleet::{FleetBook, PresenceChange};
+use crate::inbox::{Admission, Inbox};
+use crate::journal::{Journal, Record};
 use crate::ledger::{Ledger, LedgerChange};
 use crate::map_phase::{BuiltMap, build_from_simulated_cloud};
 use crate::mission::{MAP_BUILD_SKIPPED, Mission};
@@ -34,6 +36,9 @@ pub struct CoordinatorSetup {
     pub scenario: Scenario,
     /// Where the browser dashboard reads the status and the map, if it runs.
     pub dashboard: Option<DashboardFeeds>,
+    /// The mission journal on disk, and the records of the mission to resume (empty: a new one).
+    pub journal: Journal,
+    pub resume: Vec<Record>,
 }
 
 /// The sending ends of the dashboard's feed (see `vigna_dashboard::DashboardFeed`).
@@ -55,6 +60,13 @@ pub fn initial_status(fleet: &FleetConfig, scenario: &Scenario) -> FleetStatus {
         now_ms: 0,
     }
 }
+
+/// How long a restarted coordinator waits for the agents holding work to reappear before it
+/// counts them lost.
+pub const RESTART_GRACE_MS: u64 = 6000;
+
+/// How often every agent heard from is acknowledged again (an acknowledgement may be lost).
+const ACK_ROUND_MS: u64 = 1000;
 
 /// What the loop reacts to.
 enum Event {
@@ -80,8 +92,14 @@ struct State {
     mission: Mission,
     maps: Vec<MapResource>,
     published_revision: Option<u64>,
-    /// Highest (incarnation, seq) applied per agent: events are applied at most once.
-    applied: BTreeMap<AgentId, (u64, u64)>,
+    /// The agents' events, applied exactly once and in order.
+    inbox: Inbox,
+    /// Agents owed an acknowledgement once the journal is on disk.
+    ack_due: BTreeSet<AgentId>,
+    /// Records not yet on disk.
+    journal: Vec<Record>,
+    /// The mission as last journalled (phase states), to journal each transition once.
+    journalled_mission: Option<MissionStatus>,
     ledger: Ledger,
     /// Assignments to put, and the last one sent to each agent with when (for re-sending until
     /// the agent's status shows it holds that epoch).
@@ -94,10 +112,27 @@ struct State {
     vehicle_figures: BTreeMap<AgentId, BTreeMap<String, f64>>,
     alerts: VecDeque<Alert>,
     reassigned: u64,
+    faults: Faults,
+    /// After a restart: when agents holding work that have not reappeared count as lost.
+    recovery_deadline_ms: Option<u64>,
     phase_started_ms: u64,
     phase_timeout_ms: u64,
     started_ms: u64,
     wait_ms: u64,
+}
+
+/// What the supervision saw go wrong, for the status and `report.json`'s `faults` section.
+#[derive(Debug, Default)]
+struct Faults {
+    /// Vehicles lost: who, when it was detected, how long it had been silent by then, and how many
+    /// of its tasks went to others.
+    lost: Vec<(AgentId, u64, u64, u32)>,
+    rejoined: u32,
+    coordinator_restarts: u32,
+    events_duplicate: u64,
+    events_stale: u64,
+    /// Reports about tasks the agent no longer holds (reassigned, or under an old epoch).
+    reports_refused: u64,
 }
 
 /// The survey phase under way: the task, who flies it, and the plan's figures.
@@ -142,7 +177,9 @@ impl State {
             "map published"
         );
         self.mission.set_map(map.version, hash.clone());
-        self.maps.push(MapResource { hash, map });
+        let resource = MapResource { hash, map };
+        self.journal.push(Record::Map(resource.clone()));
+        self.maps.push(resource);
     }
 
     fn on_map_built(&mut self, result: Result<BuiltMap, String>, now_ms: u64) {
@@ -223,12 +260,32 @@ impl State {
                 return log_drop(self.book.dropped.events, "event", key, &e.to_string());
             }
         };
-        let stamp = (event.incarnation, event.seq);
-        if self.applied.get(&agent).is_some_and(|&last| stamp <= last) {
-            debug!(%agent, seq = event.seq, "duplicate event ignored");
-            return;
+        let ready = match self.inbox.admit(event, now_ms) {
+            Admission::Apply(ready) => ready,
+            Admission::Duplicate => {
+                self.faults.events_duplicate += 1;
+                debug!(%agent, "duplicate event ignored");
+                self.ack_due.insert(agent);
+                return;
+            }
+            Admission::Held => return debug!(%agent, "early event held for the gap before it"),
+            Admission::StaleIncarnation => {
+                self.faults.events_stale += 1;
+                return debug!(%agent, "event of an older incarnation dropped");
+            }
+        };
+        for ev in ready {
+            self.apply_event(ev, now_ms);
         }
-        self.applied.insert(agent.clone(), stamp);
+        self.ack_due.insert(agent);
+        self.mission.set_tasks(self.ledger.counts());
+        self.tick(now_ms);
+    }
+
+    /// Applies one event, admitted in order (live, or replayed from the journal).
+    fn apply_event(&mut self, event: AgentEvent, now_ms: u64) {
+        let agent = event.agent.clone();
+        self.journal.push(Record::Event(event.clone()));
         if let EventBody::SurveyCapture(c) = &event.body {
             if self.survey.as_ref().is_some_and(|s| s.agent == agent) {
                 self.captures.push(c.clone());
@@ -261,12 +318,161 @@ impl State {
             }
             Some(LedgerChange::Started(task)) => info!(%agent, %task, "task started"),
             Some(LedgerChange::Stale(task)) => {
-                debug!(%agent, %task, "event about a task the agent no longer holds")
+                self.faults.reports_refused += 1;
+                info!(%agent, %task, "refused a report about a task the agent does not hold (any more)")
             }
             Some(LedgerChange::Progress(_)) | None => {}
         }
+    }
+
+    fn add_task(&mut self, task: vigna_domain::Task, label: String) {
+        self.journal.push(Record::TaskAdded {
+            task: task.clone(),
+            label: label.clone(),
+        });
+        self.ledger.add(task, label);
+    }
+
+    /// Gives `agent` the route `ids`: the ledger, the journal and the outbox.
+    fn give_route(&mut self, agent: &AgentId, ids: &[TaskId]) {
+        let asg = self.ledger.assign(agent, ids);
+        self.journal.push(Record::Assigned {
+            agent: agent.clone(),
+            epoch: asg.epoch,
+            tasks: asg.route.iter().map(|t| t.id.clone()).collect(),
+        });
+        self.outbox.push(asg);
+    }
+
+    /// Journals the mission when a phase changed state since it was last journalled.
+    fn journal_mission(&mut self) {
+        let m = self.mission.status();
+        let shape = |m: &MissionStatus| {
+            (
+                m.phase,
+                m.phases.iter().map(|p| p.state.clone()).collect::<Vec<_>>(),
+                m.finished,
+                m.started_ms,
+                m.map_version,
+            )
+        };
+        if self.journalled_mission.as_ref().map(shape) != Some(shape(m)) {
+            self.journalled_mission = Some(m.clone());
+            self.journal.push(Record::Mission(m.clone()));
+        }
+    }
+
+    /// Rebuilds the mission from its journal. Events are applied again in their order; a map
+    /// build that was under way is run again; agents holding work get their route back when they
+    /// reappear, and those that do not within `grace_ms` count as lost.
+    fn restore(&mut self, records: Vec<Record>, now_ms: u64, grace_ms: u64) {
+        let n = records.len();
+        for r in records {
+            match r {
+                Record::Mission(m) => self.mission = Mission::resume(m),
+                Record::Map(m) => {
+                    if !self.maps.iter().any(|x| x.map.version == m.map.version) {
+                        self.maps.push(m);
+                    }
+                }
+                Record::Survey {
+                    task,
+                    agent,
+                    figures,
+                } => {
+                    self.survey = Some(SurveyRun {
+                        task,
+                        agent,
+                        figures,
+                    })
+                }
+                Record::TaskAdded { task, label } => self.ledger.add(task, label),
+                Record::FieldTasks(ids) => self.field_tasks = ids,
+                Record::Assigned {
+                    agent,
+                    epoch,
+                    tasks,
+                } => {
+                    self.ledger.resume_epochs_at(epoch);
+                    self.ledger.assign(&agent, &tasks);
+                }
+                Record::Event(ev) => {
+                    self.inbox.restore(&ev.agent, ev.incarnation, ev.seq);
+                    self.apply_event(ev, now_ms);
+                }
+                Record::Lost {
+                    agent,
+                    at_ms,
+                    reassigned,
+                } => {
+                    self.reassigned += u64::from(reassigned);
+                    self.faults.lost.push((agent, at_ms, 0, reassigned));
+                }
+                Record::Started { .. } => self.faults.coordinator_restarts += 1,
+            }
+        }
+        // replaying pushed the records again: they are on disk already
+        self.journal.clear();
+        self.journalled_mission = Some(self.mission.status().clone());
+        if let Some(m) = self.maps.last() {
+            self.mission.set_map(m.map.version, m.hash.clone());
+        }
+        self.ledger.resume_epochs_at(now_ms);
         self.mission.set_tasks(self.ledger.counts());
-        self.tick(now_ms);
+        self.phase_started_ms = now_ms;
+        self.recovery_deadline_ms = Some(now_ms + grace_ms);
+        let c = self.ledger.counts();
+        info!(
+            records = n,
+            phase = self.mission.status().phase.map_or("none", |p| p.as_str()),
+            done = c.done,
+            open = c.pending + c.assigned,
+            "mission resumed from the ledger"
+        );
+        self.alert(
+            now_ms,
+            AlertLevel::Info,
+            None,
+            format!(
+                "coordinator restarted: mission resumed from the ledger ({} of {} tasks done)",
+                c.done, c.total
+            ),
+        );
+    }
+
+    /// After a restart: agents holding unfinished work that did not come back count as lost.
+    fn recover_missing_agents(&mut self, now_ms: u64) {
+        let Some(deadline) = self.recovery_deadline_ms else {
+            return;
+        };
+        if now_ms < deadline {
+            return;
+        }
+        self.recovery_deadline_ms = None;
+        let holders: BTreeSet<AgentId> = self
+            .ledger
+            .entries()
+            .iter()
+            .filter(|e| {
+                !matches!(
+                    e.state,
+                    vigna_wire::messages::TaskState::Done | vigna_wire::messages::TaskState::Failed
+                )
+            })
+            .filter_map(|e| e.agent.clone())
+            .collect();
+        for a in holders {
+            if !self.book.is_online(&a) {
+                warn!(agent = %a, "did not come back after the restart");
+                self.alert(
+                    now_ms,
+                    AlertLevel::Warning,
+                    Some(&a),
+                    format!("{a} not back after the coordinator restart"),
+                );
+                self.on_agent_lost(&a, now_ms);
+            }
+        }
     }
 
     fn alert(&mut self, now_ms: u64, level: AlertLevel, agent: Option<&AgentId>, text: String) {
@@ -292,12 +498,16 @@ impl State {
         {
             Some(PresenceChange::Joined(a)) => {
                 info!(agent = %a, "agent online");
-                // a restarted agent has forgotten its route: give it back what it still holds
-                let open = self.ledger.open_tasks_of(&a);
-                if !open.is_empty() {
+                // A restarted agent has forgotten its route: give it back what it still holds.
+                // One that was lost and had its work handed on gets an empty route: it stops
+                // and rejoins idle, and whatever it still reports about that work is refused.
+                if self.ledger.has_route(&a) {
+                    let open = self.ledger.open_tasks_of(&a);
                     info!(agent = %a, tasks = open.len(), "re-sending the route of a returning agent");
-                    let asg = self.ledger.assign(&a, &open);
-                    self.outbox.push(asg);
+                    self.give_route(&a, &open);
+                }
+                if self.faults.lost.iter().any(|(id, ..)| id == &a) {
+                    self.faults.rejoined += 1;
                 }
             }
             Some(PresenceChange::Left(a)) => {
@@ -319,22 +529,28 @@ impl State {
             return;
         }
         let open = self.ledger.open_tasks_of(lost);
+        let silent_ms = self
+            .book
+            .last_status_ms(lost)
+            .map_or(0, |t| now_ms.saturating_sub(t));
         if open.is_empty() || self.mission.phase_state(Phase::InField) != &PhaseState::Running {
+            self.faults.lost.push((lost.clone(), now_ms, silent_ms, 0));
             return;
         }
-        let mut takers: Vec<(AgentId, Vec<TaskId>)> = self
+        let mut takers: Vec<(AgentId, VehicleKind, Vec<TaskId>)> = self
             .book
             .online_agents()
             .into_iter()
             .filter(|(id, kind, _)| {
                 id != lost && matches!(kind, VehicleKind::Ugv4ws | VehicleKind::Quadrotor)
             })
-            .map(|(id, _, _)| {
+            .map(|(id, kind, _)| {
                 let open = self.ledger.open_tasks_of(&id);
-                (id, open)
+                (id, kind, open)
             })
             .collect();
         if takers.is_empty() {
+            self.faults.lost.push((lost.clone(), now_ms, silent_ms, 0));
             return self.alert(
                 now_ms,
                 AlertLevel::Warning,
@@ -345,21 +561,53 @@ impl State {
                 ),
             );
         }
+        // each task to the capable vehicle with the least work left
+        let mut waiting = Vec::new();
         for task in &open {
-            if let Some((_, route)) = takers.iter_mut().min_by_key(|(_, r)| r.len()) {
-                route.push(task.clone());
+            let need = self.ledger.task(task).map(|t| t.requirement);
+            let capable = |kind: &VehicleKind| match need {
+                Some(vigna_domain::task::Requirement::UgvOnly) => *kind == VehicleKind::Ugv4ws,
+                Some(vigna_domain::task::Requirement::UavOnly) => kind.is_aerial(),
+                _ => true,
+            };
+            match takers
+                .iter_mut()
+                .filter(|(_, kind, _)| capable(kind))
+                .min_by_key(|(_, _, r)| r.len())
+            {
+                Some((_, _, route)) => route.push(task.clone()),
+                None => waiting.push(task.clone()),
             }
         }
+        if !waiting.is_empty() {
+            self.alert(
+                now_ms,
+                AlertLevel::Warning,
+                Some(lost),
+                format!(
+                    "{} tasks of {lost} wait: no capable vehicle online",
+                    waiting.len()
+                ),
+            );
+        }
+        let open: Vec<TaskId> = open.into_iter().filter(|t| !waiting.contains(t)).collect();
         let mut given = Vec::new();
-        for (id, route) in takers {
+        for (id, _, route) in takers {
             if route.iter().any(|t| open.contains(t)) {
                 let n = route.iter().filter(|t| open.contains(t)).count();
                 given.push(format!("{n} to {id}"));
-                let asg = self.ledger.assign(&id, &route);
-                self.outbox.push(asg);
+                self.give_route(&id, &route);
             }
         }
         self.reassigned += open.len() as u64;
+        self.faults
+            .lost
+            .push((lost.clone(), now_ms, silent_ms, open.len() as u32));
+        self.journal.push(Record::Lost {
+            agent: lost.clone(),
+            at_ms: now_ms,
+            reassigned: open.len() as u32,
+        });
         let text = format!(
             "{} tasks of {lost} reassigned: {}",
             open.len(),
@@ -399,9 +647,13 @@ impl State {
             work::survey_task(&self.scenario).map_err(PhaseState::Failed)?;
         info!(agent = %uav, waypoints = grid.len(), "survey: grid planned, flight assigned");
         self.mission.set_survey_plan(grid);
-        self.ledger.add(task.clone(), "survey grid".into());
-        let asg = self.ledger.assign(&uav, std::slice::from_ref(&task.id));
-        self.outbox.push(asg);
+        self.add_task(task.clone(), "survey grid".into());
+        self.journal.push(Record::Survey {
+            task: task.id.clone(),
+            agent: uav.clone(),
+            figures: figures.clone(),
+        });
+        self.give_route(&uav, std::slice::from_ref(&task.id));
         self.survey = Some(SurveyRun {
             task: task.id,
             agent: uav,
@@ -501,14 +753,15 @@ impl State {
                         }
                         vigna_domain::TaskKind::Survey { .. } => "survey".into(),
                     };
-                    self.ledger.add(t.clone(), label);
+                    self.add_task(t.clone(), label);
                 }
                 self.field_tasks = tasks.iter().map(|t| t.id.clone()).collect();
+                self.journal
+                    .push(Record::FieldTasks(self.field_tasks.clone()));
                 for v in &vehicles {
                     let route = work::route_of(&plan, &v.id);
                     if !route.is_empty() {
-                        let asg = self.ledger.assign(&v.id, &route);
-                        self.outbox.push(asg);
+                        self.give_route(&v.id, &route);
                     }
                 }
                 self.mission.set_figures(Phase::Allocation, figures);
@@ -534,6 +787,7 @@ impl State {
         f.insert("passes_done".into(), done);
         f.insert("passes_failed".into(), failed);
         f.insert("reassigned".into(), self.reassigned as f64);
+        f.extend(self.fault_figures());
         for (agent, figs) in &self.vehicle_figures {
             if self.survey.as_ref().is_some_and(|s| &s.agent == agent) {
                 continue;
@@ -543,6 +797,44 @@ impl State {
             }
         }
         f
+    }
+
+    /// The `faults.*` figures: what went wrong and how the mission coped.
+    fn fault_figures(&self) -> BTreeMap<String, f64> {
+        let l = &self.faults.lost;
+        let max = |f: &dyn Fn(&(AgentId, u64, u64, u32)) -> u64| {
+            l.iter().map(f).max().unwrap_or(0) as f64
+        };
+        [
+            ("faults.vehicles_lost", l.len() as f64),
+            (
+                "faults.tasks_reassigned",
+                l.iter().map(|x| f64::from(x.3)).sum(),
+            ),
+            ("faults.silent_before_detection_ms_max", max(&|x| x.2)),
+            ("faults.vehicles_rejoined", f64::from(self.faults.rejoined)),
+            (
+                "faults.coordinator_restarts",
+                f64::from(self.faults.coordinator_restarts),
+            ),
+            (
+                "faults.events_duplicate",
+                self.faults.events_duplicate as f64,
+            ),
+            (
+                "faults.events_stale_incarnation",
+                self.faults.events_stale as f64,
+            ),
+            ("faults.events_gap_skipped", self.inbox.skipped as f64),
+            ("faults.reports_refused", self.faults.reports_refused as f64),
+            ("faults.garbage_dropped", {
+                let d = &self.book.dropped;
+                (d.status + d.events + d.other) as f64
+            }),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
     }
 
     /// Moves the mission on: waits for the fleet (or its deadline), then runs the phases in
@@ -562,6 +854,12 @@ impl State {
             self.mission.start(now_ms);
         }
         self.resend_unacknowledged(now_ms);
+        for ev in self.inbox.expire(now_ms) {
+            warn!(agent = %ev.agent, seq = ev.seq, "gave up waiting for earlier events");
+            self.ack_due.insert(ev.agent.clone());
+            self.apply_event(ev, now_ms);
+        }
+        self.recover_missing_agents(now_ms);
         let timed_out = now_ms.saturating_sub(self.phase_started_ms) > self.phase_timeout_ms;
         match self.mission.status().phase {
             Some(Phase::MapBuild) => return,
@@ -742,7 +1040,10 @@ pub async fn run(
         mission: Mission::new(setup.fleet.fleet.clone(), &setup.scenario.spec.name),
         maps: vec![],
         published_revision: None,
-        applied: Default::default(),
+        inbox: Inbox::new(),
+        ack_due: BTreeSet::new(),
+        journal: vec![],
+        journalled_mission: None,
         ledger: Ledger::new(now),
         outbox: vec![],
         sent: BTreeMap::new(),
@@ -752,14 +1053,33 @@ pub async fn run(
         vehicle_figures: BTreeMap::new(),
         alerts: VecDeque::new(),
         reassigned: 0,
+        faults: Faults::default(),
+        recovery_deadline_ms: None,
         phase_started_ms: now,
         phase_timeout_ms: (setup.fleet.phase_timeout_s * 1000.0) as u64,
         started_ms: now,
         wait_ms: (setup.fleet.wait_for_fleet_s * 1000.0) as u64,
         keys: keys.clone(),
     };
-    state.publish_map(prior_map(&setup.scenario, 1, 2.0));
-    info!(fleet = %setup.fleet.fleet, vehicles = setup.fleet.vehicles.len(), "coordinator ready");
+    let mut journal = setup.journal;
+    if setup.resume.is_empty() {
+        state.publish_map(prior_map(&setup.scenario, 1, 2.0));
+    } else {
+        state.restore(setup.resume, now, RESTART_GRACE_MS);
+    }
+    state.journal.insert(0, Record::Started { at_ms: now });
+    let _token = session
+        .liveliness()
+        .declare_token(keys.coordinator_alive())
+        .await
+        .map_err(z)?;
+    info!(
+        fleet = %setup.fleet.fleet,
+        vehicles = setup.fleet.vehicles.len(),
+        ledger = %journal.path().display(),
+        "coordinator ready"
+    );
+    let mut last_ack_round_ms = now;
 
     let mut ticker = tokio::time::interval(Duration::from_millis(100));
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -805,6 +1125,41 @@ pub async fn run(
             Event::MapBuilt(r) => state.on_map_built(r, now),
             Event::Shutdown => break,
         }
+        // Nothing is acknowledged or sent before it is on disk.
+        state.journal_mission();
+        if !state.journal.is_empty() {
+            match journal.append(&state.journal) {
+                Ok(()) => state.journal.clear(),
+                Err(e) => {
+                    warn!("{e}; acknowledgements and routes wait until the ledger is written");
+                    continue;
+                }
+            }
+        }
+        if now.saturating_sub(last_ack_round_ms) >= ACK_ROUND_MS {
+            last_ack_round_ms = now;
+            for (id, ..) in state.book.online_agents() {
+                state.ack_due.insert(id);
+            }
+        }
+        for agent in std::mem::take(&mut state.ack_due) {
+            let Some((incarnation, seq)) = state.inbox.acked(&agent) else {
+                continue;
+            };
+            let ack = EventAck {
+                agent: agent.clone(),
+                incarnation,
+                seq,
+            };
+            match encode(&ack) {
+                Ok(bytes) => {
+                    if let Err(e) = session.put(keys.agent(&agent, AgentKey::Ack), bytes).await {
+                        debug!(%agent, "cannot acknowledge: {e}");
+                    }
+                }
+                Err(e) => warn!("cannot encode an acknowledgement: {e}"),
+            }
+        }
         if state.published_revision != Some(state.mission.revision()) {
             match encode(state.mission.status()) {
                 Ok(bytes) => {
@@ -834,6 +1189,10 @@ pub async fn run(
             }
             state.sent.insert(asg.agent.clone(), (asg, now));
         }
+    }
+    state.journal_mission();
+    if let Err(e) = journal.append(&state.journal) {
+        warn!("{e}");
     }
     info!(captures = state.captures.len(), "coordinator stopping");
     session.close().await.map_err(z)?;

@@ -48,7 +48,7 @@ pub fn render_table(s: &FleetStatus) -> String {
         out.push_str(&format!("  {:<11} {state}\n", r.phase.as_str()));
     }
     out.push_str(&format!(
-        "{:<10} {:<11} {:<8} {:<9} {:<10} {:>5} {:>5} {:>22} {:>6} {:>7}\n",
+        "{:<10} {:<11} {:<8} {:<9} {:<10} {:>5} {:>5} {:>22} {:>6} {:>7} {:>5}\n",
         "AGENT",
         "KIND",
         "ONLINE",
@@ -58,9 +58,14 @@ pub fn render_table(s: &FleetStatus) -> String {
         "BATT",
         "POSITION (E, N, U) m",
         "MAP",
-        "AGE"
+        "AGE",
+        "HELD"
     ));
     for a in &s.agents {
+        let held = a
+            .last_status
+            .as_ref()
+            .map_or("-".into(), |st| st.held_events.to_string());
         let (kind, state, task, prog, batt, pos, map) = match &a.last_status {
             Some(st) => (
                 st.kind.to_string(),
@@ -88,7 +93,7 @@ pub fn render_table(s: &FleetStatus) -> String {
             .age_ms
             .map_or("-".into(), |ms| format!("{:.1}s", ms as f64 / 1000.0));
         out.push_str(&format!(
-            "{:<10} {:<11} {:<8} {:<9} {:<10} {:>5} {:>5} {:>22} {:>6} {:>7}\n",
+            "{:<10} {:<11} {:<8} {:<9} {:<10} {:>5} {:>5} {:>22} {:>6} {:>7} {:>5}\n",
             a.agent.as_str(),
             kind,
             if a.online { "yes" } else { "OFFLINE" },
@@ -98,8 +103,29 @@ pub fn render_table(s: &FleetStatus) -> String {
             batt,
             pos,
             map,
-            age
+            age,
+            held
         ));
+    }
+    let moved: Vec<String> = s
+        .tasks
+        .iter()
+        .filter(|t| t.reassignments > 0)
+        .map(|t| {
+            format!(
+                "{} ({}x, now {} {})",
+                t.task,
+                t.reassignments,
+                t.agent.as_ref().map_or("nobody", |a| a.as_str()),
+                format!("{:?}", t.state).to_lowercase()
+            )
+        })
+        .collect();
+    if !moved.is_empty() {
+        out.push_str(&format!("reassigned tasks: {}\n", moved.join(", ")));
+    }
+    for a in s.alerts.iter().rev().take(5).rev() {
+        out.push_str(&format!("alert {:?}: {}\n", a.level, a.text));
     }
     out
 }

@@ -28,6 +28,8 @@ pub enum AgentKey {
     Alive,
     Task,
     Events,
+    /// Coordinator → agent: how far the agent's events are applied and on disk.
+    Ack,
 }
 
 impl AgentKey {
@@ -37,6 +39,7 @@ impl AgentKey {
             AgentKey::Alive => "alive",
             AgentKey::Task => "task",
             AgentKey::Events => "events",
+            AgentKey::Ack => "ack",
         }
     }
 }
@@ -76,6 +79,11 @@ impl FleetKeys {
         format!("{}/map/latest", self.prefix)
     }
 
+    /// The coordinator's liveliness token: agents hold new work while it is gone.
+    pub fn coordinator_alive(&self) -> String {
+        format!("{}/coordinator/alive", self.prefix)
+    }
+
     /// The key expression the coordinator's map queryable is declared on.
     pub fn map_any(&self) -> String {
         format!("{}/map/*", self.prefix)
@@ -100,6 +108,7 @@ impl FleetKeys {
             AgentKey::Alive,
             AgentKey::Task,
             AgentKey::Events,
+            AgentKey::Ack,
         ]
         .into_iter()
         .find(|k| k.suffix() == suffix)?;
@@ -146,6 +155,8 @@ mod tests {
             k.agent(&a, AgentKey::Events),
             "vigna/demo/agent/ugv-1/events"
         );
+        assert_eq!(k.agent(&a, AgentKey::Ack), "vigna/demo/agent/ugv-1/ack");
+        assert_eq!(k.coordinator_alive(), "vigna/demo/coordinator/alive");
         assert_eq!(k.every_agent(AgentKey::Events), "vigna/demo/agent/*/events");
         assert_eq!(
             k.parse_agent_key("vigna/demo/agent/ugv-1/events"),

@@ -136,6 +136,16 @@ pub mod coordinator_to_agent {
         pub route: Vec<Task>,
     }
 
+    /// Put on `vigna/FLEET/agent/ID/ack` once the coordinator has applied every event of the
+    /// agent's `incarnation` up to `seq`, in order, and written it to its ledger on disk. The
+    /// agent forgets those events and keeps re-sending the ones after `seq`.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub struct EventAck {
+        pub agent: AgentId,
+        pub incarnation: u64,
+        pub seq: u64,
+    }
+
     /// The mission's phases, in order.
     #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
     #[serde(rename_all = "kebab-case")]
@@ -303,8 +313,8 @@ pub mod coordinator_to_agent {
 
 pub use agent_to_coordinator::{AgentEvent, AgentState, AgentStatus, Capture, EventBody};
 pub use coordinator_to_agent::{
-    AgentEntry, Alert, AlertLevel, DropCounters, FleetStatus, MapResource, MissionStatus, Phase,
-    PhaseReport, PhaseState, TaskAssignment, TaskCounts, TaskEntry, TaskState,
+    AgentEntry, Alert, AlertLevel, DropCounters, EventAck, FleetStatus, MapResource, MissionStatus,
+    Phase, PhaseReport, PhaseState, TaskAssignment, TaskCounts, TaskEntry, TaskState,
 };
 
 impl FleetStatus {
@@ -321,6 +331,10 @@ impl WireMessage for AgentStatus {
 impl WireMessage for AgentEvent {
     const NAME: &'static str = "agent event";
     const MAX_BYTES: usize = 64 * KIB;
+}
+impl WireMessage for EventAck {
+    const NAME: &'static str = "event acknowledgement";
+    const MAX_BYTES: usize = KIB;
 }
 impl WireMessage for TaskAssignment {
     const NAME: &'static str = "task assignment";
