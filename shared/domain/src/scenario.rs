@@ -27,7 +27,21 @@ pub enum ScenarioError {
     Boundary(#[from] PolygonError),
     #[error("scenario: row {row} reaches outside the boundary at ({east:.1}, {north:.1}) m")]
     RowOutside { row: usize, east: f64, north: f64 },
+    #[error("scenario: file of {len} bytes is over the {max}-byte limit")]
+    TooLarge { len: usize, max: usize },
 }
+
+/// The largest scenario file read.
+pub const MAX_SCENARIO_BYTES: usize = 1 << 20;
+/// The most boundary vertices a scenario may have (the polygon checks are quadratic).
+pub const MAX_BOUNDARY_VERTICES: usize = 2_000;
+/// The most terrain bumps a scenario may have (each costs every height query).
+pub const MAX_TERRAIN_BUMPS: usize = 10_000;
+/// The most plants a scenario may lay out, all rows together.
+pub const MAX_PLANTS: f64 = 10_000_000.0;
+/// The most row centre-line vertices (one every 2 m), all rows together: each is checked against
+/// the boundary.
+pub const MAX_ROW_VERTICES: f64 = 1_000_000.0;
 
 /// The canopy wall of a vertical-shoot-position trellis.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -130,6 +144,12 @@ impl ScenarioSpec {
     }
 
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
+        if text.len() > MAX_SCENARIO_BYTES {
+            return Err(ScenarioError::TooLarge {
+                len: text.len(),
+                max: MAX_SCENARIO_BYTES,
+            });
+        }
         toml::from_str(text)
             .map_err(|e| ScenarioError::Toml(e.to_string().trim().replace('\n', " ")))
     }
@@ -198,6 +218,16 @@ impl Scenario {
                 problem: "latitude/longitude out of range".into(),
             });
         }
+        if spec.boundary.len() > MAX_BOUNDARY_VERTICES {
+            return Err(ScenarioError::Invalid {
+                field: "boundary",
+                problem: format!(
+                    "{} vertices, over the limit of {MAX_BOUNDARY_VERTICES}",
+                    spec.boundary.len()
+                ),
+            });
+        }
+        check_terrain(&spec.terrain)?;
         let frame = LocalFrame::new(spec.origin);
         let mut boundary = Vec::with_capacity(spec.boundary.len());
         for (i, &[lat, lon]) in spec.boundary.iter().enumerate() {
@@ -254,6 +284,8 @@ impl Scenario {
                 problem: "direction, centre and bow must be finite".into(),
             });
         }
+        check_rows_in_box(r, &boundary)?;
+        check_row_extent(r)?;
         let rows = layout_rows(r);
         for row in &rows {
             for &p in &row.centerline {
@@ -286,23 +318,105 @@ impl Scenario {
     }
 }
 
-fn layout_rows(r: &RowLayout) -> Vec<VineRow> {
+/// The terrain parameters the synthetic hill can be built from: finite, a non-negative bump
+/// extent (bump centres are drawn in ±extent) and a bounded number of bumps.
+fn check_terrain(t: &SyntheticTerrainSpec) -> Result<(), ScenarioError> {
+    let invalid = |field: &'static str, problem: String| ScenarioError::Invalid { field, problem };
+    let finite = [
+        ("terrain.base_m", t.base_m),
+        ("terrain.slope_east", t.slope_east),
+        ("terrain.slope_north", t.slope_north),
+        ("terrain.bump_amplitude_m", t.bump_amplitude_m),
+        ("terrain.bump_radius_m", t.bump_radius_m),
+    ];
+    for (field, v) in finite {
+        if !v.is_finite() {
+            return Err(invalid(field, format!("must be a finite number, got {v}")));
+        }
+    }
+    if !(t.extent_m.is_finite() && (0.0..=1e6).contains(&t.extent_m)) {
+        return Err(invalid(
+            "terrain.extent_m",
+            format!("must be in 0..=1e6 m, got {}", t.extent_m),
+        ));
+    }
+    if t.bumps > MAX_TERRAIN_BUMPS {
+        return Err(invalid(
+            "terrain.bumps",
+            format!("{} is over the limit of {MAX_TERRAIN_BUMPS}", t.bumps),
+        ));
+    }
+    Ok(())
+}
+
+/// Rows whose layout would be too big to hold are refused before they are laid out: the layout
+/// allocates a centre-line vertex every 2 m and a plant every `plant_spacing_m` (rows that merely
+/// leave the parcel are refused after, naming the point that does).
+fn check_row_extent(r: &RowLayout) -> Result<(), ScenarioError> {
+    let count = r.count as f64;
+    let vertices = count * (r.length_m / 2.0 + 2.0);
+    if vertices > MAX_ROW_VERTICES {
+        return Err(ScenarioError::Invalid {
+            field: "rows.length_m",
+            problem: format!(
+                "{} m rows would need {vertices:.0} centre-line vertices, over the limit of {MAX_ROW_VERTICES}",
+                r.length_m
+            ),
+        });
+    }
+    let plants = count * (r.length_m / r.plant_spacing_m + 1.0);
+    if plants > MAX_PLANTS {
+        return Err(ScenarioError::Invalid {
+            field: "rows.plant_spacing_m",
+            problem: format!("{plants:.0} plants in all, over the limit of {MAX_PLANTS}"),
+        });
+    }
+    Ok(())
+}
+
+/// The point at `t` in [0, 1] along row `i` of the layout; the bow is a parabola, zero at both
+/// ends.
+fn row_point(r: &RowLayout, i: usize, t: f64) -> [f64; 2] {
     let dir = r.direction_deg.to_radians();
     let (u, v) = ([dir.cos(), dir.sin()], [-dir.sin(), dir.cos()]);
+    let offset = (i as f64 - (r.count as f64 - 1.0) / 2.0) * r.spacing_m;
+    let along = (t - 0.5) * r.length_m;
+    let lateral = offset + r.bow_m * 4.0 * t * (1.0 - t);
+    [
+        r.center[0] + u[0] * along + v[0] * lateral,
+        r.center[1] + u[1] * along + v[1] * lateral,
+    ]
+}
+
+/// Rows whose ends or middle fall outside the boundary's bounding box are refused before they
+/// are laid out (naming that point, as the full check after the layout would).
+fn check_rows_in_box(r: &RowLayout, boundary: &[[f64; 2]]) -> Result<(), ScenarioError> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for &[e, n] in boundary {
+        lo = [lo[0].min(e), lo[1].min(n)];
+        hi = [hi[0].max(e), hi[1].max(n)];
+    }
+    for i in 0..r.count {
+        for t in [0.0, 0.5, 1.0] {
+            let [east, north] = row_point(r, i, t);
+            if !(lo[0] <= east && east <= hi[0] && lo[1] <= north && north <= hi[1]) {
+                return Err(ScenarioError::RowOutside {
+                    row: i,
+                    east,
+                    north,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+fn layout_rows(r: &RowLayout) -> Vec<VineRow> {
     let mut rng = ChaCha8Rng::seed_from_u64(r.seed);
     let pieces = (r.length_m / 2.0).ceil().max(1.0) as usize;
     (0..r.count)
         .map(|i| {
-            let offset = (i as f64 - (r.count as f64 - 1.0) / 2.0) * r.spacing_m;
-            let at = |t: f64| {
-                // t in [0, 1] along the row; the bow is a parabola, zero at both ends.
-                let along = (t - 0.5) * r.length_m;
-                let lateral = offset + r.bow_m * 4.0 * t * (1.0 - t);
-                [
-                    r.center[0] + u[0] * along + v[0] * lateral,
-                    r.center[1] + u[1] * along + v[1] * lateral,
-                ]
-            };
+            let at = |t: f64| row_point(r, i, t);
             let centerline: Vec<[f64; 2]> =
                 (0..=pieces).map(|k| at(k as f64 / pieces as f64)).collect();
             let length = polygon::polyline_length(&centerline);
