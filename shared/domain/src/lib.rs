@@ -4,6 +4,7 @@
 //!
 //! No async, no zenoh, no clock: everything here is plain data and pure functions.
 
+pub mod files;
 pub mod geodesy;
 pub mod ids;
 pub mod map;
