@@ -47,7 +47,13 @@ pub enum GeoJsonError {
     },
     #[error("polygon {polygon}: position {index} is not a finite [lon, lat] in range")]
     BadPosition { polygon: usize, index: usize },
+    #[error("GeoJSON file of {len} bytes is over the {max}-byte limit")]
+    TooLarge { len: usize, max: usize },
 }
+
+/// The largest boundary file read: a parcel outline is a few kilobytes; a cadastral export of a
+/// whole estate a few megabytes.
+pub const MAX_GEOJSON_BYTES: usize = 16 << 20;
 
 /// A polygon's rings with its feature's name.
 type NamedPolygon = (Option<String>, geojson::PolygonType);
@@ -63,6 +69,12 @@ fn collect(geom: &Geometry, name: &Option<String>, out: &mut Vec<NamedPolygon>) 
 
 /// Every polygon of a GeoJSON text.
 pub fn polygons_from_geojson(text: &str) -> Result<Vec<GeoBoundary>, GeoJsonError> {
+    if text.len() > MAX_GEOJSON_BYTES {
+        return Err(GeoJsonError::TooLarge {
+            len: text.len(),
+            max: MAX_GEOJSON_BYTES,
+        });
+    }
     let value: serde_json::Value = serde_json::from_str(text).map_err(|e| GeoJsonError::Json {
         line: e.line(),
         column: e.column(),

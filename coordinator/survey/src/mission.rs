@@ -160,6 +160,22 @@ pub enum MissionError {
     Plan { path: String, message: String },
     #[error("mission: {0}")]
     Invalid(String),
+    #[error("mission file of {len} bytes is over the {max}-byte limit")]
+    TooLarge { len: usize, max: usize },
+}
+
+/// The largest mission file read (either format): a full MAVLink mission of 65 535 items is
+/// about 7 MB of WPL; a `.plan` of the few thousand items an autopilot holds about 2 MB.
+pub const MAX_MISSION_BYTES: usize = 16 << 20;
+
+fn check_size(text: &str) -> Result<(), MissionError> {
+    if text.len() > MAX_MISSION_BYTES {
+        return Err(MissionError::TooLarge {
+            len: text.len(),
+            max: MAX_MISSION_BYTES,
+        });
+    }
+    Ok(())
 }
 
 fn plan_err(path: impl Into<String>, message: impl Into<String>) -> MissionError {
@@ -414,6 +430,7 @@ fn parse_float(line: usize, field: usize, text: &str) -> Result<Option<f64>, Mis
 
 /// Reads a QGC WPL 110 file.
 pub fn parse_wpl(text: &str) -> Result<Mission, MissionError> {
+    check_size(text)?;
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text
         .split('\n')
@@ -680,6 +697,7 @@ fn collect_items(
 
 /// Reads a QGC `.plan` (current and older `coordinate` item layouts).
 pub fn parse_qgc_plan(text: &str) -> Result<Mission, MissionError> {
+    check_size(text)?;
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     if text.trim().is_empty() {
         return Err(MissionError::Empty);
@@ -744,6 +762,7 @@ pub fn parse_qgc_plan(text: &str) -> Result<Mission, MissionError> {
 
 /// Reads either format: JSON if the first non-blank character is `{`, WPL otherwise.
 pub fn parse_mission(text: &str) -> Result<Mission, MissionError> {
+    check_size(text)?;
     let t = text.strip_prefix('\u{feff}').unwrap_or(text);
     if t.trim_start().starts_with('{') {
         parse_qgc_plan(t)
