@@ -9,7 +9,9 @@
 //!
 //! Errors name the file and the problem: unknown or mislabelled format, bad header, truncated
 //! data, unparsable values, NaN or infinite coordinates, an empty cloud, a LAS header whose point
-//! count disagrees with the points read.
+//! count disagrees with the points read, and anything past the [`ReadLimits`]: a file larger than
+//! `max_file_bytes`, more points than `max_points` (declared or read), a text line or PLY header
+//! longer than its limit. Headers are checked before anything is allocated from them.
 
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read};
@@ -60,6 +62,43 @@ pub enum ReadProblem {
     Las(String),
     #[error("LAS header declares {header} points but {read} were read")]
     CountMismatch { header: u64, read: u64 },
+    #[error("file of {len} bytes is over the {max}-byte limit (ReadLimits::max_file_bytes)")]
+    FileTooLarge { len: u64, max: u64 },
+    #[error("{count} points is over the {max}-point limit (ReadLimits::max_points)")]
+    TooManyPoints { count: u64, max: u64 },
+    #[error("line {line} is longer than the {max}-byte limit (ReadLimits::max_line_bytes)")]
+    LineTooLong { line: usize, max: usize },
+}
+
+/// What the readers accept at most. Past a limit a reader stops with an error naming it, before
+/// allocating anything the limit would not allow.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadLimits {
+    /// The largest file `read_cloud` opens.
+    pub max_file_bytes: u64,
+    /// The most points a cloud may have, declared by a header or read from text: 12 bytes of
+    /// memory each.
+    pub max_points: u64,
+    /// The longest line of a text cloud or of an ASCII PLY body.
+    pub max_line_bytes: usize,
+    /// The longest PLY header, all lines together (each line is also at most 4096 bytes).
+    pub max_header_bytes: usize,
+}
+
+impl ReadLimits {
+    /// 16 GiB files, 250 million points (3 GB in memory), 64 KiB lines, 1 MiB PLY headers.
+    pub const DEFAULT: ReadLimits = ReadLimits {
+        max_file_bytes: 16 << 30,
+        max_points: 250_000_000,
+        max_line_bytes: 64 << 10,
+        max_header_bytes: 1 << 20,
+    };
+}
+
+impl Default for ReadLimits {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
 }
 
 /// A reader error: the file and the problem, displayed on one line.
@@ -91,19 +130,35 @@ pub struct ReadOutcome {
 const CHUNK: usize = 65_536;
 
 /// Reads any supported file, choosing the reader by extension and checking it against the
-/// file's first bytes (`LASF`, `ply`).
+/// file's first bytes (`LASF`, `ply`), within the default [`ReadLimits`].
 pub fn read_cloud(path: &Path) -> Result<ReadOutcome, ReadError> {
+    read_cloud_with(path, &ReadLimits::DEFAULT)
+}
+
+/// [`read_cloud`] within `limits`.
+pub fn read_cloud_with(path: &Path, limits: &ReadLimits) -> Result<ReadOutcome, ReadError> {
     let name = path.display().to_string();
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
+    let io_err = |e: io::Error| err(&name, ReadProblem::Io(e.to_string()));
     let mut magic = [0u8; 4];
-    let got = {
-        let mut f = File::open(path).map_err(|e| err(&name, ReadProblem::Io(e.to_string())))?;
-        read_up_to(&mut f, &mut magic).map_err(|e| err(&name, ReadProblem::Io(e.to_string())))?
+    let (got, file_len) = {
+        let mut f = File::open(path).map_err(io_err)?;
+        let len = f.metadata().map_err(io_err)?.len();
+        (read_up_to(&mut f, &mut magic).map_err(io_err)?, len)
     };
+    if file_len > limits.max_file_bytes {
+        return Err(err(
+            &name,
+            ReadProblem::FileTooLarge {
+                len: file_len,
+                max: limits.max_file_bytes,
+            },
+        ));
+    }
     let sniffed = if got == 4 && &magic == b"LASF" {
         Some("LAS/LAZ")
     } else if got >= 3 && &magic[..3] == b"ply" {
@@ -133,17 +188,41 @@ pub fn read_cloud(path: &Path) -> Result<ReadOutcome, ReadError> {
         }
     }
     match label {
-        "LAS/LAZ" => read_las(path),
+        "LAS/LAZ" => read_las_with(path, limits),
         _ => {
-            let f = File::open(path).map_err(|e| err(&name, ReadProblem::Io(e.to_string())))?;
+            let f = File::open(path).map_err(io_err)?;
             let r = BufReader::with_capacity(1 << 20, f);
             if label == "PLY" {
-                read_ply(r, &name)
+                read_ply_sized(r, &name, limits, Some(file_len))
             } else {
-                read_text(r, &name)
+                read_text_with(r, &name, limits)
             }
         }
     }
+}
+
+/// Reads one line, through its `\n`, into `buf` (cleared first), reading at most `max + 1`
+/// bytes: `Ok(None)` at the end of the input, `Err(None)` for a line longer than `max`.
+fn read_line_limited<R: BufRead>(
+    r: &mut R,
+    buf: &mut Vec<u8>,
+    max: usize,
+) -> Result<Option<usize>, Option<io::Error>> {
+    buf.clear();
+    let n = r
+        .by_ref()
+        .take(max as u64 + 1)
+        .read_until(b'\n', buf)
+        .map_err(Some)?;
+    if n == 0 {
+        return Ok(None);
+    }
+    let content = buf.strip_suffix(b"\n").unwrap_or(buf);
+    let content = content.strip_suffix(b"\r").unwrap_or(content);
+    if content.len() > max || (n > max && !buf.ends_with(b"\n")) {
+        return Err(None);
+    }
+    Ok(Some(n))
 }
 
 fn read_up_to(r: &mut impl Read, buf: &mut [u8]) -> io::Result<usize> {
@@ -170,18 +249,180 @@ fn offset_for(p: [f64; 3]) -> [f64; 3] {
 
 // ---------------------------------------------------------------- LAS / LAZ
 
-/// Reads a LAS or LAZ file in chunks, checking the header's point count against the points read.
+/// Checks what the `las` and `laz` crates would allocate from before they see the file: the point
+/// count against `limits`, the one extended VLR they read (its length is a `u64` they allocate
+/// at once) and the LAZ chunk table's entry count against the file's size.
+fn check_las_header(f: &mut File, file_len: u64, limits: &ReadLimits) -> Result<(), ReadProblem> {
+    use std::io::{Seek, SeekFrom};
+    let las_err = |e: las::Error| ReadProblem::Las(e.to_string());
+    let io_err = |e: io::Error| ReadProblem::Io(e.to_string());
+    let raw = las::raw::Header::read_from(&mut *f).map_err(las_err)?;
+    let legacy = u64::from(raw.number_of_point_records);
+    let count = raw
+        .large_file
+        .map_or(legacy, |l| legacy.max(l.number_of_point_records));
+    if count > limits.max_points {
+        return Err(ReadProblem::TooManyPoints {
+            count,
+            max: limits.max_points,
+        });
+    }
+    let read_u64_at = |f: &mut File, at: u64| -> Result<u64, ReadProblem> {
+        f.seek(SeekFrom::Start(at)).map_err(io_err)?;
+        let mut b = [0u8; 8];
+        f.read_exact(&mut b).map_err(io_err)?;
+        Ok(u64::from_le_bytes(b))
+    };
+    if let Some(evlr) = raw.evlr {
+        // An EVLR header is 60 bytes; its record length is the u64 at byte 20.
+        let start = evlr.start_of_first_evlr;
+        let len = match start.checked_add(60) {
+            Some(end) if end <= file_len => read_u64_at(f, start + 20)?,
+            _ => {
+                return Err(ReadProblem::Las(format!(
+                    "the first EVLR starts at byte {start}, past the end of the {file_len}-byte file"
+                )));
+            }
+        };
+        if len > file_len - start - 60 {
+            return Err(ReadProblem::Las(format!(
+                "the EVLR at byte {start} declares {len} bytes, more than the {file_len}-byte file holds"
+            )));
+        }
+    }
+    let compressed = raw.point_data_record_format & 0x80 != 0;
+    if compressed {
+        check_laszip_vlr(f, &raw, file_len)?;
+    }
+    let data = u64::from(raw.offset_to_point_data);
+    if compressed && data.saturating_add(8) <= file_len {
+        // LAZ: point data starts with the chunk table's offset; the table starts with a version
+        // and its entry count, which `laz` reserves memory for.
+        let table = read_u64_at(f, data)?;
+        if table.checked_add(8).is_some_and(|end| end <= file_len) {
+            let both = read_u64_at(f, table)?;
+            let chunks = both >> 32;
+            if chunks > file_len {
+                return Err(ReadProblem::Las(format!(
+                    "the LAZ chunk table declares {chunks} chunks in a {file_len}-byte file"
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The LASzip VLR (user id `laszip encoded`, record 22204) of a LAZ file lists at least one item
+/// and has room for the items it lists: `laz` panics on an empty list.
+fn check_laszip_vlr(
+    f: &mut File,
+    raw: &las::raw::Header,
+    file_len: u64,
+) -> Result<(), ReadProblem> {
+    use std::io::{Seek, SeekFrom};
+    let io_err = |e: io::Error| ReadProblem::Io(e.to_string());
+    let mut at = u64::from(raw.header_size);
+    // VLR header: reserved u16, user id [u8; 16], record id u16, record length u16, description
+    // [u8; 32]; the LASzip record's item count is the u16 at byte 32 of its data.
+    for _ in 0..raw.number_of_variable_length_records.min(1024) {
+        if at + 54 > file_len {
+            break;
+        }
+        let mut h = [0u8; 54];
+        f.seek(SeekFrom::Start(at)).map_err(io_err)?;
+        f.read_exact(&mut h).map_err(io_err)?;
+        let record_id = u16::from_le_bytes([h[18], h[19]]);
+        let len = u64::from(u16::from_le_bytes([h[20], h[21]]));
+        if h[2..18].starts_with(b"laszip encoded") && record_id == 22204 {
+            if len < 34 || at + 54 + 34 > file_len {
+                return Err(ReadProblem::Las(format!(
+                    "the LASzip VLR at byte {at} is too short ({len} bytes)"
+                )));
+            }
+            let mut n = [0u8; 2];
+            f.seek(SeekFrom::Start(at + 54 + 32)).map_err(io_err)?;
+            f.read_exact(&mut n).map_err(io_err)?;
+            let items = u64::from(u16::from_le_bytes(n));
+            if items == 0 || 34 + 6 * items > len {
+                return Err(ReadProblem::Las(format!(
+                    "the LASzip VLR at byte {at} lists {items} items in {len} bytes"
+                )));
+            }
+            return Ok(());
+        }
+        at += 54 + len;
+    }
+    Ok(())
+}
+
+/// Reads a LAS or LAZ file in chunks, checking the header's point count against the points read,
+/// within the default [`ReadLimits`].
 pub fn read_las(path: &Path) -> Result<ReadOutcome, ReadError> {
+    read_las_with(path, &ReadLimits::DEFAULT)
+}
+
+/// [`read_las`] within `limits`.
+pub fn read_las_with(path: &Path, limits: &ReadLimits) -> Result<ReadOutcome, ReadError> {
     let name = path.display().to_string();
+    let io_err = |e: io::Error| err(&name, ReadProblem::Io(e.to_string()));
+    let mut file = File::open(path).map_err(io_err)?;
+    let file_len = file.metadata().map_err(io_err)?.len();
+    if file_len > limits.max_file_bytes {
+        return Err(err(
+            &name,
+            ReadProblem::FileTooLarge {
+                len: file_len,
+                max: limits.max_file_bytes,
+            },
+        ));
+    }
+    check_las_header(&mut file, file_len, limits).map_err(|p| err(&name, p))?;
+    drop(file);
+    // The las and laz crates still panic on some malformed files (a LASzip VLR without items
+    // was one the tests found): such a panic is this file's error, not the process's.
+    let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        read_las_checked(path, &name, file_len, limits)
+    }));
+    read.unwrap_or_else(|payload| {
+        let why = payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "no message".into());
+        Err(err(
+            &name,
+            ReadProblem::Las(format!(
+                "malformed file: the LAS/LAZ decoder failed ({})",
+                why.replace('\n', " ")
+            )),
+        ))
+    })
+}
+
+fn read_las_checked(
+    path: &Path,
+    name: &str,
+    file_len: u64,
+    limits: &ReadLimits,
+) -> Result<ReadOutcome, ReadError> {
+    let name = name.to_string();
     let mut reader =
         las::Reader::from_path(path).map_err(|e| err(&name, ReadProblem::Las(e.to_string())))?;
     let header = reader.header();
     let declared = header.number_of_points();
+    if declared > limits.max_points {
+        return Err(err(
+            &name,
+            ReadProblem::TooManyPoints {
+                count: declared,
+                max: limits.max_points,
+            },
+        ));
+    }
     let compressed = header.point_format().is_compressed;
     let b = header.bounds();
     // Reserve what the header declares, but never more than the file can hold (a corrupt count
     // must not allocate gigabytes).
-    let file_len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
     let record = u64::from(header.point_format().len()).max(1);
     let fits = if compressed {
         file_len
@@ -344,23 +585,34 @@ struct PlyHeader {
     lines: usize,
 }
 
-fn read_ply_header<R: BufRead>(r: &mut R, name: &str) -> Result<PlyHeader, ReadError> {
+fn read_ply_header<R: BufRead>(
+    r: &mut R,
+    name: &str,
+    limits: &ReadLimits,
+) -> Result<PlyHeader, ReadError> {
     let bad = |line: usize, msg: String| err(name, ReadProblem::BadHeader { line, msg });
     let mut raw = Vec::new();
     let mut line_no = 0;
+    let mut total = 0usize;
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
     loop {
-        raw.clear();
-        let n = r
-            .read_until(b'\n', &mut raw)
-            .map_err(|e| err(name, ReadProblem::Io(e.to_string())))?;
         line_no += 1;
-        if n == 0 {
-            return Err(bad(line_no, "file ends before end_header".into()));
-        }
-        if raw.len() > 4096 {
-            return Err(bad(line_no, "header line longer than 4096 bytes".into()));
+        let n = match read_line_limited(r, &mut raw, 4096) {
+            Ok(Some(n)) => n,
+            Ok(None) => return Err(bad(line_no, "file ends before end_header".into())),
+            Err(Some(e)) => return Err(err(name, ReadProblem::Io(e.to_string()))),
+            Err(None) => return Err(bad(line_no, "header line longer than 4096 bytes".into())),
+        };
+        total += n;
+        if total > limits.max_header_bytes {
+            return Err(bad(
+                line_no,
+                format!(
+                    "header longer than the {}-byte limit (ReadLimits::max_header_bytes)",
+                    limits.max_header_bytes
+                ),
+            ));
         }
         let line = std::str::from_utf8(&raw)
             .map_err(|_| bad(line_no, "header is not ASCII text".into()))?;
@@ -442,8 +694,35 @@ fn xyz_indices(el: &Element) -> [Option<usize>; 3] {
 
 /// Reads a PLY stream (any of the three encodings). Only the `vertex` element's `x`, `y`, `z`
 /// are kept; other properties and elements are skipped. A missing `z` reads as 0 with a warning.
-pub fn read_ply<R: BufRead>(mut r: R, name: &str) -> Result<ReadOutcome, ReadError> {
-    let header = read_ply_header(&mut r, name)?;
+/// Within the default [`ReadLimits`].
+pub fn read_ply<R: BufRead>(r: R, name: &str) -> Result<ReadOutcome, ReadError> {
+    read_ply_sized(r, name, &ReadLimits::DEFAULT, None)
+}
+
+/// [`read_ply`] within `limits`.
+pub fn read_ply_with<R: BufRead>(
+    r: R,
+    name: &str,
+    limits: &ReadLimits,
+) -> Result<ReadOutcome, ReadError> {
+    read_ply_sized(r, name, limits, None)
+}
+
+/// How many points to reserve room for: what the header declares, but no more than the input can
+/// hold when its size is known (`min_record` bytes a point at least), and at most 64 Ki points
+/// when it is not (the cloud grows as points arrive).
+fn reservation(declared: u64, input_bytes: Option<u64>, min_record: u64) -> usize {
+    let fits = input_bytes.map_or(1 << 16, |b| b / min_record.max(1));
+    declared.min(fits).min(1 << 22) as usize
+}
+
+fn read_ply_sized<R: BufRead>(
+    mut r: R,
+    name: &str,
+    limits: &ReadLimits,
+    input_bytes: Option<u64>,
+) -> Result<ReadOutcome, ReadError> {
+    let header = read_ply_header(&mut r, name, limits)?;
     let vi = header
         .elements
         .iter()
@@ -468,29 +747,47 @@ pub fn read_ply<R: BufRead>(mut r: R, name: &str) -> Result<ReadOutcome, ReadErr
     let sel = [Some(ix), Some(iy), idx[2]];
     let mut cloud = None;
     let declared = vertex.count;
+    if declared > limits.max_points {
+        return Err(err(
+            name,
+            ReadProblem::TooManyPoints {
+                count: declared,
+                max: limits.max_points,
+            },
+        ));
+    }
+    // Elements before the vertices are skipped record by record; one without properties has
+    // records of no bytes at all, so its count (whatever it says) costs nothing to skip.
+    let skipped = header.elements[..vi]
+        .iter()
+        .filter(|el| !el.props.is_empty());
+    let nprops = vertex.props.len() as u64;
     match header.format {
         CloudFormat::PlyAscii => {
             let mut tok = Tokens {
                 r,
-                line: String::new(),
+                line: Vec::new(),
                 pos: 0,
                 line_no: header.lines,
+                max_line: limits.max_line_bytes,
             };
-            for el in &header.elements[..vi] {
+            for el in skipped {
                 for _ in 0..el.count {
                     ascii_record(&mut tok, el, &[None; 3], name, 0, declared)?;
                 }
             }
+            // An ASCII record is at least one character and one separator a property.
+            let reserve = reservation(declared, input_bytes, 2 * nprops);
             let mut c: Option<PointCloud> = None;
             for i in 0..declared {
                 let p = ascii_record(&mut tok, &vertex, &sel, name, i, declared)?;
-                push_checked(&mut c, p, i, name, declared)?;
+                push_checked(&mut c, p, i, name, reserve)?;
             }
             cloud = c;
         }
         CloudFormat::PlyBinaryLittleEndian | CloudFormat::PlyBinaryBigEndian => {
             let big = header.format == CloudFormat::PlyBinaryBigEndian;
-            for el in &header.elements[..vi] {
+            for el in skipped {
                 for _ in 0..el.count {
                     binary_record(&mut r, el, &[None; 3], big, name, 0, declared)?;
                 }
@@ -529,10 +826,15 @@ pub fn read_ply<R: BufRead>(mut r: R, name: &str) -> Result<ReadOutcome, ReadErr
                         }
                     })
                     .sum();
-                let mut buf = vec![0u8; rec * CHUNK];
+                // Chunks of up to 64 Ki records and 4 MiB (a header may declare thousands of
+                // properties), never more records than declared.
+                let per_chunk = CHUNK.min((4 << 20) / rec.max(1)).max(1);
+                let per_chunk = per_chunk.min(declared.max(1) as usize);
+                let reserve = reservation(declared, input_bytes, rec as u64);
+                let mut buf = vec![0u8; rec * per_chunk];
                 let mut i: u64 = 0;
                 while i < declared {
-                    let n = ((declared - i) as usize).min(CHUNK);
+                    let n = ((declared - i) as usize).min(per_chunk);
                     let bytes = &mut buf[..n * rec];
                     let got = read_up_to(&mut r, bytes)
                         .map_err(|e| err(name, ReadProblem::Io(e.to_string())))?;
@@ -546,7 +848,7 @@ pub fn read_ply<R: BufRead>(mut r: R, name: &str) -> Result<ReadOutcome, ReadErr
                                 p[d] = t.decode(&b[o..], big);
                             }
                         }
-                        push_checked(&mut c, p, i + k as u64, name, declared)?;
+                        push_checked(&mut c, p, i + k as u64, name, reserve)?;
                     }
                     if got < n * rec {
                         return Err(err(
@@ -560,9 +862,11 @@ pub fn read_ply<R: BufRead>(mut r: R, name: &str) -> Result<ReadOutcome, ReadErr
                     i += n as u64;
                 }
             } else {
+                // With lists a record is at least one byte a property.
+                let reserve = reservation(declared, input_bytes, nprops);
                 for i in 0..declared {
                     let p = binary_record(&mut r, &vertex, &sel, big, name, i, declared)?;
-                    push_checked(&mut c, p, i, name, declared)?;
+                    push_checked(&mut c, p, i, name, reserve)?;
                 }
             }
             cloud = c;
@@ -584,31 +888,30 @@ fn push_checked(
     p: [f64; 3],
     i: u64,
     name: &str,
-    declared: u64,
+    reserve: usize,
 ) -> Result<(), ReadError> {
     if !finite(p) {
         return Err(err(name, ReadProblem::NonFinite { index: i }));
     }
-    c.get_or_insert_with(|| {
-        PointCloud::with_capacity(offset_for(p), declared.min(1 << 22) as usize)
-    })
-    .push(p);
+    c.get_or_insert_with(|| PointCloud::with_capacity(offset_for(p), reserve))
+        .push(p);
     Ok(())
 }
 
 /// A whitespace token stream over lines (ASCII PLY records may in principle span lines).
 struct Tokens<R> {
     r: R,
-    line: String,
+    line: Vec<u8>,
     pos: usize,
     line_no: usize,
+    max_line: usize,
 }
 
 impl<R: BufRead> Tokens<R> {
     /// The byte range of the next token in `self.line`, `None` at the end of the file.
-    fn next(&mut self) -> io::Result<Option<(usize, usize)>> {
+    fn next(&mut self) -> Result<Option<(usize, usize)>, ReadProblem> {
         loop {
-            let bytes = self.line.as_bytes();
+            let bytes = &self.line;
             while self.pos < bytes.len() && bytes[self.pos].is_ascii_whitespace() {
                 self.pos += 1;
             }
@@ -619,11 +922,18 @@ impl<R: BufRead> Tokens<R> {
                 }
                 return Ok(Some((start, self.pos)));
             }
-            self.line.clear();
             self.pos = 0;
             self.line_no += 1;
-            if self.r.read_line(&mut self.line)? == 0 {
-                return Ok(None);
+            match read_line_limited(&mut self.r, &mut self.line, self.max_line) {
+                Ok(Some(_)) => {}
+                Ok(None) => return Ok(None),
+                Err(Some(e)) => return Err(ReadProblem::Io(e.to_string())),
+                Err(None) => {
+                    return Err(ReadProblem::LineTooLong {
+                        line: self.line_no,
+                        max: self.max_line,
+                    });
+                }
             }
         }
     }
@@ -640,7 +950,7 @@ fn ascii_record<R: BufRead>(
     let mut p = [0.0; 3];
     let next = |tok: &mut Tokens<R>| -> Result<f64, ReadError> {
         match tok.next() {
-            Err(e) => Err(err(name, ReadProblem::Io(e.to_string()))),
+            Err(problem) => Err(err(name, problem)),
             Ok(None) => Err(err(
                 name,
                 ReadProblem::Truncated {
@@ -649,7 +959,7 @@ fn ascii_record<R: BufRead>(
                 },
             )),
             Ok(Some((a, b))) => {
-                let s = &tok.line[a..b];
+                let s = String::from_utf8_lossy(&tok.line[a..b]);
                 s.parse::<f64>().map_err(|_| {
                     err(
                         name,
@@ -771,8 +1081,18 @@ fn split<'a>(line: &'a str, d: Delim) -> Box<dyn Iterator<Item = &'a str> + 'a> 
 /// Reads XYZ / CSV text: an optional header naming `x`, `y`, `z` (case-insensitive, `//X` as
 /// CloudCompare writes it is accepted), the delimiter detected from the first line (comma,
 /// semicolon, tab or whitespace), `#` and `//` comment lines and blank lines skipped.
-pub fn read_text<R: BufRead>(mut r: R, name: &str) -> Result<ReadOutcome, ReadError> {
-    let mut line = String::new();
+/// Within the default [`ReadLimits`].
+pub fn read_text<R: BufRead>(r: R, name: &str) -> Result<ReadOutcome, ReadError> {
+    read_text_with(r, name, &ReadLimits::DEFAULT)
+}
+
+/// [`read_text`] within `limits`.
+pub fn read_text_with<R: BufRead>(
+    mut r: R,
+    name: &str,
+    limits: &ReadLimits,
+) -> Result<ReadOutcome, ReadError> {
+    let mut raw = Vec::new();
     let mut line_no = 0usize;
     let mut delim = None;
     let mut cols = [0usize, 1, 2];
@@ -781,14 +1101,30 @@ pub fn read_text<R: BufRead>(mut r: R, name: &str) -> Result<ReadOutcome, ReadEr
     let mut count: u64 = 0;
     let mut vals = [0.0f64; 3];
     loop {
-        line.clear();
-        let n = r
-            .read_line(&mut line)
-            .map_err(|e| err(name, ReadProblem::Io(e.to_string())))?;
-        if n == 0 {
-            break;
-        }
         line_no += 1;
+        match read_line_limited(&mut r, &mut raw, limits.max_line_bytes) {
+            Ok(Some(_)) => {}
+            Ok(None) => break,
+            Err(Some(e)) => return Err(err(name, ReadProblem::Io(e.to_string()))),
+            Err(None) => {
+                return Err(err(
+                    name,
+                    ReadProblem::LineTooLong {
+                        line: line_no,
+                        max: limits.max_line_bytes,
+                    },
+                ));
+            }
+        }
+        let line = std::str::from_utf8(&raw).map_err(|e| {
+            err(
+                name,
+                ReadProblem::Parse {
+                    line: line_no,
+                    msg: format!("not UTF-8 text (byte {})", e.valid_up_to() + 1),
+                },
+            )
+        })?;
         let t = line.trim();
         if t.is_empty() || t.starts_with('#') || (t.starts_with("//") && delim.is_some()) {
             continue;
@@ -860,6 +1196,15 @@ pub fn read_text<R: BufRead>(mut r: R, name: &str) -> Result<ReadOutcome, ReadEr
                 ReadProblem::Parse {
                     line: line_no,
                     msg: format!("expected at least {need} columns, got {got}"),
+                },
+            ));
+        }
+        if count >= limits.max_points {
+            return Err(err(
+                name,
+                ReadProblem::TooManyPoints {
+                    count: count + 1,
+                    max: limits.max_points,
                 },
             ));
         }
