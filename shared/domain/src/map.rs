@@ -32,18 +32,18 @@ pub struct TerrainGrid {
 impl TerrainGrid {
     /// Bilinear height at an ENU position, clamped to the grid's edge; `None` for an empty grid.
     pub fn height(&self, east: f64, north: f64) -> Option<f64> {
-        if self.cols == 0
-            || self.rows == 0
-            || self.heights.len() != (self.cols * self.rows) as usize
-        {
+        // In usize: a map off the wire may say 65536 × 65536, whose u32 product wraps to 0.
+        let (cols, rows) = (self.cols as usize, self.rows as usize);
+        if cols == 0 || rows == 0 || cols.checked_mul(rows) != Some(self.heights.len()) {
             return None;
         }
-        let fx = ((east - self.origin[0]) / self.cell_m).clamp(0.0, (self.cols - 1) as f64);
-        let fy = ((north - self.origin[1]) / self.cell_m).clamp(0.0, (self.rows - 1) as f64);
-        let (x0, y0) = (fx.floor() as u32, fy.floor() as u32);
-        let (x1, y1) = ((x0 + 1).min(self.cols - 1), (y0 + 1).min(self.rows - 1));
+        let fx = ((east - self.origin[0]) / self.cell_m).clamp(0.0, (cols - 1) as f64);
+        let fy = ((north - self.origin[1]) / self.cell_m).clamp(0.0, (rows - 1) as f64);
+        // A NaN position or cell size clamps to NaN, which casts to 0: cell (0, 0).
+        let (x0, y0) = (fx.floor() as usize, fy.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(cols - 1), (y0 + 1).min(rows - 1));
         let (tx, ty) = (fx - x0 as f64, fy - y0 as f64);
-        let at = |x: u32, y: u32| self.heights[(y * self.cols + x) as usize] as f64;
+        let at = |x: usize, y: usize| self.heights.get(y * cols + x).map_or(0.0, |h| *h as f64);
         let south = at(x0, y0) * (1.0 - tx) + at(x1, y0) * tx;
         let north_h = at(x0, y1) * (1.0 - tx) + at(x1, y1) * tx;
         Some(south * (1.0 - ty) + north_h * ty)
