@@ -85,8 +85,12 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
     }
     let spec = match &args.scenario {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let text = vigna_domain::files::read_text_limited(
+                path,
+                vigna_domain::scenario::MAX_SCENARIO_BYTES as u64,
+                "a scenario file",
+            )
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
             ScenarioSpec::from_toml(&text)
                 .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
         }

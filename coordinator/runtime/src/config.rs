@@ -63,6 +63,17 @@ fn default_density() -> f64 {
     150.0
 }
 
+/// The largest fleet file read (a fleet of a thousand vehicles is about 50 kB).
+pub const MAX_FLEET_BYTES: usize = 1 << 20;
+
+/// A whole config file, refused past `max` bytes.
+fn read_config(path: &Path, max: usize, what: &'static str) -> Result<String, ConfigError> {
+    vigna_domain::files::read_text_limited(path, max as u64, what).map_err(|e| ConfigError::Read {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })
+}
+
 /// A bad fleet or scenario file, with where it is.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -97,14 +108,20 @@ impl FleetConfig {
 
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
-            path: name.clone(),
-            reason: e.to_string(),
-        })?;
+        let text = read_config(path, MAX_FLEET_BYTES, "a fleet file")?;
         Self::parse(&text, &name, path.parent().unwrap_or(Path::new(".")))
     }
 
     pub fn parse(text: &str, name: &str, base_dir: &Path) -> Result<Self, ConfigError> {
+        if text.len() > MAX_FLEET_BYTES {
+            return Err(ConfigError::Read {
+                path: name.into(),
+                reason: format!(
+                    "file of {} bytes is over the {MAX_FLEET_BYTES}-byte limit for a fleet file",
+                    text.len()
+                ),
+            });
+        }
         let mut cfg: FleetConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: name.into(),
             reason: one_line_toml_error(&e, text),
@@ -170,10 +187,11 @@ impl FleetConfig {
 
 pub fn load_scenario_spec(path: &Path) -> Result<ScenarioSpec, ConfigError> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
-        path: name.clone(),
-        reason: e.to_string(),
-    })?;
+    let text = read_config(
+        path,
+        vigna_domain::scenario::MAX_SCENARIO_BYTES,
+        "a scenario file",
+    )?;
     toml::from_str(&text).map_err(|e| ConfigError::Parse {
         path: name,
         reason: one_line_toml_error(&e, &text),
@@ -183,6 +201,89 @@ pub fn load_scenario_spec(path: &Path) -> Result<ScenarioSpec, ConfigError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// Checks an error from `FleetConfig::parse` of a file named `f.toml`: one line, naming it.
+    fn one_line_naming_the_file(r: Result<FleetConfig, ConfigError>) -> Result<(), TestCaseError> {
+        if let Err(e) = r {
+            let t = e.to_string();
+            prop_assert!(t.starts_with("f.toml: ") && !t.contains('\n'), "{t:?}");
+        }
+        Ok(())
+    }
+
+    fn token() -> impl Strategy<Value = String> {
+        prop_oneof![
+            Just("nan".to_string()),
+            Just("inf".to_string()),
+            Just("-1".to_string()),
+            Just("1e300".to_string()),
+            Just("18446744073709551616".to_string()),
+            Just("\"".to_string()),
+            Just("[[vehicle]]\n".to_string()),
+            Just("=".to_string()),
+            Just("\n".to_string()),
+            Just("[".to_string()),
+            Just("'''".to_string()),
+            "\\PC{0,8}",
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+        /// Hostile input: arbitrary text never panics the fleet file parser, and its errors are
+        /// one line naming the file (and, from toml, the line and column).
+        #[test]
+        fn arbitrary_fleet_text_never_panics(text in "\\PC{0,300}") {
+            one_line_naming_the_file(FleetConfig::parse(&text, "f.toml", Path::new(".")))?;
+        }
+
+        /// The built-in fleet file with tokens spliced in and characters cut out.
+        #[test]
+        fn spliced_fleet_file_never_panics(edits in proptest::collection::vec((any::<usize>(), token(), 0usize..6), 1..4)) {
+            let mut chars: Vec<char> = DEFAULT_FLEET_TOML.chars().collect();
+            for (at, t, cut) in &edits {
+                let p = at % (chars.len() + 1);
+                let end = (p + cut).min(chars.len());
+                chars.splice(p..end, t.chars());
+            }
+            let text: String = chars.into_iter().collect();
+            one_line_naming_the_file(FleetConfig::parse(&text, "f.toml", Path::new(".")))?;
+        }
+    }
+
+    #[test]
+    fn oversized_fleet_and_scenario_files_name_the_limit() {
+        let mut text = DEFAULT_FLEET_TOML.to_string();
+        text.push_str(&"#".repeat(MAX_FLEET_BYTES));
+        let e = FleetConfig::parse(&text, "f.toml", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("f.toml: ") && e.contains(&MAX_FLEET_BYTES.to_string()),
+            "{e}"
+        );
+        let dir = std::env::temp_dir().join(format!("vigna-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let fleet = dir.join("big-fleet.toml");
+        std::fs::write(&fleet, &text).unwrap();
+        let e = FleetConfig::load(&fleet).unwrap_err().to_string();
+        assert!(
+            e.contains("big-fleet.toml") && e.contains("limit for a fleet file"),
+            "{e}"
+        );
+        let scenario = dir.join("big-scenario.toml");
+        let f = std::fs::File::create(&scenario).unwrap();
+        f.set_len(vigna_domain::scenario::MAX_SCENARIO_BYTES as u64 + 1)
+            .unwrap();
+        let e = load_scenario_spec(&scenario).unwrap_err().to_string();
+        assert!(
+            e.contains("big-scenario.toml") && e.contains("limit for a scenario file"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn builtin_fleet_is_the_papers() {

@@ -42,8 +42,10 @@ pub struct SurveyPlanArgs {
     pub json: bool,
 }
 
-fn read(path: &Path) -> anyhow::Result<String> {
-    std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+/// A mission or boundary file, refused past the reader's own size limit.
+fn read(path: &Path, max: usize, what: &'static str) -> anyhow::Result<String> {
+    vigna_domain::files::read_text_limited(path, max as u64, what)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
 fn write(path: &Path, text: &str) -> anyhow::Result<()> {
@@ -62,8 +64,12 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
     // ground is taken as flat at the boundary's first vertex (said in the output).
     let (frame, boundary, flat) = match &args.boundary {
         Some(p) => {
-            let b = vigna_survey::geojson_boundary::boundary_from_geojson(&read(p)?)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            let b = vigna_survey::geojson_boundary::boundary_from_geojson(&read(
+                p,
+                vigna_survey::geojson_boundary::MAX_GEOJSON_BYTES,
+                "a GeoJSON boundary",
+            )?)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
             let first = b
                 .lat_lon
                 .first()
@@ -161,7 +167,7 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
 }
 
 pub fn show(file: &Path, json: bool) -> anyhow::Result<()> {
-    let m = mission::parse_mission(&read(file)?)
+    let m = mission::parse_mission(&read(file, mission::MAX_MISSION_BYTES, "a mission file")?)
         .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
     if json {
         println!(
