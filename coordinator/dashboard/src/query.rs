@@ -151,4 +151,30 @@ mod tests {
         assert!(parse_http_flag("127.0.0.1").is_err());
         assert!(parse_http_flag("").is_err());
     }
+
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 1000, ..ProptestConfig::default() })]
+
+        /// Hostile input: any query string gets an answer, and an error that echoes at most a
+        /// short, single-line piece of what was sent.
+        #[test]
+        fn arbitrary_queries_never_panic(raw in "\\PC{0,200}|(view=[a-z]{0,8}&?){0,4}") {
+            for r in [map_view(Some(&raw)).map(|_| ()), no_params("/api/status", Some(&raw))] {
+                if let Err(QueryError(msg)) = r {
+                    // At most 64 characters echoed, each at most 10 once escaped.
+                    prop_assert!(msg.len() < 1024, "{}", msg.len());
+                    prop_assert!(!msg.contains('\n'));
+                }
+            }
+        }
+
+        #[test]
+        fn arbitrary_http_flags_never_panic(value in "\\PC{0,60}") {
+            if let Err(e) = parse_http_flag(&value) {
+                prop_assert!(e.starts_with("--http "));
+            }
+        }
+    }
 }
