@@ -242,6 +242,7 @@ impl Scenario {
             boundary.push([p.east, p.north]);
         }
         let boundary = polygon::validate_simple_polygon(&boundary)?;
+        check_parcel_extent(&boundary)?;
         let r = &spec.rows;
         let positive = |field: &'static str, v: f64| {
             if v.is_finite() && v > 0.0 {
@@ -316,6 +317,28 @@ impl Scenario {
     pub fn to_geo(&self, east: f64, north: f64, up: f64) -> GeoPoint {
         self.frame.to_geo(Enu::new(east, north, up))
     }
+}
+
+/// How far across (m) a parcel may reach, east-west or north-south: vineyard parcels are well
+/// under a kilometre, and the prior map samples the terrain every few metres over this box.
+pub const MAX_PARCEL_EXTENT_M: f64 = 10_000.0;
+
+fn check_parcel_extent(boundary: &[[f64; 2]]) -> Result<(), ScenarioError> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for &[e, n] in boundary {
+        lo = [lo[0].min(e), lo[1].min(n)];
+        hi = [hi[0].max(e), hi[1].max(n)];
+    }
+    let (w, h) = (hi[0] - lo[0], hi[1] - lo[1]);
+    if w > MAX_PARCEL_EXTENT_M || h > MAX_PARCEL_EXTENT_M {
+        return Err(ScenarioError::Invalid {
+            field: "boundary",
+            problem: format!(
+                "the parcel is {w:.0} m x {h:.0} m, over the {MAX_PARCEL_EXTENT_M} m limit"
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// The terrain parameters the synthetic hill can be built from: finite, a non-negative bump

@@ -8,6 +8,7 @@
 //! Longer runs: `PROPTEST_CASES=20000 cargo test --release -p vigna-domain --test hostile`.
 
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 use vigna_domain::scenario::{
     MAX_BOUNDARY_VERTICES, MAX_SCENARIO_BYTES, MAX_TERRAIN_BUMPS, ScenarioError,
 };
@@ -102,7 +103,12 @@ fn the_built_in_spec_round_trips_and_builds() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 300,
+        // Integration tests have no lib.rs beside them: keep failures next to this file.
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn arbitrary_text_never_panics(text in "\\PC{0,300}") {
@@ -196,6 +202,11 @@ fn regressions_each_name_their_field() {
     assert_eq!(field_of(s), "terrain.slope_east");
     let mut s = ScenarioSpec::barolo();
     s.boundary = vec![[44.6, 7.9]; MAX_BOUNDARY_VERTICES + 1];
+    assert_eq!(field_of(s), "boundary");
+    // A parcel across half a continent: the coordinator's prior map would sample its terrain
+    // every 2 m (10^13 heights, an abort).
+    let mut s = ScenarioSpec::barolo();
+    s.boundary = vec![[40.0, 0.0], [40.0, 20.0], [50.0, 20.0], [50.0, 0.0]];
     assert_eq!(field_of(s), "boundary");
 }
 
