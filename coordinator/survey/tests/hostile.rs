@@ -8,6 +8,7 @@
 //! the cargo-fuzz targets in `fuzz/` (see its README).
 
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 use serde_json::{Value, json};
 use vigna_survey::geojson_boundary::{
     GeoJsonError, MAX_GEOJSON_BYTES, boundary_from_geojson, polygons_from_geojson,
@@ -192,7 +193,12 @@ fn the_samples_read() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 500,
+        // Integration tests have no lib.rs beside them: keep failures next to this file.
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("proptest-regressions"))),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {

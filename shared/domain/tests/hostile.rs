@@ -106,7 +106,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 300,
         // Integration tests have no lib.rs beside them: keep failures next to this file.
-        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("regressions"))),
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("proptest-regressions"))),
         ..ProptestConfig::default()
     })]
 

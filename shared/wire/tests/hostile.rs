@@ -20,6 +20,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use proptest::prelude::*;
+use proptest::test_runner::FileFailurePersistence;
 use vigna_wire::messages::{
     AgentEvent, AgentStatus, FleetStatus, MapResource, MissionStatus, TaskAssignment,
 };
@@ -271,7 +272,12 @@ fn apply(bytes: &mut Vec<u8>, e: &Edit) {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 2000,
+        // Integration tests have no lib.rs beside them: keep failures next to this file.
+        failure_persistence: Some(Box::new(FileFailurePersistence::WithSource("proptest-regressions"))),
+        ..ProptestConfig::default()
+    })]
 
     /// Arbitrary bytes behind the right version byte (so decoding gets past the first check)
     /// and with any first byte.
