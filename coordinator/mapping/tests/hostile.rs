@@ -154,7 +154,11 @@ fn edit() -> impl Strategy<Value = Edit> {
 fn apply(bytes: &mut Vec<u8>, e: &Edit, focus: usize) {
     let n = bytes.len();
     let pos = |at: usize, span: usize| {
-        let span = if at % 4 != 0 { span.min(focus) } else { span };
+        let span = if !at.is_multiple_of(4) {
+            span.min(focus)
+        } else {
+            span
+        };
         if span == 0 { 0 } else { (at / 4) % span }
     };
     match e {
