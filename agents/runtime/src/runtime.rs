@@ -58,6 +58,9 @@ enum Event {
 /// The sortie under way: its thread, when (agent time) it started, and what it last said.
 struct Running {
     sortie: Sortie,
+    /// This sortie's reports only: when it is stopped they go with it, so a stopped sortie's
+    /// "not completed" never reaches the coordinator as a failure.
+    reports: tokio::sync::mpsc::UnboundedReceiver<SortieReport>,
     started_s: f64,
     state: PlantState,
     task: Option<TaskId>,
@@ -86,7 +89,6 @@ struct Agent {
     /// Battery drawn by the running sortie beyond the parked plant's idle draw.
     work_drain: f64,
     sorties: u64,
-    sink: crate::sortie::ReportSink,
     /// Events sent and not yet acknowledged, oldest first: re-sent until the coordinator says
     /// they are in its ledger.
     outbox: VecDeque<AgentEvent>,
@@ -250,11 +252,13 @@ impl Agent {
                 .as_ref()
                 .map(|d| d.join(format!("{}-sortie-{}.svg", self.setup.id, self.sorties))),
         };
-        match crate::sortie::start(plan, self.sink.clone()) {
+        let (sink, reports) = tokio::sync::mpsc::unbounded_channel();
+        match crate::sortie::start(plan, sink) {
             Ok(sortie) => {
                 info!(tasks = tasks.len(), first = %tasks[0].id, "sortie started");
                 self.running = Some(Running {
                     sortie,
+                    reports,
                     started_s: self.sim_time_s,
                     state: self.plant.state(),
                     task: None,
@@ -430,7 +434,6 @@ pub async fn run(
             None
         }
     };
-    let (sortie_tx, mut sortie_rx) = tokio::sync::mpsc::unbounded_channel::<SortieReport>();
     let mut agent = Agent {
         plant,
         incarnation: clock.now_ms(),
@@ -448,7 +451,6 @@ pub async fn run(
         running: None,
         work_drain: 0.0,
         sorties: 0,
-        sink: sortie_tx,
         outbox: VecDeque::new(),
         coordinator_present: false,
         setup,
@@ -521,7 +523,7 @@ pub async fn run(
             s = coordinator_sub.recv_async() => s.map(Event::Coordinator).unwrap_or(Event::Shutdown),
             Some(r) = fetched_rx.recv() => Event::MapFetched(r),
             Some(m) = mission_rx.recv() => Event::MissionReply(m),
-            Some(r) = sortie_rx.recv() => Event::Sortie(r),
+            Some(r) = next_report(&mut agent.running) => Event::Sortie(r),
             () = &mut shutdown => Event::Shutdown,
         };
         match event {
@@ -634,6 +636,14 @@ pub async fn run(
     drop(_token);
     session.close().await.map_err(z)?;
     Ok(())
+}
+
+/// The running sortie's next report; pending while none runs.
+async fn next_report(running: &mut Option<Running>) -> Option<SortieReport> {
+    match running {
+        Some(r) => r.reports.recv().await,
+        None => std::future::pending().await,
+    }
 }
 
 /// Sends one event on the agent's events key. A failure is logged; the event stays in the outbox

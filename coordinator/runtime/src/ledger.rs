@@ -147,7 +147,13 @@ impl Ledger {
         self.next_epoch
     }
 
-    /// Makes the next assignment get `epoch` (when replaying a journal), never going back.
+    /// Makes the next assignment get exactly `epoch`: replaying a journal gives each route the
+    /// epoch it had.
+    pub fn replay_epoch(&mut self, epoch: u64) {
+        self.next_epoch = epoch;
+    }
+
+    /// Makes the next assignment get `epoch` or later, never going back.
     pub fn resume_epochs_at(&mut self, epoch: u64) {
         self.next_epoch = self.next_epoch.max(epoch);
     }

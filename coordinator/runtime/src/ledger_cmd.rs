@@ -27,7 +27,7 @@ pub fn show(path: &Path, as_json: bool) -> anyhow::Result<()> {
                 tasks,
             } => {
                 routes += 1;
-                ledger.resume_epochs_at(*epoch);
+                ledger.replay_epoch(*epoch);
                 ledger.assign(agent, tasks);
             }
             Record::Event(ev) => {

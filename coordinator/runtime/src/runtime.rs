@@ -367,6 +367,8 @@ impl State {
     /// reappear, and those that do not within `grace_ms` count as lost.
     fn restore(&mut self, records: Vec<Record>, now_ms: u64, grace_ms: u64) {
         let n = records.len();
+        // epochs come back from the journal as they were; new ones follow from `now_ms`
+        self.ledger = Ledger::new(1);
         for r in records {
             match r {
                 Record::Mission(m) => self.mission = Mission::resume(m),
@@ -393,7 +395,7 @@ impl State {
                     epoch,
                     tasks,
                 } => {
-                    self.ledger.resume_epochs_at(epoch);
+                    self.ledger.replay_epoch(epoch);
                     self.ledger.assign(&agent, &tasks);
                 }
                 Record::Event(ev) => {

@@ -22,7 +22,7 @@ use std::cell::Cell;
 use proptest::prelude::*;
 use proptest::test_runner::FileFailurePersistence;
 use vigna_wire::messages::{
-    AgentEvent, AgentStatus, FleetStatus, MapResource, MissionStatus, TaskAssignment,
+    AgentEvent, AgentStatus, EventAck, FleetStatus, MapResource, MissionStatus, TaskAssignment,
 };
 use vigna_wire::{CodecError, WIRE_VERSION, WireMessage, decode, encode};
 
@@ -111,9 +111,10 @@ fn the_counter_sees_a_big_allocation() {
 // ------------------------------------------------------------------ the message types
 
 /// The message types covered here, by type name as written in `messages.rs`.
-const COVERED: [&str; 6] = [
+const COVERED: [&str; 7] = [
     "AgentStatus",
     "AgentEvent",
+    "EventAck",
     "TaskAssignment",
     "MissionStatus",
     "FleetStatus",
@@ -157,6 +158,7 @@ fn decode_all(bytes: &[u8]) -> Result<usize, TestCaseError> {
     let mut ok = 0;
     ok += usize::from(one::<AgentStatus>(bytes)?);
     ok += usize::from(one::<AgentEvent>(bytes)?);
+    ok += usize::from(one::<EventAck>(bytes)?);
     ok += usize::from(one::<TaskAssignment>(bytes)?);
     ok += usize::from(one::<MissionStatus>(bytes)?);
     ok += usize::from(one::<FleetStatus>(bytes)?);
