@@ -354,13 +354,13 @@ impl Agent {
             sim_time_s: self.sim_time_s,
             body,
         };
-        if self.outbox.len() >= MAX_OUTBOX {
-            if let Some(old) = self.outbox.pop_front() {
-                warn!(
-                    seq = old.seq,
-                    "event outbox full: the oldest event is dropped"
-                );
-            }
+        if self.outbox.len() >= MAX_OUTBOX
+            && let Some(old) = self.outbox.pop_front()
+        {
+            warn!(
+                seq = old.seq,
+                "event outbox full: the oldest event is dropped"
+            );
         }
         self.outbox.push_back(ev.clone());
         ev

@@ -86,7 +86,7 @@ fn well_sealed_but_unusable_maps_are_refused_on_one_line() {
         let e = verify(&sealed(m)).unwrap_err();
         assert!(e.contains(what) && !e.contains('\n'), "{what}: {e}");
     }
-    assert!(MAX_MAP_EXTENT_M >= 10_000.0);
+    const { assert!(MAX_MAP_EXTENT_M >= 10_000.0) };
 }
 
 #[test]

@@ -804,16 +804,14 @@ impl State {
     /// The `faults.*` figures: what went wrong and how the mission coped.
     fn fault_figures(&self) -> BTreeMap<String, f64> {
         let l = &self.faults.lost;
-        let max = |f: &dyn Fn(&(AgentId, u64, u64, u32)) -> u64| {
-            l.iter().map(f).max().unwrap_or(0) as f64
-        };
+        let silent_max = l.iter().map(|x| x.2).max().unwrap_or(0) as f64;
         [
             ("faults.vehicles_lost", l.len() as f64),
             (
                 "faults.tasks_reassigned",
                 l.iter().map(|x| f64::from(x.3)).sum(),
             ),
-            ("faults.silent_before_detection_ms_max", max(&|x| x.2)),
+            ("faults.silent_before_detection_ms_max", silent_max),
             ("faults.vehicles_rejoined", f64::from(self.faults.rejoined)),
             (
                 "faults.coordinator_restarts",
