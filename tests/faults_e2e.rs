@@ -256,15 +256,7 @@ async fn garbage_and_replayed_out_of_order_events_change_nothing() {
     let h = tokio::task::spawn_blocking(|| Harness::fleet_with(&FLEET, DENSITY, &AGENT_ARGS))
         .await
         .unwrap();
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", r#""client""#).unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    config
-        .insert_json5("connect/endpoints", &format!(r#"["{}"]"#, h.endpoint))
-        .unwrap();
-    let session = zenoh::open(config).await.unwrap();
+    let session = harness::client_session(&h.endpoint).await;
     let events_key = "vigna/test/agent/ugv-1/events";
     // listen to ugv-1's real events until it has finished a pass
     let sub = session.declare_subscriber(events_key).await.unwrap();

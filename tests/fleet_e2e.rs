@@ -105,15 +105,7 @@ async fn garbage_on_status_and_events_is_counted_and_survived() {
     let h = tokio::task::spawn_blocking(|| Harness::fleet(&[("ugv-1", "ugv4ws")]))
         .await
         .unwrap();
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", r#""client""#).unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    config
-        .insert_json5("connect/endpoints", &format!(r#"["{}"]"#, h.endpoint))
-        .unwrap();
-    let session = zenoh::open(config).await.unwrap();
+    let session = harness::client_session(&h.endpoint).await;
     let status_key = "vigna/test/agent/ugv-1/status";
     let events_key = "vigna/test/agent/ugv-1/events";
     let mut oversized = vec![vigna_wire::WIRE_VERSION];

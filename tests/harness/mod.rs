@@ -390,6 +390,19 @@ impl Harness {
     }
 }
 
+/// A plain zenoh client session on `endpoint`, for tests that put or listen on keys themselves.
+pub async fn client_session(endpoint: &str) -> zenoh::Session {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", r#""client""#).unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    config
+        .insert_json5("connect/endpoints", &format!(r#"["{endpoint}"]"#))
+        .unwrap();
+    zenoh::open(config).await.unwrap()
+}
+
 /// The entry of agent `id` in a status JSON.
 pub fn agent<'a>(status: &'a Value, id: &str) -> Option<&'a Value> {
     status["agents"]
