@@ -193,8 +193,12 @@ EOF
     rule observer-out egress '"reply", "declare_queryable"' "\"$F/status\", \"$F/mission\", \"$F/map/**\""
     for id in "$@"; do
         A="$F/agent/$id"
-        # what the agent may send: under its own keys only, plus its reads
-        rule "agent-$id-in-own" ingress '"put", "reply", "declare_queryable", "liveliness_token"' "\"$A/**\""
+        # what the agent may send: its status and events (exact keys: a wildcard put such as
+        # agent/ID/** would otherwise reach the task and ack subscribers), answers under its
+        # own keys, its own token; plus its reads
+        rule "agent-$id-in-put" ingress '"put"' "\"$A/status\", \"$A/events\""
+        rule "agent-$id-in-own" ingress '"reply", "declare_queryable"' "\"$A/**\""
+        rule "agent-$id-in-token" ingress '"liveliness_token"' "\"$A/alive\""
         rule "agent-$id-in-sub" ingress '"declare_subscriber"' "\"$F/mission\", \"$A/task\", \"$A/ack\""
         rule "agent-$id-in-query" ingress '"query"' "\"$F/mission\", \"$F/map/**\""
         rule "agent-$id-in-live" ingress '"declare_liveliness_subscriber", "liveliness_query"' "\"$F/coordinator/alive\""
@@ -224,7 +228,7 @@ EOF
 EOF
     for id in "$@"; do
         printf '      { id: "agent-%s", subjects: ["agent-%s"], rules: [' "$id" "$id"
-        for r in in-own in-sub in-query in-live out-put out-reply out-query out-live out-decl; do
+        for r in in-put in-own in-token in-sub in-query in-live out-put out-reply out-query out-live out-decl; do
             printf '"agent-%s-%s", ' "$id" "$r"
         done
         printf '] },\n'
