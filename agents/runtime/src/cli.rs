@@ -25,8 +25,9 @@ pub struct AgentArgs {
     /// Fleet name (the second segment of every key).
     #[arg(long, default_value = "demo")]
     pub fleet: FleetId,
-    /// Router endpoint to connect to (repeatable).
-    #[arg(long, default_values_t = vec!["tcp/127.0.0.1:7447".to_string()])]
+    /// Router endpoint to connect to (repeatable; default: the profile's, tcp/127.0.0.1:7447
+    /// built in, so that a --zenoh-config file's own endpoints are kept).
+    #[arg(long)]
     pub connect: Vec<String>,
     /// Status publication rate (Hz).
     #[arg(long, default_value_t = 5.0)]

@@ -26,9 +26,16 @@ pub enum Command {
     Coordinator(CoordinatorArgs),
     /// Show the mission and every agent, from a running coordinator.
     Status {
-        /// Router endpoint to connect to.
-        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-        connect: String,
+        /// Router endpoint to connect to (default: the profile's, tcp/127.0.0.1:7447 built in).
+        #[arg(long)]
+        connect: Option<String>,
+        /// A zenoh JSON5 config file replacing the built-in client profile, e.g. the secure
+        /// profile's observer.json5 (deploy/secure/).
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+        /// Patch the zenoh config: KEY=JSON5 (repeatable).
+        #[arg(long = "zenoh-set")]
+        zenoh_set: Vec<String>,
         /// Fleet name.
         #[arg(long, default_value = "demo")]
         fleet: FleetId,
@@ -63,6 +70,11 @@ pub enum Command {
         /// Address of the coordinator's browser dashboard, or `off`.
         #[arg(long, default_value = vigna_dashboard::DEFAULT_HTTP_ADDR)]
         http: String,
+        /// Run with the secure profile: make a test CA, certificates and zenoh configs in
+        /// OUT/secure (deploy/secure/make-certs.sh, needs openssl), then mutual TLS and access
+        /// control for every process; a `tcp/` --listen becomes `tls/`.
+        #[arg(long)]
+        secure: bool,
     },
     /// Describe the scenario: the built-in Barolo parcel, or a scenario file.
     Scenario {
@@ -186,8 +198,9 @@ pub enum MissionCommand {
 
 #[derive(Debug, clap::Args)]
 pub struct CoordinatorArgs {
-    /// Endpoint to listen on (repeatable).
-    #[arg(long, default_values_t = vec!["tcp/127.0.0.1:7447".to_string()])]
+    /// Endpoint to listen on (repeatable; default: the profile's, tcp/127.0.0.1:7447 built in,
+    /// so that a --zenoh-config file's own endpoints are kept).
+    #[arg(long)]
     pub listen: Vec<String>,
     /// Routers to connect to, e.g. a stand-alone router (repeatable).
     #[arg(long)]
@@ -332,6 +345,8 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
         Command::Coordinator(args) => coordinator(args).await,
         Command::Status {
             connect,
+            zenoh_config,
+            zenoh_set,
             fleet,
             json,
             watch,
@@ -339,6 +354,8 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
         } => {
             crate::status_cmd::run(crate::status_cmd::StatusArgs {
                 connect,
+                zenoh_config,
+                zenoh_set,
                 fleet,
                 json,
                 watch,
@@ -353,6 +370,7 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
             time_scale,
             timeout_s,
             http,
+            secure,
         } => {
             vigna_dashboard::parse_http_flag(&http).map_err(anyhow::Error::msg)?;
             if !(time_scale.is_finite() && time_scale > 0.0) {
@@ -365,6 +383,7 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
                 time_scale,
                 timeout: Duration::from_secs(timeout_s),
                 http,
+                secure,
             })
             .await
         }

@@ -8,7 +8,12 @@ use vigna_wire::FleetKeys;
 use vigna_wire::messages::{FleetStatus, PhaseState};
 
 pub struct StatusArgs {
-    pub connect: String,
+    /// The router endpoint; `None` keeps the profile's (or the config file's).
+    pub connect: Option<String>,
+    /// A zenoh config file replacing the built-in client profile.
+    pub zenoh_config: Option<std::path::PathBuf>,
+    /// `KEY=JSON5` patches of the zenoh config.
+    pub zenoh_set: Vec<String>,
     pub fleet: FleetId,
     pub json: bool,
     pub watch: bool,
@@ -107,23 +112,28 @@ pub fn render_table(s: &FleetStatus) -> String {
 /// Runs the command; the error is the one line the operator sees.
 pub async fn run(args: StatusArgs) -> anyhow::Result<()> {
     let spec = SessionSpec {
-        connect: vec![args.connect.clone()],
+        config_file: args.zenoh_config.clone(),
+        connect: args.connect.iter().cloned().collect(),
+        patches: args.zenoh_set.clone(),
         ..Default::default()
     };
     let config = build_config(profiles::CLIENT, &spec)?;
+    let via = match (&args.connect, &args.zenoh_config) {
+        (Some(c), _) => c.clone(),
+        (None, Some(f)) => format!("the endpoints of {}", f.display()),
+        (None, None) => "tcp/127.0.0.1:7447".into(),
+    };
     let session = tokio::time::timeout(args.timeout + Duration::from_secs(1), open(config))
         .await
         .map_err(|_| {
             anyhow::anyhow!(
-                "no zenoh router at {} answered within {:?}",
-                args.connect,
+                "no zenoh router at {via} answered within {:?}",
                 args.timeout
             )
         })?
-        .map_err(|_| {
+        .map_err(|e| {
             anyhow::anyhow!(
-                "no zenoh router answered at {} (is the coordinator running?)",
-                args.connect
+                "no zenoh router answered at {via} (is the coordinator running? with the secure profile, are the certificates right?): {e}"
             )
         })?;
     let key = FleetKeys::new(&args.fleet).status();
@@ -145,10 +155,9 @@ pub async fn run(args: StatusArgs) -> anyhow::Result<()> {
             }
             Ok(None) => {
                 break Err(anyhow::anyhow!(
-                    "no coordinator for fleet {} answered on {key} within {:?} (via {})",
+                    "no coordinator for fleet {} answered on {key} within {:?} (via {via})",
                     args.fleet,
                     args.timeout,
-                    args.connect
                 ));
             }
             Err(e) => break Err(anyhow::anyhow!("bad reply on {key}: {e}")),
