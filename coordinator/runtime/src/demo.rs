@@ -2,7 +2,7 @@
 //! the mission run to its end with progress on the terminal, `report.json` and the plots
 //! written, and every process stopped (also on Ctrl-C).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use serde_json::json;
@@ -21,6 +21,65 @@ pub struct DemoArgs {
     pub timeout: Duration,
     /// The dashboard's address, or `off`.
     pub http: String,
+    /// Run with the secure profile (mutual TLS, access control) made in `out/secure`.
+    pub secure: bool,
+}
+
+/// deploy/secure/make-certs.sh, built in so that `vigna demo --secure` runs from anywhere.
+pub const MAKE_CERTS_SH: &str = include_str!("../../../deploy/secure/make-certs.sh");
+
+/// The secure profile's files: certificates and zenoh configs written by make-certs.sh.
+pub struct SecureProfile {
+    pub dir: PathBuf,
+}
+
+impl SecureProfile {
+    pub fn coordinator(&self) -> PathBuf {
+        self.dir.join("coordinator.json5")
+    }
+    pub fn agent(&self, id: &str) -> PathBuf {
+        self.dir.join(format!("agent-{id}.json5"))
+    }
+    pub fn observer(&self) -> PathBuf {
+        self.dir.join("observer.json5")
+    }
+}
+
+/// Makes a fresh test CA, the certificates and the zenoh configs of `fleet` in `dir` by running
+/// the built-in make-certs.sh (which needs openssl).
+pub fn make_secure_profile(
+    dir: &Path,
+    fleet: &FleetConfig,
+    endpoint: &str,
+) -> anyhow::Result<SecureProfile> {
+    // A demo starts from nothing: no CA or certificate of an earlier run is kept.
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    }
+    std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+    let script = dir.join("make-certs.sh");
+    std::fs::write(&script, MAKE_CERTS_SH)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", script.display()))?;
+    let out = std::process::Command::new("sh")
+        .arg(&script)
+        .args(["--fleet", fleet.fleet.as_str(), "--endpoint", endpoint])
+        .arg(dir)
+        .args(fleet.vehicles.iter().map(|v| v.id.to_string()))
+        .output()
+        .map_err(|e| anyhow::anyhow!("cannot run sh {}: {e}", script.display()))?;
+    if !out.status.success() {
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let why = stderr.lines().rev().find(|l| !l.trim().is_empty());
+        anyhow::bail!(
+            "{} failed ({}): {}",
+            script.display(),
+            out.status,
+            why.unwrap_or("no message")
+        );
+    }
+    Ok(SecureProfile {
+        dir: dir.to_path_buf(),
+    })
 }
 
 fn elapsed(t0: Instant) -> String {
@@ -105,8 +164,23 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let scenario = fleet.scenario()?;
     let vigna = sibling_binary("vigna")?;
     let agent_bin = sibling_binary("vigna-agent")?;
+    let mut args = args;
+    if args.secure
+        && let Some(addr) = args.listen.strip_prefix("tcp/")
+    {
+        args.listen = format!("tls/{addr}");
+    }
     vigna_net::check_endpoint(&args.listen)?;
-    if let Some(addr) = args.listen.strip_prefix("tcp/")
+    if args.secure && !args.listen.starts_with("tls/") {
+        anyhow::bail!(
+            "--listen {}: the secure demo listens on tls/HOST:PORT",
+            args.listen
+        );
+    }
+    if let Some(addr) = args
+        .listen
+        .strip_prefix("tcp/")
+        .or_else(|| args.listen.strip_prefix("tls/"))
         && std::net::TcpListener::bind(addr).is_err()
     {
         anyhow::bail!(
@@ -114,6 +188,17 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
             args.listen
         );
     }
+    let secure = if args.secure {
+        let p = make_secure_profile(&args.out.join("secure"), &fleet, &args.listen)?;
+        println!(
+            "{} secure profile: test CA, certificates and zenoh configs in {}",
+            elapsed(t0),
+            p.dir.display()
+        );
+        Some(p)
+    } else {
+        None
+    };
     let logs = args.out.join("logs");
     let cache = args.out.join("cache");
     std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
@@ -131,6 +216,12 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     if let Some(f) = &args.fleet_file {
         coord_args.extend(["--fleet-file".into(), f.display().to_string()]);
     }
+    if let Some(p) = &secure {
+        coord_args.extend([
+            "--zenoh-config".into(),
+            p.coordinator().display().to_string(),
+        ]);
+    }
     group.spawn("coordinator", &vigna, &coord_args, &logs)?;
     println!(
         "{} coordinator started on {} (log: {})",
@@ -142,7 +233,17 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         println!("{} dashboard: http://{}/", elapsed(t0), args.http);
     }
 
+    if let Some(p) = &secure {
+        println!(
+            "{} follow it with: vigna status --watch --fleet {} --zenoh-config {}",
+            elapsed(t0),
+            fleet.fleet,
+            p.observer().display()
+        );
+    }
+    // With the secure profile the demo watches as an observer: it may only get the status.
     let spec = SessionSpec {
+        config_file: secure.as_ref().map(SecureProfile::observer),
         connect: vec![args.listen.clone()],
         ..Default::default()
     };
@@ -160,7 +261,7 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         })??;
 
     for (slot, v) in fleet.vehicles.iter().enumerate() {
-        let a = vec![
+        let mut a = vec![
             "--kind".to_string(),
             v.kind.to_string(),
             "--id".into(),
@@ -182,6 +283,12 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
             "--plot-dir".into(),
             args.out.join("plots").display().to_string(),
         ];
+        if let Some(p) = &secure {
+            a.extend([
+                "--zenoh-config".into(),
+                p.agent(v.id.as_str()).display().to_string(),
+            ]);
+        }
         group.spawn(v.id.as_str(), &agent_bin, &a, &logs)?;
     }
     println!(
