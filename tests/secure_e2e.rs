@@ -220,7 +220,11 @@ impl Secure {
 
     fn log_tails(&self) -> String {
         let mut out = String::new();
-        for e in std::fs::read_dir(self.logs()).into_iter().flatten().flatten() {
+        for e in std::fs::read_dir(self.logs())
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
             let text = std::fs::read_to_string(e.path()).unwrap_or_default();
             let tail: Vec<&str> = text.lines().rev().take(15).collect();
             out.push_str(&format!("--- {}\n", e.path().display()));
@@ -234,7 +238,12 @@ impl Secure {
 
     /// Opens a zenoh session from one of the profile's configs, connected to this coordinator,
     /// with `patches` applied (KEY=JSON5).
-    fn open(&self, config: &Path, endpoint: &str, patches: &[&str]) -> zenoh::Result<zenoh::Session> {
+    fn open(
+        &self,
+        config: &Path,
+        endpoint: &str,
+        patches: &[&str],
+    ) -> zenoh::Result<zenoh::Session> {
         let mut patches: Vec<String> = patches.iter().map(|p| p.to_string()).collect();
         // The agents' profile retries forever; a test's session gives up after 3 s.
         patches.push("connect/timeout_ms={ client: 3000 }".into());
@@ -265,10 +274,9 @@ impl Secure {
         session
             .declare_subscriber(format!("vigna/{FLEET}/**"))
             .callback(move |s| {
-                log.lock().unwrap().push((
-                    s.key_expr().to_string(),
-                    s.payload().to_bytes().to_vec(),
-                ));
+                log.lock()
+                    .unwrap()
+                    .push((s.key_expr().to_string(), s.payload().to_bytes().to_vec()));
             })
             .background()
             .wait()
@@ -359,7 +367,14 @@ struct Attack {
 impl Attack {
     /// Makes every attempt on `actor`'s session, then fences: `fence_key` is one the actor may
     /// query, so that once its reply is back the router has handled every attempt before it.
-    fn run(&self, actor: &zenoh::Session, fence_key: &str) -> (zenoh::liveliness::LivelinessToken, zenoh::query::Queryable<()>) {
+    fn run(
+        &self,
+        actor: &zenoh::Session,
+        fence_key: &str,
+    ) -> (
+        zenoh::liveliness::LivelinessToken,
+        zenoh::query::Queryable<()>,
+    ) {
         for (key, payload) in &self.puts {
             actor
                 .put(key, payload.clone())
@@ -441,6 +456,7 @@ fn agent_attack(acl: bool) -> AgentAttackOutcome {
             (k("agent/ugv-2/events"), forged("ugv-2 event")),
             (k("agent/ugv-2/task"), forged("ugv-2 task")),
             (k("agent/ugv-1/task"), forged("ugv-1 own task")),
+            (k("agent/ugv-1/*"), forged("ugv-1 wildcard")),
             (k("map/latest"), forged("map latest")),
             (k("map/1"), forged("map 1")),
             (k("mission"), forged("mission")),
@@ -462,9 +478,11 @@ fn agent_attack(acl: bool) -> AgentAttackOutcome {
     let map_after = map_replies(&witness.session);
     let forged_map_served = map_after.contains(&attack.forged_reply);
     if acl {
-        assert_eq!(map_before, map_after, "the map as served changed");
+        assert!(map_before == map_after, "the map as served changed");
     }
-    let after = h.status().expect("the observer reads the status after the attack");
+    let after = h
+        .status()
+        .expect("the observer reads the status after the attack");
     AgentAttackOutcome {
         reached_witness,
         b_token_seen: witness.saw_token(&attack.token),
@@ -498,7 +516,7 @@ fn with_the_access_list_off_the_same_attack_gets_through() {
     let o = agent_attack(false);
     assert_eq!(
         o.reached_witness.len(),
-        8,
+        9,
         "only {:?} reached the witness",
         o.reached_witness
     );
@@ -531,7 +549,11 @@ fn an_observer_reads_the_fleet_status_but_cannot_write() {
         ]),
         Duration::from_secs(10),
     );
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("ugv-1"));
 
     let witness = h.witness();
@@ -541,7 +563,8 @@ fn an_observer_reads_the_fleet_status_but_cannot_write() {
     let k = |rest: &str| format!("vigna/{FLEET}/{rest}");
     // the observer may get the mission and the map
     assert!(!replies(&observer, &k("mission")).is_empty());
-    let map_before = map_replies(&observer);
+    assert!(!map_replies(&observer).is_empty());
+    let map_before = map_replies(&witness.session);
     let mut status = fleet_status(&observer)
         .agents
         .into_iter()
@@ -551,7 +574,10 @@ fn an_observer_reads_the_fleet_status_but_cannot_write() {
     status.seq += 1_000_000;
     let attack = Attack {
         puts: vec![
-            (k("agent/ugv-1/status"), vigna_wire::encode(&status).unwrap()),
+            (
+                k("agent/ugv-1/status"),
+                vigna_wire::encode(&status).unwrap(),
+            ),
             (k("agent/ugv-1/events"), forged("event")),
             (k("agent/ugv-1/task"), forged("task")),
             (k("map/latest"), forged("map")),
@@ -570,10 +596,18 @@ fn an_observer_reads_the_fleet_status_but_cannot_write() {
             "the observer's put on {key} went through"
         );
     }
-    assert!(!witness.saw_token(&attack.token), "the observer declared a token");
+    assert!(
+        !witness.saw_token(&attack.token),
+        "the observer declared a token"
+    );
+    // (the observer's own get would reach its own queryable inside its session: the witness
+    // is the one to ask)
     let map_after = map_replies(&witness.session);
-    assert!(!map_after.contains(&attack.forged_reply), "the observer answered for the map");
-    assert_eq!(map_before, map_replies(&observer));
+    assert!(
+        !map_after.contains(&attack.forged_reply),
+        "the observer answered for the map"
+    );
+    assert!(map_before == map_after, "the map as served changed");
     let after = h.status().unwrap();
     assert_eq!(after["dropped"], before["dropped"]);
     assert!(agent(&after, "observer").is_none());
@@ -589,7 +623,11 @@ fn clients_without_a_certificate_from_the_fleet_ca_and_plain_tcp_are_refused() {
 
     // TLS without a client certificate
     let e = h
-        .open(&observer, &h.endpoint, &["transport/link/tls/enable_mtls=false"])
+        .open(
+            &observer,
+            &h.endpoint,
+            &["transport/link/tls/enable_mtls=false"],
+        )
         .err();
     assert!(e.is_some(), "a client without a certificate was let in");
 
@@ -612,7 +650,9 @@ fn clients_without_a_certificate_from_the_fleet_ca_and_plain_tcp_are_refused() {
     assert!(e.is_some(), "a certificate from another CA was let in");
 
     // and the other CA's profile as a whole (it does not trust the coordinator either)
-    let e = h.open(&other.join("observer.json5"), &h.endpoint, &[]).err();
+    let e = h
+        .open(&other.join("observer.json5"), &h.endpoint, &[])
+        .err();
     assert!(e.is_some(), "the other CA's observer was let in");
 
     // plain TCP to the TLS port, with the built-in client profile
@@ -630,7 +670,13 @@ fn clients_without_a_certificate_from_the_fleet_ca_and_plain_tcp_are_refused() {
     // the operator's CLI says so in one line and exits non-zero
     let out = run_with_timeout(
         Command::new(VIGNA).args([
-            "status", "--connect", &plain, "--fleet", FLEET, "--timeout-ms", "1000",
+            "status",
+            "--connect",
+            &plain,
+            "--fleet",
+            FLEET,
+            "--timeout-ms",
+            "1000",
         ]),
         Duration::from_secs(15),
     );
@@ -671,7 +717,12 @@ fn the_secure_demo_completes_its_mission() {
     eprintln!("secure demo took {:.1} s", t0.elapsed().as_secs_f64());
     assert!(stdout.contains("secure profile"), "{stdout}");
     let secure = dir.path().join("secure");
-    for f in ["ca.pem", "coordinator.json5", "observer.json5", "agent-ugv-1.json5"] {
+    for f in [
+        "ca.pem",
+        "coordinator.json5",
+        "observer.json5",
+        "agent-ugv-1.json5",
+    ] {
         assert!(secure.join(f).is_file(), "no {f} in {}", secure.display());
     }
     let report: Value =
@@ -681,7 +732,10 @@ fn the_secure_demo_completes_its_mission() {
         assert_eq!(report[phase]["state"], "done", "{phase}: {}", report[phase]);
     }
     let field = &report["in_field"];
-    assert_eq!(field["passes_done"], report["allocation"]["tasks"], "{field}");
+    assert_eq!(
+        field["passes_done"], report["allocation"]["tasks"],
+        "{field}"
+    );
 }
 
 #[test]
@@ -691,7 +745,10 @@ fn make_certs_refuses_bad_ids_in_one_line() {
     for (args, expected) in [
         (vec!["Bad/Id"], "agent id 'Bad/Id'"),
         (vec!["--fleet", "a b", "ugv-1"], "fleet name 'a b'"),
-        (vec!["--endpoint", "tcp/127.0.0.1:1", "ugv-1"], "endpoint 'tcp/127.0.0.1:1'"),
+        (
+            vec!["--endpoint", "tcp/127.0.0.1:1", "ugv-1"],
+            "endpoint 'tcp/127.0.0.1:1'",
+        ),
     ] {
         let mut cmd = Command::new("sh");
         cmd.arg(MAKE_CERTS);
