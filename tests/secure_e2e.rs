@@ -106,6 +106,9 @@ impl Secure {
                 fleet_file.display().to_string(),
                 "--http".into(),
                 "off".into(),
+                "--ledger".into(),
+                s.dir.path().join("ledger.redb").display().to_string(),
+                "--new-mission".into(),
             ];
             for e in extra {
                 args.extend(["--zenoh-set".into(), e.to_string()]);
