@@ -179,13 +179,9 @@ fn the_coordinator_killed_during_in_field_work_and_restarted_carries_on() {
     assert!(log.contains("mission resumed from the ledger"), "{log}");
 }
 
-// Passes or fails with the timing of the cut, for the same reason as the two-agents case below:
-// when the cut moves a UGV's passes around, the UGV's next sortie can start mid-field where the
-// planner refuses the start ("turn into pass 0: start state is in collision or outside the
-// allowed region"). Supervision and delivery are not at fault (the ledger shows every reported
-// pass credited once); issue 7 stays open on it.
+// The cut moves the UGVs' passes around, so a UGV's next sortie can start mid-row or in the
+// other headland: its route then begins with transit legs (agents/runtime/src/field.rs).
 #[test]
-#[ignore = "flaky: a UGV's sortie restarted mid-field cannot plan its first turn (issue 7 note)"]
 fn a_link_cut_for_ten_seconds_delays_the_mission_but_loses_nothing() {
     let (mut h, link) = Harness::fleet_via_proxy(&FLEET, DENSITY, &AGENT_ARGS);
     h.wait_until("ugv-1 works on a pass", Duration::from_secs(120), |s| {
@@ -214,12 +210,10 @@ fn a_link_cut_for_ten_seconds_delays_the_mission_but_loses_nothing() {
     drop(link);
 }
 
-// Fails today, for a reason outside supervision: the surviving UGV's sortie on the dead UGV's
-// passes starts from where its last pass ended, and the planner refuses that start ("turn into
-// pass 1: start state is in collision or outside the allowed region"), so four passes end
-// failed. Issue 7 stays open on it; run with `--ignored` to see it.
+// The surviving UGV is handed the dead one's passes while it is mid-row, in directions that do
+// not alternate with its own: it leaves its inter-row, crosses the field where a pass starts in
+// the other headland, and finishes them all.
 #[test]
-#[ignore = "a UGV's sortie restarted mid-field cannot plan its first turn (issue 7 note)"]
 fn two_agents_killed_at_once_leave_one_of_each_kind_to_finish() {
     let fleet = [
         ("ugv-1", "ugv4ws"),

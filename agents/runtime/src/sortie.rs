@@ -413,34 +413,37 @@ fn pass_of(task: &Task) -> Result<(u32, Direction), String> {
 
 /// The UGV's passes: the steering law and wheel QP along the rows, RRT* + DWA in the turns.
 fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd {
-    use vigna_ugv::mission::{Pass, Phase, UgvConfig, drive_passes_paced};
+    use vigna_ugv::mission::{Phase, UgvConfig, drive_passes_paced};
     use vigna_ugv::world::Pose2;
     let map = &plan.map;
     let here = [plan.start.position.east, plan.start.position.north];
-    let world = field::ugv_world(map, Some(here)).map_err(|e| e.to_string())?;
-    let mut passes = Vec::new();
-    for t in &plan.tasks {
-        let (i, dir) = pass_of(t)?;
-        let line = map
-            .inter_row_line(i, Direction::Forward)
-            .map_err(|e| e.to_string())?;
-        passes.push(Pass {
-            centerline: line,
-            reversed: dir == Direction::Reverse,
-        });
-    }
     let cfg = UgvConfig::default();
+    let mut tasks = Vec::with_capacity(plan.tasks.len());
+    for t in &plan.tasks {
+        tasks.push(pass_of(t)?);
+    }
+    // transit legs first when the vehicle starts mid-row or in the other headland
+    let route = field::ugv_route(
+        map,
+        here,
+        plan.start.yaw_rad,
+        &tasks,
+        cfg.headland_extension,
+    )
+    .map_err(|e| e.to_string())?;
+    let (world, passes) = (&route.world, &route.passes);
+    let work = |k: usize| route.work.get(k).copied().flatten();
     let s = plan.start;
     let start = Pose2::new(s.position.east, s.position.north, s.yaw_rad);
     let ground = plan.start.position.up;
     let mut last = plan.start;
     let mut next_report = 0.0;
     let sink = tracker.sink;
-    let log = drive_passes_paced(&world, &passes, start, &cfg, plan.seed, &mut |st| {
+    let log = drive_passes_paced(world, passes, start, &cfg, plan.seed, &mut |st| {
         if !pace.wait_until(st.t) {
             return false;
         }
-        tracker.done_up_to(st.passes_done);
+        tracker.done_up_to(route.work_done(st.passes_done));
         if st.t >= next_report {
             next_report = st.t + MOVED_EVERY_S;
             last = PlantState {
@@ -449,20 +452,26 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
                 speed_mps: st.speed_mps,
                 battery: plan.start.battery,
             };
-            let overall = (st.passes_done as f64
-                + if matches!(st.phase, Phase::Row { .. }) {
-                    st.progress
-                } else {
-                    0.0
-                })
-                / passes.len() as f64;
+            let in_row = match st.phase {
+                Phase::Row { pass } if work(pass).is_some() => st.progress,
+                _ => 0.0,
+            };
+            let overall = (route.work_done(st.passes_done) as f64 + in_row) / tasks.len() as f64;
             let _ = sink.send(SortieReport::Moved {
                 state: last,
                 progress: overall as f32,
             });
             match st.phase {
-                Phase::Row { pass } => tracker.progress(pass, st.progress),
-                Phase::Turn { to, .. } => tracker.progress(to, 0.0),
+                Phase::Row { pass } => {
+                    if let Some(k) = work(pass) {
+                        tracker.progress(k, st.progress)
+                    }
+                }
+                Phase::Turn { to, .. } => {
+                    if let Some(k) = work(to) {
+                        tracker.progress(k, 0.0)
+                    }
+                }
                 _ => {}
             }
         }
@@ -479,8 +488,10 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     let mut put = |k: &str, v: f64| {
         f.insert(k.to_owned(), v);
     };
-    put("passes_done", log.passes_done as f64);
-    put("passes_total", passes.len() as f64);
+    let done = route.work_done(log.passes_done);
+    put("passes_done", done as f64);
+    put("passes_total", tasks.len() as f64);
+    put("transit_legs", route.transit_legs() as f64);
     put("distance_m", log.distance_m);
     put("cte_max_m", log.cte_max_m);
     put("cte_rms_m", log.cte_rms_m);
@@ -497,7 +508,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     Ok(Outcome {
         state: last,
         figures: f,
-        completed: log.passes_done,
+        completed: done,
         failure: log.failure.clone(),
     })
 }

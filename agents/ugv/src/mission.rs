@@ -71,7 +71,8 @@ pub struct UgvConfig {
     pub max_sim_time: f64,
     /// Keep every n-th step in the decimated logs.
     pub log_every: usize,
-    /// Largest start offset from the first pass start that is driven without an approach turn (m).
+    /// Largest start offset from the first pass's reference (its start, or a point along it) that
+    /// is driven without an approach turn (m).
     pub start_tolerance: f64,
 }
 
@@ -521,14 +522,28 @@ impl<'w> UgvAutopilot<'w> {
             lines.push(line);
             refs.push(r);
         }
-        let first = refs[0].pts[0].pose;
-        let near = (first.x - start.x).hypot(first.y - start.y) <= cfg.start_tolerance
-            && wrap_angle(first.theta - start.theta).abs() <= 0.3;
-        let (phase, tracker) = if near {
-            (
-                Phase::Row { pass: 0 },
-                Some(Tracker::new(vec![refs[0].clone()])),
-            )
+        // A start on the first pass's reference (at its beginning, or anywhere along it, as when
+        // a sortie resumes mid-row) enters that pass directly, tracking from the nearest point.
+        let on_first = refs[0]
+            .pts
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                (
+                    k,
+                    (r.pose.x - start.x).hypot(r.pose.y - start.y),
+                    r.pose.theta,
+                )
+            })
+            .filter(|&(_, d, th)| {
+                d <= cfg.start_tolerance && wrap_angle(th - start.theta).abs() <= 0.3
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(k, _, _)| k);
+        let (phase, tracker) = if let Some(k) = on_first {
+            let mut t = Tracker::new(vec![refs[0].clone()]);
+            t.idx = k;
+            (Phase::Row { pass: 0 }, Some(t))
         } else {
             (
                 Phase::Turn {

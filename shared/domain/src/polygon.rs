@@ -118,9 +118,71 @@ pub fn point_at(line: &[[f64; 2]], s: f64) -> [f64; 2] {
     line.last().copied().unwrap_or_default()
 }
 
+/// The point of a polyline nearest to `p`: its arc length along the line and its distance from
+/// `p`. `None` for a line with no points.
+pub fn project(line: &[[f64; 2]], p: [f64; 2]) -> Option<(f64, f64)> {
+    let first = line.first()?;
+    let mut best = (0.0, (first[0] - p[0]).hypot(first[1] - p[1]));
+    let mut s0 = 0.0;
+    for w in line.windows(2) {
+        let (dx, dy) = (w[1][0] - w[0][0], w[1][1] - w[0][1]);
+        let len2 = dx * dx + dy * dy;
+        let len = len2.sqrt();
+        let t = if len2 > 0.0 {
+            (((p[0] - w[0][0]) * dx + (p[1] - w[0][1]) * dy) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let q = [w[0][0] + t * dx, w[0][1] + t * dy];
+        let d = (q[0] - p[0]).hypot(q[1] - p[1]);
+        if d < best.1 {
+            best = (s0 + t * len, d);
+        }
+        s0 += len;
+    }
+    Some(best)
+}
+
+/// The stretch of a polyline between arc lengths `s0 < s1` (clamped to the line), with its
+/// interior vertices kept.
+pub fn sub_line(line: &[[f64; 2]], s0: f64, s1: f64) -> Vec<[f64; 2]> {
+    let total = polyline_length(line);
+    let (s0, s1) = (s0.clamp(0.0, total), s1.clamp(0.0, total));
+    if line.len() < 2 || s1 <= s0 {
+        return Vec::new();
+    }
+    let mut out = vec![point_at(line, s0)];
+    let mut s = 0.0;
+    for w in line.windows(2) {
+        s += (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+        if s > s0 && s < s1 {
+            out.push(w[1]);
+        }
+    }
+    out.push(point_at(line, s1));
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn projection_and_stretches_of_a_polyline() {
+        let l = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]];
+        let (s, d) = project(&l, [4.0, 1.0]).unwrap();
+        assert!((s - 4.0).abs() < 1e-12 && (d - 1.0).abs() < 1e-12);
+        let (s, d) = project(&l, [12.0, 5.0]).unwrap();
+        assert!((s - 15.0).abs() < 1e-12 && (d - 2.0).abs() < 1e-12);
+        assert_eq!(project(&[], [0.0, 0.0]), None);
+        assert_eq!(
+            sub_line(&l, 5.0, 15.0),
+            vec![[5.0, 0.0], [10.0, 0.0], [10.0, 5.0]]
+        );
+        assert_eq!(sub_line(&l, 2.0, 3.0), vec![[2.0, 0.0], [3.0, 0.0]]);
+        assert!(sub_line(&l, 3.0, 3.0).is_empty());
+        assert_eq!(sub_line(&l, -5.0, 99.0), l.to_vec());
+    }
 
     #[test]
     fn refuses_bad_rings_and_orients_good_ones() {
