@@ -432,6 +432,12 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     )
     .map_err(|e| e.to_string())?;
     let (world, passes) = (&route.world, &route.passes);
+    // the simulation's time limit (a stop for a vehicle that gets nowhere) grows with the route
+    let mut cfg = cfg;
+    let along: f64 = passes.iter().map(|p| field::length(&p.centerline)).sum();
+    cfg.max_sim_time = cfg
+        .max_sim_time
+        .max(3.0 * along / cfg.row_speed + 300.0 * passes.len() as f64);
     let work = |k: usize| route.work.get(k).copied().flatten();
     let s = plan.start;
     let start = Pose2::new(s.position.east, s.position.north, s.yaw_rad);

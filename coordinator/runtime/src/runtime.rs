@@ -28,6 +28,7 @@ use crate::ledger::{Ledger, LedgerChange};
 use crate::map_phase::{BuiltMap, build_from_simulated_cloud};
 use crate::mission::{MAP_BUILD_SKIPPED, Mission};
 use crate::prior_map::prior_map;
+use crate::share::{self, Holder};
 use crate::work;
 
 /// Everything the coordinator needs besides its session, clock and shutdown signal.
@@ -64,6 +65,9 @@ pub fn initial_status(fleet: &FleetConfig, scenario: &Scenario) -> FleetStatus {
 /// How long a restarted coordinator waits for the agents holding work to reappear before it
 /// counts them lost.
 pub const RESTART_GRACE_MS: u64 = 6000;
+
+/// How long after a lost vehicle comes back the waiting work is shared out again (ms).
+const REBALANCE_AFTER_JOIN_MS: u64 = 3000;
 
 /// How often every agent heard from is acknowledged again (an acknowledgement may be lost).
 const ACK_ROUND_MS: u64 = 1000;
@@ -115,6 +119,9 @@ struct State {
     faults: Faults,
     /// After a restart: when agents holding work that have not reappeared count as lost.
     recovery_deadline_ms: Option<u64>,
+    /// After a vehicle came back: when the waiting work is shared out again (see
+    /// [`State::rebalance`]), late enough for the others coming back with it to be seen.
+    rebalance_at_ms: Option<u64>,
     phase_started_ms: u64,
     phase_timeout_ms: u64,
     started_ms: u64,
@@ -510,6 +517,7 @@ impl State {
                 }
                 if self.faults.lost.iter().any(|(id, ..)| id == &a) {
                     self.faults.rejoined += 1;
+                    self.rebalance_at_ms = Some(now_ms + REBALANCE_AFTER_JOIN_MS);
                 }
             }
             Some(PresenceChange::Left(a)) => {
@@ -519,6 +527,77 @@ impl State {
             }
             None => {}
         }
+    }
+
+    /// The vehicles online that can take passes, with their open tasks.
+    fn pass_holders(&self, except: Option<&AgentId>) -> Vec<Holder> {
+        self.book
+            .online_agents()
+            .into_iter()
+            .filter(|(id, kind, _)| {
+                Some(id) != except && matches!(kind, VehicleKind::Ugv4ws | VehicleKind::Quadrotor)
+            })
+            .map(|(id, kind, _)| Holder {
+                route: self.ledger.open_tasks_of(&id),
+                agent: id,
+                kind,
+            })
+            .collect()
+    }
+
+    /// Gives the holders whose routes changed their new routes.
+    fn give_changed_routes(&mut self, holders: &[Holder]) {
+        for h in holders {
+            if h.route != self.ledger.open_tasks_of(&h.agent) {
+                self.give_route(&h.agent, &h.route);
+            }
+        }
+    }
+
+    /// Shares out again the in-field work that waits or piles up after vehicles came back:
+    /// the open tasks of vehicles still offline go to the capable vehicles online with the
+    /// least work, then the routes are evened out with tasks not yet started ([`share`]).
+    fn rebalance(&mut self, now_ms: u64) {
+        use vigna_wire::messages::TaskState;
+        if self.mission.phase_state(Phase::InField) != &PhaseState::Running {
+            return;
+        }
+        let mut holders = self.pass_holders(None);
+        if holders.is_empty() {
+            return;
+        }
+        let waiting: Vec<TaskId> = self
+            .ledger
+            .entries()
+            .iter()
+            .filter(|e| !matches!(e.state, TaskState::Done | TaskState::Failed))
+            .filter(|e| {
+                e.agent
+                    .as_ref()
+                    .is_some_and(|a| holders.iter().all(|h| &h.agent != a))
+            })
+            .map(|e| e.task.clone())
+            .collect();
+        let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
+        let left = share::hand_out(&mut holders, &waiting, need);
+        let not_started = |t: &TaskId| {
+            self.ledger
+                .entry(t)
+                .is_some_and(|e| e.state == TaskState::Assigned && e.progress <= 0.0)
+        };
+        let moved = waiting.len() - left.len() + share::level(&mut holders, need, not_started);
+        if moved == 0 {
+            return;
+        }
+        self.give_changed_routes(&holders);
+        self.reassigned += moved as u64;
+        let text = format!(
+            "{moved} tasks shared out again among the {} vehicles online",
+            holders.len()
+        );
+        info!("{text}");
+        self.alert(now_ms, AlertLevel::Info, None, text);
+        self.mission.set_tasks(self.ledger.counts());
     }
 
     /// A vehicle was lost: its unfinished passes go to the vehicles still online that can do
@@ -539,18 +618,7 @@ impl State {
             self.faults.lost.push((lost.clone(), now_ms, silent_ms, 0));
             return;
         }
-        let mut takers: Vec<(AgentId, VehicleKind, Vec<TaskId>)> = self
-            .book
-            .online_agents()
-            .into_iter()
-            .filter(|(id, kind, _)| {
-                id != lost && matches!(kind, VehicleKind::Ugv4ws | VehicleKind::Quadrotor)
-            })
-            .map(|(id, kind, _)| {
-                let open = self.ledger.open_tasks_of(&id);
-                (id, kind, open)
-            })
-            .collect();
+        let mut takers = self.pass_holders(Some(lost));
         if takers.is_empty() {
             self.faults.lost.push((lost.clone(), now_ms, silent_ms, 0));
             return self.alert(
@@ -564,23 +632,8 @@ impl State {
             );
         }
         // each task to the capable vehicle with the least work left
-        let mut waiting = Vec::new();
-        for task in &open {
-            let need = self.ledger.task(task).map(|t| t.requirement);
-            let capable = |kind: &VehicleKind| match need {
-                Some(vigna_domain::task::Requirement::UgvOnly) => *kind == VehicleKind::Ugv4ws,
-                Some(vigna_domain::task::Requirement::UavOnly) => kind.is_aerial(),
-                _ => true,
-            };
-            match takers
-                .iter_mut()
-                .filter(|(_, kind, _)| capable(kind))
-                .min_by_key(|(_, _, r)| r.len())
-            {
-                Some((_, _, route)) => route.push(task.clone()),
-                None => waiting.push(task.clone()),
-            }
-        }
+        let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
+        let waiting = share::hand_out(&mut takers, &open, need);
         if !waiting.is_empty() {
             self.alert(
                 now_ms,
@@ -593,14 +646,14 @@ impl State {
             );
         }
         let open: Vec<TaskId> = open.into_iter().filter(|t| !waiting.contains(t)).collect();
-        let mut given = Vec::new();
-        for (id, _, route) in takers {
-            if route.iter().any(|t| open.contains(t)) {
-                let n = route.iter().filter(|t| open.contains(t)).count();
-                given.push(format!("{n} to {id}"));
-                self.give_route(&id, &route);
-            }
-        }
+        let given: Vec<String> = takers
+            .iter()
+            .filter_map(|h| {
+                let n = h.route.iter().filter(|t| open.contains(t)).count();
+                (n > 0).then(|| format!("{n} to {}", h.agent))
+            })
+            .collect();
+        self.give_changed_routes(&takers);
         self.reassigned += open.len() as u64;
         self.faults
             .lost
@@ -860,6 +913,10 @@ impl State {
             self.apply_event(ev, now_ms);
         }
         self.recover_missing_agents(now_ms);
+        if self.rebalance_at_ms.is_some_and(|t| now_ms >= t) {
+            self.rebalance_at_ms = None;
+            self.rebalance(now_ms);
+        }
         let timed_out = now_ms.saturating_sub(self.phase_started_ms) > self.phase_timeout_ms;
         match self.mission.status().phase {
             Some(Phase::MapBuild) => return,
@@ -1055,6 +1112,7 @@ pub async fn run(
         reassigned: 0,
         faults: Faults::default(),
         recovery_deadline_ms: None,
+        rebalance_at_ms: None,
         phase_started_ms: now,
         phase_timeout_ms: (setup.fleet.phase_timeout_s * 1000.0) as u64,
         started_ms: now,

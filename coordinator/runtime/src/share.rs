@@ -1,0 +1,174 @@
+//! Sharing in-field work out again when vehicles are lost or come back. Pure: the runtime gives
+//! the routes of the vehicles online and applies what comes back.
+//!
+//! The full allocation (`vigna_alloc`) plans the whole mission at the start; these are the
+//! quick repairs in between: each waiting task to the capable vehicle with the least work left,
+//! and the tails of long routes moved to short ones.
+
+use vigna_domain::task::Requirement;
+use vigna_domain::{AgentId, TaskId, VehicleKind};
+
+/// A vehicle online that can take passes, with its open tasks in route order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Holder {
+    pub agent: AgentId,
+    pub kind: VehicleKind,
+    pub route: Vec<TaskId>,
+}
+
+/// Whether a vehicle of `kind` may do a task with requirement `need`.
+pub fn capable(need: Option<Requirement>, kind: VehicleKind) -> bool {
+    match need {
+        Some(Requirement::UgvOnly) => kind == VehicleKind::Ugv4ws,
+        Some(Requirement::UavOnly) => kind.is_aerial(),
+        _ => true,
+    }
+}
+
+/// Appends each of `waiting` to the route of the capable holder with the fewest open tasks.
+/// Returns the tasks no holder can take.
+pub fn hand_out(
+    holders: &mut [Holder],
+    waiting: &[TaskId],
+    need: impl Fn(&TaskId) -> Option<Requirement>,
+) -> Vec<TaskId> {
+    let mut left = Vec::new();
+    for task in waiting {
+        let n = need(task);
+        match holders
+            .iter_mut()
+            .filter(|h| capable(n, h.kind))
+            .min_by_key(|h| h.route.len())
+        {
+            Some(h) => h.route.push(task.clone()),
+            None => left.push(task.clone()),
+        }
+    }
+    left
+}
+
+/// Evens the routes out: while the longest route has a task that can go to a capable holder
+/// that would still have fewer tasks than the longest has now, the last such task moves there
+/// (to the end of its route). A route's first task never moves (it may be under way), nor does one
+/// `movable` says no to. Returns how many moved.
+pub fn level(
+    holders: &mut [Holder],
+    need: impl Fn(&TaskId) -> Option<Requirement>,
+    movable: impl Fn(&TaskId) -> bool,
+) -> usize {
+    let mut moved = 0;
+    loop {
+        // the longest route with a task that can move somewhere shorter
+        let mut best: Option<(usize, usize, usize)> = None; // (from, task index, to)
+        for (f, from) in holders.iter().enumerate() {
+            if best.is_some_and(|(bf, ..)| holders[bf].route.len() >= from.route.len()) {
+                continue;
+            }
+            // its last task that may move and has somewhere shorter to go
+            let found = (1..from.route.len()).rev().find_map(|k| {
+                if !movable(&from.route[k]) {
+                    return None;
+                }
+                let n = need(&from.route[k]);
+                holders
+                    .iter()
+                    .enumerate()
+                    .filter(|&(t, h)| t != f && capable(n, h.kind))
+                    .min_by_key(|(_, h)| h.route.len())
+                    .filter(|(_, h)| h.route.len() + 1 < from.route.len())
+                    .map(|(t, _)| (k, t))
+            });
+            if let Some((k, t)) = found {
+                best = Some((f, k, t));
+            }
+        }
+        let Some((f, k, t)) = best else {
+            return moved;
+        };
+        let task = holders[f].route.remove(k);
+        holders[t].route.push(task);
+        moved += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn holder(id: &str, kind: VehicleKind, tasks: &[&str]) -> Holder {
+        Holder {
+            agent: AgentId::new(id).unwrap(),
+            kind,
+            route: tasks.iter().map(|t| TaskId::new(*t).unwrap()).collect(),
+        }
+    }
+
+    fn ids(h: &Holder) -> Vec<&str> {
+        h.route.iter().map(|t| t.as_str()).collect()
+    }
+
+    fn need(t: &TaskId) -> Option<Requirement> {
+        Some(match t.as_str().as_bytes()[0] {
+            b'g' => Requirement::UgvOnly,
+            b'a' => Requirement::UavOnly,
+            _ => Requirement::Either,
+        })
+    }
+
+    #[test]
+    fn waiting_work_goes_to_the_least_loaded_capable_vehicle() {
+        let mut hs = vec![
+            holder("ugv-1", VehicleKind::Ugv4ws, &["e1", "e2"]),
+            holder("quad-1", VehicleKind::Quadrotor, &[]),
+        ];
+        let waiting: Vec<TaskId> = ["g1", "e3", "a1", "e4"]
+            .iter()
+            .map(|t| TaskId::new(*t).unwrap())
+            .collect();
+        let left = hand_out(&mut hs, &waiting, need);
+        assert!(left.is_empty());
+        assert_eq!(ids(&hs[0]), ["e1", "e2", "g1"]);
+        assert_eq!(ids(&hs[1]), ["e3", "a1", "e4"]);
+        // a UGV-only task with no UGV online is handed back
+        let mut quads = vec![holder("quad-1", VehicleKind::Quadrotor, &[])];
+        let left = hand_out(&mut quads, &waiting[..1], need);
+        assert_eq!(left, waiting[..1].to_vec());
+    }
+
+    #[test]
+    fn levelling_moves_tails_to_the_short_routes_and_keeps_the_first_and_the_fixed() {
+        let mut hs = vec![
+            holder(
+                "ugv-1",
+                VehicleKind::Ugv4ws,
+                &["e1", "e2", "e3", "g4", "e5", "e6"],
+            ),
+            holder("ugv-2", VehicleKind::Ugv4ws, &[]),
+            holder("quad-1", VehicleKind::Quadrotor, &[]),
+        ];
+        let moved = level(&mut hs, need, |t| t.as_str() != "e6");
+        assert_eq!(moved, 4);
+        // e6 is fixed, so the tasks before it go; the first stays
+        assert_eq!(ids(&hs[0]), ["e1", "e6"]);
+        let mut rest: Vec<&str> = ids(&hs[1]).into_iter().chain(ids(&hs[2])).collect();
+        rest.sort();
+        assert_eq!(rest, ["e2", "e3", "e5", "g4"]);
+        assert!(ids(&hs[1]).contains(&"g4"), "g4 is UGV-only");
+        let lens: Vec<usize> = hs.iter().map(|h| h.route.len()).collect();
+        assert!(lens.iter().max().unwrap() - lens.iter().min().unwrap() <= 1);
+        // already level: nothing moves
+        assert_eq!(level(&mut hs, need, |_| true), 0);
+        // a UAV-only tail cannot go to a UGV, the task before it can
+        let mut hs = vec![
+            holder("quad-1", VehicleKind::Quadrotor, &["e1", "a2", "a3"]),
+            holder("ugv-1", VehicleKind::Ugv4ws, &[]),
+        ];
+        assert_eq!(level(&mut hs, need, |_| true), 0);
+        let mut hs = vec![
+            holder("quad-1", VehicleKind::Quadrotor, &["e1", "e2", "a3"]),
+            holder("ugv-1", VehicleKind::Ugv4ws, &[]),
+        ];
+        assert_eq!(level(&mut hs, need, |_| true), 1);
+        assert_eq!((ids(&hs[0]), ids(&hs[1])), (vec!["e1", "a3"], vec!["e2"]));
+    }
+}
