@@ -51,6 +51,10 @@ fn mission_completes_exactly_once(h: &mut Harness, limit: Duration) -> (Value, V
     let (s, _) = h.wait_until("the mission ends", limit, |s| {
         s["mission"]["finished"] == true
     });
+    // the alerts, to read with --nocapture (or in a failure's output)
+    for a in s["alerts"].as_array().into_iter().flatten() {
+        eprintln!("alert: {} {}", a["level"], a["text"]);
+    }
     let phases = s["mission"]["phases"].as_array().unwrap();
     let field = phases.iter().find(|p| p["phase"] == "in-field").unwrap();
     assert_eq!(field["state"], "done", "{field}");
@@ -125,18 +129,26 @@ fn an_agent_frozen_past_its_lease_loses_its_work_and_rejoins_idle() {
         .map(|t| t["task"].as_str().unwrap().to_owned())
         .collect();
     assert!(!taken.is_empty(), "{:#}", s["tasks"]);
-    // frozen well past the lease, then thawed: it comes back, is told its route is empty, and idles
+    // frozen well past the lease, then thawed: it comes back and is told its route is empty
     std::thread::sleep(Duration::from_millis(h.lease_ms));
     h.group
         .get_mut("ugv-1")
         .unwrap()
         .signal(Signal::SIGCONT)
         .unwrap();
-    h.wait_until("ugv-1 back and idle", Duration::from_secs(20), |s| {
-        agent(s, "ugv-1").is_some_and(|a| {
-            a["online"] == true && a["last_status"]["state"] == "idle" && harness::fresh(a, 1500)
-        })
-    });
+    // (a few seconds later the coordinator may share other work out to it again)
+    h.wait_until(
+        "ugv-1 back, on none of its old work",
+        Duration::from_secs(20),
+        |s| {
+            agent(s, "ugv-1").is_some_and(|a| {
+                let task = a["last_status"]["task"].as_str();
+                a["online"] == true
+                    && harness::fresh(a, 1500)
+                    && task.is_none_or(|t| !taken.iter().any(|x| x == t))
+            })
+        },
+    );
     let (s, ledger) = mission_completes_exactly_once(&mut h, Duration::from_secs(400));
     // what was taken from ugv-1 was done by another vehicle, whatever ugv-1 said after its thaw
     for t in ledger["tasks"].as_array().unwrap() {

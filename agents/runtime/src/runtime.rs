@@ -5,7 +5,7 @@
 //! become task events and the status's pose. It takes its session (as a future: the router may
 //! not be up yet), its clock and its shutdown signal as arguments.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
@@ -168,6 +168,29 @@ impl Agent {
     /// not finished; otherwise it is stopped where it is.
     fn on_route(&mut self, route: Vec<Task>) {
         self.route = route;
+        // A task this agent finished whose report the coordinator has acknowledged, and which
+        // it now lists again, was not credited (the report came after the task had been taken
+        // away, as after a cut link): the coordinator wants it done, so it is open again. One
+        // whose report is still on its way stays finished.
+        let in_flight: BTreeSet<&TaskId> = self
+            .outbox
+            .iter()
+            .filter_map(|e| match &e.body {
+                EventBody::TaskDone { task, .. } | EventBody::TaskFailed { task, .. } => Some(task),
+                _ => None,
+            })
+            .collect();
+        let reopened: Vec<TaskId> = self
+            .route
+            .iter()
+            .map(|t| t.id.clone())
+            .filter(|t| self.finished.contains_key(t) && !in_flight.contains(t))
+            .collect();
+        for t in &reopened {
+            info!(task = %t, "a task finished here is listed again: doing it again");
+            self.finished.remove(t);
+            self.progress_sent.remove(t);
+        }
         let keep = self.running.as_ref().is_some_and(|r| {
             r.sortie
                 .tasks

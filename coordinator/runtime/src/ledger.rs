@@ -32,6 +32,8 @@ pub struct Ledger {
     /// The epoch of the assignment that gave each task to its current agent: that agent's
     /// events about it must carry this epoch or a later one.
     given_at: BTreeMap<TaskId, u64>,
+    /// The vehicles each task was taken from while they held it (lost, or frozen, mid-route).
+    taken_from: BTreeMap<TaskId, std::collections::BTreeSet<AgentId>>,
     /// The next epoch to hand out; starts from the coordinator's start time so that a restarted
     /// coordinator's assignments still supersede its predecessor's.
     next_epoch: u64,
@@ -44,6 +46,7 @@ impl Ledger {
             entries: Vec::new(),
             routes: BTreeMap::new(),
             given_at: BTreeMap::new(),
+            taken_from: BTreeMap::new(),
             next_epoch: first_epoch.max(1),
         }
     }
@@ -97,11 +100,15 @@ impl Ledger {
             let Some(task) = self.tasks.get(id).cloned() else {
                 continue;
             };
-            if let Some(e) = self.entry_mut(id) {
+            if let Some(e) = self.entries.iter_mut().find(|e| &e.task == id) {
                 if matches!(e.state, TaskState::Done | TaskState::Failed) {
                     continue;
                 }
-                if e.agent.as_ref().is_some_and(|a| a != agent) {
+                if let Some(from) = e.agent.as_ref().filter(|a| *a != agent) {
+                    self.taken_from
+                        .entry(id.clone())
+                        .or_default()
+                        .insert(from.clone());
                     e.reassignments += 1;
                     e.progress = 0.0;
                     e.state = TaskState::Pending;
@@ -156,6 +163,11 @@ impl Ledger {
     /// Makes the next assignment get `epoch` or later, never going back.
     pub fn resume_epochs_at(&mut self, epoch: u64) {
         self.next_epoch = self.next_epoch.max(epoch);
+    }
+
+    /// Whether `task` was once taken from `agent` while it held it.
+    pub fn was_taken_from(&self, task: &TaskId, agent: &AgentId) -> bool {
+        self.taken_from.get(task).is_some_and(|s| s.contains(agent))
     }
 
     /// The tasks `agent` holds that are not finished, in route order.
@@ -316,6 +328,10 @@ mod tests {
         assert_eq!((b.epoch, b.route.len()), (101, 2));
         assert_eq!(l.entry(&ids[1]).unwrap().reassignments, 1);
         assert!(l.open_tasks_of(&id("ugv-1")).is_empty());
+        assert!(l.was_taken_from(&ids[1], &id("ugv-1")));
+        assert!(
+            !l.was_taken_from(&ids[1], &id("quad-1")) && !l.was_taken_from(&ids[0], &id("ugv-1"))
+        );
         let late = EventBody::TaskProgress {
             task: ids[1].clone(),
             epoch: 100,

@@ -556,7 +556,9 @@ impl State {
 
     /// Shares out again the in-field work that waits or piles up after vehicles came back:
     /// the open tasks of vehicles still offline go to the capable vehicles online with the
-    /// least work, then the routes are evened out with tasks not yet started ([`share`]).
+    /// least work, then the routes are evened out with tasks not yet started ([`share`]). A
+    /// task does not go back to a vehicle it was taken from (unless nobody else can do it):
+    /// that vehicle was lost with it once.
     fn rebalance(&mut self, now_ms: u64) {
         use vigna_wire::messages::TaskState;
         if self.mission.phase_state(Phase::InField) != &PhaseState::Running {
@@ -579,13 +581,16 @@ impl State {
             .map(|e| e.task.clone())
             .collect();
         let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
-        let left = share::hand_out(&mut holders, &waiting, need);
+        // work goes back to a vehicle it was taken from only when nobody else can take it
+        let fresh = |t: &TaskId, a: &AgentId| !self.ledger.was_taken_from(t, a);
+        let left = share::hand_out(&mut holders, &waiting, need, fresh);
         let not_started = |t: &TaskId| {
             self.ledger
                 .entry(t)
                 .is_some_and(|e| e.state == TaskState::Assigned && e.progress <= 0.0)
         };
-        let moved = waiting.len() - left.len() + share::level(&mut holders, need, not_started);
+        let moved =
+            waiting.len() - left.len() + share::level(&mut holders, need, not_started, fresh);
         if moved == 0 {
             return;
         }
@@ -633,7 +638,7 @@ impl State {
         }
         // each task to the capable vehicle with the least work left
         let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
-        let waiting = share::hand_out(&mut takers, &open, need);
+        let waiting = share::hand_out(&mut takers, &open, need, |_, _| true);
         if !waiting.is_empty() {
             self.alert(
                 now_ms,

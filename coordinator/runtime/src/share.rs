@@ -25,22 +25,29 @@ pub fn capable(need: Option<Requirement>, kind: VehicleKind) -> bool {
     }
 }
 
-/// Appends each of `waiting` to the route of the capable holder with the fewest open tasks.
-/// Returns the tasks no holder can take.
+/// Appends each of `waiting` to the route of the capable holder with the fewest open tasks,
+/// among those `preferred` says yes to if there are any, else among all capable ones. Returns
+/// the tasks no holder can take.
 pub fn hand_out(
     holders: &mut [Holder],
     waiting: &[TaskId],
     need: impl Fn(&TaskId) -> Option<Requirement>,
+    preferred: impl Fn(&TaskId, &AgentId) -> bool,
 ) -> Vec<TaskId> {
     let mut left = Vec::new();
     for task in waiting {
         let n = need(task);
-        match holders
-            .iter_mut()
-            .filter(|h| capable(n, h.kind))
-            .min_by_key(|h| h.route.len())
-        {
-            Some(h) => h.route.push(task.clone()),
+        let pick = |only_preferred: bool| {
+            holders
+                .iter()
+                .enumerate()
+                .filter(|(_, h)| capable(n, h.kind))
+                .filter(|(_, h)| !only_preferred || preferred(task, &h.agent))
+                .min_by_key(|(_, h)| h.route.len())
+                .map(|(k, _)| k)
+        };
+        match pick(true).or_else(|| pick(false)) {
+            Some(k) => holders[k].route.push(task.clone()),
             None => left.push(task.clone()),
         }
     }
@@ -50,11 +57,12 @@ pub fn hand_out(
 /// Evens the routes out: while the longest route has a task that can go to a capable holder
 /// that would still have fewer tasks than the longest has now, the last such task moves there
 /// (to the end of its route). A route's first task never moves (it may be under way), nor does one
-/// `movable` says no to. Returns how many moved.
+/// `movable` says no to, and a task goes only where `allowed` says it may. Returns how many moved.
 pub fn level(
     holders: &mut [Holder],
     need: impl Fn(&TaskId) -> Option<Requirement>,
     movable: impl Fn(&TaskId) -> bool,
+    allowed: impl Fn(&TaskId, &AgentId) -> bool,
 ) -> usize {
     let mut moved = 0;
     loop {
@@ -73,7 +81,9 @@ pub fn level(
                 holders
                     .iter()
                     .enumerate()
-                    .filter(|&(t, h)| t != f && capable(n, h.kind))
+                    .filter(|&(t, h)| {
+                        t != f && capable(n, h.kind) && allowed(&from.route[k], &h.agent)
+                    })
                     .min_by_key(|(_, h)| h.route.len())
                     .filter(|(_, h)| h.route.len() + 1 < from.route.len())
                     .map(|(t, _)| (k, t))
@@ -125,14 +135,24 @@ mod tests {
             .iter()
             .map(|t| TaskId::new(*t).unwrap())
             .collect();
-        let left = hand_out(&mut hs, &waiting, need);
+        let left = hand_out(&mut hs, &waiting, need, |_, _| true);
         assert!(left.is_empty());
         assert_eq!(ids(&hs[0]), ["e1", "e2", "g1"]);
         assert_eq!(ids(&hs[1]), ["e3", "a1", "e4"]);
         // a UGV-only task with no UGV online is handed back
         let mut quads = vec![holder("quad-1", VehicleKind::Quadrotor, &[])];
-        let left = hand_out(&mut quads, &waiting[..1], need);
+        let left = hand_out(&mut quads, &waiting[..1], need, |_, _| true);
         assert_eq!(left, waiting[..1].to_vec());
+        // a vehicle not preferred for a task gets it only when no other capable one is online
+        let mut hs = vec![
+            holder("ugv-1", VehicleKind::Ugv4ws, &[]),
+            holder("ugv-2", VehicleKind::Ugv4ws, &["e1", "e2", "e3"]),
+        ];
+        let not_ugv1 = |_: &TaskId, a: &AgentId| a.as_str() != "ugv-1";
+        hand_out(&mut hs, &waiting[..1], need, not_ugv1);
+        assert_eq!(ids(&hs[1]), ["e1", "e2", "e3", "g1"]);
+        hand_out(&mut hs[..1], &waiting[..1], need, not_ugv1);
+        assert_eq!(ids(&hs[0]), ["g1"]);
     }
 
     #[test]
@@ -146,7 +166,7 @@ mod tests {
             holder("ugv-2", VehicleKind::Ugv4ws, &[]),
             holder("quad-1", VehicleKind::Quadrotor, &[]),
         ];
-        let moved = level(&mut hs, need, |t| t.as_str() != "e6");
+        let moved = level(&mut hs, need, |t| t.as_str() != "e6", |_, _| true);
         assert_eq!(moved, 4);
         // e6 is fixed, so the tasks before it go; the first stays
         assert_eq!(ids(&hs[0]), ["e1", "e6"]);
@@ -157,18 +177,33 @@ mod tests {
         let lens: Vec<usize> = hs.iter().map(|h| h.route.len()).collect();
         assert!(lens.iter().max().unwrap() - lens.iter().min().unwrap() <= 1);
         // already level: nothing moves
-        assert_eq!(level(&mut hs, need, |_| true), 0);
+        assert_eq!(level(&mut hs, need, |_| true, |_, _| true), 0);
         // a UAV-only tail cannot go to a UGV, the task before it can
         let mut hs = vec![
             holder("quad-1", VehicleKind::Quadrotor, &["e1", "a2", "a3"]),
             holder("ugv-1", VehicleKind::Ugv4ws, &[]),
         ];
-        assert_eq!(level(&mut hs, need, |_| true), 0);
+        assert_eq!(level(&mut hs, need, |_| true, |_, _| true), 0);
         let mut hs = vec![
             holder("quad-1", VehicleKind::Quadrotor, &["e1", "e2", "a3"]),
             holder("ugv-1", VehicleKind::Ugv4ws, &[]),
         ];
-        assert_eq!(level(&mut hs, need, |_| true), 1);
+        assert_eq!(level(&mut hs, need, |_| true, |_, _| true), 1);
         assert_eq!((ids(&hs[0]), ids(&hs[1])), (vec!["e1", "a3"], vec!["e2"]));
+        // nor where it is not allowed to go (a vehicle it was taken from)
+        let mut hs = vec![
+            holder("ugv-2", VehicleKind::Ugv4ws, &["e1", "e2", "e3"]),
+            holder("ugv-1", VehicleKind::Ugv4ws, &[]),
+        ];
+        let moved = level(
+            &mut hs,
+            need,
+            |_| true,
+            |t, a| !(t.as_str() == "e3" && a.as_str() == "ugv-1"),
+        );
+        assert_eq!(
+            (moved, ids(&hs[0]), ids(&hs[1])),
+            (1, vec!["e1", "e3"], vec!["e2"])
+        );
     }
 }
