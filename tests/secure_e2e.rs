@@ -304,9 +304,12 @@ impl Secure {
     }
 }
 
+/// Every (key, payload) a witness subscription received.
+type Seen = Arc<Mutex<Vec<(String, Vec<u8>)>>>;
+
 struct Witness {
     session: zenoh::Session,
-    seen: Arc<Mutex<Vec<(String, Vec<u8>)>>>,
+    seen: Seen,
     tokens: Arc<Mutex<Vec<String>>>,
 }
 
