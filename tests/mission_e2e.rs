@@ -4,10 +4,9 @@
 
 mod harness;
 
-use std::process::Command;
 use std::time::Duration;
 
-use harness::{Harness, VIGNA, agent, run_with_timeout};
+use harness::{Harness, agent};
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
@@ -34,26 +33,7 @@ fn per_vehicle<'a>(section: &'a Value, prefix: &str, key: &str) -> Vec<(&'a str,
 fn the_demo_runs_every_phase_within_the_targets() {
     let dir = tempfile::tempdir().unwrap();
     let port = vigna_coordinator_free_port();
-    let out = run_with_timeout(
-        Command::new(VIGNA).args([
-            "demo",
-            "--listen",
-            &format!("tcp/127.0.0.1:{port}"),
-            "--out",
-            &dir.path().display().to_string(),
-            "--timeout-s",
-            "600",
-            "--http",
-            "off",
-        ]),
-        Duration::from_secs(700),
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    harness::run_demo(dir.path(), &format!("tcp/127.0.0.1:{port}"), &[]);
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
             .unwrap();

@@ -699,27 +699,7 @@ fn the_secure_demo_completes_its_mission() {
     let dir = tempfile::tempdir().unwrap();
     let port = free_port().unwrap();
     let t0 = Instant::now();
-    let out = run_with_timeout(
-        Command::new(VIGNA).args([
-            "demo",
-            "--secure",
-            "--listen",
-            &format!("tls/127.0.0.1:{port}"),
-            "--out",
-            &dir.path().display().to_string(),
-            "--timeout-s",
-            "600",
-            "--http",
-            "off",
-        ]),
-        Duration::from_secs(700),
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = harness::run_demo(dir.path(), &format!("tls/127.0.0.1:{port}"), &["--secure"]);
     eprintln!("secure demo took {:.1} s", t0.elapsed().as_secs_f64());
     assert!(stdout.contains("secure profile"), "{stdout}");
     let secure = dir.path().join("secure");

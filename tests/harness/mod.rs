@@ -37,6 +37,32 @@ pub struct Harness {
     coordinator_args: Vec<String>,
 }
 
+/// Runs `vigna demo` listening on `listen` with its output in `out` (`extra` before the common
+/// flags: a 600 s mission timeout, no dashboard) and checks it succeeded. Returns its stdout.
+pub fn run_demo(out: &std::path::Path, listen: &str, extra: &[&str]) -> String {
+    let out_dir = out.display().to_string();
+    let mut args = vec!["demo"];
+    args.extend_from_slice(extra);
+    args.extend([
+        "--listen",
+        listen,
+        "--out",
+        &out_dir,
+        "--timeout-s",
+        "600",
+        "--http",
+        "off",
+    ]);
+    let done = run_with_timeout(Command::new(VIGNA).args(&args), Duration::from_secs(700));
+    let stdout = String::from_utf8_lossy(&done.stdout).into_owned();
+    assert!(
+        done.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    stdout
+}
+
 /// Runs a command to completion with a time limit; the child is killed past it.
 pub fn run_with_timeout(cmd: &mut Command, limit: Duration) -> Output {
     let mut child = cmd

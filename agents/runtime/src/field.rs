@@ -379,7 +379,12 @@ mod tests {
     use vigna_domain::map::{MapSource, Mesh, TerrainGrid};
 
     fn map() -> VineyardMap {
-        let rows = (0..3)
+        map_of(3)
+    }
+
+    /// `n` rows 30 m long, 2.5 m apart, slightly bowed, in an open parcel with no turning areas.
+    fn map_of(n: u32) -> VineyardMap {
+        let rows = (0..n)
             .map(|i| MappedRow {
                 index: i,
                 centerline: vec![
@@ -459,21 +464,7 @@ mod tests {
     }
 
     fn map_with_headlands() -> VineyardMap {
-        let mut m = map();
-        m.rows = (0..5)
-            .map(|i| MappedRow {
-                index: i,
-                centerline: vec![
-                    [0.0, 2.5 * i as f64],
-                    [15.0, 2.5 * i as f64 + 0.2],
-                    [30.0, 2.5 * i as f64],
-                ],
-                ends: [[0.0, 2.5 * i as f64], [30.0, 2.5 * i as f64]],
-                width_m: 0.6,
-                height_m: 1.8,
-                mesh: Mesh::default(),
-            })
-            .collect();
+        let mut m = map_of(5);
         m.boundary = vec![[-8.0, -3.0], [38.0, -3.0], [38.0, 13.0], [-8.0, 13.0]];
         let area =
             |x0: f64, x1: f64, y0: f64, y1: f64| vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]];

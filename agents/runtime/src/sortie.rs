@@ -417,12 +417,12 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     use vigna_ugv::world::Pose2;
     let map = &plan.map;
     let here = [plan.start.position.east, plan.start.position.north];
-    let cfg = UgvConfig::default();
+    let mut cfg = UgvConfig::default();
     let mut tasks = Vec::with_capacity(plan.tasks.len());
     for t in &plan.tasks {
         tasks.push(pass_of(t)?);
     }
-    // transit legs first when the vehicle starts mid-row or in the other headland
+    // transit legs where the vehicle starts mid-row or a pass starts in the other headland
     let route = field::ugv_route(
         map,
         here,
@@ -433,7 +433,6 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     .map_err(|e| e.to_string())?;
     let (world, passes) = (&route.world, &route.passes);
     // the simulation's time limit (a stop for a vehicle that gets nowhere) grows with the route
-    let mut cfg = cfg;
     let along: f64 = passes.iter().map(|p| field::length(&p.centerline)).sum();
     cfg.max_sim_time = cfg
         .max_sim_time
