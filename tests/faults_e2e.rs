@@ -100,6 +100,50 @@ fn mission_completes_exactly_once(h: &mut Harness, limit: Duration) -> (Value, V
 }
 
 #[test]
+fn passes_that_fail_on_one_vehicle_are_done_by_another() {
+    // ugv-1's implement fails a third of the way along any inter-row it works
+    let mut h = Harness::coordinator_http("test", &FLEET, DENSITY, None);
+    h.start_fleet_agents_each(&FLEET, |id| {
+        let mut args: Vec<String> = AGENT_ARGS.iter().map(|a| a.to_string()).collect();
+        if id == "ugv-1" {
+            for k in 0..20 {
+                args.extend(["--fail-in-inter-row".to_string(), k.to_string()]);
+            }
+        }
+        args
+    });
+    let (s, ledger) = mission_completes_exactly_once(&mut h, Duration::from_secs(400));
+    assert!(figure(&s, "faults.failed_offered_again") >= 1.0);
+    let alerts: Vec<&str> = s["alerts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|a| a["text"].as_str())
+        .collect();
+    assert!(
+        alerts
+            .iter()
+            .any(|t| t.contains("failed on ugv-1: offered to")),
+        "{alerts:?}"
+    );
+    // everything was done by the other two, and the failed pass went on from where it failed
+    let tasks = ledger["tasks"].as_array().unwrap();
+    assert!(
+        tasks
+            .iter()
+            .filter(|t| t["label"]
+                .as_str()
+                .is_some_and(|l| l.starts_with("inter-row")))
+            .all(|t| t["agent"] != "ugv-1"),
+        "{ledger:#}"
+    );
+    assert!(
+        tasks.iter().any(|t| t["segment"].is_array()),
+        "no pass was cut to what ugv-1 left: {ledger:#}"
+    );
+}
+
+#[test]
 fn an_agent_frozen_past_its_lease_loses_its_work_and_rejoins_idle() {
     let mut h = Harness::fleet_with(&FLEET, DENSITY, &AGENT_ARGS);
     h.wait_until("ugv-1 works on a pass", Duration::from_secs(120), |s| {

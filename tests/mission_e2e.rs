@@ -6,7 +6,7 @@ mod harness;
 
 use std::time::Duration;
 
-use harness::{Harness, agent};
+use harness::Harness;
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
@@ -114,10 +114,20 @@ fn a_lost_ugv_s_passes_go_to_the_others_and_the_mission_ends() {
         ("quad-1", "quadrotor"),
     ];
     let mut h = Harness::fleet_with(&fleet, 60.0, &["--time-scale", "20"]);
-    // wait until ugv-1 is working on a pass, then kill it
-    h.wait_until("ugv-1 works on a pass", Duration::from_secs(120), |s| {
-        agent(s, "ugv-1").is_some_and(|a| a["last_status"]["state"] == "working")
-    });
+    // wait until ugv-1 has reported part of a pass, then kill it
+    let ugv1_midway = |s: &Value| -> Option<String> {
+        s["tasks"].as_array()?.iter().find_map(|t| {
+            let p = t["progress"].as_f64()?;
+            (t["agent"] == "ugv-1" && t["state"] == "running" && (0.2..0.8).contains(&p))
+                .then(|| t["task"].as_str().map(str::to_owned))?
+        })
+    };
+    let (s, _) = h.wait_until(
+        "ugv-1 is midway along a pass",
+        Duration::from_secs(120),
+        |s| ugv1_midway(s).is_some(),
+    );
+    let midway = ugv1_midway(&s).unwrap();
     h.group
         .get_mut("ugv-1")
         .unwrap()
@@ -152,4 +162,14 @@ fn a_lost_ugv_s_passes_go_to_the_others_and_the_mission_ends() {
         "{tasks:?}"
     );
     assert!(tasks.iter().all(|t| t["state"] == "done"), "{tasks:?}");
+    // the pass it was killed on went on from its last reported progress, not from the row end
+    let cut = tasks.iter().find(|t| t["task"] == midway.as_str()).unwrap();
+    assert!(
+        cut["note"]
+            .as_str()
+            .is_some_and(|n| n.starts_with("handed on at")),
+        "{cut}"
+    );
+    assert!(num(f, "faults.tasks_resumed") >= 1.0, "{f}");
+    assert!(num(f, "faults.resumed_skipped_m") > 0.0, "{f}");
 }

@@ -245,9 +245,22 @@ impl Harness {
 
     /// Starts every vehicle's agent and waits for all of them online.
     pub fn start_fleet_agents(&mut self, vehicles: &[(&str, &str)], agent_args: &[&str]) {
+        self.start_fleet_agents_each(vehicles, |_| {
+            agent_args.iter().map(|a| a.to_string()).collect()
+        });
+    }
+
+    /// [`Harness::start_fleet_agents`] with each agent's arguments from `args_of(id)`.
+    pub fn start_fleet_agents_each(
+        &mut self,
+        vehicles: &[(&str, &str)],
+        args_of: impl Fn(&str) -> Vec<String>,
+    ) {
         let h = self;
         for (slot, (id, kind)) in vehicles.iter().enumerate() {
-            h.start_agent_with(id, kind, slot, agent_args);
+            let args = args_of(id);
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            h.start_agent_with(id, kind, slot, &args);
         }
         let ids: Vec<String> = vehicles.iter().map(|(id, _)| id.to_string()).collect();
         h.wait_until(

@@ -60,12 +60,22 @@ pub struct AgentArgs {
     /// Patch the zenoh config: KEY=JSON5 (repeatable), e.g. transport/link/tx/lease=1000.
     #[arg(long = "zenoh-set")]
     pub zenoh_set: Vec<String>,
+    /// Fault injection (ugv4ws only; repeatable): the implement fails a third of the way along
+    /// inter-row N; the pass is reported failed and the sortie ends there.
+    #[arg(long, value_name = "N")]
+    pub fail_in_inter_row: Vec<u32>,
 }
 
 /// Runs `vigna-agent` with its arguments; the error is the one line the user sees.
 pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
     if !vigna_net::exit_with_parent() {
         return Ok(());
+    }
+    if !args.fail_in_inter_row.is_empty() && args.kind != VehicleKind::Ugv4ws {
+        anyhow::bail!(
+            "--fail-in-inter-row is for a ugv4ws agent, not a {}",
+            args.kind
+        );
     }
     if !(args.time_scale.is_finite() && args.time_scale > 0.0) {
         anyhow::bail!(
@@ -123,6 +133,7 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
         frame: scenario.frame,
         mean_wind_enu_mps: [args.mean_wind[0], args.mean_wind[1], 0.0],
         plot_dir: args.plot_dir.clone(),
+        fail_in_inter_rows: args.fail_in_inter_row.clone(),
     };
     run(
         vigna_net::open(config),

@@ -290,6 +290,46 @@ pub fn ugv_route(
     })
 }
 
+/// How much of a pass's stretch (its segment, or the whole inter-row) a vehicle has worked,
+/// from where it is: a pass handed on part done is driven from its row end like any other, but
+/// only the stretch left counts as its work.
+#[derive(Debug, Clone)]
+pub struct PassProgress {
+    line: Vec<[f64; 2]>,
+    length_m: f64,
+    direction: Direction,
+    segment: Option<[f64; 2]>,
+}
+
+impl PassProgress {
+    pub fn new(
+        map: &VineyardMap,
+        inter_row: u32,
+        direction: Direction,
+        segment: Option<[f64; 2]>,
+    ) -> Result<Self, FieldError> {
+        let line = map.inter_row_line(inter_row, Direction::Forward)?;
+        Ok(Self {
+            length_m: length(&line),
+            line,
+            direction,
+            segment,
+        })
+    }
+
+    /// The fraction of the stretch worked with the vehicle at `here` (0 to 1).
+    pub fn at(&self, here: [f64; 2]) -> f64 {
+        let s = vigna_domain::polygon::project(&self.line, here).map_or(0.0, |(s, _)| s);
+        vigna_domain::task::stretch_progress(self.direction, self.segment, self.length_m, s)
+    }
+
+    /// The metres of work in the stretch.
+    pub fn work_m(&self) -> f64 {
+        let [s0, s1] = vigna_domain::task::pass_stretch(self.segment, self.length_m);
+        s1 - s0
+    }
+}
+
 /// The parcel's bounding box grown by `margin_m`.
 pub fn map_bounds(map: &VineyardMap, margin_m: f64) -> ([f64; 2], [f64; 2]) {
     let mut lo = [f64::INFINITY; 2];
@@ -524,5 +564,23 @@ mod tests {
         assert!(near(ends_at(&r.passes[1]), 0.0, 6.25));
         assert_eq!((r.work_done(1), r.work_done(2), r.work_done(3)), (1, 1, 2));
         assert!(ugv_route(&m, [-3.0, 2.0], 0.0, &[(7, fwd)], 1.2).is_err());
+    }
+
+    #[test]
+    fn a_pass_handed_on_counts_only_the_stretch_left() {
+        let m = map();
+        // inter-row 0 runs along y ≈ 1.25 from x = 0 to 30; the first 12 m were worked
+        let left = PassProgress::new(&m, 0, Direction::Forward, Some([12.0, 30.0])).unwrap();
+        assert!((left.work_m() - 18.0).abs() < 0.1);
+        assert_eq!(left.at([5.0, 1.25]), 0.0);
+        assert!((left.at([21.0, 1.3]) - 0.5).abs() < 0.02);
+        assert_eq!(left.at([30.0, 1.25]), 1.0);
+        // the same stretch driven the other way, and a whole pass
+        let back = PassProgress::new(&m, 0, Direction::Reverse, Some([0.0, 18.0])).unwrap();
+        assert_eq!(back.at([25.0, 1.25]), 0.0);
+        assert!((back.at([9.0, 1.25]) - 0.5).abs() < 0.02);
+        let whole = PassProgress::new(&m, 1, Direction::Reverse, None).unwrap();
+        assert!((whole.at([7.5, 3.75]) - 0.75).abs() < 0.02);
+        assert!(PassProgress::new(&m, 9, Direction::Forward, None).is_err());
     }
 }

@@ -40,6 +40,8 @@ pub struct AgentSetup {
     pub mean_wind_enu_mps: [f64; 3],
     /// Where each sortie's plots go (`ID-sortie-N.svg`), if anywhere.
     pub plot_dir: Option<std::path::PathBuf>,
+    /// Fault injection: inter-rows where this UGV's implement fails (see [`SortiePlan`]).
+    pub fail_in_inter_rows: Vec<u32>,
 }
 
 enum Event {
@@ -274,6 +276,7 @@ impl Agent {
                 .plot_dir
                 .as_ref()
                 .map(|d| d.join(format!("{}-sortie-{}.svg", self.setup.id, self.sorties))),
+            fail_in_inter_rows: self.setup.fail_in_inter_rows.clone(),
         };
         let (sink, reports) = tokio::sync::mpsc::unbounded_channel();
         match crate::sortie::start(plan, sink) {

@@ -134,6 +134,9 @@ pub struct SortiePlan {
     pub mean_wind_enu_mps: [f64; 3],
     /// Where to write the sortie's plots (SVG), if anywhere.
     pub plot: Option<std::path::PathBuf>,
+    /// Fault injection (UGV): the inter-rows where the vehicle's implement fails a third of
+    /// the way along a pass, which ends the sortie there with that pass failed.
+    pub fail_in_inter_rows: Vec<u32>,
 }
 
 /// Writes a sortie's plots; a failure is logged (plots are not worth stopping the vehicle).
@@ -257,10 +260,16 @@ impl Tracker<'_> {
                     figures: out.figures.clone(),
                 });
             } else {
-                let reason = out
+                let why = out
                     .failure
                     .clone()
                     .unwrap_or_else(|| "not completed by the sortie".into());
+                // the task the loop stopped in failed; the ones after it were never begun
+                let reason = if self.done == out.completed {
+                    why
+                } else {
+                    format!("not begun: the sortie stopped before it ({why})")
+                };
                 let _ = self.sink.send(SortieReport::Failed { task, reason });
             }
             self.done += 1;
@@ -400,15 +409,41 @@ fn survey(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEn
     })
 }
 
-fn pass_of(task: &Task) -> Result<(u32, Direction), String> {
+/// A pass task's inter-row and direction, and how to measure its progress on `map`.
+fn pass_of(
+    map: &VineyardMap,
+    task: &Task,
+) -> Result<((u32, Direction), field::PassProgress), String> {
     match task.kind {
         TaskKind::Pass {
             inter_row,
             direction,
+            segment,
             ..
-        } => Ok((inter_row, direction)),
+        } => {
+            let progress = field::PassProgress::new(map, inter_row, direction, segment)
+                .map_err(|e| format!("{}: {e}", task.id))?;
+            Ok(((inter_row, direction), progress))
+        }
         TaskKind::Survey { .. } => Err(format!("{} is a survey task, not a pass", task.id)),
     }
+}
+
+/// A sortie's passes (inter-row and direction each) and their progress measures, in order.
+type SortiePasses = (Vec<(u32, Direction)>, Vec<field::PassProgress>);
+
+/// The passes of a sortie: inter-row and direction each, and their progress measures.
+fn passes_of(map: &VineyardMap, tasks: &[Task]) -> Result<SortiePasses, String> {
+    let mut out = (
+        Vec::with_capacity(tasks.len()),
+        Vec::with_capacity(tasks.len()),
+    );
+    for t in tasks {
+        let (pass, progress) = pass_of(map, t)?;
+        out.0.push(pass);
+        out.1.push(progress);
+    }
+    Ok(out)
 }
 
 /// The UGV's passes: the steering law and wheel QP along the rows, RRT* + DWA in the turns.
@@ -418,10 +453,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     let map = &plan.map;
     let here = [plan.start.position.east, plan.start.position.north];
     let mut cfg = UgvConfig::default();
-    let mut tasks = Vec::with_capacity(plan.tasks.len());
-    for t in &plan.tasks {
-        tasks.push(pass_of(t)?);
-    }
+    let (tasks, measures) = passes_of(map, &plan.tasks)?;
     // transit legs where the vehicle starts mid-row or a pass starts in the other headland
     let route = field::ugv_route(
         map,
@@ -444,8 +476,20 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     let mut last = plan.start;
     let mut next_report = 0.0;
     let sink = tracker.sink;
+    let mut injected: Option<String> = None;
     let log = drive_passes_paced(world, passes, start, &cfg, plan.seed, &mut |st| {
         if !pace.wait_until(st.t) {
+            return false;
+        }
+        if let Phase::Row { pass } = st.phase
+            && let Some(k) = work(pass)
+            && plan.fail_in_inter_rows.contains(&tasks[k].0)
+            && measures[k].at([st.pose.x, st.pose.y]) >= 1.0 / 3.0
+        {
+            injected = Some(format!(
+                "injected fault: the implement failed a third of the way along inter-row {}",
+                tasks[k].0
+            ));
             return false;
         }
         tracker.done_up_to(route.work_done(st.passes_done));
@@ -457,8 +501,9 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
                 speed_mps: st.speed_mps,
                 battery: plan.start.battery,
             };
+            let at = [st.pose.x, st.pose.y];
             let in_row = match st.phase {
-                Phase::Row { pass } if work(pass).is_some() => st.progress,
+                Phase::Row { pass } => work(pass).map_or(0.0, |k| measures[k].at(at)),
                 _ => 0.0,
             };
             let overall = (route.work_done(st.passes_done) as f64 + in_row) / tasks.len() as f64;
@@ -469,7 +514,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
             match st.phase {
                 Phase::Row { pass } => {
                     if let Some(k) = work(pass) {
-                        tracker.progress(k, st.progress)
+                        tracker.progress(k, in_row)
                     }
                 }
                 Phase::Turn { to, .. } => {
@@ -496,6 +541,10 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     let done = route.work_done(log.passes_done);
     put("passes_done", done as f64);
     put("passes_total", tasks.len() as f64);
+    put(
+        "work_m",
+        measures.iter().take(done).map(|m| m.work_m()).sum(),
+    );
     put("transit_legs", route.transit_legs() as f64);
     put("distance_m", log.distance_m);
     put("cte_max_m", log.cte_max_m);
@@ -514,7 +563,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
         state: last,
         figures: f,
         completed: done,
-        failure: log.failure.clone(),
+        failure: injected.or_else(|| log.failure.clone()),
     })
 }
 
@@ -523,10 +572,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
 fn fly_passes(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd {
     use vigna_quadrotor::model::idx;
     let map = &plan.map;
-    let mut passes = Vec::new();
-    for t in &plan.tasks {
-        passes.push(pass_of(t)?);
-    }
+    let (passes, measures) = passes_of(map, &plan.tasks)?;
     let home = [plan.start.position.east, plan.start.position.north];
     let path = field::quad_path(map, &passes, home).map_err(|e| e.to_string())?;
     let footprints = field::row_footprints(map);
@@ -570,8 +616,7 @@ fn fly_passes(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> Sort
             if let Some(k) = windows.iter().position(|w| r.t < w.1)
                 && r.t >= windows[k].0
             {
-                let (a, b) = windows[k];
-                tracker.progress(k, (r.t - a) / (b - a).max(1e-9));
+                tracker.progress(k, measures[k].at([x[idx::X], x[idx::Y]]));
             }
         }
     }
@@ -588,6 +633,14 @@ fn fly_passes(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> Sort
     };
     put("passes_done", m.passes_done as f64);
     put("passes_total", m.passes_total as f64);
+    put(
+        "work_m",
+        measures
+            .iter()
+            .take(m.passes_done)
+            .map(|p| p.work_m())
+            .sum(),
+    );
     put("pos_dev_max_m", m.pos_dev_max_m);
     put("pos_dev_rms_m", m.pos_dev_rms_m);
     put("dev_max_pct", m.dev_max_pct);

@@ -84,20 +84,25 @@ fn failed(reports: &[SortieReport]) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn a_ugv_drives_two_passes_with_a_turn_between() {
-    let (_, map) = barolo_map();
+/// A UGV standing in the headland 2.5 m before inter-row 0, facing along it.
+fn before_inter_row_0(map: &VineyardMap) -> PlantState {
     let line = map.inter_row_line(0, Direction::Forward).unwrap();
     let (a, b) = (line[0], line[1]);
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     let l = dx.hypot(dy);
     let ground = map.terrain.height(a[0], a[1]).unwrap() - map.origin.alt_m;
-    let start = PlantState {
+    PlantState {
         position: Enu::new(a[0] - 2.5 * dx / l, a[1] - 2.5 * dy / l, ground),
         yaw_rad: dy.atan2(dx),
         speed_mps: 0.0,
         battery: 1.0,
-    };
+    }
+}
+
+#[test]
+fn a_ugv_drives_two_passes_with_a_turn_between() {
+    let (_, map) = barolo_map();
+    let start = before_inter_row_0(&map);
     let reports = run(SortiePlan {
         kind: VehicleKind::Ugv4ws,
         tasks: vec![pass(0, Direction::Forward), pass(1, Direction::Reverse)],
@@ -106,6 +111,7 @@ fn a_ugv_drives_two_passes_with_a_turn_between() {
         seed: 3,
         mean_wind_enu_mps: [0.0; 3],
         plot: None,
+        fail_in_inter_rows: vec![],
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
@@ -114,6 +120,58 @@ fn a_ugv_drives_two_passes_with_a_turn_between() {
     assert_eq!(f["collisions"], 0.0, "{f:?}");
     assert_eq!(f["limit_violations"], 0.0, "{f:?}");
     assert!(f["cte_max_m"] < 0.3, "{f:?}");
+}
+
+#[test]
+fn a_ugv_works_only_what_is_left_of_a_pass_and_stops_at_an_injected_fault() {
+    let (_, map) = barolo_map();
+    let start = before_inter_row_0(&map);
+    let length =
+        vigna_domain::polygon::polyline_length(&map.inter_row_line(0, Direction::Forward).unwrap());
+    // the first half of inter-row 0 was worked by a vehicle since lost
+    let mut rest = pass(0, Direction::Forward);
+    if let TaskKind::Pass { segment, .. } = &mut rest.kind {
+        *segment = Some([length / 2.0, length]);
+    }
+    let reports = run(SortiePlan {
+        kind: VehicleKind::Ugv4ws,
+        tasks: vec![
+            rest,
+            pass(1, Direction::Reverse),
+            pass(2, Direction::Forward),
+        ],
+        map: Arc::new(map),
+        start,
+        seed: 3,
+        mean_wind_enu_mps: [0.0; 3],
+        plot: None,
+        fail_in_inter_rows: vec![1],
+    });
+    let f = ended(&reports);
+    assert_eq!(done(&reports), ["pass-00"]);
+    // the half already worked is driven through with no progress; the rest counts
+    let progress: Vec<f32> = reports
+        .iter()
+        .filter_map(|r| match r {
+            SortieReport::Progress { task, progress } if task.as_str() == "pass-00" => {
+                Some(*progress)
+            }
+            _ => None,
+        })
+        .collect();
+    let zero = progress.iter().take_while(|&&p| p == 0.0).count();
+    assert!(zero > progress.len() / 3, "{zero} of {}", progress.len());
+    assert!(progress.iter().any(|&p| p > 0.9), "{progress:?}");
+    assert!((f["work_m"] - length / 2.0).abs() < 0.5, "{f:?}");
+    // the implement fault in inter-row 1 fails that pass; the next one was never begun
+    let failed = failed(&reports);
+    assert_eq!(failed.len(), 2, "{failed:?}");
+    assert!(
+        failed[0].starts_with("pass-01: injected fault"),
+        "{failed:?}"
+    );
+    assert!(failed[1].starts_with("pass-02: not begun"), "{failed:?}");
+    assert_eq!(f["collisions"], 0.0, "{f:?}");
 }
 
 #[test]
@@ -134,6 +192,7 @@ fn a_ugv_leaves_its_parking_spot_for_its_first_pass() {
         seed: 6,
         mean_wind_enu_mps: [0.0; 3],
         plot: None,
+        fail_in_inter_rows: vec![],
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
@@ -160,6 +219,7 @@ fn a_quadrotor_flies_two_passes_and_lands() {
         seed: 4,
         mean_wind_enu_mps: [0.0; 3],
         plot: Some(plots.path().join("quad.svg")),
+        fail_in_inter_rows: vec![],
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
@@ -211,6 +271,7 @@ fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
         seed: 5,
         mean_wind_enu_mps: [0.0; 3],
         plot: Some(plots.path().join("survey.svg")),
+        fail_in_inter_rows: vec![],
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");

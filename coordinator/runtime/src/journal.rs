@@ -58,6 +58,10 @@ pub enum Record {
     Started {
         at_ms: u64,
     },
+    /// A failed task reopened, to be given to another vehicle by the next assignment.
+    Reopened {
+        task: TaskId,
+    },
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -4,7 +4,8 @@
 
 use std::collections::BTreeMap;
 
-use vigna_domain::{AgentId, Task, TaskId};
+use vigna_domain::task::{Direction, pass_stretch, remaining_stretch};
+use vigna_domain::{AgentId, Task, TaskId, TaskKind, VineyardMap};
 use vigna_wire::messages::{EventBody, TaskAssignment, TaskCounts, TaskEntry, TaskState};
 
 /// What an applied event changed, for the log and the alerts.
@@ -37,6 +38,35 @@ pub struct Ledger {
     /// The next epoch to hand out; starts from the coordinator's start time so that a restarted
     /// coordinator's assignments still supersede its predecessor's.
     next_epoch: u64,
+    /// The length of each inter-row's forward line (m), for cutting a pass handed on part done.
+    pass_lengths: BTreeMap<u32, f64>,
+    /// The passes handed on part done, each cut to what was left: task, the stretch left and the
+    /// metres not done again.
+    resumed: Vec<Resumed>,
+    /// The vehicles each task failed on (a failed task is offered to another vehicle).
+    failed_on: BTreeMap<TaskId, std::collections::BTreeSet<AgentId>>,
+}
+
+/// The length of each inter-row's forward line in `map` (m), by inter-row.
+pub fn pass_lengths(map: &VineyardMap) -> BTreeMap<u32, f64> {
+    (0..map.inter_row_count())
+        .filter_map(|k| {
+            let line = map.inter_row_line(k, Direction::Forward).ok()?;
+            Some((k, vigna_domain::polygon::polyline_length(&line)))
+        })
+        .collect()
+}
+
+/// A pass handed on part done and cut to the stretch its last holder had not reported worked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resumed {
+    pub task: TaskId,
+    pub from: AgentId,
+    pub to: AgentId,
+    /// The stretch left, metres along the inter-row's forward line.
+    pub stretch: [f64; 2],
+    /// The metres of the pass's previous stretch the new holder does not work again.
+    pub skipped_m: f64,
 }
 
 impl Ledger {
@@ -48,7 +78,117 @@ impl Ledger {
             given_at: BTreeMap::new(),
             taken_from: BTreeMap::new(),
             next_epoch: first_epoch.max(1),
+            pass_lengths: BTreeMap::new(),
+            resumed: Vec::new(),
+            failed_on: BTreeMap::new(),
         }
+    }
+
+    /// The tasks that failed and have not been offered again, with the vehicles they failed on
+    /// (the last one included).
+    pub fn failed_tasks(&self) -> Vec<(TaskId, Vec<AgentId>)> {
+        self.entries
+            .iter()
+            .filter(|e| e.state == TaskState::Failed)
+            .map(|e| {
+                let mut on: Vec<AgentId> = self
+                    .failed_on
+                    .get(&e.task)
+                    .map(|s| s.iter().cloned().collect())
+                    .unwrap_or_default();
+                if let Some(a) = &e.agent
+                    && !on.contains(a)
+                {
+                    on.push(a.clone());
+                }
+                (e.task.clone(), on)
+            })
+            .collect()
+    }
+
+    /// Reopens failed task `id` to be offered to another vehicle: it stays with the vehicle it
+    /// failed on until the next assignment takes it away (which cuts it to what that vehicle's
+    /// reports left, as for a lost vehicle's pass). Returns whether it was failed.
+    pub fn reopen_failed(&mut self, id: &TaskId) -> bool {
+        let Some(e) = self.entries.iter_mut().find(|e| &e.task == id) else {
+            return false;
+        };
+        if e.state != TaskState::Failed {
+            return false;
+        }
+        if let Some(a) = &e.agent {
+            self.failed_on
+                .entry(id.clone())
+                .or_default()
+                .insert(a.clone());
+        }
+        e.state = TaskState::Running;
+        e.note = Some(format!(
+            "failed on {}, offered again: {}",
+            e.agent.as_ref().map_or("?", |a| a.as_str()),
+            e.note.as_deref().unwrap_or("no reason given")
+        ));
+        true
+    }
+
+    /// Whether `task` failed on `agent` once.
+    pub fn failed_on(&self, task: &TaskId, agent: &AgentId) -> bool {
+        self.failed_on.get(task).is_some_and(|s| s.contains(agent))
+    }
+
+    /// Learns the inter-rows' lengths (see [`pass_lengths`]) of the map the passes were made
+    /// from: a pass handed on part done is then cut to what is left of it. Without them a pass
+    /// is handed on whole.
+    pub fn set_pass_lengths(&mut self, lengths: BTreeMap<u32, f64>) {
+        self.pass_lengths = lengths;
+    }
+
+    /// The passes handed on part done, in the order it happened.
+    pub fn resumed(&self) -> &[Resumed] {
+        &self.resumed
+    }
+
+    /// Cuts pass `id` to what is left after `progress` of it, when its inter-row's length is
+    /// known and the progress leaves something behind.
+    fn cut_to_remainder(&mut self, id: &TaskId, progress: f32, from: &AgentId, to: &AgentId) {
+        let Some(task) = self.tasks.get_mut(id) else {
+            return;
+        };
+        let TaskKind::Pass {
+            inter_row,
+            direction,
+            segment,
+            ..
+        } = &mut task.kind
+        else {
+            return;
+        };
+        let Some(&length) = self.pass_lengths.get(inter_row) else {
+            return;
+        };
+        let before = pass_stretch(*segment, length);
+        let left = remaining_stretch(*direction, *segment, length, f64::from(progress));
+        let skipped_m = (before[1] - before[0]) - (left[1] - left[0]);
+        if skipped_m <= 0.0 {
+            return;
+        }
+        *segment = Some(left);
+        if let Some(e) = self.entries.iter_mut().find(|e| &e.task == id) {
+            e.note = Some(format!(
+                "handed on at {:.0} %: {:.0} to {:.0} m of {:.0} m left",
+                progress * 100.0,
+                left[0],
+                left[1],
+                length
+            ));
+        }
+        self.resumed.push(Resumed {
+            task: id.clone(),
+            from: from.clone(),
+            to: to.clone(),
+            stretch: left,
+            skipped_m,
+        });
     }
 
     /// Adds a task, pending. A task id already in the ledger is left as it is.
@@ -97,9 +237,10 @@ impl Ledger {
         let mut route = Vec::new();
         let mut kept = Vec::new();
         for id in ids {
-            let Some(task) = self.tasks.get(id).cloned() else {
+            if !self.tasks.contains_key(id) {
                 continue;
-            };
+            }
+            let mut handed_on = None;
             if let Some(e) = self.entries.iter_mut().find(|e| &e.task == id) {
                 if matches!(e.state, TaskState::Done | TaskState::Failed) {
                     continue;
@@ -109,6 +250,7 @@ impl Ledger {
                         .entry(id.clone())
                         .or_default()
                         .insert(from.clone());
+                    handed_on = Some((from.clone(), e.progress));
                     e.reassignments += 1;
                     e.progress = 0.0;
                     e.state = TaskState::Pending;
@@ -119,8 +261,16 @@ impl Ledger {
                     self.given_at.insert(id.clone(), epoch);
                 }
             }
+            // a pass handed on part done: the new holder works what its last report left
+            if let Some((from, progress)) = handed_on
+                && progress > 0.0
+            {
+                self.cut_to_remainder(id, progress, &from, agent);
+            }
             kept.push(id.clone());
-            route.push(task);
+            if let Some(task) = self.tasks.get(id) {
+                route.push(task.clone());
+            }
         }
         // tasks this agent had and no longer has go back to pending
         let before = self
@@ -273,8 +423,7 @@ impl Ledger {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use vigna_domain::TaskKind;
-    use vigna_domain::task::{Direction, Requirement, WorkKind};
+    use vigna_domain::task::{Requirement, WorkKind};
 
     fn pass(i: u32) -> Task {
         Task {
@@ -369,5 +518,134 @@ mod tests {
             l.apply(&id("ugv-1"), &new),
             Some(LedgerChange::Done { .. })
         ));
+    }
+
+    #[test]
+    fn a_pass_handed_on_part_done_is_cut_to_what_its_last_report_left() {
+        let mut l = Ledger::new(1);
+        l.set_pass_lengths([(0, 100.0), (1, 80.0)].into_iter().collect());
+        let mut reverse = pass(1);
+        if let TaskKind::Pass { direction, .. } = &mut reverse.kind {
+            *direction = Direction::Reverse;
+        }
+        l.add(pass(0), "pass 0".into());
+        l.add(reverse, "pass 1".into());
+        l.add(pass(2), "pass 2 (no length known)".into());
+        let ids: Vec<TaskId> = (0..3).map(|i| pass(i).id).collect();
+        let a = l.assign(&id("ugv-1"), &ids);
+        for (k, p) in [(0, 0.4), (1, 0.25), (2, 0.5)] {
+            l.apply(
+                &id("ugv-1"),
+                &EventBody::TaskProgress {
+                    task: ids[k].clone(),
+                    epoch: a.epoch,
+                    progress: p,
+                },
+            );
+        }
+        let b = l.assign(&id("ugv-2"), &ids);
+        let segment = |t: &Task| match t.kind {
+            TaskKind::Pass { segment, .. } => segment,
+            TaskKind::Survey { .. } => None,
+        };
+        // progress comes as f32 on the wire
+        let near = |got: Option<[f64; 2]>, want: [f64; 2]| {
+            got.is_some_and(|g| (g[0] - want[0]).abs() < 1e-4 && (g[1] - want[1]).abs() < 1e-4)
+        };
+        let cut: Vec<Option<[f64; 2]>> = b.route.iter().map(segment).collect();
+        assert!(near(cut[0], [40.0, 100.0]), "{cut:?}");
+        assert!(near(cut[1], [0.0, 60.0]), "{cut:?}");
+        assert_eq!(cut[2], None, "a pass of unknown length goes whole");
+        assert_eq!(l.resumed().len(), 2);
+        assert!((l.resumed()[0].skipped_m - 40.0).abs() < 1e-4);
+        assert!(
+            l.entry(&ids[0])
+                .unwrap()
+                .note
+                .as_deref()
+                .unwrap()
+                .contains("40 %")
+        );
+        // handed on again, from the new holder's progress on what it was given
+        l.apply(
+            &id("ugv-2"),
+            &EventBody::TaskProgress {
+                task: ids[0].clone(),
+                epoch: b.epoch,
+                progress: 0.5,
+            },
+        );
+        let c = l.assign(&id("quad-1"), &ids[..1]);
+        assert!(near(segment(&c.route[0]), [70.0, 100.0]));
+        // a task given back without progress stays as it is
+        let d = l.assign(&id("ugv-1"), &ids[..1]);
+        assert!(near(segment(&d.route[0]), [70.0, 100.0]));
+        assert_eq!(l.resumed().len(), 3);
+    }
+
+    #[test]
+    fn a_failed_pass_is_reopened_for_another_vehicle_from_where_it_failed() {
+        let mut l = Ledger::new(1);
+        l.set_pass_lengths([(0, 100.0)].into_iter().collect());
+        l.add(pass(0), "pass 0".into());
+        let t = pass(0).id;
+        let a = l.assign(&id("ugv-1"), std::slice::from_ref(&t));
+        for body in [
+            EventBody::TaskProgress {
+                task: t.clone(),
+                epoch: a.epoch,
+                progress: 0.3,
+            },
+            EventBody::TaskFailed {
+                task: t.clone(),
+                epoch: a.epoch,
+                reason: "implement failed".into(),
+            },
+        ] {
+            l.apply(&id("ugv-1"), &body);
+        }
+        assert_eq!(l.failed_tasks(), vec![(t.clone(), vec![id("ugv-1")])]);
+        // nothing to reopen but a failed task
+        assert!(!l.reopen_failed(&pass(7).id));
+        assert!(l.reopen_failed(&t));
+        assert!(!l.reopen_failed(&t), "reopened once");
+        assert!(l.failed_tasks().is_empty() && l.failed_on(&t, &id("ugv-1")));
+        assert!(
+            l.entry(&t)
+                .unwrap()
+                .note
+                .as_deref()
+                .unwrap()
+                .contains("implement failed")
+        );
+        let b = l.assign(&id("ugv-2"), std::slice::from_ref(&t));
+        match b.route[0].kind {
+            TaskKind::Pass { segment, .. } => {
+                let [s0, s1] = segment.unwrap();
+                assert!((s0 - 30.0).abs() < 1e-4 && s1 == 100.0);
+            }
+            TaskKind::Survey { .. } => unreachable!(),
+        }
+        assert!(l.was_taken_from(&t, &id("ugv-1")));
+        // a late report of ugv-1's is refused; ugv-2's completion is taken
+        let late = EventBody::TaskDone {
+            task: t.clone(),
+            epoch: a.epoch,
+            figures: BTreeMap::new(),
+        };
+        assert!(matches!(
+            l.apply(&id("ugv-1"), &late),
+            Some(LedgerChange::Stale(_))
+        ));
+        let done = EventBody::TaskDone {
+            task: t.clone(),
+            epoch: b.epoch,
+            figures: BTreeMap::new(),
+        };
+        assert!(matches!(
+            l.apply(&id("ugv-2"), &done),
+            Some(LedgerChange::Done { .. })
+        ));
+        assert_eq!(l.counts().done, 1);
     }
 }

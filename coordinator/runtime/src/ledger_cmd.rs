@@ -18,8 +18,15 @@ pub fn show(path: &Path, as_json: bool) -> anyhow::Result<()> {
     let mut refused = 0u64;
     let (mut events, mut restarts, mut routes) = (0u64, 0u64, 0u64);
     let mut phases = None;
+    let mut map = None;
     for (_, r) in &records {
         match r {
+            Record::Map(m) => map = Some(&m.map),
+            Record::FieldTasks(_) => {
+                if let Some(m) = map {
+                    ledger.set_pass_lengths(crate::ledger::pass_lengths(m));
+                }
+            }
             Record::TaskAdded { task, label } => ledger.add(task.clone(), label.clone()),
             Record::Assigned {
                 agent,
@@ -41,6 +48,9 @@ pub fn show(path: &Path, as_json: bool) -> anyhow::Result<()> {
                 }
             }
             Record::Started { .. } => restarts += 1,
+            Record::Reopened { task } => {
+                ledger.reopen_failed(task);
+            }
             Record::Mission(m) => phases = Some(m.clone()),
             _ => {}
         }
@@ -56,6 +66,11 @@ pub fn show(path: &Path, as_json: bool) -> anyhow::Result<()> {
                 "state": e.state,
                 "agent": e.agent,
                 "reassignments": e.reassignments,
+                "segment": ledger.task(&e.task).and_then(|t| match t.kind {
+                    vigna_domain::TaskKind::Pass { segment, .. } => segment,
+                    vigna_domain::TaskKind::Survey { .. } => None,
+                }),
+                "note": e.note,
                 "credited": credited.get(e.task.as_str()).copied().unwrap_or(0),
             })
         })
@@ -68,6 +83,7 @@ pub fn show(path: &Path, as_json: bool) -> anyhow::Result<()> {
             "routes": routes,
             "events_applied": events,
             "reports_refused": refused,
+            "passes_resumed": ledger.resumed().len(),
             "finished": phases.as_ref().is_some_and(|m| m.finished),
             "tasks": tasks,
         });
@@ -85,7 +101,7 @@ pub fn show(path: &Path, as_json: bool) -> anyhow::Result<()> {
         }
     );
     println!(
-        "{:<28} {:<10} {:<10} {:>6} {:>9}",
+        "{:<28} {:<10} {:<10} {:>6} {:>9}  note",
         "task", "state", "agent", "moved", "credited"
     );
     for e in ledger.entries() {
@@ -97,12 +113,13 @@ pub fn show(path: &Path, as_json: bool) -> anyhow::Result<()> {
             TaskState::Failed => "failed",
         };
         println!(
-            "{:<28} {:<10} {:<10} {:>6} {:>9}",
+            "{:<28} {:<10} {:<10} {:>6} {:>9}  {}",
             e.task.as_str(),
             state,
             e.agent.as_ref().map_or("-", |a| a.as_str()),
             e.reassignments,
-            credited.get(e.task.as_str()).copied().unwrap_or(0)
+            credited.get(e.task.as_str()).copied().unwrap_or(0),
+            e.note.as_deref().unwrap_or("")
         );
     }
     Ok(())

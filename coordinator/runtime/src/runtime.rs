@@ -24,7 +24,7 @@ use crate::config::FleetConfig;
 use crate::fleet::{FleetBook, PresenceChange};
 use crate::inbox::{Admission, Inbox};
 use crate::journal::{Journal, Record};
-use crate::ledger::{Ledger, LedgerChange};
+use crate::ledger::{self, Ledger, LedgerChange};
 use crate::map_phase::{BuiltMap, build_from_simulated_cloud};
 use crate::mission::{MAP_BUILD_SKIPPED, Mission};
 use crate::prior_map::prior_map;
@@ -140,6 +140,8 @@ struct Faults {
     events_stale: u64,
     /// Reports about tasks the agent no longer holds (reassigned, or under an old epoch).
     reports_refused: u64,
+    /// Failed passes given to another vehicle.
+    failed_offered_again: u32,
 }
 
 /// The survey phase under way: the task, who flies it, and the plan's figures.
@@ -396,7 +398,13 @@ impl State {
                     })
                 }
                 Record::TaskAdded { task, label } => self.ledger.add(task, label),
-                Record::FieldTasks(ids) => self.field_tasks = ids,
+                Record::FieldTasks(ids) => {
+                    // the passes were made from the newest map: hand-overs are cut by it
+                    if let Some(m) = self.maps.last() {
+                        self.ledger.set_pass_lengths(ledger::pass_lengths(&m.map));
+                    }
+                    self.field_tasks = ids;
+                }
                 Record::Assigned {
                     agent,
                     epoch,
@@ -418,6 +426,10 @@ impl State {
                     self.faults.lost.push((agent, at_ms, 0, reassigned));
                 }
                 Record::Started { .. } => self.faults.coordinator_restarts += 1,
+                Record::Reopened { task } => {
+                    self.ledger.reopen_failed(&task);
+                    self.faults.failed_offered_again += 1;
+                }
             }
         }
         // replaying pushed the records again: they are on disk already
@@ -605,6 +617,50 @@ impl State {
         self.mission.set_tasks(self.ledger.counts());
     }
 
+    /// A pass that failed on a vehicle goes to another capable vehicle online that it has not
+    /// failed on (the one with the least work), from where the failed vehicle's reports left
+    /// it. With no such vehicle it stays failed (and is tried again if one comes online while
+    /// the work lasts).
+    fn offer_failed_again(&mut self, now_ms: u64) {
+        if self.mission.phase_state(Phase::InField) != &PhaseState::Running {
+            return;
+        }
+        for (task, failed_on) in self.ledger.failed_tasks() {
+            if !self.field_tasks.contains(&task) {
+                continue;
+            }
+            let mut takers: Vec<Holder> = self
+                .pass_holders(None)
+                .into_iter()
+                .filter(|h| !failed_on.contains(&h.agent))
+                .collect();
+            let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
+            let fresh = |t: &TaskId, a: &AgentId| !self.ledger.was_taken_from(t, a);
+            if !share::hand_out(&mut takers, std::slice::from_ref(&task), need, fresh).is_empty() {
+                continue;
+            }
+            self.ledger.reopen_failed(&task);
+            self.journal.push(Record::Reopened { task: task.clone() });
+            self.give_changed_routes(&takers);
+            self.faults.failed_offered_again += 1;
+            let to = takers
+                .iter()
+                .find(|h| h.route.contains(&task))
+                .map_or("?".to_owned(), |h| h.agent.to_string());
+            let text = format!(
+                "{task} failed on {}: offered to {to}",
+                failed_on
+                    .iter()
+                    .map(|a| a.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            info!("{text}");
+            self.alert(now_ms, AlertLevel::Info, None, text);
+            self.mission.set_tasks(self.ledger.counts());
+        }
+    }
+
     /// A vehicle was lost: its unfinished passes go to the vehicles still online that can do
     /// them, each to the one with the least work left; a lost survey aircraft fails the survey.
     fn on_agent_lost(&mut self, lost: &AgentId, now_ms: u64) {
@@ -785,6 +841,7 @@ impl State {
                 battery: st.map_or(1.0, |s| f64::from(s.battery)),
             })
             .collect();
+        let lengths = ledger::pass_lengths(&map.map);
         match work::allocate_passes(&map.map, &vehicles, 7) {
             Ok((tasks, plan, figures)) => {
                 info!(
@@ -818,6 +875,7 @@ impl State {
                 self.field_tasks = tasks.iter().map(|t| t.id.clone()).collect();
                 self.journal
                     .push(Record::FieldTasks(self.field_tasks.clone()));
+                self.ledger.set_pass_lengths(lengths);
                 for v in &vehicles {
                     let route = work::route_of(&plan, &v.id);
                     if !route.is_empty() {
@@ -885,6 +943,15 @@ impl State {
             ),
             ("faults.events_gap_skipped", self.inbox.skipped as f64),
             ("faults.reports_refused", self.faults.reports_refused as f64),
+            (
+                "faults.failed_offered_again",
+                f64::from(self.faults.failed_offered_again),
+            ),
+            ("faults.tasks_resumed", self.ledger.resumed().len() as f64),
+            (
+                "faults.resumed_skipped_m",
+                self.ledger.resumed().iter().map(|r| r.skipped_m).sum(),
+            ),
             ("faults.garbage_dropped", {
                 let d = &self.book.dropped;
                 (d.status + d.events + d.other) as f64
@@ -922,6 +989,7 @@ impl State {
             self.rebalance_at_ms = None;
             self.rebalance(now_ms);
         }
+        self.offer_failed_again(now_ms);
         let timed_out = now_ms.saturating_sub(self.phase_started_ms) > self.phase_timeout_ms;
         match self.mission.status().phase {
             Some(Phase::MapBuild) => return,
