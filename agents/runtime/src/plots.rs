@@ -13,13 +13,24 @@ pub struct Series {
     pub color: RGBColor,
 }
 
-/// One chart: its lines, axis names, and whether x and y share a scale (a map view).
+/// One line of a 3-D panel: (east, north, up) points.
+pub struct Series3 {
+    pub name: String,
+    pub points: Vec<(f64, f64, f64)>,
+    pub color: RGBColor,
+}
+
+/// One chart: its lines, axis names, whether x and y share a scale (a map view), and the window
+/// to show (all the points when `None`). A panel with `series3` is a 3-D view of those instead.
+#[derive(Default)]
 pub struct Panel {
     pub title: String,
     pub x_desc: &'static str,
     pub y_desc: &'static str,
     pub series: Vec<Series>,
     pub equal_scale: bool,
+    pub window: Option<([f64; 2], [f64; 2])>,
+    pub series3: Vec<Series3>,
 }
 
 fn series(name: &str, color: RGBColor, points: impl IntoIterator<Item = (f64, f64)>) -> Series {
@@ -31,6 +42,158 @@ fn series(name: &str, color: RGBColor, points: impl IntoIterator<Item = (f64, f6
             .collect(),
         color,
     }
+}
+
+/// The part of a line inside the window `lo`–`hi`, each segment clipped to it (Liang–Barsky),
+/// broken by a NaN point wherever the line leaves the window, so an enlarged view shows the
+/// pieces that cross it and no false chords.
+fn clipped(
+    name: &str,
+    color: RGBColor,
+    points: impl IntoIterator<Item = (f64, f64)>,
+    (lo, hi): ([f64; 2], [f64; 2]),
+) -> Series {
+    let pts: Vec<(f64, f64)> = points
+        .into_iter()
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect();
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let same =
+        |a: (f64, f64), b: (f64, f64)| (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12;
+    for w in pts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
+        let mut visible = true;
+        for (p, q) in [
+            (-dx, a.0 - lo[0]),
+            (dx, hi[0] - a.0),
+            (-dy, a.1 - lo[1]),
+            (dy, hi[1] - a.1),
+        ] {
+            if p == 0.0 {
+                visible &= q >= 0.0;
+            } else if p < 0.0 {
+                t0 = t0.max(q / p);
+            } else {
+                t1 = t1.min(q / p);
+            }
+        }
+        if !visible || t0 > t1 {
+            continue;
+        }
+        let (c, d) = (
+            (a.0 + t0 * dx, a.1 + t0 * dy),
+            (a.0 + t1 * dx, a.1 + t1 * dy),
+        );
+        match out.last() {
+            Some(&last) if same(last, c) => {}
+            Some(_) => out.extend([(f64::NAN, f64::NAN), c]),
+            None => out.push(c),
+        }
+        out.push(d);
+    }
+    Series {
+        name: name.to_owned(),
+        points: out,
+        color,
+    }
+}
+
+fn series3(
+    name: &str,
+    color: RGBColor,
+    points: impl IntoIterator<Item = (f64, f64, f64)>,
+) -> Series3 {
+    Series3 {
+        name: name.to_owned(),
+        points: points
+            .into_iter()
+            .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
+            .collect(),
+        color,
+    }
+}
+
+/// A window around `points` grown by `margin` on every side, or `None` without points.
+fn window_around(
+    points: impl IntoIterator<Item = (f64, f64)>,
+    margin: f64,
+) -> Option<([f64; 2], [f64; 2])> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in points {
+        if p.0.is_finite() && p.1.is_finite() {
+            lo = [lo[0].min(p.0), lo[1].min(p.1)];
+            hi = [hi[0].max(p.0), hi[1].max(p.1)];
+        }
+    }
+    (lo[0] <= hi[0]).then(|| {
+        (
+            [lo[0] - margin, lo[1] - margin],
+            [hi[0] + margin, hi[1] + margin],
+        )
+    })
+}
+
+/// Draws a 3-D panel: east and north across, up as the vertical (each axis on its own scale,
+/// so heights are exaggerated).
+fn draw_3d<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    panel: &Panel,
+) -> Result<(), String> {
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
+    for p in panel.series3.iter().flat_map(|s| s.points.iter()) {
+        for (k, v) in [p.0, p.1, p.2].into_iter().enumerate() {
+            lo[k] = lo[k].min(v);
+            hi[k] = hi[k].max(v);
+        }
+    }
+    if lo[0] > hi[0] {
+        return Ok(());
+    }
+    for k in 0..3 {
+        let pad = ((hi[k] - lo[k]) * 0.05).max(1e-3);
+        lo[k] -= pad;
+        hi[k] += pad;
+    }
+    // plotters' 3-D y axis is the vertical one
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, ("sans-serif", 16))
+        .margin(8)
+        .build_cartesian_3d(lo[0]..hi[0], lo[2]..hi[2], lo[1]..hi[1])
+        .map_err(|e| err(&e))?;
+    chart.with_projection(|mut p| {
+        p.pitch = 0.45;
+        p.yaw = 0.6;
+        p.scale = 0.8;
+        p.into_matrix()
+    });
+    chart
+        .configure_axes()
+        .light_grid_style(BLACK.mix(0.1))
+        .max_light_lines(3)
+        .draw()
+        .map_err(|e| err(&e))?;
+    for s in &panel.series3 {
+        let color = s.color;
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().map(|&(e, n, u)| (e, u, n)),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| err(&e))?
+            .label(s.name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| err(&e))?;
+    Ok(())
 }
 
 const FLOWN: RGBColor = RGBColor(200, 40, 40);
@@ -50,13 +213,19 @@ pub fn write_panels(path: &Path, title: &str, panels: &[Panel]) -> Result<(), St
         .map_err(|e| err(&e))?;
     let areas = root.split_evenly((panels.len().max(1), 1));
     for (panel, area) in panels.iter().zip(areas.iter()) {
+        if !panel.series3.is_empty() {
+            draw_3d(area, panel).map_err(|e| err(&e))?;
+            continue;
+        }
         let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
-        for s in &panel.series {
-            for p in &s.points {
-                lo[0] = lo[0].min(p.0);
-                hi[0] = hi[0].max(p.0);
-                lo[1] = lo[1].min(p.1);
-                hi[1] = hi[1].max(p.1);
+        if let Some((wlo, whi)) = panel.window {
+            (lo, hi) = (wlo, whi);
+        } else {
+            for p in panel.series.iter().flat_map(|s| s.points.iter()) {
+                if p.0.is_finite() && p.1.is_finite() {
+                    lo = [lo[0].min(p.0), lo[1].min(p.1)];
+                    hi = [hi[0].max(p.0), hi[1].max(p.1)];
+                }
             }
         }
         if lo[0] > hi[0] {
@@ -94,16 +263,26 @@ pub fn write_panels(path: &Path, title: &str, panels: &[Panel]) -> Result<(), St
             .y_desc(panel.y_desc)
             .draw()
             .map_err(|e| err(&e))?;
+        let mut named = std::collections::BTreeSet::new();
         for s in &panel.series {
             let color = s.color;
-            chart
-                .draw_series(LineSeries::new(
-                    s.points.iter().copied(),
-                    color.stroke_width(2),
-                ))
-                .map_err(|e| err(&e))?
-                .label(s.name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+            // a line broken by NaN points is drawn piece by piece, labelled once per name
+            for piece in s.points.split(|p| !(p.0.is_finite() && p.1.is_finite())) {
+                if piece.is_empty() {
+                    continue;
+                }
+                let drawn = chart
+                    .draw_series(LineSeries::new(
+                        piece.iter().copied(),
+                        color.stroke_width(2),
+                    ))
+                    .map_err(|e| err(&e))?;
+                if named.insert(s.name.clone()) {
+                    drawn
+                        .label(s.name.clone())
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+                }
+            }
         }
         chart
             .configure_series_labels()
@@ -124,6 +303,22 @@ pub fn survey_panels(log: &vigna_fixedwing::FlightLog) -> Vec<Panel> {
     let c = &log.controls;
     vec![
         Panel {
+            title: "track (3-D, heights exaggerated): flown and waypoints".into(),
+            series3: vec![
+                series3(
+                    "waypoints",
+                    REFERENCE,
+                    log.waypoints.iter().map(|w| (w.east, w.north, w.up)),
+                ),
+                series3(
+                    "flown",
+                    FLOWN,
+                    t.iter().map(|s| (s.state.east, s.state.north, s.state.up)),
+                ),
+            ],
+            ..Panel::default()
+        },
+        Panel {
             title: "track (2-D): flown and waypoints".into(),
             x_desc: "east (m)",
             y_desc: "north (m)",
@@ -140,6 +335,7 @@ pub fn survey_panels(log: &vigna_fixedwing::FlightLog) -> Vec<Panel> {
                 ),
             ],
             equal_scale: true,
+            ..Panel::default()
         },
         Panel {
             title: "altitude".into(),
@@ -159,6 +355,7 @@ pub fn survey_panels(log: &vigna_fixedwing::FlightLog) -> Vec<Panel> {
                 ),
             ],
             equal_scale: false,
+            ..Panel::default()
         },
         Panel {
             title: "airspeed".into(),
@@ -177,6 +374,7 @@ pub fn survey_panels(log: &vigna_fixedwing::FlightLog) -> Vec<Panel> {
                 ),
             ],
             equal_scale: false,
+            ..Panel::default()
         },
         Panel {
             title: "commands".into(),
@@ -200,13 +398,18 @@ pub fn survey_panels(log: &vigna_fixedwing::FlightLog) -> Vec<Panel> {
                 ),
             ],
             equal_scale: false,
+            ..Panel::default()
         },
     ]
 }
 
 /// The UGV's drive: the track among the passes' lines, and steering and wheel-speed commands
 /// against what the vehicle actuated.
-pub fn drive_panels(log: &vigna_ugv::mission::DriveLog, lines: &[Vec<[f64; 2]>]) -> Vec<Panel> {
+pub fn drive_panels(
+    log: &vigna_ugv::mission::DriveLog,
+    lines: &[Vec<[f64; 2]>],
+    rows: &[Vec<[f64; 2]>],
+) -> Vec<Panel> {
     let mut track = vec![];
     for l in lines {
         track.push(series(
@@ -221,14 +424,62 @@ pub fn drive_panels(log: &vigna_ugv::mission::DriveLog, lines: &[Vec<[f64; 2]>])
         log.track.iter().map(|s| (s.pose.x, s.pose.y)),
     ));
     let c = &log.commands;
-    vec![
-        Panel {
-            title: "track over the passes".into(),
+    let mut panels = vec![Panel {
+        title: "track over the passes".into(),
+        x_desc: "east (m)",
+        y_desc: "north (m)",
+        series: track,
+        equal_scale: true,
+        ..Panel::default()
+    }];
+    // the first turn between two passes (else the first turn), enlarged
+    let turn = log
+        .turns
+        .iter()
+        .find(|t| t.to_pass > 0)
+        .or_else(|| log.turns.first());
+    if let Some(turn) = turn
+        && let Some(window) = window_around(turn.waypoints.iter().map(|p| (p.x, p.y)), 3.0)
+    {
+        let mut near = vec![];
+        for fp in rows {
+            near.push(clipped("canopy", CONTEXT, ring(fp), window));
+        }
+        for l in lines {
+            near.push(clipped(
+                "pass lines",
+                THIRD,
+                l.iter().map(|p| (p[0], p[1])),
+                window,
+            ));
+        }
+        near.push(series(
+            "RRT* nodes",
+            REFERENCE,
+            turn.waypoints.iter().map(|p| (p.x, p.y)),
+        ));
+        near.push(clipped(
+            "driven",
+            FLOWN,
+            log.track.iter().map(|s| (s.pose.x, s.pose.y)),
+            window,
+        ));
+        panels.push(Panel {
+            title: format!(
+                "turn into pass {} enlarged: RRT* nodes ({} cusps) and the {} reference driven",
+                turn.to_pass,
+                turn.cusps,
+                if turn.dwa_reference { "DWA" } else { "RRT*" }
+            ),
             x_desc: "east (m)",
             y_desc: "north (m)",
-            series: track,
+            series: near,
             equal_scale: true,
-        },
+            window: Some(window),
+            ..Panel::default()
+        });
+    }
+    panels.extend([
         Panel {
             title: "steering: commanded and actuated".into(),
             x_desc: "time (s)",
@@ -256,6 +507,7 @@ pub fn drive_panels(log: &vigna_ugv::mission::DriveLog, lines: &[Vec<[f64; 2]>])
                 ),
             ],
             equal_scale: false,
+            ..Panel::default()
         },
         Panel {
             title: "wheel speeds (front left, rear right): commanded and actuated".into(),
@@ -284,8 +536,19 @@ pub fn drive_panels(log: &vigna_ugv::mission::DriveLog, lines: &[Vec<[f64; 2]>])
                 ),
             ],
             equal_scale: false,
+            ..Panel::default()
         },
-    ]
+    ]);
+    panels
+}
+
+/// A closed ring of a polygon's points.
+fn ring(polygon: &[[f64; 2]]) -> Vec<(f64, f64)> {
+    let mut ring: Vec<(f64, f64)> = polygon.iter().map(|p| (p[0], p[1])).collect();
+    if let Some(&first) = ring.first() {
+        ring.push(first);
+    }
+    ring
 }
 
 /// The quadrotor's flight: the track against the reference, altitude over the terrain, and the
@@ -294,11 +557,7 @@ pub fn quad_panels(log: &vigna_quadrotor::FlightLog, rows: &[Vec<[f64; 2]>]) -> 
     let r = &log.rows;
     let mut top = vec![];
     for fp in rows {
-        let mut ring: Vec<(f64, f64)> = fp.iter().map(|p| (p[0], p[1])).collect();
-        if let Some(&first) = ring.first() {
-            ring.push(first);
-        }
-        top.push(series("canopy", CONTEXT, ring));
+        top.push(series("canopy", CONTEXT, ring(fp)));
     }
     top.push(series(
         "reference",
@@ -306,14 +565,65 @@ pub fn quad_panels(log: &vigna_quadrotor::FlightLog, rows: &[Vec<[f64; 2]>]) -> 
         r.iter().map(|s| (s.ref_p[0], s.ref_p[1])),
     ));
     top.push(series("flown", FLOWN, r.iter().map(|s| (s.x[0], s.x[1]))));
-    vec![
+    let mut panels = vec![
+        Panel {
+            title: "track (3-D, heights exaggerated): reference and flown".into(),
+            series3: vec![
+                series3(
+                    "reference",
+                    REFERENCE,
+                    r.iter().map(|s| (s.ref_p[0], s.ref_p[1], s.ref_p[2])),
+                ),
+                series3("flown", FLOWN, r.iter().map(|s| (s.x[0], s.x[1], s.x[2]))),
+            ],
+            ..Panel::default()
+        },
         Panel {
             title: "track (2-D) inside the rows".into(),
             x_desc: "east (m)",
             y_desc: "north (m)",
             series: top,
             equal_scale: true,
+            ..Panel::default()
         },
+    ];
+    // the first turn between two passes, enlarged
+    let w = &log.pass_windows;
+    if w.len() >= 2
+        && let Some(window) = window_around(
+            r.iter()
+                .filter(|s| s.t >= w[0].1 && s.t <= w[1].0)
+                .map(|s| (s.x[0], s.x[1])),
+            2.0,
+        )
+    {
+        let mut near = vec![];
+        for fp in rows {
+            near.push(clipped("canopy", CONTEXT, ring(fp), window));
+        }
+        near.push(clipped(
+            "reference",
+            REFERENCE,
+            r.iter().map(|s| (s.ref_p[0], s.ref_p[1])),
+            window,
+        ));
+        near.push(clipped(
+            "flown",
+            FLOWN,
+            r.iter().map(|s| (s.x[0], s.x[1])),
+            window,
+        ));
+        panels.push(Panel {
+            title: "the turn between the first two passes, enlarged".into(),
+            x_desc: "east (m)",
+            y_desc: "north (m)",
+            series: near,
+            equal_scale: true,
+            window: Some(window),
+            ..Panel::default()
+        });
+    }
+    panels.extend([
         Panel {
             title: "height: reference, flown and terrain".into(),
             x_desc: "time (s)",
@@ -324,6 +634,7 @@ pub fn quad_panels(log: &vigna_quadrotor::FlightLog, rows: &[Vec<[f64; 2]>]) -> 
                 series("terrain", CONTEXT, r.iter().map(|s| (s.t, s.ground_z))),
             ],
             equal_scale: false,
+            ..Panel::default()
         },
         Panel {
             title: "commands: total thrust (N) and body torques (N·m × 10)".into(),
@@ -348,8 +659,10 @@ pub fn quad_panels(log: &vigna_quadrotor::FlightLog, rows: &[Vec<[f64; 2]>]) -> 
                 ),
             ],
             equal_scale: false,
+            ..Panel::default()
         },
-    ]
+    ]);
+    panels
 }
 
 #[cfg(test)]
@@ -369,9 +682,68 @@ mod tests {
                 series("two", REFERENCE, [(0.0, 1.0), (1.0, f64::NAN), (2.0, 1.5)]),
             ],
             equal_scale: true,
+            ..Panel::default()
         }];
         write_panels(&path, "test", &panels).unwrap_or_else(|e| panic!("{e}"));
         let svg = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{e}"));
         assert!(svg.contains("one") && svg.contains("two") && svg.contains("<polyline"));
+    }
+
+    #[test]
+    fn an_enlarged_view_breaks_lines_where_they_leave_it_and_a_3d_panel_draws() {
+        let window = ([0.0, 0.0], [10.0, 10.0]);
+        // in from the left, out to the right, a stretch outside, back in from the right
+        let s = clipped(
+            "l",
+            FLOWN,
+            [
+                (-5.0, 5.0),
+                (1.0, 1.0),
+                (2.0, 2.0),
+                (20.0, 2.0),
+                (30.0, 2.0),
+                (5.0, 3.0),
+            ],
+            window,
+        );
+        let shown: Vec<String> = s
+            .points
+            .iter()
+            .map(|p| format!("{:.1},{:.1}", p.0, p.1))
+            .collect();
+        assert_eq!(
+            shown,
+            [
+                "0.0,1.7", "1.0,1.0", "2.0,2.0", "10.0,2.0", "NaN,NaN", "10.0,2.8", "5.0,3.0"
+            ]
+        );
+        // a long edge across the window with both ends outside is kept as its middle
+        let s = clipped("e", FLOWN, [(-50.0, 5.0), (50.0, 5.0)], window);
+        assert_eq!(s.points, [(0.0, 5.0), (10.0, 5.0)]);
+        assert_eq!(
+            window_around([(1.0, 2.0), (3.0, -1.0)], 1.0),
+            Some(([0.0, -2.0], [4.0, 3.0]))
+        );
+        assert_eq!(window_around([], 1.0), None);
+        let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+        let path = dir.path().join("p.svg");
+        let panels = vec![
+            Panel {
+                title: "3-D".into(),
+                series3: vec![series3("up", FLOWN, [(0.0, 0.0, 0.0), (1.0, 2.0, 3.0)])],
+                ..Panel::default()
+            },
+            Panel {
+                title: "enlarged".into(),
+                series: vec![s],
+                window: Some(window),
+                ..Panel::default()
+            },
+        ];
+        write_panels(&path, "test", &panels).unwrap_or_else(|e| panic!("{e}"));
+        let svg = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{e}"));
+        assert!(svg.contains("3-D") && svg.contains("enlarged"));
+        // the broken line is two polylines, the 3-D one a third
+        assert!(svg.matches("<polyline").count() >= 3, "{svg}");
     }
 }
