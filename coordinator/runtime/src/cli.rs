@@ -93,6 +93,11 @@ pub enum Command {
         #[command(subcommand)]
         which: SurveyCommand,
     },
+    /// Phase 2 on a point cloud of your own: vine rows, meshes, occupancy grid, as a map file.
+    Map {
+        #[command(subcommand)]
+        which: MapCommand,
+    },
     /// The coordinator's mission journal (the task ledger on disk).
     Ledger {
         #[command(subcommand)]
@@ -189,6 +194,18 @@ pub enum SurveyCommand {
     /// Plan the snake grid over the parcel from the camera, the overlaps and the terrain, and
     /// write it as a mission file.
     Plan(crate::survey_cmd::SurveyPlanArgs),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum MapCommand {
+    /// Build the map from a PLY, LAS, LAZ or XYZ/CSV cloud and write it as a map file.
+    Build(crate::map_cmd::MapBuildArgs),
+    /// Summarise a map file: rows, their spacing, lengths and orientation, the grid.
+    Show {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -438,6 +455,12 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
         Command::Survey {
             which: SurveyCommand::Plan(args),
         } => crate::survey_cmd::plan(args),
+        Command::Map {
+            which: MapCommand::Build(args),
+        } => crate::map_cmd::build(args),
+        Command::Map {
+            which: MapCommand::Show { file, json },
+        } => crate::map_cmd::show(&file, json),
         Command::Ledger {
             which: LedgerCommand::Show { file, json },
         } => crate::ledger_cmd::show(&file, json),

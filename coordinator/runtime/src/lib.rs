@@ -6,7 +6,7 @@
 //! crates ([`work`]), the prior map ([`prior_map`]), sharing work out again when vehicles are lost
 //! or come back ([`share`]). Thin runtimes over zenoh: the coordinator loop ([`runtime`]),
 //! `vigna status` ([`status_cmd`]), `vigna demo` ([`demo`]) and `vigna bench` ([`bench`]); the
-//! mission journal on disk ([`journal`]), child-process handling ([`procs`]) and SVG plots
+//! mission journal on disk ([`journal`]), `vigna map build/show` on files ([`map_cmd`]), child-process handling ([`procs`]) and SVG plots
 //! ([`plots`]).
 
 pub mod bench;
@@ -18,6 +18,7 @@ pub mod inbox;
 pub mod journal;
 pub mod ledger;
 pub mod ledger_cmd;
+pub mod map_cmd;
 pub mod map_phase;
 pub mod mission;
 pub mod plots;
