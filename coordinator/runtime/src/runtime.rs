@@ -918,6 +918,7 @@ impl State {
     }
 
     /// The `faults.*` figures: what went wrong and how the mission coped.
+    /// (An empty f64 sum is -0.0: the sums add 0.0 so that the report says 0.)
     fn fault_figures(&self) -> BTreeMap<String, f64> {
         let l = &self.faults.lost;
         let silent_max = l.iter().map(|x| x.2).max().unwrap_or(0) as f64;
@@ -925,7 +926,7 @@ impl State {
             ("faults.vehicles_lost", l.len() as f64),
             (
                 "faults.tasks_reassigned",
-                l.iter().map(|x| f64::from(x.3)).sum(),
+                l.iter().map(|x| f64::from(x.3)).sum::<f64>() + 0.0,
             ),
             ("faults.silent_before_detection_ms_max", silent_max),
             ("faults.vehicles_rejoined", f64::from(self.faults.rejoined)),
@@ -950,7 +951,12 @@ impl State {
             ("faults.tasks_resumed", self.ledger.resumed().len() as f64),
             (
                 "faults.resumed_skipped_m",
-                self.ledger.resumed().iter().map(|r| r.skipped_m).sum(),
+                self.ledger
+                    .resumed()
+                    .iter()
+                    .map(|r| r.skipped_m)
+                    .sum::<f64>()
+                    + 0.0,
             ),
             ("faults.garbage_dropped", {
                 let d = &self.book.dropped;
