@@ -143,6 +143,14 @@ impl Ledger {
         self.pass_lengths = lengths;
     }
 
+    /// The length of the inter-row of pass `id` (m), when it is a pass and the length is known.
+    pub fn pass_length(&self, id: &TaskId) -> Option<f64> {
+        match self.tasks.get(id)?.kind {
+            TaskKind::Pass { inter_row, .. } => self.pass_lengths.get(&inter_row).copied(),
+            TaskKind::Survey { .. } => None,
+        }
+    }
+
     /// The passes handed on part done, in the order it happened.
     pub fn resumed(&self) -> &[Resumed] {
         &self.resumed

@@ -549,12 +549,36 @@ impl State {
             .filter(|(id, kind, _)| {
                 Some(id) != except && matches!(kind, VehicleKind::Ugv4ws | VehicleKind::Quadrotor)
             })
-            .map(|(id, kind, _)| Holder {
+            .map(|(id, kind, status)| Holder {
                 route: self.ledger.open_tasks_of(&id),
                 agent: id,
                 kind,
+                endurance_s: match (status, work::field_speed_endurance(kind)) {
+                    (Some(st), Some((_, full))) => f64::from(st.battery).clamp(0.0, 1.0) * full,
+                    _ => f64::INFINITY,
+                },
             })
             .collect()
+    }
+
+    /// The estimated seconds a task takes a vehicle of a kind (a pass of unknown length counts
+    /// as a 100 m row).
+    fn work_s(&self) -> impl Fn(&TaskId, VehicleKind) -> f64 + '_ {
+        |t, kind| work::pass_work_s(self.ledger.pass_length(t).unwrap_or(100.0), kind)
+    }
+
+    /// Alerts for tasks given to a vehicle without the endurance for them.
+    fn alert_beyond_endurance(&mut self, now_ms: u64, given: &[(TaskId, AgentId)]) {
+        for (task, agent) in given {
+            self.alert(
+                now_ms,
+                AlertLevel::Warning,
+                Some(agent),
+                format!(
+                    "{task} given to {agent} beyond its endurance left: no vehicle online has enough"
+                ),
+            );
+        }
     }
 
     /// Gives the holders whose routes changed their new routes.
@@ -595,7 +619,8 @@ impl State {
         let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
         // work goes back to a vehicle it was taken from only when nobody else can take it
         let fresh = |t: &TaskId, a: &AgentId| !self.ledger.was_taken_from(t, a);
-        let left = share::hand_out(&mut holders, &waiting, need, fresh);
+        let shared = share::hand_out(&mut holders, &waiting, need, fresh, self.work_s());
+        let (left, beyond) = (shared.left, shared.beyond_endurance);
         let not_started = |t: &TaskId| {
             self.ledger
                 .entry(t)
@@ -606,6 +631,7 @@ impl State {
         if moved == 0 {
             return;
         }
+        self.alert_beyond_endurance(now_ms, &beyond);
         self.give_changed_routes(&holders);
         self.reassigned += moved as u64;
         let text = format!(
@@ -636,9 +662,17 @@ impl State {
                 .collect();
             let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
             let fresh = |t: &TaskId, a: &AgentId| !self.ledger.was_taken_from(t, a);
-            if !share::hand_out(&mut takers, std::slice::from_ref(&task), need, fresh).is_empty() {
+            let shared = share::hand_out(
+                &mut takers,
+                std::slice::from_ref(&task),
+                need,
+                fresh,
+                self.work_s(),
+            );
+            if !shared.left.is_empty() {
                 continue;
             }
+            self.alert_beyond_endurance(now_ms, &shared.beyond_endurance);
             self.ledger.reopen_failed(&task);
             self.journal.push(Record::Reopened { task: task.clone() });
             self.give_changed_routes(&takers);
@@ -694,7 +728,9 @@ impl State {
         }
         // each task to the capable vehicle with the least work left
         let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
-        let waiting = share::hand_out(&mut takers, &open, need, |_, _| true);
+        let shared = share::hand_out(&mut takers, &open, need, |_, _| true, self.work_s());
+        self.alert_beyond_endurance(now_ms, &shared.beyond_endurance);
+        let waiting = shared.left;
         if !waiting.is_empty() {
             self.alert(
                 now_ms,

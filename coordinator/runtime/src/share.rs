@@ -2,18 +2,28 @@
 //! the routes of the vehicles online and applies what comes back.
 //!
 //! The full allocation (`vigna_alloc`) plans the whole mission at the start; these are the
-//! quick repairs in between: each waiting task to the capable vehicle with the least work left,
-//! and the tails of long routes moved to short ones.
+//! quick repairs in between: each waiting task to the capable vehicle with the least work left
+//! (in estimated seconds) that still has the endurance for it, and the tails of long routes
+//! moved to short ones.
 
 use vigna_domain::task::Requirement;
 use vigna_domain::{AgentId, TaskId, VehicleKind};
 
-/// A vehicle online that can take passes, with its open tasks in route order.
+/// A vehicle online that can take passes, with its open tasks in route order and the working
+/// time its battery has left (`f64::INFINITY` when unknown).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Holder {
     pub agent: AgentId,
     pub kind: VehicleKind,
     pub route: Vec<TaskId>,
+    pub endurance_s: f64,
+}
+
+impl Holder {
+    /// The estimated seconds of work in its route.
+    pub fn load_s(&self, work_s: &impl Fn(&TaskId, VehicleKind) -> f64) -> f64 {
+        self.route.iter().map(|t| work_s(t, self.kind)).sum()
+    }
 }
 
 /// Whether a vehicle of `kind` may do a task with requirement `need`.
@@ -25,33 +35,58 @@ pub fn capable(need: Option<Requirement>, kind: VehicleKind) -> bool {
     }
 }
 
-/// Appends each of `waiting` to the route of the capable holder with the fewest open tasks,
-/// among those `preferred` says yes to if there are any, else among all capable ones. Returns
-/// the tasks no holder can take.
+/// What [`hand_out`] could not place well.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct HandOut {
+    /// Tasks no holder can do (no capable vehicle online).
+    pub left: Vec<TaskId>,
+    /// Tasks given to a vehicle whose endurance does not cover them, because none online had
+    /// it: reported, not dropped (its battery has to be swapped, or the task waits for it).
+    pub beyond_endurance: Vec<(TaskId, AgentId)>,
+}
+
+/// Appends each of `waiting` to the route of the capable holder with the least work (seconds,
+/// by `work_s`) among those with the endurance left for it, preferring those `preferred` says
+/// yes to; when no capable holder has the endurance, to the least loaded capable one anyway
+/// (listed in [`HandOut::beyond_endurance`]).
 pub fn hand_out(
     holders: &mut [Holder],
     waiting: &[TaskId],
     need: impl Fn(&TaskId) -> Option<Requirement>,
     preferred: impl Fn(&TaskId, &AgentId) -> bool,
-) -> Vec<TaskId> {
-    let mut left = Vec::new();
+    work_s: impl Fn(&TaskId, VehicleKind) -> f64,
+) -> HandOut {
+    let mut out = HandOut::default();
     for task in waiting {
         let n = need(task);
-        let pick = |only_preferred: bool| {
+        let pick = |only_preferred: bool, must_fit: bool| {
             holders
                 .iter()
                 .enumerate()
                 .filter(|(_, h)| capable(n, h.kind))
                 .filter(|(_, h)| !only_preferred || preferred(task, &h.agent))
-                .min_by_key(|(_, h)| h.route.len())
-                .map(|(k, _)| k)
+                .map(|(k, h)| (k, h.load_s(&work_s), work_s(task, h.kind), h.endurance_s))
+                .filter(|&(_, load, w, endurance)| !must_fit || load + w <= endurance)
+                .min_by(|a, b| (a.1 + a.2).total_cmp(&(b.1 + b.2)))
+                .map(|(k, ..)| k)
         };
-        match pick(true).or_else(|| pick(false)) {
-            Some(k) => holders[k].route.push(task.clone()),
-            None => left.push(task.clone()),
+        let fits = pick(true, true).or_else(|| pick(false, true));
+        match fits.map(|k| (k, true)).or_else(|| {
+            pick(true, false)
+                .or_else(|| pick(false, false))
+                .map(|k| (k, false))
+        }) {
+            Some((k, fit)) => {
+                holders[k].route.push(task.clone());
+                if !fit {
+                    out.beyond_endurance
+                        .push((task.clone(), holders[k].agent.clone()));
+                }
+            }
+            None => out.left.push(task.clone()),
         }
     }
-    left
+    out
 }
 
 /// Evens the routes out: while the longest route has a task that can go to a capable holder
@@ -110,7 +145,13 @@ mod tests {
             agent: AgentId::new(id).unwrap(),
             kind,
             route: tasks.iter().map(|t| TaskId::new(*t).unwrap()).collect(),
+            endurance_s: f64::INFINITY,
         }
+    }
+
+    /// Every task takes one second: the least work is the fewest tasks.
+    fn one(_: &TaskId, _: VehicleKind) -> f64 {
+        1.0
     }
 
     fn ids(h: &Holder) -> Vec<&str> {
@@ -135,13 +176,13 @@ mod tests {
             .iter()
             .map(|t| TaskId::new(*t).unwrap())
             .collect();
-        let left = hand_out(&mut hs, &waiting, need, |_, _| true);
+        let left = hand_out(&mut hs, &waiting, need, |_, _| true, one).left;
         assert!(left.is_empty());
         assert_eq!(ids(&hs[0]), ["e1", "e2", "g1"]);
         assert_eq!(ids(&hs[1]), ["e3", "a1", "e4"]);
         // a UGV-only task with no UGV online is handed back
         let mut quads = vec![holder("quad-1", VehicleKind::Quadrotor, &[])];
-        let left = hand_out(&mut quads, &waiting[..1], need, |_, _| true);
+        let left = hand_out(&mut quads, &waiting[..1], need, |_, _| true, one).left;
         assert_eq!(left, waiting[..1].to_vec());
         // a vehicle not preferred for a task gets it only when no other capable one is online
         let mut hs = vec![
@@ -149,10 +190,47 @@ mod tests {
             holder("ugv-2", VehicleKind::Ugv4ws, &["e1", "e2", "e3"]),
         ];
         let not_ugv1 = |_: &TaskId, a: &AgentId| a.as_str() != "ugv-1";
-        hand_out(&mut hs, &waiting[..1], need, not_ugv1);
+        hand_out(&mut hs, &waiting[..1], need, not_ugv1, one);
         assert_eq!(ids(&hs[1]), ["e1", "e2", "e3", "g1"]);
-        hand_out(&mut hs[..1], &waiting[..1], need, not_ugv1);
+        hand_out(&mut hs[..1], &waiting[..1], need, not_ugv1, one);
         assert_eq!(ids(&hs[0]), ["g1"]);
+    }
+
+    #[test]
+    fn work_goes_by_time_and_endurance() {
+        // a quadrotor does a pass in 40 s, a UGV in 120 s
+        let secs = |_: &TaskId, k: VehicleKind| {
+            if k == VehicleKind::Ugv4ws {
+                120.0
+            } else {
+                40.0
+            }
+        };
+        let mut hs = vec![
+            holder("ugv-1", VehicleKind::Ugv4ws, &[]),
+            holder("quad-1", VehicleKind::Quadrotor, &["e1", "e2"]),
+        ];
+        hs[1].endurance_s = 170.0;
+        let waiting: Vec<TaskId> = ["e3", "e4", "e5", "e6"]
+            .iter()
+            .map(|t| TaskId::new(*t).unwrap())
+            .collect();
+        let out = hand_out(&mut hs, &waiting, need, |_, _| true, secs);
+        // each to whoever would finish it first: e3 ties at 120 s (the first holder wins), e4
+        // and e5 to the quad (120 s, 160 s); e6 would take the quad to 200 s, past its 170 s
+        assert_eq!(out, HandOut::default());
+        assert_eq!(ids(&hs[0]), ["e3", "e6"]);
+        assert_eq!(ids(&hs[1]), ["e1", "e2", "e4", "e5"]);
+        assert!(hs[1].load_s(&secs) <= 170.0);
+        // nobody has the endurance: the task still goes somewhere, and is reported
+        let mut tired = vec![holder("quad-2", VehicleKind::Quadrotor, &[])];
+        tired[0].endurance_s = 10.0;
+        let out = hand_out(&mut tired, &waiting[..1], need, |_, _| true, secs);
+        assert_eq!(
+            out.beyond_endurance,
+            vec![(waiting[0].clone(), tired[0].agent.clone())]
+        );
+        assert_eq!(ids(&tired[0]), ["e3"]);
     }
 
     #[test]

@@ -138,6 +138,27 @@ pub fn capture_overlaps(
     out
 }
 
+/// An in-field vehicle's working speed along the rows (m/s) and its endurance on a full
+/// battery (s): DiSAFA about 1 m/s and 8 h, Q4T 3 m/s and 20 min. `None` for the fixed-wing.
+pub fn field_speed_endurance(kind: VehicleKind) -> Option<(f64, f64)> {
+    match kind {
+        VehicleKind::Ugv4ws => Some((1.0, 8.0 * 3600.0)),
+        VehicleKind::Quadrotor => Some((3.0, 20.0 * 60.0)),
+        VehicleKind::FixedWing => None,
+    }
+}
+
+/// The estimated seconds a pass of `length_m` takes a vehicle of `kind`: the row at its working
+/// speed and the turn into it (a minute for the UGV's planned manoeuvre, 15 s for the
+/// quadrotor's headland leg). Infinite for a vehicle that does no passes.
+pub fn pass_work_s(length_m: f64, kind: VehicleKind) -> f64 {
+    match (field_speed_endurance(kind), kind) {
+        (Some((speed, _)), VehicleKind::Ugv4ws) => length_m / speed + 60.0,
+        (Some((speed, _)), _) => length_m / speed + 15.0,
+        (None, _) => f64::INFINITY,
+    }
+}
+
 /// One in-field vehicle as the allocator sees it.
 #[derive(Debug, Clone)]
 pub struct FieldVehicle {
@@ -200,11 +221,10 @@ pub fn allocate_passes(
     let alloc_vehicles: Vec<vigna_alloc::Vehicle> = vehicles
         .iter()
         .filter_map(|v| {
-            let (kind, speed, endurance) = match v.kind {
-                // DiSAFA: about 1 m/s along the rows, 8 h; Q4T: 3 m/s in the rows, 20 min
-                VehicleKind::Ugv4ws => (vigna_alloc::VehicleKind::Ugv, 1.0, 8.0 * 3600.0),
-                VehicleKind::Quadrotor => (vigna_alloc::VehicleKind::Quadrotor, 3.0, 20.0 * 60.0),
-                VehicleKind::FixedWing => return None,
+            let (speed, endurance) = field_speed_endurance(v.kind)?;
+            let kind = match v.kind {
+                VehicleKind::Ugv4ws => vigna_alloc::VehicleKind::Ugv,
+                _ => vigna_alloc::VehicleKind::Quadrotor,
             };
             Some(vigna_alloc::Vehicle {
                 id: v.id.as_str().to_owned(),
