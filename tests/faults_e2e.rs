@@ -9,7 +9,7 @@ mod harness;
 
 use std::time::Duration;
 
-use harness::{Harness, agent};
+use harness::{Harness, agent, alert_texts};
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
@@ -114,12 +114,7 @@ fn passes_that_fail_on_one_vehicle_are_done_by_another() {
     });
     let (s, ledger) = mission_completes_exactly_once(&mut h, Duration::from_secs(400));
     assert!(figure(&s, "faults.failed_offered_again") >= 1.0);
-    let alerts: Vec<&str> = s["alerts"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|a| a["text"].as_str())
-        .collect();
+    let alerts = alert_texts(&s);
     assert!(
         alerts
             .iter()

@@ -6,7 +6,7 @@ mod harness;
 
 use std::time::Duration;
 
-use harness::Harness;
+use harness::{Harness, alert_texts};
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
@@ -142,12 +142,7 @@ fn a_lost_ugv_s_passes_go_to_the_others_and_the_mission_ends() {
     let f = &field["figures"];
     assert!(num(f, "reassigned") >= 1.0, "{f}");
     assert_eq!(num(f, "passes_done"), num(f, "passes"), "{f}");
-    let alerts: Vec<&str> = s["alerts"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|a| a["text"].as_str())
-        .collect();
+    let alerts = alert_texts(&s);
     assert!(
         alerts.iter().any(|t| t.contains("ugv-1 lost")),
         "{alerts:?}"

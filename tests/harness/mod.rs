@@ -443,6 +443,16 @@ pub async fn client_session(endpoint: &str) -> zenoh::Session {
 }
 
 /// The entry of agent `id` in a status JSON.
+/// The texts of the alerts in a fleet status.
+pub fn alert_texts(status: &Value) -> Vec<&str> {
+    status["alerts"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|a| a["text"].as_str())
+        .collect()
+}
+
 pub fn agent<'a>(status: &'a Value, id: &str) -> Option<&'a Value> {
     status["agents"]
         .as_array()?

@@ -184,16 +184,27 @@ fn draw_3d<DB: DrawingBackend>(
             ))
             .map_err(|e| err(&e))?
             .label(s.name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+            .legend(legend_mark(color));
     }
+    draw_legend(&mut chart)
+}
+
+/// A legend entry: a short line in the series' colour.
+fn legend_mark(color: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color)
+}
+
+/// The series' legend, top right, for 2-D and 3-D charts alike.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), String> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .position(SeriesLabelPosition::UpperRight)
         .draw()
-        .map_err(|e| err(&e))?;
-    Ok(())
+        .map_err(|e| e.to_string())
 }
 
 const FLOWN: RGBColor = RGBColor(200, 40, 40);
@@ -278,19 +289,11 @@ pub fn write_panels(path: &Path, title: &str, panels: &[Panel]) -> Result<(), St
                     ))
                     .map_err(|e| err(&e))?;
                 if named.insert(s.name.clone()) {
-                    drawn
-                        .label(s.name.clone())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+                    drawn.label(s.name.clone()).legend(legend_mark(color));
                 }
             }
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(|e| err(&e))?;
+        draw_legend(&mut chart).map_err(|e| err(&e))?;
     }
     root.present().map_err(|e| err(&e))?;
     Ok(())
