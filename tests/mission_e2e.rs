@@ -42,13 +42,18 @@ fn the_demo_runs_every_phase_within_the_targets() {
     assert!(num(survey, "captures") >= 50.0, "{survey}");
     assert!((num(survey, "agl_m") - 150.0).abs() <= 10.0, "{survey}");
     assert!(num(survey, "speed_max_mps") <= 15.0, "{survey}");
-    // the paper's ±10 % holds for altitude and heading; on Barolo's 13 % slopes the airspeed
-    // peaks a little above it in the climbing cross-overs (see issue 3's note)
+    // the paper's ±10 % for every state under 1 m/s turbulence, no actuator demand beyond its
+    // band, and the 85 % front overlap (the demo's flight is seeded: it gives the same figures
+    // every run; measured 6.5 %, 0 and 85.4 %)
     assert!(num(survey, "max_dev_altitude_pct") <= 10.0, "{survey}");
     assert!(num(survey, "max_dev_heading_pct") <= 10.0, "{survey}");
-    assert!(num(survey, "max_dev_pct") <= 15.0, "{survey}");
+    assert!(num(survey, "max_dev_pct") <= 10.0, "{survey}");
     assert_eq!(num(survey, "constraint_violations"), 0.0, "{survey}");
-    assert!(num(survey, "side_overlap_min_pct") >= 60.0, "{survey}");
+    assert!(num(survey, "front_overlap_min_pct") >= 85.0, "{survey}");
+    // side overlap as measured between the footprints of neighbouring transects: the 70 %
+    // planned less the cross-track error and the roll of a body-fixed camera (measured 60.6 %)
+    assert!(num(survey, "side_overlap_min_pct") >= 55.0, "{survey}");
+    assert!(num(survey, "cross_track_max_m") <= 25.0, "{survey}");
     let map = &report["map"];
     assert_eq!(map["state"], "done", "{map}");
     assert_eq!(num(map, "rows_detected"), 16.0, "{map}");

@@ -424,6 +424,48 @@ impl FlightController {
     }
 }
 
+/// The steepest climb (and descent) gradient, rise over horizontal distance, that the nominal
+/// MPC can follow at V_ref, straight or in a planned survey turn
+/// ([`GuidanceConfig::survey_turn_radius_m`]): the flight-path angle whose trim throttle stays
+/// inside 90 % of the tightened throttle band, where [`FlightController`] projects its targets.
+/// A survey plan whose altitude profile is no steeper than this is flown without the altitude
+/// lagging behind a climb the band cannot power.
+pub fn climb_gradient_limit(cfg: &ControllerConfig) -> Result<f64, ControlError> {
+    let trim0 = trim(&cfg.airframe, cfg.trim_airspeed_mps)?;
+    let design = design_tube(cfg, &trim0)?;
+    let band = 0.9 * design.figures.input_bands_tightened[0];
+    let v_ref = cfg.guidance.airspeed_mps;
+    // the climbs of a survey happen in its turns: hold the gradient in straight flight and in
+    // a planned survey turn
+    let turn_rate = v_ref / cfg.guidance.survey_turn_radius_m();
+    let holds = |gamma: f64| {
+        [gamma, -gamma].iter().all(|&g| {
+            [0.0, turn_rate].iter().all(|&r| {
+                trim_general(&cfg.airframe, v_ref, g, r)
+                    .is_ok_and(|t| (t.actuators.throttle - trim0.actuators.throttle).abs() <= band)
+            })
+        })
+    };
+    let (mut lo, mut hi) = (0.0, cfg.max_gamma_rad);
+    if holds(hi) {
+        return Ok(hi.tan());
+    }
+    if !holds(lo) {
+        return Err(ControlError::BadConfig(
+            "level flight at V_ref needs a throttle outside the tightened band",
+        ));
+    }
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if holds(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Ok(lo.tan())
+}
+
 /// The offline tube design for a controller configuration (exposed for the benchmark).
 pub fn design_tube(cfg: &ControllerConfig, trim0: &Trim) -> Result<TubeDesign, ControlError> {
     let lm = linearise(&cfg.airframe, trim0, cfg.control_dt_s)?;

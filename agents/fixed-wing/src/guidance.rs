@@ -14,7 +14,9 @@
 //!    distance to WP_{i+1}) the guidance is again in the approach phase for WP_{i+1}.
 //!
 //! Altitude: h_ref = (H_{i+1} − H_i)/‖WP_{i+1} − WP_i‖ · d(t) + H_i with d(t) the horizontal
-//! distance of the aircraft from WP_i (eqs. 6–7), d clamped to the leg length.
+//! distance of the aircraft from WP_i (eqs. 6–7), measured along the leg (the projection on
+//! it: the same on the line, and off it the reference does not run ahead by the offset),
+//! clamped to the leg length.
 //!
 //! Our readings where the paper is not explicit (all configurable):
 //! - eq. 1 divides by N_{i+1} − N_i (m of eq. 2 is infinite on east–west legs); we use the
@@ -24,9 +26,16 @@
 //!   fraction of the leg length) while ε_r is in metres: the bound used is
 //!   `max(cte_floor_m, ε_max · cte_scale_m)`, i.e. a tolerance of `cte_scale_m` at the start of
 //!   a leg shrinking towards `cte_floor_m` at its end;
-//! - R_acc at an inner waypoint is the tangent-arc distance R_turn tan(Δψ/2) for the heading
-//!   change Δψ there, R_turn = V²/(g tan φ_max), clamped to [`acceptance_min_m`,
-//!   `acceptance_max_m`]; the last waypoint uses `acceptance_min_m`;
+//! - R_acc at an inner waypoint is the tangent-arc distance R tan(Δψ/2) for the heading change
+//!   Δψ there, R the planned turn radius ([`GuidanceConfig::survey_turn_radius_m`], the bank
+//!   limit's V²/(g tan φ_max) with a margin), clamped to [`acceptance_min_m`,
+//!   `acceptance_max_m`]; the last waypoint uses `acceptance_min_m`. A waypoint is also reached
+//!   when the aircraft passes the perpendicular through it at the end of the leg it flies
+//!   (an overshoot), so that a waypoint left inside the turning circle is not circled;
+//! - an inner waypoint on a straight line (heading change under 2°: a transect's entry and
+//!   exit, densified points) is flown through without approach or turn, and in straight flight
+//!   the cross-track error, its bound and the correction refer to the whole line, so that
+//!   short legs near a line's end do not make the correction swing;
 //! - the reference heading always moves at most at ψ̇_max (also for the straight-flight
 //!   corrections), with its rate ramped at the roll-rate limit, so that it is flyable;
 //! - the paper's headings are air-relative, so a crosswind makes the ground track drift (with
@@ -48,6 +57,15 @@ pub struct Waypoint {
     pub north: f64,
     pub up: f64,
 }
+
+/// Margin on the bank-limit turn radius for planned survey turns.
+const SURVEY_TURN_MARGIN: f64 = 1.25;
+/// Heading change between the waypoints of a planned survey turn, degrees.
+const SURVEY_TURN_STEP_DEG: f64 = 30.0;
+
+/// Heading change below which an inner waypoint is on a straight line (densified transect
+/// points, a transect's entry and exit): the guidance flies through it.
+const THROUGH_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
 
 /// Guidance parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -148,6 +166,18 @@ impl GuidanceConfig {
     pub fn turn_radius_m(&self) -> f64 {
         self.airspeed_mps * self.airspeed_mps / (9.81 * self.max_bank_rad.tan())
     }
+
+    /// Radius of the turns a planner should draw between survey transects, m: the bank-limit
+    /// radius with a margin for entering and leaving the turn at the roll-rate limit and for
+    /// gusts (a tailwind widens the turn over the ground).
+    pub fn survey_turn_radius_m(&self) -> f64 {
+        SURVEY_TURN_MARGIN * self.turn_radius_m()
+    }
+
+    /// Heading change between consecutive turn waypoints of a planned survey turn, rad.
+    pub fn survey_turn_step_rad(&self) -> f64 {
+        SURVEY_TURN_STEP_DEG.to_radians()
+    }
 }
 
 /// Guidance phase.
@@ -228,6 +258,11 @@ pub struct Guidance {
     cfg: GuidanceConfig,
     wps: Vec<Waypoint>,
     acceptance: Vec<f64>,
+    // inner waypoints on a straight line (heading change under THROUGH_RAD): flown through
+    // without an approach or a turn
+    through: Vec<bool>,
+    // for each leg, the waypoint that ends its straight line
+    line_end: Vec<usize>,
     phase: Phase,
     leg: Option<usize>,
     target: usize,
@@ -259,9 +294,10 @@ impl Guidance {
                 }
             }
         }
-        let r_turn = cfg.turn_radius_m();
+        let r_turn = cfg.survey_turn_radius_m();
         let n = waypoints.len();
         let mut acceptance = vec![cfg.acceptance_min_m; n];
+        let mut through = vec![false; n];
         for i in 1..n - 1 {
             let a = &waypoints[i - 1];
             let b = &waypoints[i];
@@ -271,11 +307,24 @@ impl Guidance {
             let dpsi = wrap_pi(h_out - h_in).abs();
             let r = r_turn * (dpsi / 2.0).min(1.4).tan();
             acceptance[i] = r.clamp(cfg.acceptance_min_m, cfg.acceptance_max_m);
+            through[i] = dpsi < THROUGH_RAD;
+        }
+        // the end of the straight line each leg is part of: the waypoint after the run of
+        // pass-through waypoints that follows it
+        let mut line_end = vec![0; n];
+        for i in (0..n - 1).rev() {
+            line_end[i] = if through[i + 1] && i + 2 < n {
+                line_end[i + 1]
+            } else {
+                i + 1
+            };
         }
         Ok(Self {
             cfg: cfg.clone(),
             wps: waypoints.to_vec(),
             acceptance,
+            through,
+            line_end,
             phase: Phase::Approach,
             leg: None,
             target: 0,
@@ -367,6 +416,22 @@ impl Guidance {
         (self.wps[i].east, self.wps[i].north)
     }
 
+    /// Distance flown along leg `i` (the projection of `p` on it), m.
+    fn along_leg(&self, i: usize, p: (f64, f64)) -> f64 {
+        let (a, b) = (self.wp(i), self.wp(i + 1));
+        let len = dist(a, b);
+        if len > 0.0 {
+            ((p.0 - a.0) * (b.0 - a.0) + (p.1 - a.1) * (b.1 - a.1)) / len
+        } else {
+            0.0
+        }
+    }
+
+    /// True once `p` is past the perpendicular through the end of leg `i`.
+    fn past_leg_end(&self, i: usize, p: (f64, f64)) -> bool {
+        self.along_leg(i, p) > dist(self.wp(i), self.wp(i + 1))
+    }
+
     /// Update with the current time and aircraft state and return the reference.
     pub fn update(&mut self, now_s: f64, ac: &AircraftState) -> Reference {
         let p = (ac.east, ac.north);
@@ -384,7 +449,13 @@ impl Guidance {
             match self.phase {
                 Phase::Approach => {
                     let i = self.target;
-                    if dist(p, self.wp(i)) < self.acceptance[i] {
+                    // inside the acceptance circle, or past the perpendicular through the
+                    // waypoint at the end of the leg flown (an overshoot: a waypoint left
+                    // behind inside the turning circle would otherwise be circled for ever)
+                    let passed = self
+                        .leg
+                        .is_some_and(|l| l + 1 == i && self.past_leg_end(l, p));
+                    if passed || dist(p, self.wp(i)) < self.acceptance[i] {
                         if i == last {
                             self.phase = Phase::Done;
                         } else {
@@ -406,6 +477,15 @@ impl Guidance {
                         continue;
                     }
                     let dn = dist(p, self.wp(i + 1));
+                    if self.phase == Phase::Straight && self.through[i + 1] {
+                        // on a straight line: the next leg begins where this one ends
+                        if self.past_leg_end(i, p) {
+                            self.leg = Some(i + 1);
+                            self.target = i + 2;
+                            continue;
+                        }
+                        break;
+                    }
                     if dn < self.acceptance[i + 1] {
                         // reached the end of the leg (also from a turn on a short leg)
                         self.phase = Phase::Approach;
@@ -414,14 +494,7 @@ impl Guidance {
                     // flown past the end of the leg (its perpendicular through the next
                     // waypoint) without coming within the acceptance radius, as after a wide
                     // turn onto a short leg: take the next leg rather than fly on for ever
-                    let (a, b) = (self.wp(i), self.wp(i + 1));
-                    let len = dist(a, b);
-                    let along = if len > 0.0 {
-                        ((p.0 - a.0) * (b.0 - a.0) + (p.1 - a.1) * (b.1 - a.1)) / len
-                    } else {
-                        0.0
-                    };
-                    if self.phase == Phase::Straight && along > len {
+                    if self.phase == Phase::Straight && self.past_leg_end(i, p) {
                         if i + 1 == last {
                             self.phase = Phase::Done;
                         } else {
@@ -448,8 +521,10 @@ impl Guidance {
                 bearing(self.wp(i), self.wp(i + 1))
             }
             Phase::Straight => {
+                // the straight line this leg is part of, from the leg's start to the line's
+                // end: the cross-track error, its bound and the correction refer to it
                 let i = self.leg.unwrap_or(0);
-                let (a, b) = (self.wp(i), self.wp(i + 1));
+                let (a, b) = (self.wp(i), self.wp(self.line_end[i]));
                 let seg = bearing(a, b);
                 cte = cross_track_error(p, a, b);
                 let psi_ref = self.heading_ref.unwrap_or(seg);
@@ -488,7 +563,10 @@ impl Guidance {
             (_, Some(i)) => {
                 let (a, b) = (self.wp(i), self.wp(i + 1));
                 let len = dist(a, b);
-                let d = dist(p, a).min(len);
+                // d(t) of eq. 7 as the distance flown along the leg (the projection on it),
+                // which is eq. 7's distance from WP_i on the line and, off it, does not run
+                // ahead of the leg by the cross-track offset
+                let d = self.along_leg(i, p).clamp(0.0, len);
                 (self.wps[i + 1].up - self.wps[i].up) / len * d + self.wps[i].up
             }
         };
@@ -630,9 +708,12 @@ mod tests {
         assert_eq!(r.phase, Phase::Straight);
         assert!((r.altitude - 105.0).abs() < 1e-9, "{}", r.altitude);
         let r = g.update(0.2, &ac(3.0, 100.0, 110.0, 0.0));
-        // d is the distance from WP0 (eq. 7), not the along-track distance
-        let d: f64 = (9.0f64 + 100.0 * 100.0).sqrt();
-        assert!((r.altitude - (100.0 + 0.1 * d)).abs() < 1e-9);
+        // d is the distance flown along the leg: 3 m off it, the reference does not run ahead
+        assert!(
+            (r.altitude - (100.0 + 0.1 * 100.0)).abs() < 1e-9,
+            "{}",
+            r.altitude
+        );
     }
 
     #[test]
@@ -688,10 +769,13 @@ mod tests {
         ];
         let cfg = literal();
         let mut g = Guidance::new(&wps, &cfg).expect("g");
-        // a 90° turn: R_acc = R_turn
-        assert!((g.acceptance_radii()[1] - cfg.turn_radius_m()).abs() < 1e-9);
+        // a 90° turn: R_acc = the planned turn radius
+        assert!((g.acceptance_radii()[1] - cfg.survey_turn_radius_m()).abs() < 1e-9);
         g.update(0.0, &ac(0.0, 0.0, 100.0, 0.0));
-        let r = g.update(0.1, &ac(0.0, 300.0 - cfg.turn_radius_m() + 1.0, 100.0, 0.0));
+        let r = g.update(
+            0.1,
+            &ac(0.0, 300.0 - cfg.survey_turn_radius_m() + 1.0, 100.0, 0.0),
+        );
         assert_eq!(r.phase, Phase::Turn);
         assert_eq!(r.leg, Some(1));
         // the turn rate ramps up at the roll-rate limit: one step of acceleration

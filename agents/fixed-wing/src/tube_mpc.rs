@@ -108,9 +108,9 @@ impl Default for TubeMpcConfig {
         q[LinIdx::ALPHA] = 1.0 / 0.1f64.powi(2);
         q[LinIdx::Q] = 1.0 / 0.5f64.powi(2);
         q[LinIdx::H] = 1.0 / 2.0f64.powi(2);
-        q[LinIdx::PHI] = 1.0 / 0.3f64.powi(2);
+        q[LinIdx::PHI] = 1.0 / 0.06f64.powi(2);
         q[LinIdx::P] = 1.0 / 1.0f64.powi(2);
-        q[LinIdx::PSI] = 1.0 / 0.03f64.powi(2);
+        q[LinIdx::PSI] = 1.0 / 0.06f64.powi(2);
         q[LinIdx::THR] = 1e-3;
         q[LinIdx::ELE] = 1e-3;
         q[LinIdx::AIL] = 1e-3;

@@ -240,15 +240,19 @@ fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
     req.start_near = Some(s.spec.home);
     req.grid_angle_deg = vigna_survey::contour_bearing_deg(&s.boundary, &terrain);
     let plan = vigna_survey::plan_survey(&req).unwrap();
-    let r = vigna_fixedwing::GuidanceConfig::default().turn_radius_m();
-    let waypoints = vigna_survey::with_bulb_turns(&plan.waypoints, r)
-        .iter()
-        .map(|w| Waypoint {
-            east: w[0],
-            north: w[1],
-            up: w[2],
-        })
-        .collect();
+    let g = vigna_fixedwing::GuidanceConfig::default();
+    let waypoints = vigna_survey::with_dubins_turns(
+        &plan.waypoints,
+        g.survey_turn_radius_m(),
+        g.survey_turn_step_rad(),
+    )
+    .iter()
+    .map(|w| Waypoint {
+        east: w[0],
+        north: w[1],
+        up: w[2],
+    })
+    .collect();
     let task = Task {
         id: TaskId::new("survey-1").unwrap(),
         kind: TaskKind::Survey {

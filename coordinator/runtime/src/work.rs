@@ -51,11 +51,19 @@ pub fn survey_task(scenario: &Scenario) -> Result<SurveyTask, String> {
     ] {
         figures.insert(k.to_owned(), v);
     }
-    let grid = vigna_survey::with_bulb_turns(
+    let controller = vigna_fixedwing::ControllerConfig::default();
+    let guidance = &controller.guidance;
+    let mut grid = vigna_survey::with_dubins_turns(
         &plan.waypoints,
-        vigna_fixedwing::GuidanceConfig::default().turn_radius_m(),
+        guidance.survey_turn_radius_m(),
+        guidance.survey_turn_step_rad(),
     );
+    let gradient = vigna_fixedwing::control::climb_gradient_limit(&controller)
+        .map_err(|e| format!("fixed-wing climb limit: {e}"))?;
+    let raised = vigna_survey::limit_climb(&mut grid, gradient);
     figures.insert("waypoints_flown".into(), grid.len() as f64);
+    figures.insert("climb_gradient_max_pct".into(), 100.0 * gradient);
+    figures.insert("climb_raised_max_m".into(), raised);
     let task = Task {
         id: TaskId::new("survey-1").map_err(|e| e.to_string())?,
         kind: TaskKind::Survey {
@@ -79,10 +87,19 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
-/// Overlaps between the images taken over the parcel (`boundary`): front (consecutive images of
-/// one transect) and side (neighbouring transects), the smallest of each in %, from the
-/// footprints' centres and sizes. Images taken in turns (bank over 10°, or heading changed by
-/// more than 20° since the previous image) are left out.
+/// Overlaps between the images taken over the parcel (`boundary`), the smallest of each in %,
+/// measured on the footprints:
+/// - *front*: between consecutive images of one transect, along the flight direction: one
+///   minus the along-track component of the step between the footprints' centres over the
+///   footprint's length. A sideways shift between the two (a roll change) does not count here;
+///   it is the side overlap's business.
+/// - *side*: between neighbouring transects: for each image of a transect, the across-track
+///   distance to the nearest image centre of the next transect flown the other way that is
+///   alongside (shifted along the track by at most half a footprint), over the footprint's
+///   width. With a single transect it falls back to the planned `spacing_m`.
+///
+/// Images taken in turns (bank over 10°, or heading changed by more than 20° from the previous
+/// image) are left out; a transect is a run of consecutive images (by index) kept in.
 pub fn capture_overlaps(
     captures: &[Capture],
     spacing_m: f64,
@@ -91,51 +108,142 @@ pub fn capture_overlaps(
     let mut out = BTreeMap::new();
     // level images with a footprint on the ground (a corner ray that misses the ground gives
     // no footprint: the agent sends zeros)
-    let level: Vec<&Capture> = captures
+    let level: Vec<Image> = captures
         .iter()
         .filter(|c| {
             c.roll_deg.abs() < 10.0
                 && dist(c.footprint[0], c.footprint[2]) > 1.0
                 && vigna_domain::polygon::contains(boundary, [c.position.east, c.position.north])
         })
+        .map(Image::of)
         .collect();
-    let centre = |c: &Capture| {
-        let f = c.footprint;
-        [
-            (f[0][0] + f[1][0] + f[2][0] + f[3][0]) / 4.0,
-            (f[0][1] + f[1][1] + f[2][1] + f[3][1]) / 4.0,
-        ]
-    };
-    let along = |c: &Capture| dist(c.footprint[0], c.footprint[3]);
-    let across = |c: &Capture| dist(c.footprint[0], c.footprint[1]);
-    let mut front_min = f64::INFINITY;
-    for w in level.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        let d = dist(centre(a), centre(b));
-        let turn = (a.yaw_deg - b.yaw_deg).rem_euclid(360.0);
-        if d <= 0.0 || turn.min(360.0 - turn) > 20.0 {
-            continue;
-        }
-        let l = along(a).min(along(b));
-        if l > 0.0 {
-            front_min = front_min.min((1.0 - d / l) * 100.0);
+    let mut runs: Vec<Vec<Image>> = Vec::new();
+    for im in level {
+        match runs.last_mut() {
+            Some(run)
+                if run.last().is_some_and(|p| {
+                    im.index == p.index + 1 && angle_between(p.yaw_deg, im.yaw_deg) <= 20.0
+                }) =>
+            {
+                run.push(im)
+            }
+            _ => runs.push(vec![im]),
         }
     }
-    let across_min = level
-        .iter()
-        .map(|c| across(c))
-        .fold(f64::INFINITY, f64::min);
+    let mut front_min = f64::INFINITY;
+    for run in &runs {
+        for w in run.windows(2) {
+            let (a, b) = (&w[0], &w[1]);
+            let step = [b.centre[0] - a.centre[0], b.centre[1] - a.centre[1]];
+            let l = a.length.min(b.length);
+            if l > 0.0 {
+                let along = (step[0] * a.along[0] + step[1] * a.along[1]).abs();
+                front_min = front_min.min((1.0 - along / l) * 100.0);
+            }
+        }
+    }
+    let mut side_min = f64::INFINITY;
+    for (k, run) in runs.iter().enumerate() {
+        let yaw = mean_yaw_deg(run);
+        // the next transect: the first later run flown the other way
+        let Some(next) = runs[k + 1..]
+            .iter()
+            .find(|r| (angle_between(yaw, mean_yaw_deg(r)) - 180.0).abs() <= 20.0)
+        else {
+            continue;
+        };
+        for a in run {
+            // the image of the next transect alongside: the nearest whose footprint covers at
+            // least half of this one's length (past the next transect's end there is none)
+            let alongside = next
+                .iter()
+                .map(|b| {
+                    let step = [b.centre[0] - a.centre[0], b.centre[1] - a.centre[1]];
+                    let along = step[0] * a.along[0] + step[1] * a.along[1];
+                    let across = step[0] * a.across[0] + step[1] * a.across[1];
+                    (b, along.abs(), across.abs())
+                })
+                .filter(|(b, along, _)| *along <= 0.25 * (a.length + b.length))
+                .min_by(|p, q| p.1.hypot(p.2).total_cmp(&q.1.hypot(q.2)));
+            if let Some((b, _, across)) = alongside {
+                let w = a.width.min(b.width);
+                if w > 0.0 {
+                    side_min = side_min.min((1.0 - across / w) * 100.0);
+                }
+            }
+        }
+    }
+    if !side_min.is_finite() && spacing_m > 0.0 {
+        let across_min = runs
+            .iter()
+            .flatten()
+            .map(|im| im.width)
+            .fold(f64::INFINITY, f64::min);
+        if across_min.is_finite() {
+            side_min = (1.0 - spacing_m / across_min) * 100.0;
+        }
+    }
     if front_min.is_finite() {
         out.insert("front_overlap_min_pct".into(), front_min);
     }
-    if across_min.is_finite() && spacing_m > 0.0 {
-        out.insert(
-            "side_overlap_min_pct".into(),
-            (1.0 - spacing_m / across_min) * 100.0,
-        );
+    if side_min.is_finite() {
+        out.insert("side_overlap_min_pct".into(), side_min);
     }
     out.insert("captures".into(), captures.len() as f64);
     out
+}
+
+/// A capture's footprint as a centre, its along- and across-track unit axes and its sizes.
+struct Image {
+    index: u32,
+    yaw_deg: f64,
+    centre: [f64; 2],
+    along: [f64; 2],
+    across: [f64; 2],
+    length: f64,
+    width: f64,
+}
+
+impl Image {
+    fn of(c: &Capture) -> Self {
+        // corners: front-left, front-right, rear-right, rear-left
+        let f = c.footprint;
+        let unit = |from: [f64; 2], to: [f64; 2]| {
+            let d = dist(from, to);
+            if d > 0.0 {
+                [(to[0] - from[0]) / d, (to[1] - from[1]) / d]
+            } else {
+                [0.0, 0.0]
+            }
+        };
+        Self {
+            index: c.index,
+            yaw_deg: c.yaw_deg,
+            centre: [
+                (f[0][0] + f[1][0] + f[2][0] + f[3][0]) / 4.0,
+                (f[0][1] + f[1][1] + f[2][1] + f[3][1]) / 4.0,
+            ],
+            along: unit(f[3], f[0]),
+            across: unit(f[0], f[1]),
+            length: dist(f[0], f[3]),
+            width: dist(f[0], f[1]),
+        }
+    }
+}
+
+/// The unsigned angle between two headings, degrees in [0, 180].
+fn angle_between(a_deg: f64, b_deg: f64) -> f64 {
+    let t = (a_deg - b_deg).rem_euclid(360.0);
+    t.min(360.0 - t)
+}
+
+/// Circular mean of the images' headings, degrees.
+fn mean_yaw_deg(run: &[Image]) -> f64 {
+    let (s, c) = run.iter().fold((0.0, 0.0), |(s, c), im| {
+        let (si, ci) = im.yaw_deg.to_radians().sin_cos();
+        (s + si, c + ci)
+    });
+    s.atan2(c).to_degrees()
 }
 
 /// An in-field vehicle's working speed along the rows (m/s) and its endurance on a full
@@ -344,5 +452,47 @@ mod tests {
         assert!((o["front_overlap_min_pct"] - 85.0).abs() < 1e-9);
         assert!((o["side_overlap_min_pct"] - (1.0 - 40.0 / 133.0) * 100.0).abs() < 1e-9);
         assert_eq!(o["captures"], 5.0);
+    }
+
+    #[test]
+    fn a_sideways_shift_is_side_overlap_not_front_overlap() {
+        // two transects 40 m apart, flown north then south; the second image of the first
+        // transect is shifted 10 m east (a roll change)
+        let mut caps: Vec<Capture> = (0..4).map(|i| capture(i, 0.0, 15.0 * i as f64)).collect();
+        caps[1] = capture(1, 10.0, 15.0);
+        for (k, i) in (10..14).enumerate() {
+            let mut c = capture(i, 40.0, 45.0 - 15.0 * k as f64);
+            c.yaw_deg = 180.0;
+            // flown south: front-left is the south-east corner
+            c.footprint = [
+                c.footprint[2],
+                c.footprint[3],
+                c.footprint[0],
+                c.footprint[1],
+            ];
+            caps.push(c);
+        }
+        let field = [
+            [-100.0, -100.0],
+            [100.0, -100.0],
+            [100.0, 100.0],
+            [-100.0, 100.0],
+        ];
+        let o = capture_overlaps(&caps, 40.0, &field);
+        assert!((o["front_overlap_min_pct"] - 85.0).abs() < 1e-9, "{o:?}");
+        // the nearest image across from the shifted one is 30 m away: 1 - 30/133 is not the
+        // least; the unshifted ones are 40 m from their neighbours
+        let want = (1.0 - 40.0 / 133.0) * 100.0;
+        assert!((o["side_overlap_min_pct"] - want).abs() < 1e-9, "{o:?}");
+        // shift the second transect 20 m further east: the side overlap follows it
+        for c in caps.iter_mut().skip(4) {
+            c.position.east += 20.0;
+            for p in c.footprint.iter_mut() {
+                p[0] += 20.0;
+            }
+        }
+        let o = capture_overlaps(&caps, 40.0, &field);
+        let want = (1.0 - 60.0 / 133.0) * 100.0;
+        assert!((o["side_overlap_min_pct"] - want).abs() < 1e-9, "{o:?}");
     }
 }

@@ -38,4 +38,4 @@ pub use plan::{
     Airframe, AltitudeSpec, SurveyError, SurveyFigures, SurveyPlan, SurveyRequest, SurveyWaypoint,
     plan_survey,
 };
-pub use turns::{contour_bearing_deg, with_bulb_turns};
+pub use turns::{contour_bearing_deg, limit_climb, with_dubins_turns};

@@ -1,0 +1,189 @@
+//! Flies the demo's Barolo survey (the coordinator's grid with its Dubins turns and climb limit)
+//! offline with the fixed-wing's closed loop, over one or more seeds, and prints the report's
+//! figures with the overlaps measured as the coordinator does. `--csv FILE` also writes the
+//! track (and FILE.wps.json, FILE.caps.json, FILE.boundary.json) for a closer look; `--calm`
+//! turns the turbulence off, `--wind E,N` sets a mean wind, `--q NAME=S` / `--r NAME=S` try other
+//! MPC weights.
+//!
+//! `cargo build --release --workspace --examples && target/release/examples/barolo_survey_flight
+//! [--seed S] [--seeds N] [--wind E,N] [--calm] [--csv F]`
+
+use std::io::Write;
+
+use vigna_domain::{Enu, Scenario, Terrain};
+use vigna_fixedwing::model::LinIdx;
+use vigna_fixedwing::{FlightConfig, Waypoint, fly_mission};
+use vigna_wire::messages::Capture;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let get = |k: &str| {
+        args.iter()
+            .position(|a| a == k)
+            .and_then(|i| args.get(i + 1).cloned())
+    };
+    let scenario = Scenario::barolo();
+    let (_, figures, grid) = match vigna_coordinator::work::survey_task(&scenario) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("survey planning: {e}");
+            std::process::exit(1);
+        }
+    };
+    println!(
+        "plan: {}",
+        serde_json::to_string(&figures).unwrap_or_default()
+    );
+    let wps: Vec<Waypoint> = grid
+        .iter()
+        .map(|w| Waypoint {
+            east: w[0],
+            north: w[1],
+            up: w[2],
+        })
+        .collect();
+    let mut cfg = FlightConfig::default();
+    if let Some(w) = get("--wind") {
+        let v: Vec<f64> = w.split(',').filter_map(|s| s.parse().ok()).collect();
+        if v.len() == 2 {
+            cfg.wind.mean_enu_mps = [v[0], v[1], 0.0];
+        }
+    }
+    // tuning: `--q NAME=SCALE` sets a state weight to 1/SCALE² (NAME: v gamma alpha q h phi p
+    // psi), `--r NAME=SCALE` an input weight (thr ele ail)
+    for (k, a) in args.iter().enumerate() {
+        let Some((name, scale)) = args.get(k + 1).and_then(|v| v.split_once('=')) else {
+            continue;
+        };
+        let Ok(scale) = scale.parse::<f64>() else {
+            continue;
+        };
+        let w = 1.0 / (scale * scale);
+        let idx = |n: &str| match n {
+            "v" => Some(LinIdx::V),
+            "gamma" => Some(LinIdx::GAMMA),
+            "alpha" => Some(LinIdx::ALPHA),
+            "q" => Some(LinIdx::Q),
+            "h" => Some(LinIdx::H),
+            "phi" => Some(LinIdx::PHI),
+            "p" => Some(LinIdx::P),
+            "psi" => Some(LinIdx::PSI),
+            _ => None,
+        };
+        match (a.as_str(), name) {
+            ("--q", n) => {
+                if let Some(i) = idx(n) {
+                    cfg.controller.mpc.q_diag[i] = w;
+                }
+            }
+            ("--r", "thr") => cfg.controller.mpc.r_diag[0] = w,
+            ("--r", "ele") => cfg.controller.mpc.r_diag[1] = w,
+            ("--r", "ail") => cfg.controller.mpc.r_diag[2] = w,
+            _ => {}
+        }
+    }
+    if args.iter().any(|a| a == "--calm") {
+        cfg.wind.turbulence_sigma_mps = 0.0;
+    }
+    let seeds: u64 = get("--seeds").and_then(|s| s.parse().ok()).unwrap_or(1);
+    let first: u64 = get("--seed").and_then(|s| s.parse().ok()).unwrap_or(1);
+    cfg.log_every = 1;
+    let terrain = |e: f64, n: f64| scenario.terrain.height(e, n);
+    let spacing = figures.get("spacing_m").copied().unwrap_or(0.0);
+    let mut last = None;
+    for seed in first..first + seeds {
+        let log = match fly_mission(&wps, &cfg, &terrain, seed) {
+            Ok(l) => l,
+            Err(e) => {
+                eprintln!("flight: {e}");
+                std::process::exit(1);
+            }
+        };
+        let caps: Vec<Capture> = log
+            .captures
+            .iter()
+            .enumerate()
+            .map(|(i, c)| Capture {
+                index: i as u32,
+                time_s: c.time_s,
+                position: Enu::new(c.position[0], c.position[1], c.position[2]),
+                roll_deg: c.roll.to_degrees(),
+                pitch_deg: c.pitch.to_degrees(),
+                yaw_deg: c.yaw.to_degrees(),
+                footprint: c
+                    .footprint
+                    .map_or([[0.0; 2]; 4], |f| f.map(|p| [p[0], p[1]])),
+            })
+            .collect();
+        if let Some(path) = get("--csv") {
+            let _ = std::fs::write(
+                format!("{path}.caps.json"),
+                serde_json::to_string(&caps).unwrap_or_default(),
+            );
+        }
+        let o = vigna_coordinator::work::capture_overlaps(&caps, spacing, &scenario.boundary);
+        let m = &log.metrics;
+        println!(
+            "seed {seed}: dev alt {:.1} hdg {:.1} spd {:.1} | exceed {} | viol {} | infeas {} resets {} | cte max {:.1} mean {:.1} | front {:.1} side {:.1} | t {:.0} s done {}",
+            m.max_dev_pct.altitude,
+            m.max_dev_pct.heading,
+            m.max_dev_pct.airspeed,
+            m.state_exceedances.altitude
+                + m.state_exceedances.heading
+                + m.state_exceedances.airspeed,
+            m.constraint_violations.total,
+            m.infeasible_steps,
+            m.tube_resets,
+            m.cross_track_max_m,
+            m.cross_track_mean_m,
+            o.get("front_overlap_min_pct").copied().unwrap_or(f64::NAN),
+            o.get("side_overlap_min_pct").copied().unwrap_or(f64::NAN),
+            m.flight_time_s,
+            m.completed
+        );
+        last = Some(log);
+    }
+    let Some(log) = last else { return };
+    if let Some(path) = get("--csv") {
+        let Ok(mut f) = std::fs::File::create(&path) else {
+            eprintln!("cannot write {path}");
+            std::process::exit(1);
+        };
+        let _ = std::fs::write(
+            format!("{path}.wps.json"),
+            serde_json::to_string(&grid).unwrap_or_default(),
+        );
+        let _ = std::fs::write(
+            format!("{path}.boundary.json"),
+            serde_json::to_string(&scenario.boundary).unwrap_or_default(),
+        );
+        let _ = writeln!(
+            f,
+            "t,e,n,up,ref_up,heading,ref_heading,airspeed,ref_airspeed,terrain,thr,elev,ail,feasible,phase,leg,cte,roll"
+        );
+        for (s, c) in log.track.iter().zip(&log.controls) {
+            let _ = writeln!(
+                f,
+                "{:.2},{:.2},{:.2},{:.2},{:.2},{:.4},{:.4},{:.3},{:.3},{:.2},{:.4},{:.4},{:.4},{},{:?},{},{:.2},{:.2}",
+                s.time_s,
+                s.state.east,
+                s.state.north,
+                s.state.up,
+                s.reference.altitude,
+                s.state.heading,
+                s.reference.heading,
+                s.state.airspeed,
+                s.reference.airspeed,
+                s.terrain_m,
+                c.commands.throttle,
+                c.commands.elevator,
+                c.commands.aileron,
+                c.feasible as u8,
+                s.reference.phase,
+                s.reference.leg.map_or(-1, |l| l as i64),
+                s.reference.cte_m,
+                s.state.roll.to_degrees()
+            );
+        }
+    }
+}
