@@ -38,6 +38,78 @@ pub fn row_footprints(map: &VineyardMap) -> Vec<Vec<[f64; 2]>> {
     map.rows.iter().filter_map(row_footprint).collect()
 }
 
+/// Length of the slices a row mesh's ground shadow is cut into, m.
+pub const MESH_SLICE_M: f64 = 1.0;
+
+/// The ground shadow of a row's triangulated mesh as convex pieces: the triangles are binned by
+/// where their centroid falls along the row (every `slice_m` from the row's first end), and
+/// each bin's vertices, projected on the ground, are hulled. The mesh is a closed surface made
+/// of strips between convex cross-sections, so its shadow is the union of its triangles'
+/// shadows, and each piece holds the triangles of its bin: the pieces cover the shadow, and
+/// are only slightly larger than it (by the hull of a few neighbouring sections). Gaps in the
+/// row (no strip) stay free. Empty when the row has no mesh.
+pub fn row_mesh_shadow(row: &MappedRow, slice_m: f64) -> Vec<Vec<[f64; 2]>> {
+    let mesh = &row.mesh;
+    let [a, b] = row.ends;
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len = dx.hypot(dy);
+    if mesh.triangles.is_empty() || !(len > 0.0 && slice_m > 0.0) {
+        return Vec::new();
+    }
+    let (ux, uy) = (dx / len, dy / len);
+    let vertex = |i: u32| {
+        mesh.vertices
+            .get(i as usize)
+            .map(|v| [v[0] as f64, v[1] as f64])
+    };
+    let mut bins: std::collections::BTreeMap<i64, Vec<[f64; 2]>> = Default::default();
+    for t in &mesh.triangles {
+        let (Some(p), Some(q), Some(r)) = (vertex(t[0]), vertex(t[1]), vertex(t[2])) else {
+            continue;
+        };
+        let c = [(p[0] + q[0] + r[0]) / 3.0, (p[1] + q[1] + r[1]) / 3.0];
+        if !(c[0].is_finite() && c[1].is_finite()) {
+            continue;
+        }
+        let along = (c[0] - a[0]) * ux + (c[1] - a[1]) * uy;
+        bins.entry((along / slice_m).floor() as i64)
+            .or_default()
+            .extend([p, q, r]);
+    }
+    bins.values()
+        .map(|pts| vigna_domain::polygon::convex_hull(pts))
+        .filter(|h| h.len() >= 3 && ring_area(h) > 1e-4)
+        .collect()
+}
+
+fn ring_area(ring: &[[f64; 2]]) -> f64 {
+    let n = ring.len();
+    (0..n)
+        .map(|k| {
+            let (p, q) = (ring[k], ring[(k + 1) % n]);
+            p[0] * q[1] - q[0] * p[1]
+        })
+        .sum::<f64>()
+        .abs()
+        / 2.0
+}
+
+/// The rows as the UGV must not touch them: each row's mesh shadow ([`row_mesh_shadow`]), or
+/// its canopy footprint ([`row_footprint`]) where the map has no mesh for it.
+pub fn row_obstacles(map: &VineyardMap) -> Vec<Vec<[f64; 2]>> {
+    map.rows
+        .iter()
+        .flat_map(|row| {
+            let shadow = row_mesh_shadow(row, MESH_SLICE_M);
+            if shadow.is_empty() {
+                row_footprint(row).into_iter().collect()
+            } else {
+                shadow
+            }
+        })
+        .collect()
+}
+
 /// The headland turning areas for the UGV: the map's per-gap areas (each closed by the
 /// virtual row-end obstacles) merged per headland into one area, the convex hull of that end's
 /// gaps. The map keeps one area per gap, as the paper describes; but a vehicle turning from one
@@ -74,7 +146,8 @@ pub fn headland_areas(map: &VineyardMap) -> Vec<Vec<[f64; 2]>> {
         .collect()
 }
 
-/// The UGV's planning world: the canopy footprints as obstacles, the parcel fence as segments,
+/// The UGV's planning world: the rows' mesh shadows ([`row_obstacles`]) as obstacles, the
+/// parcel fence as segments,
 /// and the headland turning areas of [`headland_areas`]. The headland nearest to `parked` (the
 /// vehicle's position, when it is parked outside the headlands, e.g. in the yard by the
 /// parcel's corner) is grown to take it in, so the approach to the first pass is planned like
@@ -105,7 +178,7 @@ pub fn ugv_world(
             *area = vigna_domain::polygon::convex_hull(&pts);
         }
     }
-    vigna_ugv::world::PlanningWorld::new(&row_footprints(map), &segments, &areas)
+    vigna_ugv::world::PlanningWorld::new(&row_obstacles(map), &segments, &areas)
         .map_err(|e| FieldError::World(e.to_string()))
 }
 
@@ -455,6 +528,81 @@ mod tests {
             turning_areas: vec![],
             grid: None,
         }
+    }
+
+    /// A row along x from 0 to 30 m as the mapping pipeline meshes it: strips of square
+    /// sections (c = 4, half width `half`) every 0.5 m, with end caps, and a gap from 12 to
+    /// 15 m.
+    fn meshed_row(half: f32) -> MappedRow {
+        let mut vertices = Vec::new();
+        let mut triangles = Vec::new();
+        for (u0, u1) in [(0.0f32, 12.0f32), (15.0, 30.0)] {
+            let base = vertices.len() as u32;
+            let n = ((u1 - u0) / 0.5) as u32 + 1;
+            for k in 0..n {
+                let u = u0 + 0.5 * k as f32;
+                for (y, z) in [(-half, 0.0), (half, 0.0), (half, 1.8), (-half, 1.8)] {
+                    vertices.push([u, y, z]);
+                }
+            }
+            for t in 1..3 {
+                triangles.push([base, base + t + 1, base + t]);
+                let l = base + (n - 1) * 4;
+                triangles.push([l, l + t, l + t + 1]);
+            }
+            for s in 0..n - 1 {
+                let (a, b) = (base + 4 * s, base + 4 * s + 4);
+                for i in 0..4 {
+                    let j = (i + 1) % 4;
+                    triangles.push([a + i, a + j, b + j]);
+                    triangles.push([a + i, b + j, b + i]);
+                }
+            }
+        }
+        MappedRow {
+            index: 0,
+            centerline: vec![[0.0, 0.0], [30.0, 0.0]],
+            ends: [[0.0, 0.0], [30.0, 0.0]],
+            width_m: 0.6,
+            height_m: 1.8,
+            mesh: Mesh {
+                vertices,
+                triangles,
+            },
+        }
+    }
+
+    #[test]
+    fn the_mesh_shadow_covers_the_row_and_leaves_its_gaps_free() {
+        // the mesh is wider (0.9 m) than the row's nominal canopy width (0.6 m)
+        let row = meshed_row(0.45);
+        let pieces = row_mesh_shadow(&row, MESH_SLICE_M);
+        let covered = |p: [f64; 2]| pieces.iter().any(|h| vigna_domain::polygon::contains(h, p));
+        // inside the mesh's shadow, including beyond the nominal width
+        for x in [0.2, 5.3, 11.8, 15.2, 22.3, 29.8] {
+            for y in [-0.4, 0.0, 0.4] {
+                assert!(covered([x, y]), "({x}, {y}) not covered");
+            }
+        }
+        // outside it: beside the row and in the gap
+        for p in [
+            [5.3, 0.5],
+            [5.3, -0.5],
+            [13.5, 0.0],
+            [12.2, 0.0],
+            [14.8, 0.0],
+            [30.3, 0.0],
+        ] {
+            assert!(!covered(p), "{p:?} covered");
+        }
+        // tight: the pieces' area is the shadow's (27 m × 0.9 m) within a few per cent
+        let area: f64 = pieces.iter().map(|h| ring_area(h)).sum();
+        assert!((area - 27.0 * 0.9).abs() < 0.05 * 27.0 * 0.9, "{area}");
+        // a row without a mesh is its canopy footprint in the UGV's obstacles
+        let mut m = map_of(1);
+        assert_eq!(row_obstacles(&m).len(), 1);
+        m.rows[0] = row;
+        assert_eq!(row_obstacles(&m).len(), pieces.len());
     }
 
     #[test]

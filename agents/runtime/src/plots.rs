@@ -446,7 +446,7 @@ pub fn drive_panels(
     {
         let mut near = vec![];
         for fp in rows {
-            near.push(clipped("canopy", CONTEXT, ring(fp), window));
+            near.push(clipped("row meshes", CONTEXT, ring(fp), window));
         }
         for l in lines {
             near.push(clipped(

@@ -532,7 +532,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     plot(
         plan,
         "UGV passes: steering law + wheel QP, RRT* + DWA turns (Figs. 18–19)",
-        &crate::plots::drive_panels(&log, &lines, &field::row_footprints(map)),
+        &crate::plots::drive_panels(&log, &lines, &field::row_obstacles(map)),
     );
     let mut f = BTreeMap::new();
     let mut put = |k: &str, v: f64| {
