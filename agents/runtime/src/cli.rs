@@ -49,7 +49,7 @@ pub struct AgentArgs {
     pub time_scale: f64,
     /// Mean wind of the simulated aerial flights, east and north components in m/s (the
     /// turbulence of about 1 m/s comes on top), e.g. `--mean-wind 5,0`.
-    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.0, 0.0], allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.0], allow_negative_numbers = true)]
     pub mean_wind: Vec<f64>,
     /// Write each sortie's plots (track against reference, control signals) here as SVG.
     #[arg(long)]
@@ -143,4 +143,29 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
         vigna_net::shutdown_signal(),
     )
     .await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_wind_takes_one_comma_separated_pair() {
+        let parse = |w: &str| {
+            AgentArgs::try_parse_from(
+                ["vigna-agent", "--kind", "quadrotor", "--id", "q"]
+                    .iter()
+                    .copied()
+                    .chain(["--mean-wind", w]),
+            )
+            .map(|a| a.mean_wind)
+        };
+        assert_eq!(parse("0,-5").unwrap(), vec![0.0, -5.0]);
+        assert_eq!(parse("3.5,3.5").unwrap(), vec![3.5, 3.5]);
+        // a third component parses but is refused by the set-up's check (a one-line error)
+        assert_eq!(parse("1,2,3").unwrap().len(), 3);
+        assert!(parse("east").is_err());
+        let calm = AgentArgs::try_parse_from(["vigna-agent", "--kind", "quadrotor", "--id", "q"]);
+        assert_eq!(calm.unwrap().mean_wind, vec![0.0, 0.0]);
+    }
 }

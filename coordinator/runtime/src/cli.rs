@@ -75,6 +75,11 @@ pub enum Command {
         /// control for every process; a `tcp/` --listen becomes `tls/`.
         #[arg(long)]
         secure: bool,
+        /// Mean wind of the simulated aerial flights (survey and quadrotors), east and north
+        /// components in m/s, on top of the seeded turbulence of about 1 m/s, e.g.
+        /// `--mean-wind 3.5,3.5` for 5 m/s from the south-west.
+        #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.0], allow_negative_numbers = true)]
+        mean_wind: Vec<f64>,
     },
     /// Describe the scenario: the built-in Barolo parcel, or a scenario file.
     Scenario {
@@ -435,10 +440,20 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
             timeout_s,
             http,
             secure,
+            mean_wind,
         } => {
             vigna_dashboard::parse_http_flag(&http).map_err(anyhow::Error::msg)?;
             if !(time_scale.is_finite() && time_scale > 0.0) {
                 anyhow::bail!("--time-scale must be a positive number, got {time_scale}");
+            }
+            if mean_wind.len() != 2
+                || mean_wind
+                    .iter()
+                    .any(|w| !(w.is_finite() && w.abs() <= 30.0))
+            {
+                anyhow::bail!(
+                    "--mean-wind takes two components in m/s, each within ±30, got {mean_wind:?}"
+                );
             }
             crate::demo::run(crate::demo::DemoArgs {
                 listen,
@@ -448,6 +463,7 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
                 timeout: Duration::from_secs(timeout_s),
                 http,
                 secure,
+                mean_wind: [mean_wind[0], mean_wind[1]],
             })
             .await
         }

@@ -23,6 +23,8 @@ pub struct DemoArgs {
     pub http: String,
     /// Run with the secure profile (mutual TLS, access control) made in `out/secure`.
     pub secure: bool,
+    /// Mean wind of the simulated aerial flights, east and north, m/s.
+    pub mean_wind: [f64; 2],
 }
 
 /// deploy/secure/make-certs.sh, built in so that `vigna demo --secure` runs from anywhere.
@@ -311,6 +313,7 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
             args.time_scale.to_string(),
             "--plot-dir".into(),
             args.out.join("plots").display().to_string(),
+            format!("--mean-wind={},{}", args.mean_wind[0], args.mean_wind[1]),
         ];
         if let Some(p) = &secure {
             a.extend([

@@ -815,7 +815,7 @@ impl State {
         Ok(())
     }
 
-    fn finish_survey(&mut self, _now_ms: u64, failure: Option<String>) {
+    fn finish_survey(&mut self, now_ms: u64, failure: Option<String>) {
         let Some(run) = &self.survey else { return };
         let mut figures = run.figures.clone();
         if let Some(f) = self.vehicle_figures.get(&run.agent) {
@@ -827,7 +827,29 @@ impl State {
             spacing,
             &self.scenario.boundary,
         ));
+        // the front overlap the plan was made for: say so when the flight did not hold it (a
+        // tailwind raises the ground speed beyond the plan's at the camera's fixed rate)
+        let target = work::SURVEY_FRONT_OVERLAP_PCT;
+        figures.insert("front_overlap_target_pct".into(), target);
+        let short = figures
+            .get("front_overlap_min_pct")
+            .copied()
+            .filter(|f| *f < target);
+        figures.insert(
+            "front_overlap_held".into(),
+            f64::from(short.is_none() as u8),
+        );
+        let agent = run.agent.clone();
         self.mission.set_figures(Phase::Survey, figures);
+        if let Some(front) = short {
+            let text = format!(
+                "survey: the front overlap fell to {front:.1} % (planned ≥ {target:.0} %): the \
+                 ground speed rose above the plan's at the camera's trigger rate (tailwind?)"
+            );
+            warn!("{text}");
+            self.alert(now_ms, AlertLevel::Warning, Some(&agent), text);
+        }
+        let Some(run) = &self.survey else { return };
         let failure = failure.or_else(|| {
             self.ledger
                 .entry(&run.task)

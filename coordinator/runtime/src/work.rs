@@ -16,12 +16,16 @@ pub type SurveyTask = (Task, BTreeMap<String, f64>, Vec<[f64; 3]>);
 /// The pass tasks in inter-row order, the allocation and its figures.
 pub type Allocation = (Vec<Task>, Plan, BTreeMap<String, f64>);
 
+/// The front overlap the survey is planned for, % (the planner's default, the paper's 85 %).
+pub const SURVEY_FRONT_OVERLAP_PCT: f64 = 85.0;
+
 /// The survey grid for the scenario with the paper's defaults (GSD 0.10 m/px, 85 % front and
 /// 70 % side overlap: the planner's defaults), and its figures.
 pub fn survey_task(scenario: &Scenario) -> Result<SurveyTask, String> {
     let terrain = |e: f64, n: f64| scenario.terrain.height(e, n);
     let mut req = SurveyRequest::new(&scenario.boundary, &terrain);
     req.altitude = AltitudeSpec::Gsd(0.10);
+    req.front_overlap_pct = SURVEY_FRONT_OVERLAP_PCT;
     req.start_near = Some(scenario.spec.home);
     // transects along the contours: terrain following then climbs in the cross-overs only
     req.grid_angle_deg = vigna_survey::contour_bearing_deg(&scenario.boundary, &terrain);
