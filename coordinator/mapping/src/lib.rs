@@ -27,7 +27,7 @@ pub mod readers;
 pub mod simulate;
 
 pub use cloud::{Bounds, PointCloud};
-pub use pipeline::{MapConfig, MapError, MapFigures, build_map};
+pub use pipeline::{MapConfig, MapError, MapFigures, Stage, build_map, build_map_with_progress};
 pub use quality::{QualityFigures, quality};
 pub use readers::{ReadError, read_cloud};
 pub use simulate::{SimConfig, simulate_cloud};

@@ -1572,17 +1572,65 @@ pub fn build_map(
     build_map_detailed(cloud, boundary, cfg).map(|(m, f, _)| (m, f))
 }
 
+/// The pipeline's steps, in order, as [`build_map_with_progress`] reports them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Step 1: the terrain model.
+    Ground,
+    /// Step 2: the canopy points and the row orientation.
+    Canopy,
+    /// Steps 3–4: the rows and their points.
+    Rows,
+    /// Step 5: the row meshes.
+    Meshes,
+    /// Step 6: the occupancy grid, the turning areas and the map.
+    Grid,
+}
+
+impl Stage {
+    /// Every stage, in order.
+    pub const ALL: [Stage; 5] = [
+        Stage::Ground,
+        Stage::Canopy,
+        Stage::Rows,
+        Stage::Meshes,
+        Stage::Grid,
+    ];
+
+    /// What the stage does, for a progress display.
+    pub fn label(self) -> &'static str {
+        match self {
+            Stage::Ground => "terrain model",
+            Stage::Canopy => "canopy points and row direction",
+            Stage::Rows => "rows and their points",
+            Stage::Meshes => "row meshes",
+            Stage::Grid => "occupancy grid and map",
+        }
+    }
+}
+
 /// [`build_map`], also returning the intermediate results.
 pub fn build_map_detailed(
     cloud: &PointCloud,
     boundary: Option<&[[f64; 2]]>,
     cfg: &MapConfig,
 ) -> Result<(VineyardMap, MapFigures, BuildDetail), MapError> {
+    build_map_with_progress(cloud, boundary, cfg, &mut |_| {})
+}
+
+/// [`build_map_detailed`], calling `progress` as each stage begins.
+pub fn build_map_with_progress(
+    cloud: &PointCloud,
+    boundary: Option<&[[f64; 2]]>,
+    cfg: &MapConfig,
+    progress: &mut dyn FnMut(Stage),
+) -> Result<(VineyardMap, MapFigures, BuildDetail), MapError> {
     cfg.validate()?;
     if cloud.is_empty() {
         return Err(MapError::EmptyCloud);
     }
     let off = cloud.offset();
+    progress(Stage::Ground);
     let ground = ground_model(cloud, cfg)?;
     let boundary: Vec<[f64; 2]> = match boundary {
         Some(b) => vigna_domain::polygon::validate_simple_polygon(b)
@@ -1634,16 +1682,19 @@ pub fn build_map_detailed(
         0.25,
     );
     inside.fill_polygon(&local_boundary, 1);
+    progress(Stage::Canopy);
     let mut canopy = canopy_points(cloud, &ground, Some(&inside), cfg);
     let orientation = row_orientation(&canopy, cfg);
     let covered = |x: f64, y: f64| ground.cell_of(x, y).is_some_and(|k| ground.count[k] > 0);
     let (tracks, row_models) = match orientation {
         Some(o) => {
+            progress(Stage::Rows);
             let tracks = detect_rows(&canopy, &o, &covered, cfg);
             let assign = assign_points(&canopy, &o, &tracks, cfg);
             let mut assign = assign;
             let ranges = group_in_place(&mut canopy, &mut assign, tracks.len());
             drop(assign);
+            progress(Stage::Meshes);
             let models: Vec<(usize, RowModel)> = ranges
                 .par_iter()
                 .enumerate()
@@ -1665,6 +1716,7 @@ pub fn build_map_detailed(
     };
     let canopy_count = canopy.len() as u64;
     drop(canopy);
+    progress(Stage::Grid);
     if row_models.is_empty() {
         warnings.push("no vine rows found".to_string());
     }
@@ -1978,7 +2030,12 @@ mod tests {
             }
         }
         let b = [[0.0, 0.0], [100.0, 0.0], [100.0, 75.0], [0.0, 75.0]];
-        let (map, fig) = build_map(&c, Some(&b), &MapConfig::default()).unwrap();
+        let mut stages = vec![];
+        let (map, fig, _) =
+            build_map_with_progress(&c, Some(&b), &MapConfig::default(), &mut |s| stages.push(s))
+                .unwrap();
+        // the stages come in order; without a row direction there are no rows to mesh
+        assert_eq!(stages, [Stage::Ground, Stage::Canopy, Stage::Grid]);
         assert_eq!(fig.rows_detected, 0);
         assert!(map.rows.is_empty() && map.virtual_obstacles.is_empty());
         assert!(fig.warnings.iter().any(|w| w.contains("no vine rows")));

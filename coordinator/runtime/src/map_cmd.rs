@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 use vigna_domain::{GeoPoint, LocalFrame, VineyardMap};
-use vigna_mapping::{MapConfig, build_map, read_cloud};
+use vigna_mapping::{MapConfig, Stage, build_map_with_progress, read_cloud};
 use vigna_wire::messages::MapResource;
 use vigna_wire::{decode, encode, map_hash};
 
@@ -43,6 +43,22 @@ pub struct MapBuildArgs {
     /// virtual obstacles and turning areas next to it (`NAME.grid.svg`).
     #[arg(long)]
     pub svg: Option<PathBuf>,
+}
+
+/// The build's progress on stderr: reading the file, then the pipeline's stages, with the time
+/// elapsed. indicatif draws it only when stderr is a terminal (nothing in a pipe or a log).
+fn build_progress() -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(1 + Stage::ALL.len() as u64),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {bar:24} {pos}/{len} {msg}",
+    ) {
+        bar.set_style(style);
+    }
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    bar
 }
 
 /// The largest map file `vigna map show` reads (a map is a few MB).
@@ -91,10 +107,22 @@ pub fn build(args: MapBuildArgs) -> anyhow::Result<()> {
         }
         _ => None,
     };
-    let read = read_cloud(&args.cloud)?;
-    for w in &read.warnings {
-        eprintln!("warning: {}: {w}", args.cloud.display());
-    }
+    let progress = build_progress();
+    progress.set_message(format!("reading {}", args.cloud.display()));
+    let read = read_cloud(&args.cloud);
+    let read = match read {
+        Ok(r) => r,
+        Err(e) => {
+            progress.finish_and_clear();
+            return Err(e.into());
+        }
+    };
+    progress.inc(1);
+    progress.suspend(|| {
+        for w in &read.warnings {
+            eprintln!("warning: {}: {w}", args.cloud.display());
+        }
+    });
     let cfg = MapConfig {
         origin: origin.unwrap_or(MapConfig::default().origin),
         grid_resolution_m: args.grid_m,
@@ -103,8 +131,13 @@ pub fn build(args: MapBuildArgs) -> anyhow::Result<()> {
         ..MapConfig::default()
     };
     let t0 = std::time::Instant::now();
-    let (mut map, fig) = build_map(&read.cloud, boundary.as_deref(), &cfg)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", args.cloud.display()))?;
+    let built = build_map_with_progress(&read.cloud, boundary.as_deref(), &cfg, &mut |stage| {
+        let k = Stage::ALL.iter().position(|s| *s == stage).unwrap_or(0);
+        progress.set_position(1 + k as u64);
+        progress.set_message(stage.label());
+    });
+    progress.finish_and_clear();
+    let (mut map, fig, _) = built.map_err(|e| anyhow::anyhow!("{}: {e}", args.cloud.display()))?;
     let build_s = t0.elapsed().as_secs_f64();
     map.version = 1;
     let resource = MapResource {
