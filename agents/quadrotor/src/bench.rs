@@ -52,6 +52,8 @@ pub struct MpcBenchReport {
     pub failures: usize,
     /// Steps with at least one input at its bound.
     pub steps_with_active_input_bound: usize,
+    /// Steps answered by the problem without the state boxes (its prediction inside them).
+    pub steps_screened: usize,
     /// Target for p99, µs.
     pub target_p99_us: f64,
     /// Mean on-CPU time per step of the benchmark thread, µs (Linux `schedstat`; unlike the
@@ -111,7 +113,7 @@ pub fn bench_mpc_with(
     let mut x = circle(0.0);
     x[idx::X] += 1.0; // start off the reference: early steps saturate
     let mut times = Vec::with_capacity(steps);
-    let (mut iters, mut fails, mut active) = (0u64, 0usize, 0usize);
+    let (mut iters, mut fails, mut active, mut screened) = (0u64, 0usize, 0usize, 0usize);
     let (lo, hi) = mpc.input_box();
     let mut refs = vec![State12::zeros(); n];
     let uff = vec![Vector4::zeros(); n];
@@ -131,6 +133,7 @@ pub fn bench_mpc_with(
             Ok(s) => {
                 if k >= 50 {
                     iters += u64::from(s.iterations);
+                    screened += usize::from(s.screened);
                 }
                 Vector4::from_row_slice(&s.u0)
             }
@@ -189,6 +192,7 @@ pub fn bench_mpc_with(
         mean_iterations: iters as f64 / steps.max(1) as f64,
         failures: fails,
         steps_with_active_input_bound: active,
+        steps_screened: screened,
         target_p99_us: 500.0,
         cpu_mean_us,
     })

@@ -13,11 +13,17 @@
 //! tail cost is the infinite-horizon LQR cost (eq. 9). Constraints (eq. 11): input boxes on
 //! `[T, τφ, τθ, τψ]` and state boxes on the velocities, roll, pitch and the body rates.
 //!
-//! Formulation: condensed (the states are eliminated, `X = Φx0 + ΓU + Λc`), so the QP has only
-//! `4N` variables. The Hessian `2(ΓᵀQ̄Γ + R̄)` and the constraint matrix are built once with
-//! their exact structural zeros dropped (the hover model splits into four independent chains,
-//! so they are block sparse) and handed to one clarabel solver with presolve and zero dropping
-//! disabled. Each step only `q` and `b` change, through `update_q`/`update_b`.
+//! Formulations ([`Formulation`]): *sparse* (the default: states kept as variables, the
+//! dynamics as equality rows, a block-banded KKT system) or *condensed* (the states eliminated,
+//! `X = Φx0 + ΓU + Λc`, so the QP has only `4N` variables). Either is built once with its exact
+//! structural zeros dropped and handed to one clarabel solver with presolve and zero dropping
+//! disabled; each step only `q` and `b` change, through `update_q`/`update_b`.
+//!
+//! Screening (sparse formulation with state boxes): a second solver holds the same problem
+//! without the state boxes, a relaxation with the same cost. It is solved first, and when its
+//! predicted states are inside every box its optimum is the full problem's too; otherwise (and
+//! while a box was binding at the previous step) the full problem is solved. Most steps thus
+//! solve a smaller system in fewer iterations ([`MpcSolution::screened`]).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -216,6 +222,9 @@ pub struct MpcSolution {
     pub iterations: u32,
     /// True when clarabel reported reduced accuracy.
     pub almost: bool,
+    /// True when the problem without the state boxes gave it, its prediction being inside them
+    /// (so it is the full problem's optimum too).
+    pub screened: bool,
 }
 
 /// Row-sparse dense matrix (list of `(col, value)` per row), for `2ΓᵀQ̄`.
@@ -290,6 +299,11 @@ pub struct Mpc {
     n_vars: usize,
     n_rows: usize,
     q_w: Mat12,
+    /// The same problem without the state boxes (sparse formulation, when there are boxes):
+    /// solved first, and its solution kept when its predicted states are inside the boxes.
+    relaxed: Option<Box<Mpc>>,
+    /// A state box was binding (or nearly) in the last full solution.
+    boxes_binding: bool,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -417,6 +431,15 @@ impl Mpc {
                 xrows.push((i * nx + j, lo, hi));
             }
         }
+        let relaxed = if cfg.formulation == Formulation::Sparse && !cfg.state_box.is_empty() {
+            let without_boxes = MpcConfig {
+                state_box: Vec::new(),
+                ..cfg.clone()
+            };
+            Some(Box::new(Mpc::new(af, &without_boxes, psi0)?))
+        } else {
+            None
+        };
         let (n_vars, n_rows, p_csc, a_csc, b, cones) = match cfg.formulation {
             Formulation::Condensed => {
                 let n_vars = nu * n;
@@ -551,6 +574,8 @@ impl Mpc {
             n_vars,
             n_rows,
             q_w: q,
+            relaxed,
+            boxes_binding: false,
         })
     }
 
@@ -575,8 +600,59 @@ impl Mpc {
     /// (`i = 0..N`); `u_ff[i]`: input reference (deviation from hover) at step `i`;
     /// `dist`: estimated acceleration disturbance (m/s²). Never panics; a QP that clarabel
     /// cannot solve is an [`MpcFailure`].
-    #[allow(clippy::needless_range_loop)] // index-heavy stacking of the QP vectors
     pub fn solve(
+        &mut self,
+        x0: &State12,
+        refs: &[State12],
+        u_ff: &[Vector4<f64>],
+        dist: &Vector3<f64>,
+    ) -> Result<MpcSolution, MpcFailure> {
+        // Screening: the problem without the state boxes is a relaxation with the same cost; when
+        // its optimum keeps every predicted state inside the boxes it is the full problem's
+        // optimum as well, found on a smaller KKT system (400 rows instead of 720 here) and
+        // with fewer interior-point iterations. Otherwise the full problem is solved.
+        // While a box was binding at the last step, go straight to the full problem rather than
+        // solve twice.
+        if !self.boxes_binding
+            && let Some(relaxed) = self.relaxed.as_mut()
+            && let Ok(sol) = relaxed.solve(x0, refs, u_ff, dist)
+            && relaxed.prediction_within(&self.xrows)
+        {
+            return Ok(MpcSolution {
+                screened: true,
+                ..sol
+            });
+        }
+        let out = self.solve_with_every_row(x0, refs, u_ff, dist);
+        self.boxes_binding = self.relaxed.is_some()
+            && out.is_ok()
+            && !self.prediction_within_margin(&self.xrows, 1e-3);
+        out
+    }
+
+    /// [`Self::prediction_within`] with every box shrunk by `margin` of its width.
+    fn prediction_within_margin(&self, rows: &[(usize, f64, f64)], margin: f64) -> bool {
+        let shrunk: Vec<(usize, f64, f64)> = rows
+            .iter()
+            .map(|&(r, lo, hi)| (r, lo + margin * (hi - lo), hi - margin * (hi - lo)))
+            .collect();
+        self.prediction_within(&shrunk)
+    }
+
+    /// True when the last solution's predicted states (sparse formulation) are inside the
+    /// boxes `rows` (stacked index, lower, upper), to within 1e-6.
+    fn prediction_within(&self, rows: &[(usize, f64, f64)]) -> bool {
+        let (nx, nu) = (12, 4);
+        let z = &self.solver.solution.x;
+        rows.iter().all(|&(row, lo, hi)| {
+            let col = (row / nx) * (nu + nx) + nu + row % nx;
+            z.get(col)
+                .is_some_and(|v| v.is_finite() && *v >= lo - 1e-6 && *v <= hi + 1e-6)
+        })
+    }
+
+    #[allow(clippy::needless_range_loop)] // index-heavy stacking of the QP vectors
+    fn solve_with_every_row(
         &mut self,
         x0: &State12,
         refs: &[State12],
@@ -656,6 +732,7 @@ impl Mpc {
                     u0: [x[0], x[1], x[2], x[3]],
                     iterations: sol.iterations,
                     almost: status == SolverStatus::AlmostSolved,
+                    screened: false,
                 })
             }
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
@@ -805,6 +882,52 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn screening_keeps_the_full_problem_s_optimum() {
+        let a = af();
+        let cfg = MpcConfig::default();
+        let mut screened = Mpc::new(&a, &cfg, 0.0).expect("mpc");
+        let mut full = Mpc::new(&a, &cfg, 0.0).expect("mpc");
+        let (lo, hi) = screened.input_box();
+        let refs = vec![State12::zeros(); cfg.horizon];
+        let uff = vec![Vector4::zeros(); cfg.horizon];
+        // a small error: no box binds, the problem without boxes gives the answer
+        let mut x0 = State12::zeros();
+        x0[idx::X] = 0.5;
+        x0[idx::VY] = 0.3;
+        let s = screened
+            .solve(&x0, &refs, &uff, &Vector3::zeros())
+            .expect("solve");
+        let f = full
+            .solve_with_every_row(&x0, &refs, &uff, &Vector3::zeros())
+            .expect("solve");
+        assert!(s.screened && !f.screened);
+        for j in 0..4 {
+            assert!(
+                (s.u0[j] - f.u0[j]).abs() < 1e-3 * (hi[j] - lo[j]),
+                "input {j}: {} vs {}",
+                s.u0[j],
+                f.u0[j]
+            );
+        }
+        // chasing a reference that runs away at 15 m/s from 7.5 m/s: the prediction without
+        // boxes leaves the 8 m/s box on vx, so the full problem is solved
+        let mut x0 = State12::zeros();
+        x0[idx::VX] = 7.5;
+        let fast: Vec<State12> = (0..cfg.horizon)
+            .map(|i| {
+                let mut r = State12::zeros();
+                r[idx::X] = 15.0 * cfg.dt_s * (i + 1) as f64;
+                r[idx::VX] = 15.0;
+                r
+            })
+            .collect();
+        let s = screened
+            .solve(&x0, &fast, &uff, &Vector3::zeros())
+            .expect("solve");
+        assert!(!s.screened);
     }
 
     #[test]
