@@ -68,6 +68,10 @@ pub const RESTART_GRACE_MS: u64 = 6000;
 
 /// How long after a lost vehicle comes back the waiting work is shared out again (ms).
 const REBALANCE_AFTER_JOIN_MS: u64 = 3000;
+/// How long a survey aircraft lost during its flight may take to come back before the survey
+/// fails: a link cut or a lapsed lease is not a lost aircraft, which flies on on board and keeps
+/// its captures until they are acknowledged.
+const SURVEY_RETURN_GRACE_MS: u64 = 15_000;
 
 /// How often every agent heard from is acknowledged again (an acknowledgement may be lost).
 const ACK_ROUND_MS: u64 = 1000;
@@ -122,6 +126,9 @@ struct State {
     /// After a vehicle came back: when the waiting work is shared out again (see
     /// [`State::rebalance`]), late enough for the others coming back with it to be seen.
     rebalance_at_ms: Option<u64>,
+    /// When the survey aircraft was lost during its flight (it has until then + the grace to
+    /// come back before the survey fails).
+    survey_lost_at_ms: Option<u64>,
     phase_started_ms: u64,
     phase_timeout_ms: u64,
     started_ms: u64,
@@ -519,6 +526,11 @@ impl State {
         {
             Some(PresenceChange::Joined(a)) => {
                 info!(agent = %a, "agent online");
+                if self.survey.as_ref().is_some_and(|s| s.agent == a)
+                    && self.survey_lost_at_ms.take().is_some()
+                {
+                    info!(agent = %a, "the survey aircraft is back: the survey goes on");
+                }
                 // A restarted agent has forgotten its route: give it back what it still holds.
                 // One that was lost and had its work handed on gets an empty route: it stops
                 // and rejoins idle, and whatever it still reports about that work is refused.
@@ -696,12 +708,20 @@ impl State {
     }
 
     /// A vehicle was lost: its unfinished passes go to the vehicles still online that can do
-    /// them, each to the one with the least work left; a lost survey aircraft fails the survey.
+    /// them, each to the one with the least work left; a survey aircraft lost during its flight
+    /// is waited for ([`SURVEY_RETURN_GRACE_MS`]) before the survey fails.
     fn on_agent_lost(&mut self, lost: &AgentId, now_ms: u64) {
         if self.survey.as_ref().is_some_and(|s| &s.agent == lost)
             && self.mission.phase_state(Phase::Survey) == &PhaseState::Running
         {
-            self.finish_survey(now_ms, Some(format!("{lost} was lost during the flight")));
+            if self.survey_lost_at_ms.is_none() {
+                warn!(
+                    agent = %lost,
+                    "survey aircraft lost during the flight: waiting {} s for it to come back",
+                    SURVEY_RETURN_GRACE_MS / 1000
+                );
+                self.survey_lost_at_ms = Some(now_ms);
+            }
             return;
         }
         let open = self.ledger.open_tasks_of(lost);
@@ -1064,8 +1084,18 @@ impl State {
                     let p = e.progress;
                     self.mission.set_progress(Phase::Survey, p);
                 }
+                let lost_for = self.survey_lost_at_ms.map(|t| now_ms.saturating_sub(t));
                 if self.ledger.is_finished(&task) {
                     self.finish_survey(now_ms, None);
+                } else if lost_for.is_some_and(|d| d >= SURVEY_RETURN_GRACE_MS) {
+                    let agent = run.agent.clone();
+                    self.finish_survey(
+                        now_ms,
+                        Some(format!(
+                            "{agent} was lost during the flight and not back within {} s",
+                            SURVEY_RETURN_GRACE_MS / 1000
+                        )),
+                    );
                 } else if timed_out {
                     self.finish_survey(
                         now_ms,
@@ -1250,6 +1280,7 @@ pub async fn run(
         faults: Faults::default(),
         recovery_deadline_ms: None,
         rebalance_at_ms: None,
+        survey_lost_at_ms: None,
         phase_started_ms: now,
         phase_timeout_ms: (setup.fleet.phase_timeout_s * 1000.0) as u64,
         started_ms: now,
