@@ -200,6 +200,43 @@ fn an_agent_frozen_past_its_lease_loses_its_work_and_rejoins_idle() {
 }
 
 #[test]
+fn a_survey_aircraft_frozen_past_its_lease_comes_back_and_finishes_the_survey() {
+    // a lapsed lease is not a lost aircraft: the survey waits for it (SURVEY_RETURN_GRACE_MS)
+    let fleet = [("uav-1", "fixed-wing"), ("quad-1", "quadrotor")];
+    let mut h = Harness::fleet_with(&fleet, DENSITY, &AGENT_ARGS);
+    h.wait_until("uav-1 flies the survey", Duration::from_secs(60), |s| {
+        s["mission"]["phase"] == "survey"
+            && agent(s, "uav-1").is_some_and(|a| a["last_status"]["state"] == "working")
+    });
+    h.group
+        .get_mut("uav-1")
+        .unwrap()
+        .signal(Signal::SIGSTOP)
+        .unwrap();
+    h.wait_until("uav-1 offline", Duration::from_secs(15), |s| {
+        agent(s, "uav-1").is_some_and(|a| a["online"] == false)
+    });
+    h.group
+        .get_mut("uav-1")
+        .unwrap()
+        .signal(Signal::SIGCONT)
+        .unwrap();
+    let (s, _) = h.wait_until("the survey ends", Duration::from_secs(90), |s| {
+        let phases = s["mission"]["phases"].as_array();
+        phases
+            .and_then(|p| p.iter().find(|p| p["phase"] == "survey"))
+            .is_some_and(|p| p["state"] != "running" && p["state"] != "pending")
+    });
+    let phases = s["mission"]["phases"].as_array().unwrap();
+    let survey = phases.iter().find(|p| p["phase"] == "survey").unwrap();
+    assert_eq!(survey["state"], "done", "{survey}");
+    assert!(
+        survey["figures"]["captures"].as_f64() >= Some(50.0),
+        "{survey}"
+    );
+}
+
+#[test]
 fn the_coordinator_killed_during_in_field_work_and_restarted_carries_on() {
     let mut h = Harness::fleet_with(&FLEET, DENSITY, &AGENT_ARGS);
     let (before, _) = h.wait_until(

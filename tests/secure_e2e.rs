@@ -34,6 +34,15 @@ const MAKE_CERTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/secure/mak
 const FLEET: &str = "test";
 const LEASE_MS: u64 = 2000;
 
+/// The TLS tests start several processes each; run at once on two cores their handshakes,
+/// queries and leases starve (a 5 s status query went unanswered, a lease lapsed), so they take
+/// turns.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn require_openssl() {
     let found = Command::new("openssl")
         .arg("version")
@@ -500,6 +509,7 @@ fn agent_attack(acl: bool) -> AgentAttackOutcome {
 
 #[test]
 fn an_agent_cannot_write_another_agent_s_keys_nor_the_map_mission_or_tasks() {
+    let _turn = one_at_a_time();
     let o = agent_attack(true);
     assert!(
         o.reached_witness.is_empty(),
@@ -518,6 +528,7 @@ fn an_agent_cannot_write_another_agent_s_keys_nor_the_map_mission_or_tasks() {
 
 #[test]
 fn with_the_access_list_off_the_same_attack_gets_through() {
+    let _turn = one_at_a_time();
     // The control of the test above: the attempts do leave the attacker and would be seen.
     let o = agent_attack(false);
     assert_eq!(
@@ -534,6 +545,7 @@ fn with_the_access_list_off_the_same_attack_gets_through() {
 
 #[test]
 fn an_observer_reads_the_fleet_status_but_cannot_write() {
+    let _turn = one_at_a_time();
     let vehicles = [("ugv-1", "ugv4ws")];
     let mut h = Secure::coordinator(&vehicles, &[]);
     h.start_agent("ugv-1", "ugv4ws", 0);
@@ -621,6 +633,7 @@ fn an_observer_reads_the_fleet_status_but_cannot_write() {
 
 #[test]
 fn clients_without_a_certificate_from_the_fleet_ca_and_plain_tcp_are_refused() {
+    let _turn = one_at_a_time();
     let h = Secure::coordinator(&[("ugv-1", "ugv4ws")], &[]);
     let observer = h.config("observer");
     // the control: the observer's own profile is accepted
@@ -695,6 +708,7 @@ fn clients_without_a_certificate_from_the_fleet_ca_and_plain_tcp_are_refused() {
 
 #[test]
 fn the_secure_demo_completes_its_mission() {
+    let _turn = one_at_a_time();
     require_openssl();
     let dir = tempfile::tempdir().unwrap();
     let port = free_port().unwrap();
