@@ -83,15 +83,7 @@ pub fn row_mesh_shadow(row: &MappedRow, slice_m: f64) -> Vec<Vec<[f64; 2]>> {
 }
 
 fn ring_area(ring: &[[f64; 2]]) -> f64 {
-    let n = ring.len();
-    (0..n)
-        .map(|k| {
-            let (p, q) = (ring[k], ring[(k + 1) % n]);
-            p[0] * q[1] - q[0] * p[1]
-        })
-        .sum::<f64>()
-        .abs()
-        / 2.0
+    vigna_domain::polygon::signed_area(ring).abs()
 }
 
 /// The rows as the UGV must not touch them: each row's mesh shadow ([`row_mesh_shadow`]), or

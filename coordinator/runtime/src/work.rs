@@ -443,16 +443,18 @@ mod tests {
         }
     }
 
+    /// A 200 m square parcel around the test images.
+    const FIELD: [[f64; 2]; 4] = [
+        [-100.0, -100.0],
+        [100.0, -100.0],
+        [100.0, 100.0],
+        [-100.0, 100.0],
+    ];
+
     #[test]
     fn overlaps_from_footprints() {
         let caps: Vec<Capture> = (0..5).map(|i| capture(i, 0.0, 15.0 * i as f64)).collect();
-        let field = [
-            [-100.0, -100.0],
-            [100.0, -100.0],
-            [100.0, 100.0],
-            [-100.0, 100.0],
-        ];
-        let o = capture_overlaps(&caps, 40.0, &field);
+        let o = capture_overlaps(&caps, 40.0, &FIELD);
         assert!((o["front_overlap_min_pct"] - 85.0).abs() < 1e-9);
         assert!((o["side_overlap_min_pct"] - (1.0 - 40.0 / 133.0) * 100.0).abs() < 1e-9);
         assert_eq!(o["captures"], 5.0);
@@ -476,13 +478,7 @@ mod tests {
             ];
             caps.push(c);
         }
-        let field = [
-            [-100.0, -100.0],
-            [100.0, -100.0],
-            [100.0, 100.0],
-            [-100.0, 100.0],
-        ];
-        let o = capture_overlaps(&caps, 40.0, &field);
+        let o = capture_overlaps(&caps, 40.0, &FIELD);
         assert!((o["front_overlap_min_pct"] - 85.0).abs() < 1e-9, "{o:?}");
         // the nearest image across from the shifted one is 30 m away: 1 - 30/133 is not the
         // least; the unshifted ones are 40 m from their neighbours
@@ -495,7 +491,7 @@ mod tests {
                 p[0] += 20.0;
             }
         }
-        let o = capture_overlaps(&caps, 40.0, &field);
+        let o = capture_overlaps(&caps, 40.0, &FIELD);
         let want = (1.0 - 60.0 / 133.0) * 100.0;
         assert!((o["side_overlap_min_pct"] - want).abs() < 1e-9, "{o:?}");
     }
