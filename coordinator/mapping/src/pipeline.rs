@@ -201,8 +201,18 @@ impl GroundModel {
     /// Bilinear ground height (local) at a local position, clamped to the grid.
     #[inline]
     pub fn height(&self, x: f64, y: f64) -> f64 {
-        let fx = ((x - self.origin[0]) / self.cell - 0.5).clamp(0.0, (self.nx - 1) as f64);
-        let fy = ((y - self.origin[1]) / self.cell - 0.5).clamp(0.0, (self.ny - 1) as f64);
+        self.height_at_cell_coords(
+            (x - self.origin[0]) / self.cell,
+            (y - self.origin[1]) / self.cell,
+        )
+    }
+
+    /// [`Self::height`] from the position in cell units, `((x, y) - origin) / cell`, so a caller
+    /// that also needs the cell ([`CellCoords::locate`]) computes it once.
+    #[inline(always)]
+    fn height_at_cell_coords(&self, cx: f64, cy: f64) -> f64 {
+        let fx = (cx - 0.5).clamp(0.0, (self.nx - 1) as f64);
+        let fy = (cy - 0.5).clamp(0.0, (self.ny - 1) as f64);
         let (x0, y0) = (fx as usize, fy as usize);
         let (x1, y1) = ((x0 + 1).min(self.nx - 1), (y0 + 1).min(self.ny - 1));
         let (tx, ty) = (fx - x0 as f64, fy - y0 as f64);
@@ -214,16 +224,84 @@ impl GroundModel {
 
     #[inline]
     fn cell_of(&self, x: f64, y: f64) -> Option<usize> {
+        CellCoords::new(self).locate(x, y).1
+    }
+
+    /// Per cell, the lowest and highest grid height that [`Self::height`] can interpolate from
+    /// for a position inside that cell (its 3 × 3 neighbourhood). A point whose z is far enough
+    /// from both is classified against the surface without interpolating.
+    fn cell_bounds(&self) -> Vec<[f32; 2]> {
+        let (nx, ny) = (self.nx, self.ny);
+        let mut out = vec![[0f32; 2]; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let mut b = [f32::INFINITY, f32::NEG_INFINITY];
+                for jj in j.saturating_sub(1)..=(j + 1).min(ny - 1) {
+                    for ii in i.saturating_sub(1)..=(i + 1).min(nx - 1) {
+                        let z = self.z[jj * nx + ii];
+                        b[0] = b[0].min(z);
+                        b[1] = b[1].max(z);
+                    }
+                }
+                out[j * nx + i] = b;
+            }
+        }
+        out
+    }
+}
+
+/// Positions in a ground model's cell units, `((x, y) - origin) / cell`, for many points. When
+/// the cell is a power of two (1 m by default) the division is a multiplication by its inverse,
+/// which gives exactly the same value.
+#[derive(Debug, Clone, Copy)]
+struct CellCoords {
+    origin: [f64; 2],
+    cell: f64,
+    inv: Option<f64>,
+    nx: usize,
+    ny: usize,
+}
+
+impl CellCoords {
+    fn new(g: &GroundModel) -> Self {
+        let inv = 1.0 / g.cell;
+        let pow2 = g.cell.is_normal()
+            && g.cell > 0.0
+            && g.cell.to_bits() & ((1u64 << 52) - 1) == 0
+            && inv.is_normal();
+        Self {
+            origin: g.origin,
+            cell: g.cell,
+            inv: pow2.then_some(inv),
+            nx: g.nx,
+            ny: g.ny,
+        }
+    }
+
+    /// The position in cell units (for [`GroundModel::height_at_cell_coords`]) and the cell it
+    /// falls in.
+    #[inline(always)]
+    fn locate(&self, x: f64, y: f64) -> ((f64, f64), Option<usize>) {
+        let (fx, fy) = match self.inv {
+            Some(inv) => ((x - self.origin[0]) * inv, (y - self.origin[1]) * inv),
+            None => (
+                (x - self.origin[0]) / self.cell,
+                (y - self.origin[1]) / self.cell,
+            ),
+        };
         // Truncation is the floor for non-negative values.
-        let fx = (x - self.origin[0]) / self.cell;
-        let fy = (y - self.origin[1]) / self.cell;
-        if fx >= 0.0 && fy >= 0.0 && (fx as usize) < self.nx && (fy as usize) < self.ny {
+        let k = if fx >= 0.0 && fy >= 0.0 && (fx as usize) < self.nx && (fy as usize) < self.ny {
             Some(fy as usize * self.nx + fx as usize)
         } else {
             None
-        }
+        };
+        ((fx, fy), k)
     }
 }
+
+/// Slack for the interpolation-free tests against [`GroundModel::cell_bounds`] (m): far above
+/// the rounding of a bilinear interpolation, far below any band of the configuration.
+const BOUNDS_SLACK: f64 = 1e-6;
 
 const CHUNK: usize = 1 << 16;
 
@@ -329,6 +407,7 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
         z: vec![0.0; n],
         count: vec![0; n],
     };
+    let cc = CellCoords::new(&g);
     // Pass 1: per-cell minimum and count.
     let (mins, count) = pts
         .par_chunks(CHUNK)
@@ -336,7 +415,7 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
             || (vec![f32::INFINITY; n], vec![0u32; n]),
             |(mut m, mut c), ch| {
                 for p in ch {
-                    if let Some(k) = g.cell_of(p[0] as f64, p[1] as f64) {
+                    if let Some(k) = cc.locate(p[0] as f64, p[1] as f64).1 {
                         m[k] = m[k].min(p[2]);
                         c[k] += 1;
                     }
@@ -364,6 +443,9 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
     // (µm) integers, so the result does not depend on how the threads split the work.
     let band = cfg.ground_band_m;
     let fx = |v: f64| (v * 1e6).round() as i64;
+    // The interpolated rough surface lies between the cell's bounds: most points are clearly
+    // in or clearly out of the band, and only the others need the interpolation.
+    let bounds = g.cell_bounds();
     let sums_i = pts
         .par_chunks(CHUNK)
         .fold(
@@ -371,9 +453,18 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
             |mut s, ch| {
                 for p in ch {
                     let (x, y) = (p[0] as f64, p[1] as f64);
-                    if let Some(k) = g.cell_of(x, y) {
-                        let base = g.height(x, y);
-                        if (p[2] as f64) < base + band {
+                    let (c, k) = cc.locate(x, y);
+                    if let Some(k) = k {
+                        let z = p[2] as f64;
+                        let [lo, hi] = bounds[k];
+                        let in_band = if z < lo as f64 + band - BOUNDS_SLACK {
+                            true
+                        } else if z >= hi as f64 + band + BOUNDS_SLACK {
+                            false
+                        } else {
+                            z < g.height_at_cell_coords(c.0, c.1) + band
+                        };
+                        if in_band {
                             let e = &mut s[k];
                             e[0] += fx(x);
                             e[1] += fx(y);
@@ -447,57 +538,69 @@ pub fn canopy_points(
     cfg: &MapConfig,
 ) -> CanopyPoints {
     let [lo, hi] = cfg.canopy_band_m;
-    let keep = |p: &[f32; 3]| -> Option<[f32; 3]> {
+    // The interpolated ground lies between the cell's bounds, so most points (the ground itself,
+    // mostly) are rejected without interpolating.
+    let bounds = ground.cell_bounds();
+    let cc = CellCoords::new(ground);
+    let height = |p: &[f32; 3]| -> Option<f32> {
         let (x, y) = (p[0] as f64, p[1] as f64);
-        let h = p[2] as f64 - ground.height(x, y);
+        let (c, k) = cc.locate(x, y);
+        let z = p[2] as f64;
+        if let Some(k) = k {
+            let [zlo, zhi] = bounds[k].map(f64::from);
+            if z - zlo < lo - BOUNDS_SLACK || z - zhi > hi + BOUNDS_SLACK {
+                return None;
+            }
+        }
+        let h = z - ground.height_at_cell_coords(c.0, c.1);
         if h >= lo && h <= hi && inside.is_none_or(|r| r.get([x, y]) != 0) {
-            Some([p[0], p[1], h as f32])
+            Some(h as f32)
         } else {
             None
         }
     };
     let chunks: Vec<&[[f32; 3]]> = cloud.points().chunks(CHUNK).collect();
-    // Pass 1 keeps one bit per point, so pass 2 evaluates the kept points only.
-    let masks: Vec<(usize, Vec<u64>)> = chunks
+    // Pass 1 keeps one bit per point and the kept points' heights (4 bytes each, about a third
+    // of the cloud), so pass 2 only copies.
+    let kept: Vec<(Vec<u64>, Vec<f32>)> = chunks
         .par_iter()
         .map(|ch| {
             let mut m = vec![0u64; ch.len().div_ceil(64)];
-            let mut n = 0;
+            let mut hs = Vec::with_capacity(ch.len());
             for (i, p) in ch.iter().enumerate() {
-                if keep(p).is_some() {
+                if let Some(h) = height(p) {
                     m[i / 64] |= 1 << (i % 64);
-                    n += 1;
+                    hs.push(h);
                 }
             }
-            (n, m)
+            hs.shrink_to_fit();
+            (m, hs)
         })
         .collect();
-    let counts: Vec<usize> = masks.iter().map(|m| m.0).collect();
-    let total = counts.iter().sum();
+    let total = kept.iter().map(|k| k.1.len()).sum();
     let mut out = vec![[0f32; 3]; total];
     let mut slices = Vec::with_capacity(chunks.len());
     let mut rest: &mut [[f32; 3]] = &mut out;
-    for &c in &counts {
-        let (a, b) = rest.split_at_mut(c);
+    for k in &kept {
+        let (a, b) = rest.split_at_mut(k.1.len());
         slices.push(a);
         rest = b;
     }
     chunks
         .par_iter()
-        .zip(masks.par_iter())
+        .zip(kept.into_par_iter())
         .zip(slices.into_par_iter())
-        .for_each(|((ch, (_, m)), dst)| {
-            let mut k = 0;
+        .for_each(|((ch, (m, hs)), dst)| {
+            let mut dst = dst.iter_mut().zip(hs);
             for (w, &bits) in m.iter().enumerate() {
                 let mut b = bits;
                 while b != 0 {
                     let i = w * 64 + b.trailing_zeros() as usize;
                     b &= b - 1;
-                    if let Some(q) = ch.get(i).and_then(keep)
-                        && let Some(d) = dst.get_mut(k)
+                    if let Some(p) = ch.get(i)
+                        && let Some((d, h)) = dst.next()
                     {
-                        *d = q;
-                        k += 1;
+                        *d = [p[0], p[1], h];
                     }
                 }
             }
@@ -994,12 +1097,37 @@ pub fn assign_points(
         .map(|(t, m)| t.nodes.iter().map(|n| (n[1] - m).abs()).fold(0.0, f64::max))
         .fold(0.0, f64::max);
     let window = lim + stray;
+    // Tracks are sorted by mean v; only those near v can match. The first candidate,
+    // `mean_v.partition_point(|&m| m < w)` for w = v − window, from a table over w (a hint)
+    // corrected by a short scan, instead of a binary search per point.
+    let (w0, bw) = (mean_v.first().copied().unwrap_or(0.0), 0.25);
+    let nt = mean_v
+        .last()
+        .map_or(0.0, |&l| ((l - w0) / bw).floor() + 2.0)
+        .clamp(1.0, 1e6) as usize;
+    let first_table: Vec<usize> = (0..nt)
+        .map(|b| mean_v.partition_point(|&m| m < w0 + b as f64 * bw))
+        .collect();
+    let all_finite = mean_v.iter().all(|m| m.is_finite());
+    let first_candidate = |w: f64| -> usize {
+        if !(all_finite && w.is_finite()) {
+            return mean_v.partition_point(|&m| m < w);
+        }
+        let b = (((w - w0) / bw).max(0.0) as usize).min(nt - 1);
+        let mut lo = first_table[b];
+        while lo > 0 && mean_v[lo - 1] >= w {
+            lo -= 1;
+        }
+        while lo < mean_v.len() && mean_v[lo] < w {
+            lo += 1;
+        }
+        lo
+    };
     canopy
         .par_iter()
         .map(|p| {
             let (u, v) = to_uv(o, p[0] as f64, p[1] as f64);
-            // Tracks are sorted by mean v; only those near v can match.
-            let lo = mean_v.partition_point(|&m| m < v - window);
+            let lo = first_candidate(v - window);
             let mut best = (lim, u32::MAX);
             for (k, t) in tracks.iter().enumerate().skip(lo) {
                 if mean_v[k] > v + window {
@@ -1089,22 +1217,18 @@ fn trim_section(pts: &mut Vec<[f64; 2]>, band: f64) {
     if band <= 0.0 || pts.len() < 20 {
         return;
     }
+    let mut all: Vec<f64> = Vec::with_capacity(pts.len());
     let mut proj: Vec<f64> = Vec::with_capacity(pts.len());
     let mut lims = [0.0f64; 8];
     let dirs: [(f64, f64); 8] =
         std::array::from_fn(|k| (k as f64 * std::f64::consts::FRAC_PI_4).sin_cos());
     for (k, lim) in lims.iter_mut().enumerate() {
         let (s, c) = dirs[k];
-        let max = pts
-            .iter()
-            .map(|p| p[0] * c + p[1] * s)
-            .fold(f64::NEG_INFINITY, f64::max);
+        all.clear();
+        all.extend(pts.iter().map(|p| p[0] * c + p[1] * s));
+        let max = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         proj.clear();
-        proj.extend(
-            pts.iter()
-                .map(|p| p[0] * c + p[1] * s)
-                .filter(|&v| v >= max - band),
-        );
+        proj.extend(all.iter().copied().filter(|&v| v >= max - band));
         *lim = quantile(&mut proj, 0.5);
     }
     pts.retain(|p| {
@@ -1126,11 +1250,12 @@ pub fn row_model(
     if points.len() < 3 * cfg.min_section_points {
         return None;
     }
-    let uvh: Vec<[f64; 3]> = points
+    // u, v, height, and the track's v at u (used twice below).
+    let uvh: Vec<[f64; 4]> = points
         .iter()
         .map(|p| {
             let (u, v) = to_uv(o, p[0] as f64, p[1] as f64);
-            [u, v, p[2] as f64]
+            [u, v, p[2] as f64, track.v_at(u)]
         })
         .collect();
     let umin0 = uvh.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
@@ -1141,7 +1266,7 @@ pub fn row_model(
     for p in &uvh {
         let b = ((p[0] - umin0) as usize).min(nbins - 1);
         bins[b].0 += 1;
-        bins[b].1 += p[1] - track.v_at(p[0]);
+        bins[b].1 += p[1] - p[3];
     }
     let mut nonzero: Vec<f64> = bins
         .iter()
@@ -1216,16 +1341,17 @@ pub fn row_model(
     }
     let sm: Vec<f64> = sm.into_iter().map(|v| v.unwrap_or(0.0)).collect();
     let sm0 = umin0 + first as f64 + 0.5;
-    let center_v = |u: f64| -> f64 {
+    // The centre's offset from the track at u.
+    let center_corr = |u: f64| -> f64 {
         let f = (u - sm0).clamp(0.0, (sm.len() - 1) as f64);
         let k = (f as usize).min(sm.len().saturating_sub(2));
-        let corr = if sm.len() == 1 {
+        if sm.len() == 1 {
             sm[0]
         } else {
             sm[k] + (f - k as f64) * (sm[k + 1] - sm[k])
-        };
-        track.v_at(u) + corr
+        }
     };
+    let center_v = |u: f64| -> f64 { track.v_at(u) + center_corr(u) };
     // Centre line every ≤ 2 m.
     let npieces = ((umax - umin) / 2.0).ceil().max(1.0) as usize;
     let centerline: Vec<[f64; 2]> = (0..=npieces)
@@ -1246,7 +1372,7 @@ pub fn row_model(
             continue;
         }
         let k = (((p[0] - umin) / ds) as usize).min(nsec - 1);
-        secs[k].push([p[1] - center_v(p[0]), p[2]]);
+        secs[k].push([p[1] - (p[3] + center_corr(p[0])), p[2]]);
         su[k].0 = su[k].0.min(p[0]);
         su[k].1 = su[k].1.max(p[0]);
     }
@@ -2123,6 +2249,29 @@ mod tests {
             postcard::to_stdvec(&a.0).unwrap(),
             postcard::to_stdvec(&b.0).unwrap()
         );
+    }
+
+    #[test]
+    fn cell_coordinates_by_the_inverse_are_the_divided_ones() {
+        // Cell coordinates by the inverse of a power-of-two cell are the divided ones.
+        for cell in [1.0, 0.5, 2.0, 0.25, 3.0] {
+            let g = GroundModel {
+                origin: [-3.7, 12.1],
+                cell,
+                nx: 50,
+                ny: 40,
+                z: vec![0.0; 2000],
+                count: vec![0; 2000],
+            };
+            let cc = CellCoords::new(&g);
+            assert_eq!(cc.inv.is_some(), cell != 3.0);
+            for i in 0..10_000 {
+                let (x, y) = (i as f64 * 0.0137 - 5.0, i as f64 * 0.0071 + 11.0);
+                let ((fx, fy), _) = cc.locate(x, y);
+                assert_eq!(fx, (x - g.origin[0]) / cell);
+                assert_eq!(fy, (y - g.origin[1]) / cell);
+            }
+        }
     }
 
     #[test]
