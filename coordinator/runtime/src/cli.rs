@@ -80,6 +80,8 @@ pub enum Command {
         /// `--mean-wind 3.5,3.5` for 5 m/s from the south-west.
         #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.0], allow_negative_numbers = true)]
         mean_wind: Vec<f64>,
+        #[command(flatten)]
+        field: FieldArgs,
     },
     /// Describe the scenario: the built-in Barolo parcel, or a scenario file.
     Scenario {
@@ -234,8 +236,74 @@ pub enum MissionCommand {
     },
 }
 
+/// A vineyard of the user's own on the command line (the fleet file's `[field]` table).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct FieldArgs {
+    /// Run the mission on a point cloud of your own vineyard (PLY, LAS, LAZ or XYZ/CSV: metres
+    /// east and north of --origin, heights above mean sea level) instead of the simulated
+    /// parcel: the map is built from it. Needs --boundary and --origin.
+    #[arg(long, requires_all = ["boundary", "origin"])]
+    pub cloud: Option<PathBuf>,
+    /// With --cloud: the vineyard's boundary, a GeoJSON polygon (WGS84).
+    #[arg(long, requires = "cloud")]
+    pub boundary: Option<PathBuf>,
+    /// With --cloud: where the cloud frame's origin is, LAT,LON[,ALT_M] (degrees, metres above
+    /// mean sea level).
+    #[arg(
+        long,
+        requires = "cloud",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    pub origin: Option<Vec<f64>>,
+    /// With --cloud: where the vehicles park, E,N metres of the cloud frame (default: 5 m inside
+    /// the boundary's south-western corner).
+    #[arg(
+        long,
+        requires = "cloud",
+        value_delimiter = ',',
+        allow_negative_numbers = true
+    )]
+    pub home: Option<Vec<f64>>,
+    /// With --cloud: fly the survey anyway, for its report (the map still comes from the cloud).
+    #[arg(long, requires = "cloud")]
+    pub fly_survey: bool,
+}
+
+impl FieldArgs {
+    /// Puts the field into `fleet` (replacing a `[field]` table of its file), with the paths made
+    /// absolute so that they do not depend on the fleet file's folder. Nothing without --cloud.
+    pub fn apply(&self, fleet: &mut FleetConfig) -> anyhow::Result<()> {
+        let Some(cloud) = &self.cloud else {
+            return Ok(());
+        };
+        let (Some(boundary), Some(origin)) = (&self.boundary, &self.origin) else {
+            anyhow::bail!("--cloud needs --boundary FILE.geojson and --origin LAT,LON[,ALT_M]");
+        };
+        let origin = crate::map_cmd::origin_of(origin)?;
+        let home = match self.home.as_deref() {
+            None => None,
+            Some(&[e, n]) if e.is_finite() && n.is_finite() => Some([e, n]),
+            Some(h) => anyhow::bail!("--home takes E,N in metres, got {h:?}"),
+        };
+        let absolute = |p: &PathBuf| {
+            std::path::absolute(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
+        };
+        fleet.field = Some(crate::config::FieldConfig {
+            cloud: absolute(cloud)?,
+            boundary: absolute(boundary)?,
+            origin: [origin.lat_deg, origin.lon_deg, origin.alt_m],
+            home,
+            fly_survey: self.fly_survey,
+        });
+        Ok(())
+    }
+}
+
 #[derive(Debug, clap::Args)]
 pub struct CoordinatorArgs {
+    #[command(flatten)]
+    pub field: FieldArgs,
     /// Endpoint to listen on (repeatable; default: the profile's, tcp/127.0.0.1:7447 built in,
     /// so that a --zenoh-config file's own endpoints are kept).
     #[arg(long)]
@@ -272,10 +340,11 @@ async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
     if !vigna_net::exit_with_parent() {
         return Ok(());
     }
-    let fleet = match &args.fleet_file {
+    let mut fleet = match &args.fleet_file {
         Some(p) => FleetConfig::load(p)?,
         None => FleetConfig::builtin(),
     };
+    args.field.apply(&mut fleet)?;
     let scenario = fleet.scenario()?;
     let spec = SessionSpec {
         config_file: args.zenoh_config.clone(),
@@ -441,6 +510,7 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
             http,
             secure,
             mean_wind,
+            field,
         } => {
             vigna_dashboard::parse_http_flag(&http).map_err(anyhow::Error::msg)?;
             if !(time_scale.is_finite() && time_scale > 0.0) {
@@ -456,6 +526,7 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
                 );
             }
             crate::demo::run(crate::demo::DemoArgs {
+                field,
                 listen,
                 out,
                 fleet_file,

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use vigna_domain::{AgentId, FleetId, Scenario, ScenarioSpec, VehicleKind};
+use vigna_domain::{AgentId, FleetId, GeoPoint, Scenario, ScenarioSpec, VehicleKind};
 
 /// The default fleet file, `deploy/fleet.toml`, built in.
 pub const DEFAULT_FLEET_TOML: &str = include_str!("../../../deploy/fleet.toml");
@@ -41,10 +41,92 @@ pub struct FleetConfig {
     /// reported failed (s, wall clock).
     #[serde(default = "default_phase_timeout")]
     pub phase_timeout_s: f64,
+    /// A field of the user's own: the mission runs on its point cloud and boundary instead of a
+    /// simulated scenario.
+    #[serde(default)]
+    pub field: Option<FieldConfig>,
     #[serde(default, rename = "vehicle")]
     pub vehicles: Vec<VehicleEntry>,
     #[serde(skip)]
     pub base_dir: PathBuf,
+}
+
+/// A vineyard of the user's own (the fleet file's `[field]` table, or `--cloud`, `--boundary`,
+/// `--origin` on the command line): the map is built from its photogrammetric cloud, inside its
+/// boundary, and the vehicles work the rows found there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FieldConfig {
+    /// The point cloud (PLY, LAS, LAZ or XYZ/CSV): metres east and north of `origin`, heights
+    /// above mean sea level, as photogrammetry software exports it; relative to the fleet file.
+    pub cloud: PathBuf,
+    /// The parcel boundary: a GeoJSON polygon in WGS84; relative to the fleet file.
+    pub boundary: PathBuf,
+    /// Where the cloud frame's origin is: `[lat, lon, alt_m]` (degrees, metres above mean sea
+    /// level).
+    pub origin: [f64; 3],
+    /// Where the vehicles park and return, ENU metres of the cloud frame (slot k parks 3k m north
+    /// of it). By default 5 m inside the boundary's south-western corner.
+    #[serde(default)]
+    pub home: Option<[f64; 2]>,
+    /// Fly the survey anyway, for its report (the map still comes from the cloud). Off by
+    /// default: the cloud is the survey's product.
+    #[serde(default)]
+    pub fly_survey: bool,
+}
+
+impl FieldConfig {
+    /// The origin as a point, checked.
+    pub fn origin_point(&self) -> Result<GeoPoint, String> {
+        let [lat, lon, alt] = self.origin;
+        let g = GeoPoint::new(lat, lon, alt);
+        if g.is_valid() && alt.is_finite() {
+            Ok(g)
+        } else {
+            Err(format!(
+                "origin must be [lat, lon, alt_m] with |lat| <= 90 and |lon| <= 180, got {:?}",
+                self.origin
+            ))
+        }
+    }
+
+    /// The field as a scenario: its boundary from the GeoJSON file, no known rows, a flat prior
+    /// terrain at the origin's altitude. Checks that the cloud file can be opened, so that a
+    /// misspelt path is an error at start-up rather than a failed map build later.
+    pub fn scenario_spec(&self, base_dir: &Path) -> Result<ScenarioSpec, ConfigError> {
+        let cloud = base_dir.join(&self.cloud);
+        std::fs::File::open(&cloud).map_err(|e| ConfigError::Read {
+            path: cloud.display().to_string(),
+            reason: format!("the field's cloud: {e}"),
+        })?;
+        let path = base_dir.join(&self.boundary);
+        let name = path.display().to_string();
+        let text = read_config(
+            &path,
+            vigna_survey::geojson_boundary::MAX_GEOJSON_BYTES,
+            "a GeoJSON boundary",
+        )?;
+        let b = vigna_survey::geojson_boundary::boundary_from_geojson(&text).map_err(|e| {
+            ConfigError::Parse {
+                path: name.clone(),
+                reason: e.to_string(),
+            }
+        })?;
+        let origin = self.origin_point().map_err(|reason| ConfigError::Invalid {
+            path: name.clone(),
+            reason,
+        })?;
+        let stem = self
+            .cloud
+            .file_stem()
+            .map_or("field".into(), |s| s.to_string_lossy().into_owned());
+        ScenarioSpec::for_field(&stem, origin, b.lat_lon, self.home).map_err(|e| {
+            ConfigError::Invalid {
+                path: name,
+                reason: e.to_string(),
+            }
+        })
+    }
 }
 
 fn default_wait() -> f64 {
@@ -165,19 +247,30 @@ impl FleetConfig {
         Ok(cfg)
     }
 
-    /// The scenario this fleet works in.
+    /// The scenario this fleet works in: the scenario file, the field of the user's own, or the
+    /// built-in Barolo parcel.
     pub fn scenario(&self) -> Result<Scenario, ConfigError> {
-        let spec = match &self.scenario {
-            None => ScenarioSpec::barolo(),
-            Some(rel) => {
+        let spec = match (&self.scenario, &self.field) {
+            (None, None) => ScenarioSpec::barolo(),
+            (Some(rel), None) => {
                 let path = self.base_dir.join(rel);
                 load_scenario_spec(&path)?
             }
+            (None, Some(field)) => field.scenario_spec(&self.base_dir)?,
+            (Some(rel), Some(_)) => {
+                return Err(ConfigError::Invalid {
+                    path: rel.display().to_string(),
+                    reason: "a fleet works in a scenario or in a field of its own ([field], \
+                             --cloud), not both"
+                        .into(),
+                });
+            }
         };
-        let name = self
-            .scenario
-            .as_ref()
-            .map_or("built-in scenario".to_string(), |p| p.display().to_string());
+        let name = match (&self.scenario, &self.field) {
+            (Some(p), _) => p.display().to_string(),
+            (None, Some(f)) => self.base_dir.join(&f.boundary).display().to_string(),
+            (None, None) => "built-in scenario".to_string(),
+        };
         Scenario::build(spec).map_err(|e| ConfigError::Invalid {
             path: name,
             reason: e.to_string(),
@@ -298,6 +391,46 @@ mod tests {
             (1, 2, 2)
         );
         assert_eq!(f.scenario().unwrap().rows.len(), 16);
+    }
+
+    #[test]
+    fn a_field_table_makes_a_scenario_without_rows_from_files_beside_the_fleet_file() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("mine.xyz"), "0 0 280\n").unwrap();
+        std::fs::write(
+            dir.path().join("mine.geojson"),
+            r#"{"type": "Polygon", "coordinates": [[[7.9244, 44.6150], [7.9262, 44.6150],
+                [7.9262, 44.6157], [7.9244, 44.6157], [7.9244, 44.6150]]]}"#,
+        )
+        .unwrap();
+        let text = "fleet = \"mine\"\n[field]\ncloud = \"mine.xyz\"\nboundary = \"mine.geojson\"\norigin = [44.61535, 7.9253, 280.0]\n";
+        let f = FleetConfig::parse(text, "f.toml", dir.path()).unwrap();
+        let s = f.scenario().unwrap();
+        assert_eq!(s.spec.name, "mine");
+        assert!(!s.has_ground_truth());
+        assert!(vigna_domain::polygon::contains(&s.boundary, s.spec.home));
+        // a scenario file and a field are refused together; a missing cloud is named
+        let both = format!("scenario = \"s.toml\"\n{text}");
+        let e = FleetConfig::parse(&both, "f.toml", dir.path())
+            .unwrap()
+            .scenario()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not both"), "{e}");
+        let gone = text.replace("mine.xyz", "gone.las");
+        let e = FleetConfig::parse(&gone, "f.toml", dir.path())
+            .unwrap()
+            .scenario()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("gone.las") && !e.contains('\n'), "{e}");
+        let bad = text.replace("[44.61535, 7.9253, 280.0]", "[144.0, 7.9, 280.0]");
+        let e = FleetConfig::parse(&bad, "f.toml", dir.path())
+            .unwrap()
+            .scenario()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("origin"), "{e}");
     }
 
     #[test]

@@ -14,6 +14,8 @@ use crate::config::FleetConfig;
 use crate::procs::{ChildGroup, sibling_binary};
 
 pub struct DemoArgs {
+    /// A field of the user's own (`--cloud`, `--boundary`, `--origin`, ...).
+    pub field: crate::cli::FieldArgs,
     pub listen: String,
     pub out: PathBuf,
     pub fleet_file: Option<PathBuf>,
@@ -82,6 +84,25 @@ pub fn make_secure_profile(
     Ok(SecureProfile {
         dir: dir.to_path_buf(),
     })
+}
+
+/// The command-line flags of a field (absolute paths), for the demo's coordinator.
+fn field_flags(f: &crate::config::FieldConfig) -> Vec<String> {
+    let [lat, lon, alt] = f.origin;
+    let mut out = vec![
+        "--cloud".to_string(),
+        f.cloud.display().to_string(),
+        "--boundary".into(),
+        f.boundary.display().to_string(),
+        format!("--origin={lat},{lon},{alt}"),
+    ];
+    if let Some([e, n]) = f.home {
+        out.push(format!("--home={e},{n}"));
+    }
+    if f.fly_survey {
+        out.push("--fly-survey".into());
+    }
+    out
 }
 
 fn elapsed(t0: Instant) -> String {
@@ -183,10 +204,11 @@ fn faults_section(
 
 pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
-    let fleet = match &args.fleet_file {
+    let mut fleet = match &args.fleet_file {
         Some(p) => FleetConfig::load(p)?,
         None => FleetConfig::builtin(),
     };
+    args.field.apply(&mut fleet)?;
     let scenario = fleet.scenario()?;
     let vigna = sibling_binary("vigna")?;
     let agent_bin = sibling_binary("vigna-agent")?;
@@ -247,12 +269,20 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     if let Some(f) = &args.fleet_file {
         coord_args.extend(["--fleet-file".into(), f.display().to_string()]);
     }
+    if let (Some(_), Some(f)) = (&args.field.cloud, &fleet.field) {
+        coord_args.extend(field_flags(f));
+    }
     if let Some(p) = &secure {
         coord_args.extend([
             "--zenoh-config".into(),
             p.coordinator().display().to_string(),
         ]);
     }
+    // The agents work in the coordinator's scenario (its frame and home): the fleet file's
+    // scenario, the user's field, or the built-in parcel, handed over as a file.
+    let scenario_file = args.out.join("scenario.toml");
+    std::fs::write(&scenario_file, scenario.spec.to_toml())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", scenario_file.display()))?;
     group.spawn("coordinator", &vigna, &coord_args, &logs)?;
     println!(
         "{} coordinator started on {} (log: {})",
@@ -313,6 +343,8 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
             args.time_scale.to_string(),
             "--plot-dir".into(),
             args.out.join("plots").display().to_string(),
+            "--scenario".into(),
+            scenario_file.display().to_string(),
             format!("--mean-wind={},{}", args.mean_wind[0], args.mean_wind[1]),
         ];
         if let Some(p) = &secure {
@@ -452,12 +484,23 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let mut report = serde_json::Map::new();
     report.insert(
         "scenario".into(),
-        json!({
-            "name": scenario.spec.name,
-            "rows": scenario.rows.len(),
-            "row_length_m": scenario.rows.iter().map(|r| r.length()).sum::<f64>() / scenario.rows.len().max(1) as f64,
-            "row_spacing_m": scenario.spec.rows.spacing_m,
-        }),
+        if let Some(f) = fleet.field.as_ref().filter(|_| !scenario.has_ground_truth()) {
+            // a field of the user's own: what is known of it is in the `map` section
+            json!({
+                "name": scenario.spec.name,
+                "cloud": fleet.base_dir.join(&f.cloud).display().to_string(),
+                "boundary": fleet.base_dir.join(&f.boundary).display().to_string(),
+                "origin": f.origin,
+                "home": scenario.spec.home,
+            })
+        } else {
+            json!({
+                "name": scenario.spec.name,
+                "rows": scenario.rows.len(),
+                "row_length_m": scenario.rows.iter().map(|r| r.length()).sum::<f64>() / scenario.rows.len().max(1) as f64,
+                "row_spacing_m": scenario.spec.rows.spacing_m,
+            })
+        },
     );
     report.insert(
         "fleet".into(),

@@ -64,7 +64,7 @@ fn build_progress() -> indicatif::ProgressBar {
 /// The largest map file `vigna map show` reads (a map is a few MB).
 const MAX_MAP_FILE_BYTES: u64 = 256 << 20;
 
-fn origin_of(values: &[f64]) -> anyhow::Result<GeoPoint> {
+pub fn origin_of(values: &[f64]) -> anyhow::Result<GeoPoint> {
     let ok = |v: f64| v.is_finite();
     match values {
         [lat, lon] | [lat, lon, _]

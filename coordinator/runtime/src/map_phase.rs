@@ -1,17 +1,36 @@
-//! The map-build phase: a simulated photogrammetric cloud of the scenario (no survey captures
-//! yet, so the whole parcel is covered) through the `vigna-mapping` pipeline, with its quality
-//! figures against the scenario's ground truth. Pure apart from timing the build, which the
-//! report needs (`build_s`); the runtime runs it on a blocking thread.
+//! The map-build phase: the `vigna-mapping` pipeline on the mission's point cloud, which is
+//! either the user's own file (a field given with `--cloud`) or a simulated photogrammetric
+//! cloud of the scenario, sampled inside the survey's image footprints (the whole parcel when
+//! there are none). Figures against the scenario's ground truth when it has one. Pure apart from
+//! reading the file and timing the build, which the report needs (`build_s`); the runtime runs it
+//! on a blocking thread.
 
 use std::collections::BTreeMap;
+use std::path::PathBuf;
 
 use vigna_domain::{Scenario, VineyardMap};
-use vigna_mapping::{MapConfig, SimConfig, build_map, quality, simulate_cloud};
+use vigna_mapping::{MapConfig, SimConfig, build_map, quality, read_cloud, simulate_cloud};
 
-/// The built map (version 0: the caller numbers it) and its figures by name.
+/// Where the phase's cloud comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CloudSource {
+    /// Simulated at `density_per_m2` inside `footprints` (ENU quads of the survey's images; none:
+    /// the whole parcel).
+    Simulated {
+        density_per_m2: f64,
+        footprints: Vec<[[f64; 2]; 4]>,
+        seed: u64,
+    },
+    /// A file of the user's, in the scenario's frame.
+    File(PathBuf),
+}
+
+/// The built map (version 0: the caller numbers it), its figures by name, and what the build
+/// warned about (holes in the survey, rows cut short).
 pub struct BuiltMap {
     pub map: VineyardMap,
     pub figures: BTreeMap<String, f64>,
+    pub warnings: Vec<String>,
 }
 
 /// Numeric fields of a serialisable struct, by name.
@@ -25,28 +44,181 @@ fn numbers<T: serde::Serialize>(value: &T, out: &mut BTreeMap<String, f64>) {
     }
 }
 
-pub fn build_from_simulated_cloud(
-    scenario: &Scenario,
-    density_per_m2: f64,
-    seed: u64,
-) -> Result<BuiltMap, String> {
-    let sim = SimConfig {
-        density_per_m2,
-        seed,
-        ..Default::default()
+/// A footprint worth sampling: finite corners spanning more than a square metre (an image whose
+/// corner rays miss the ground is sent with zeros).
+fn usable(q: &[[f64; 2]; 4]) -> bool {
+    let finite = q.iter().flatten().all(|v| v.is_finite());
+    let area = 0.5
+        * (0..4)
+            .map(|k| {
+                let (a, b) = (q[k], q[(k + 1) % 4]);
+                a[0] * b[1] - b[0] * a[1]
+            })
+            .sum::<f64>()
+            .abs();
+    finite && area > 1.0
+}
+
+/// Runs the phase on `source`.
+pub fn build_map_phase(scenario: &Scenario, source: &CloudSource) -> Result<BuiltMap, String> {
+    let mut figures = BTreeMap::new();
+    let mut warnings = Vec::new();
+    let cloud = match source {
+        CloudSource::Simulated {
+            density_per_m2,
+            footprints,
+            seed,
+        } => {
+            let sim = SimConfig {
+                density_per_m2: *density_per_m2,
+                seed: *seed,
+                ..Default::default()
+            };
+            let used: Vec<[[f64; 2]; 4]> = footprints.iter().copied().filter(usable).collect();
+            figures.insert("density_per_m2".into(), *density_per_m2);
+            figures.insert("cloud_footprints".into(), used.len() as f64);
+            simulate_cloud(scenario, &used, &sim).map_err(|e| format!("simulated cloud: {e}"))?
+        }
+        CloudSource::File(path) => {
+            let read = read_cloud(path).map_err(|e| e.to_string())?;
+            warnings.extend(
+                read.warnings
+                    .iter()
+                    .map(|w| format!("{}: {w}", path.display())),
+            );
+            read.cloud
+        }
     };
-    let cloud = simulate_cloud(scenario, &[], &sim).map_err(|e| format!("simulated cloud: {e}"))?;
     let cfg = MapConfig {
         origin: scenario.spec.origin,
         ..Default::default()
     };
     let t0 = std::time::Instant::now();
     let (map, fig) =
-        build_map(&cloud, Some(&scenario.boundary), &cfg).map_err(|e| format!("map build: {e}"))?;
+        build_map(&cloud, Some(&scenario.boundary), &cfg).map_err(|e| match source {
+            CloudSource::File(p) => format!("{}: {e}", p.display()),
+            CloudSource::Simulated { .. } => e.to_string(),
+        })?;
     let build_s = t0.elapsed().as_secs_f64();
-    let q = quality(&map, &fig, scenario, build_s);
-    let mut figures = BTreeMap::new();
-    numbers(&q, &mut figures);
-    figures.insert("density_per_m2".into(), density_per_m2);
-    Ok(BuiltMap { map, figures })
+    numbers(&fig, &mut figures);
+    figures.insert("build_s".into(), build_s);
+    figures.insert(
+        "rows_through_holes".into(),
+        fig.rows_through_holes.len() as f64,
+    );
+    if scenario.has_ground_truth() {
+        numbers(&quality(&map, &fig, scenario, build_s), &mut figures);
+    }
+    if fig.uncovered_fraction > 0.005 {
+        warnings.push(format!(
+            "the cloud leaves {:.1} % of the parcel's ground without a point (survey holes)",
+            100.0 * fig.uncovered_fraction
+        ));
+    }
+    warnings.extend(fig.warnings.iter().cloned());
+    Ok(BuiltMap {
+        map,
+        figures,
+        warnings,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn figures_of(source: &CloudSource) -> BTreeMap<String, f64> {
+        build_map_phase(&Scenario::barolo(), source)
+            .unwrap()
+            .figures
+    }
+
+    #[test]
+    fn footprints_limit_the_simulated_cloud_and_a_missed_one_leaves_a_hole() {
+        let s = Scenario::barolo();
+        // a footprint grid over the whole parcel, then the same without a block in the middle
+        let (w, h) = (30.0, 20.0);
+        let mut all = Vec::new();
+        for i in 0..6 {
+            for j in 0..5 {
+                let (e, n) = (-90.0 + i as f64 * w, -50.0 + j as f64 * h);
+                all.push([[e, n], [e + w, n], [e + w, n + h], [e, n + h]]);
+            }
+        }
+        // the one at (0..30, -10..10) m, well inside the parcel
+        let missing = 3 * 5 + 2;
+        let holed: Vec<_> = all
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != missing)
+            .map(|(_, q)| *q)
+            .collect();
+        let sim = |footprints| CloudSource::Simulated {
+            density_per_m2: 30.0,
+            footprints,
+            seed: 1,
+        };
+        let full = build_map_phase(&s, &sim(all)).unwrap();
+        let hole = build_map_phase(&s, &sim(holed)).unwrap();
+        assert_eq!(full.figures["cloud_footprints"], 30.0);
+        assert!(
+            full.figures["uncovered_fraction"] < 0.005,
+            "{:?}",
+            full.figures
+        );
+        assert!(
+            hole.figures["uncovered_fraction"] > 0.04,
+            "{}",
+            hole.figures["uncovered_fraction"]
+        );
+        assert!(hole.figures["input_points"] < full.figures["input_points"]);
+        assert!(
+            hole.warnings.iter().any(|w| w.contains("survey holes")),
+            "{:?}",
+            hole.warnings
+        );
+        // the rows run through the hole: they are still found, and said to cross it
+        assert_eq!(hole.figures["rows_detected"], 16.0);
+        assert!(hole.figures["rows_through_holes"] >= 1.0);
+        // unusable footprints (zeros from an image that missed the ground) are left out
+        let zeros = figures_of(&sim(vec![[[0.0; 2]; 4]]));
+        assert_eq!(zeros["cloud_footprints"], 0.0);
+        assert_eq!(zeros["rows_detected"], 16.0);
+    }
+
+    #[test]
+    fn a_users_cloud_file_is_mapped_without_ground_truth_figures() {
+        let barolo = Scenario::barolo();
+        let sim = SimConfig {
+            density_per_m2: 20.0,
+            seed: 2,
+            ..Default::default()
+        };
+        let cloud = simulate_cloud(&barolo, &[], &sim).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mine.xyz");
+        let mut text = String::new();
+        for w in (0..cloud.len()).filter_map(|i| cloud.world(i)) {
+            text.push_str(&format!("{:.3} {:.3} {:.3}\n", w[0], w[1], w[2]));
+        }
+        std::fs::write(&path, text).unwrap();
+        let spec = vigna_domain::ScenarioSpec::for_field(
+            "mine",
+            barolo.spec.origin,
+            barolo.spec.boundary.clone(),
+            None,
+        )
+        .unwrap();
+        let field = Scenario::build(spec).unwrap();
+        let built = build_map_phase(&field, &CloudSource::File(path.clone())).unwrap();
+        assert_eq!(built.figures["rows_detected"], 16.0);
+        assert!(!built.figures.contains_key("rows_truth"));
+        assert!(!built.figures.contains_key("centerline_rms_m"));
+        // a file that is not there fails the phase with its name
+        let gone = dir.path().join("gone.las");
+        let e = build_map_phase(&field, &CloudSource::File(gone))
+            .err()
+            .unwrap();
+        assert!(e.contains("gone.las") && !e.contains('\n'), "{e}");
+    }
 }

@@ -3,6 +3,7 @@
 //! shutdown signal as arguments.
 
 use std::future::Future;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -25,7 +26,7 @@ use crate::fleet::{FleetBook, PresenceChange};
 use crate::inbox::{Admission, Inbox};
 use crate::journal::{Journal, Record};
 use crate::ledger::{self, Ledger, LedgerChange};
-use crate::map_phase::{BuiltMap, build_from_simulated_cloud};
+use crate::map_phase::{BuiltMap, CloudSource, build_map_phase};
 use crate::mission::{MAP_BUILD_SKIPPED, Mission};
 use crate::prior_map::prior_map;
 use crate::share::{self, Holder};
@@ -92,6 +93,10 @@ enum Event {
 struct State {
     scenario: Arc<Scenario>,
     map_density: f64,
+    /// The user's own cloud (a field given with `--cloud`): the map is built from it.
+    field_cloud: Option<PathBuf>,
+    /// With a field: fly the survey anyway, for its report.
+    fly_survey: bool,
     /// Where a finished map build is sent back to the loop.
     map_built: tokio::sync::mpsc::Sender<Result<BuiltMap, String>>,
     map_build_running: bool,
@@ -205,6 +210,10 @@ impl State {
                 let mut map = built.map;
                 map.version = self.maps.last().map_or(1, |m| m.map.version + 1);
                 info!(rows = map.rows.len(), "map build done");
+                for w in &built.warnings {
+                    warn!("map build: {w}");
+                    self.alert(now_ms, AlertLevel::Warning, None, format!("map build: {w}"));
+                }
                 self.publish_map(map);
                 self.mission.set_figures(Phase::MapBuild, built.figures);
                 self.mission
@@ -889,6 +898,29 @@ impl State {
         }
     }
 
+    /// The map build's cloud: the field's own file, else a simulated one sampled inside the
+    /// footprints of the images of a survey that was flown (the whole parcel without one).
+    fn cloud_source(&self) -> CloudSource {
+        if let Some(p) = &self.field_cloud {
+            return CloudSource::File(p.clone());
+        }
+        let surveyed = self
+            .mission
+            .status()
+            .phases
+            .iter()
+            .any(|r| r.phase == Phase::Survey && r.state == PhaseState::Done);
+        CloudSource::Simulated {
+            density_per_m2: self.map_density,
+            footprints: if surveyed {
+                self.captures.iter().map(|c| c.footprint).collect()
+            } else {
+                Vec::new()
+            },
+            seed: 1,
+        }
+    }
+
     /// Allocation: the map's passes shared out among the UGVs and quadrotors online.
     fn run_allocation(&mut self, now_ms: u64) -> PhaseState {
         let Some(map) = self.maps.last() else {
@@ -898,7 +930,7 @@ impl State {
             return PhaseState::NotRun(format!(
                 "the map (version {}) has no rows: {}",
                 map.map.version,
-                if self.map_density > 0.0 {
+                if self.map_density > 0.0 || self.field_cloud.is_some() {
                     "the map build found none"
                 } else {
                     "the map build was skipped"
@@ -1145,6 +1177,17 @@ impl State {
         while let Some(phase) = self.mission.next_pending() {
             self.phase_started_ms = now_ms;
             match phase {
+                Phase::Survey if self.field_cloud.is_some() && !self.fly_survey => {
+                    let why = format!(
+                        "the map comes from the field's own cloud {}; the survey is flown only \
+                         when asked for its report (fly_survey = true, --fly-survey)",
+                        self.field_cloud
+                            .as_ref()
+                            .map_or(String::new(), |p| p.display().to_string())
+                    );
+                    info!(phase = phase.as_str(), "phase not run: {why}");
+                    self.mission.set_phase(phase, PhaseState::NotRun(why), 0.0);
+                }
                 Phase::Survey => match self.start_survey(now_ms) {
                     Ok(()) => {
                         self.mission.set_phase(phase, PhaseState::Running, 0.0);
@@ -1155,22 +1198,30 @@ impl State {
                         self.mission.set_phase(phase, state, 0.0);
                     }
                 },
-                Phase::MapBuild if self.map_density > 0.0 => {
+                Phase::MapBuild if self.map_density > 0.0 || self.field_cloud.is_some() => {
                     if !self.map_build_running {
                         self.map_build_running = true;
-                        info!(
-                            density = self.map_density,
-                            "map build: simulated cloud of the whole parcel"
-                        );
+                        let source = self.cloud_source();
+                        match &source {
+                            CloudSource::File(p) => {
+                                info!(cloud = %p.display(), "map build: the field's own cloud");
+                            }
+                            CloudSource::Simulated { footprints, .. } if footprints.is_empty() => {
+                                info!(
+                                    density = self.map_density,
+                                    "map build: simulated cloud of the whole parcel (no survey images)"
+                                );
+                            }
+                            CloudSource::Simulated { footprints, .. } => info!(
+                                density = self.map_density,
+                                images = footprints.len(),
+                                "map build: simulated cloud inside the survey's image footprints"
+                            ),
+                        }
                         self.mission.set_phase(phase, PhaseState::Running, 0.0);
-                        let (scenario, density, tx) = (
-                            self.scenario.clone(),
-                            self.map_density,
-                            self.map_built.clone(),
-                        );
+                        let (scenario, tx) = (self.scenario.clone(), self.map_built.clone());
                         tokio::task::spawn_blocking(move || {
-                            let _ =
-                                tx.blocking_send(build_from_simulated_cloud(&scenario, density, 1));
+                            let _ = tx.blocking_send(build_map_phase(&scenario, &source));
                         });
                     }
                     return;
@@ -1258,6 +1309,12 @@ pub async fn run(
     let mut state = State {
         scenario: Arc::new(setup.scenario.clone()),
         map_density: setup.fleet.map_density_per_m2,
+        field_cloud: setup
+            .fleet
+            .field
+            .as_ref()
+            .map(|f| setup.fleet.base_dir.join(&f.cloud)),
+        fly_survey: setup.fleet.field.as_ref().is_some_and(|f| f.fly_survey),
         map_built: map_built_tx,
         map_build_running: false,
         book: FleetBook::new(expected),

@@ -63,7 +63,9 @@ impl Default for Canopy {
     }
 }
 
-/// How the rows are laid out: a block of parallel rows, optionally bowed.
+/// How the rows are laid out: a block of parallel rows, optionally bowed. `count = 0` describes a
+/// field whose rows are not known in advance (a user's own vineyard, mapped from its cloud): the
+/// scenario then has no ground truth to compare the map with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RowLayout {
@@ -143,6 +145,55 @@ impl ScenarioSpec {
         }
     }
 
+    /// A field of the user's own: its boundary (`[lat, lon]` degrees) and the origin of the
+    /// frame its point cloud is in, with no known rows (`rows.count = 0`) and a flat prior terrain
+    /// at the origin's altitude until the map is built from the cloud. The vehicles park at `home`
+    /// (ENU m), by default just inside the boundary's south-western corner ([`home_inside`]).
+    pub fn for_field(
+        name: &str,
+        origin: GeoPoint,
+        boundary: Vec<[f64; 2]>,
+        home: Option<[f64; 2]>,
+    ) -> Result<Self, ScenarioError> {
+        let frame = LocalFrame::new(origin);
+        let home = match home {
+            Some(h) if h.iter().all(|v| v.is_finite()) => h,
+            Some(h) => {
+                return Err(ScenarioError::Invalid {
+                    field: "home",
+                    problem: format!("must be two finite numbers, got {h:?}"),
+                });
+            }
+            None => {
+                let enu: Vec<[f64; 2]> = boundary
+                    .iter()
+                    .map(|&[lat, lon]| {
+                        let p = frame.to_enu(GeoPoint::new(lat, lon, origin.alt_m));
+                        [p.east, p.north]
+                    })
+                    .collect();
+                home_inside(&polygon::validate_simple_polygon(&enu)?, FIELD_HOME_INSET_M)
+            }
+        };
+        Ok(Self {
+            name: name.to_string(),
+            origin,
+            boundary,
+            terrain: SyntheticTerrainSpec {
+                base_m: origin.alt_m,
+                slope_east: 0.0,
+                slope_north: 0.0,
+                bumps: 0,
+                ..SyntheticTerrainSpec::default()
+            },
+            rows: RowLayout {
+                count: 0,
+                ..RowLayout::default()
+            },
+            home,
+        })
+    }
+
     pub fn from_toml(text: &str) -> Result<Self, ScenarioError> {
         if text.len() > MAX_SCENARIO_BYTES {
             return Err(ScenarioError::TooLarge {
@@ -157,6 +208,54 @@ impl ScenarioSpec {
     pub fn to_toml(&self) -> String {
         // A spec is plain data: serialising it cannot fail.
         toml::to_string_pretty(self).unwrap_or_default()
+    }
+}
+
+/// How far inside the boundary (m) the default home of a user's field is.
+pub const FIELD_HOME_INSET_M: f64 = 5.0;
+
+/// A point `inset` metres inside both edges at the boundary's south-western vertex (the least
+/// east + north), where a headland usually is; the centroid when that corner is too sharp or
+/// reflex for it. `boundary`: counter-clockwise ENU metres, not closed, at least 3 vertices.
+pub fn home_inside(boundary: &[[f64; 2]], inset: f64) -> [f64; 2] {
+    let n = boundary.len();
+    let centroid = {
+        let s = boundary
+            .iter()
+            .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+        [s[0] / n.max(1) as f64, s[1] / n.max(1) as f64]
+    };
+    let Some(k) = (0..n).min_by(|&a, &b| {
+        let key = |i: usize| boundary[i][0] + boundary[i][1];
+        key(a).total_cmp(&key(b))
+    }) else {
+        return centroid;
+    };
+    let (v, prev, next) = (
+        boundary[k],
+        boundary[(k + n - 1) % n],
+        boundary[(k + 1) % n],
+    );
+    let unit = |p: [f64; 2]| {
+        let d = [p[0] - v[0], p[1] - v[1]];
+        let l = d[0].hypot(d[1]);
+        [d[0] / l, d[1] / l]
+    };
+    let (a, b) = (unit(prev), unit(next));
+    let bis = [a[0] + b[0], a[1] + b[1]];
+    let len = bis[0].hypot(bis[1]);
+    // sin of half the corner's angle: how far the edges are from a point on the bisector
+    let half_sin = (1.0 - (a[0] * b[0] + a[1] * b[1]).clamp(-1.0, 1.0)).max(0.0) / 2.0;
+    let half_sin = half_sin.sqrt();
+    if !(len > 1e-9 && half_sin > 0.2) {
+        return centroid;
+    }
+    let d = inset / half_sin;
+    let p = [v[0] + bis[0] / len * d, v[1] + bis[1] / len * d];
+    if polygon::contains(boundary, p) {
+        p
+    } else {
+        centroid
     }
 }
 
@@ -258,10 +357,11 @@ impl Scenario {
         positive("rows.spacing_m", r.spacing_m)?;
         positive("rows.plant_spacing_m", r.plant_spacing_m)?;
         positive("rows.canopy.width_m", r.canopy.width_m)?;
-        if r.count == 0 || r.count > 10_000 {
+        // 0 rows: a field of the user's own whose rows are unknown until the map is built
+        if r.count > 10_000 {
             return Err(ScenarioError::Invalid {
                 field: "rows.count",
-                problem: format!("must be 1..=10000, got {}", r.count),
+                problem: format!("must be 0..=10000, got {}", r.count),
             });
         }
         if !(0.0..1.0).contains(&r.missing_fraction) {
@@ -307,6 +407,12 @@ impl Scenario {
             terrain,
             rows,
         })
+    }
+
+    /// True when the scenario knows its rows (a simulated parcel), false for a user's field
+    /// whose rows only the map build finds.
+    pub fn has_ground_truth(&self) -> bool {
+        !self.rows.is_empty()
     }
 
     /// Ground height (m AMSL) at an ENU position.
@@ -468,6 +574,69 @@ fn layout_rows(r: &RowLayout) -> Vec<VineRow> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_users_field_has_no_rows_a_flat_prior_and_a_home_inside_its_corner() {
+        let barolo = ScenarioSpec::barolo();
+        let spec =
+            ScenarioSpec::for_field("mine", barolo.origin, barolo.boundary.clone(), None).unwrap();
+        // the TOML a demo hands its agents builds the same field
+        let spec = ScenarioSpec::from_toml(&spec.to_toml()).unwrap();
+        let s = Scenario::build(spec).unwrap();
+        assert!(!s.has_ground_truth());
+        assert!(Scenario::barolo().has_ground_truth());
+        assert!((s.ground(40.0, 20.0) - barolo.origin.alt_m).abs() < 1e-9);
+        let home = s.spec.home;
+        assert!(polygon::contains(&s.boundary, home), "{home:?}");
+        // 5 m from the south-western corner's two edges: the south one at about -39 m north,
+        // the west one at about -69 m east
+        let sw = s
+            .boundary
+            .iter()
+            .copied()
+            .min_by(|a, b| (a[0] + a[1]).total_cmp(&(b[0] + b[1])))
+            .unwrap();
+        let d = (home[0] - sw[0]).hypot(home[1] - sw[1]);
+        assert!(
+            (5.0..12.0).contains(&d),
+            "home {home:?} is {d:.1} m from {sw:?}"
+        );
+        // a home given is kept; a bad one is refused
+        let given = ScenarioSpec::for_field(
+            "mine",
+            barolo.origin,
+            barolo.boundary.clone(),
+            Some([1.0, 2.0]),
+        );
+        assert_eq!(given.unwrap().home, [1.0, 2.0]);
+        let bad = ScenarioSpec::for_field(
+            "mine",
+            barolo.origin,
+            barolo.boundary,
+            Some([f64::NAN, 0.0]),
+        );
+        assert!(bad.unwrap_err().to_string().contains("home"));
+    }
+
+    #[test]
+    fn home_inside_falls_back_to_the_centroid_at_a_reflex_corner() {
+        // an L whose south-western vertex (0, 0) is convex, and a square with a notch at (0, 0)
+        let square = [[0.0, 0.0], [20.0, 0.0], [20.0, 20.0], [0.0, 20.0]];
+        let h = home_inside(&square, 5.0);
+        assert!(
+            (h[0] - 5.0).abs() < 1e-9 && (h[1] - 5.0).abs() < 1e-9,
+            "{h:?}"
+        );
+        let notched = [
+            [0.0, 0.0],
+            [2.0, 10.0],
+            [20.0, 0.0],
+            [20.0, 20.0],
+            [-1.0, 20.0],
+        ];
+        let h = home_inside(&notched, 5.0);
+        assert!(polygon::contains(&notched, h), "{h:?}");
+    }
 
     #[test]
     fn barolo_matches_the_paper() {
