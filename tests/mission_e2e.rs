@@ -57,6 +57,15 @@ fn the_demo_runs_every_phase_within_the_targets() {
     let map = &report["map"];
     assert_eq!(map["state"], "done", "{map}");
     assert_eq!(num(map, "rows_detected"), 16.0, "{map}");
+    // the quality targets against the scenario's ground truth, on the paper's 1500
+    // points per m² sampled inside the survey's image footprints
+    assert_eq!(num(map, "rows_truth"), 16.0, "{map}");
+    assert!(num(map, "cloud_footprints") >= 50.0, "{map}");
+    assert!(num(map, "uncovered_fraction") < 0.01, "{map}");
+    assert!(num(map, "centerline_rms_m") <= 0.10, "{map}");
+    assert!(num(map, "length_err_max_m") <= 1.0, "{map}");
+    assert!(num(map, "volume_err_pct").abs() <= 10.0, "{map}");
+    assert!(num(map, "reduction_pct") >= 99.0, "{map}");
     let alloc = &report["allocation"];
     assert_eq!(alloc["state"], "done", "{alloc}");
     assert_eq!(num(alloc, "tasks"), 15.0, "{alloc}");

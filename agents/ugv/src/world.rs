@@ -304,11 +304,13 @@ impl PlanningWorld {
         };
         for (i, poly) in obstacle_polygons.iter().enumerate() {
             let poly = clean_polygon(poly).ok_or(WorldError::BadPolygon(i))?;
-            let shape = if is_convex(&poly) {
-                match ConvexPolygon::from_convex_polyline(poly.iter().map(|p| pt(*p)).collect()) {
-                    Some(c) => ObstacleShape::Convex(c),
-                    None => return Err(WorldError::BadPolygon(i)),
-                }
+            // parry refuses a convex polygon it finds almost flat (a sliver of a row's mesh
+            // shadow, say); it is still an obstacle, kept as its outline
+            let convex = is_convex(&poly)
+                .then(|| ConvexPolygon::from_convex_polyline(poly.iter().map(|p| pt(*p)).collect()))
+                .flatten();
+            let shape = if let Some(c) = convex {
+                ObstacleShape::Convex(c)
             } else {
                 let n = poly.len() as u32;
                 let idx: Vec<[u32; 2]> = (0..n).map(|k| [k, (k + 1) % n]).collect();
@@ -680,6 +682,18 @@ mod tests {
         assert!(w.collides(&Footprint::Disc(0.1), Pose2::new(0.5, 2.0, 0.0)));
         assert!(!w.collides(&Footprint::Disc(0.1), Pose2::new(2.5, 2.5, 0.0)));
         assert!(w.collides(&Footprint::ugv_body(), Pose2::new(2.0, 1.4, 0.0)));
+    }
+
+    #[test]
+    fn a_sliver_parry_finds_flat_is_kept_as_an_outline() {
+        // convex, with an area, but flatter than parry's tolerance for a convex polygon
+        let sliver = vec![[0.0, 0.0], [10.0, 0.0], [5.0, 1e-7]];
+        assert!(
+            ConvexPolygon::from_convex_polyline(sliver.iter().map(|p| pt(*p)).collect()).is_none()
+        );
+        let w = PlanningWorld::new(&[sliver], &[], &[]).expect("world");
+        assert!(w.collides(&Footprint::Disc(0.1), Pose2::new(5.0, 0.05, 0.0)));
+        assert!(!w.collides(&Footprint::Disc(0.1), Pose2::new(5.0, 1.0, 0.0)));
     }
 
     #[test]

@@ -142,7 +142,7 @@ fn default_phase_timeout() -> f64 {
     900.0
 }
 fn default_density() -> f64 {
-    150.0
+    1500.0
 }
 
 /// The largest fleet file read (a fleet of a thousand vehicles is about 50 kB).
