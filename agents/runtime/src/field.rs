@@ -448,6 +448,9 @@ pub fn quad_path(
             && (here[0] - entry[0]).hypot(here[1] - entry[1]) > 0.5 * length(prev)
         {
             points.extend(prev.iter().rev());
+            // and out into the headland before the leg to the next entry, which then runs
+            // beyond the row ends rather than across them
+            points.push(out(prev[1], prev[0]));
         }
         // the first pass starts at the end away from home: reach it along its own inter-row
         // from the near end, not straight across the rows
@@ -638,7 +641,8 @@ mod tests {
         // starting from the far end: first along the inter-row from the near one
         let far = quad_path(&m, &[(0, Direction::Reverse)], [-5.0, 0.0]).unwrap();
         assert_eq!(far.points.len(), 1 + 6 + 1 + 6 + 1);
-        assert_eq!(same.points.len(), path.points.len() + 6);
+        // (the inter-row's 6 vertices back, then out into the headland beyond its end)
+        assert_eq!(same.points.len(), path.points.len() + 6 + 1);
         assert!(path.bounds.contains(-20.0, 0.0) && !path.bounds.contains(60.0, 0.0));
         ugv_world(&m, Some([-5.0, 0.0])).unwrap();
     }

@@ -300,15 +300,25 @@ fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
 fn quadrotor_paths_stay_clear_of_the_canopy() {
     let (s, map) = barolo_map();
     let home = s.spec.home;
-    for dirs in [
-        [Direction::Forward, Direction::Reverse],
-        [Direction::Reverse, Direction::Forward],
-    ] {
-        let passes: Vec<(u32, Direction)> = [14u32, 11, 10, 9, 8, 7]
+    let (f, r) = (Direction::Forward, Direction::Reverse);
+    let alternating = |dirs: [Direction; 2]| -> Vec<(u32, Direction)> {
+        [14u32, 11, 10, 9, 8, 7]
             .iter()
             .enumerate()
             .map(|(k, &i)| (i, dirs[k % 2]))
-            .collect();
+            .collect()
+    };
+    // the snake an allocation makes, and passes taken over from a failed vehicle: not
+    // adjacent, and two in a row in the same direction
+    for passes in [
+        alternating([f, r]),
+        alternating([r, f]),
+        vec![(1, f), (4, f)],
+        vec![(1, r), (4, r)],
+        vec![(4, f), (1, f), (6, r)],
+        vec![(6, r), (6, f)],
+    ] {
+        let dirs = passes.clone();
         let path = vigna_agents::field::quad_path(&map, &passes, home).unwrap();
         let fp = vigna_agents::field::row_footprints(&map);
         let mut worst = (f64::INFINITY, [0.0, 0.0]);
