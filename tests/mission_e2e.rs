@@ -66,6 +66,11 @@ fn the_demo_runs_every_phase_within_the_targets() {
     assert!(num(map, "length_err_max_m") <= 1.0, "{map}");
     assert!(num(map, "volume_err_pct").abs() <= 10.0, "{map}");
     assert!(num(map, "reduction_pct") >= 99.0, "{map}");
+    // the paper's Figs. 14-15: the meshes over the cloud, the grid with its virtual obstacles
+    for plot in ["map-rows.svg", "map-grid.svg"] {
+        let svg = std::fs::read_to_string(dir.path().join("plots").join(plot)).unwrap();
+        assert!(svg.starts_with("<svg") && svg.len() > 10_000, "{plot}");
+    }
     let alloc = &report["allocation"];
     assert_eq!(alloc["state"], "done", "{alloc}");
     assert_eq!(num(alloc, "tasks"), 15.0, "{alloc}");

@@ -334,6 +334,10 @@ pub struct CoordinatorArgs {
     /// old file is moved aside to LEDGER.<ms>.old, never deleted.
     #[arg(long)]
     pub new_mission: bool,
+    /// Write the map build's plots here: map-rows.svg (the rows' meshes over the cloud) and
+    /// map-grid.svg (the occupancy grid, its virtual obstacles and turning areas).
+    #[arg(long)]
+    pub plot_dir: Option<PathBuf>,
 }
 
 async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
@@ -417,6 +421,7 @@ async fn coordinator(args: CoordinatorArgs) -> anyhow::Result<()> {
         CoordinatorSetup {
             fleet,
             scenario,
+            plot_dir: args.plot_dir.clone(),
             dashboard: feeds,
             journal,
             resume,

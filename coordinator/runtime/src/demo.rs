@@ -265,6 +265,8 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         "--ledger".into(),
         args.out.join("ledger.redb").display().to_string(),
         "--new-mission".into(),
+        "--plot-dir".into(),
+        args.out.join("plots").display().to_string(),
     ];
     if let Some(f) = &args.fleet_file {
         coord_args.extend(["--fleet-file".into(), f.display().to_string()]);

@@ -31,7 +31,14 @@ pub struct BuiltMap {
     pub map: VineyardMap,
     pub figures: BTreeMap<String, f64>,
     pub warnings: Vec<String>,
+    /// The paper's Figs. 14–15 as SVG files by name, when asked for: the rows' meshes over a
+    /// sample of the cloud, and the occupancy grid with its virtual obstacles and turning areas.
+    pub plots: Vec<(&'static str, String)>,
 }
+
+/// The map plots' file names.
+pub const MAP_ROWS_SVG: &str = "map-rows.svg";
+pub const MAP_GRID_SVG: &str = "map-grid.svg";
 
 /// Numeric fields of a serialisable struct, by name.
 fn numbers<T: serde::Serialize>(value: &T, out: &mut BTreeMap<String, f64>) {
@@ -59,8 +66,12 @@ fn usable(q: &[[f64; 2]; 4]) -> bool {
     finite && area > 1.0
 }
 
-/// Runs the phase on `source`.
-pub fn build_map_phase(scenario: &Scenario, source: &CloudSource) -> Result<BuiltMap, String> {
+/// Runs the phase on `source`; with `plots`, also draws the map (see [`BuiltMap::plots`]).
+pub fn build_map_phase(
+    scenario: &Scenario,
+    source: &CloudSource,
+    plots: bool,
+) -> Result<BuiltMap, String> {
     let mut figures = BTreeMap::new();
     let mut warnings = Vec::new();
     let cloud = match source {
@@ -116,10 +127,22 @@ pub fn build_map_phase(scenario: &Scenario, source: &CloudSource) -> Result<Buil
         ));
     }
     warnings.extend(fig.warnings.iter().cloned());
+    let plots = if plots {
+        vec![
+            (
+                MAP_ROWS_SVG,
+                vigna_mapping::plot::rows_svg(&map, Some(&cloud), 20_000, 1200.0),
+            ),
+            (MAP_GRID_SVG, vigna_mapping::plot::grid_svg(&map, 1200.0)),
+        ]
+    } else {
+        Vec::new()
+    };
     Ok(BuiltMap {
         map,
         figures,
         warnings,
+        plots,
     })
 }
 
@@ -128,7 +151,7 @@ mod tests {
     use super::*;
 
     fn figures_of(source: &CloudSource) -> BTreeMap<String, f64> {
-        build_map_phase(&Scenario::barolo(), source)
+        build_map_phase(&Scenario::barolo(), source, false)
             .unwrap()
             .figures
     }
@@ -158,9 +181,13 @@ mod tests {
             footprints,
             seed: 1,
         };
-        let full = build_map_phase(&s, &sim(all)).unwrap();
-        let hole = build_map_phase(&s, &sim(holed)).unwrap();
+        let full = build_map_phase(&s, &sim(all), true).unwrap();
+        let hole = build_map_phase(&s, &sim(holed), false).unwrap();
         assert_eq!(full.figures["cloud_footprints"], 30.0);
+        let names: Vec<&str> = full.plots.iter().map(|(n, _)| *n).collect();
+        assert_eq!(names, [MAP_ROWS_SVG, MAP_GRID_SVG]);
+        assert!(full.plots.iter().all(|(_, svg)| svg.starts_with("<svg")));
+        assert!(hole.plots.is_empty());
         assert!(
             full.figures["uncovered_fraction"] < 0.005,
             "{:?}",
@@ -210,13 +237,13 @@ mod tests {
         )
         .unwrap();
         let field = Scenario::build(spec).unwrap();
-        let built = build_map_phase(&field, &CloudSource::File(path.clone())).unwrap();
+        let built = build_map_phase(&field, &CloudSource::File(path.clone()), false).unwrap();
         assert_eq!(built.figures["rows_detected"], 16.0);
         assert!(!built.figures.contains_key("rows_truth"));
         assert!(!built.figures.contains_key("centerline_rms_m"));
         // a file that is not there fails the phase with its name
         let gone = dir.path().join("gone.las");
-        let e = build_map_phase(&field, &CloudSource::File(gone))
+        let e = build_map_phase(&field, &CloudSource::File(gone), false)
             .err()
             .unwrap();
         assert!(e.contains("gone.las") && !e.contains('\n'), "{e}");

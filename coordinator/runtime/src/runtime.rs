@@ -36,6 +36,8 @@ use crate::work;
 pub struct CoordinatorSetup {
     pub fleet: FleetConfig,
     pub scenario: Scenario,
+    /// Where the map build's plots go (`map-rows.svg`, `map-grid.svg`), if anywhere.
+    pub plot_dir: Option<PathBuf>,
     /// Where the browser dashboard reads the status and the map, if it runs.
     pub dashboard: Option<DashboardFeeds>,
     /// The mission journal on disk, and the records of the mission to resume (empty: a new one).
@@ -97,6 +99,7 @@ struct State {
     field_cloud: Option<PathBuf>,
     /// With a field: fly the survey anyway, for its report.
     fly_survey: bool,
+    plot_dir: Option<PathBuf>,
     /// Where a finished map build is sent back to the loop.
     map_built: tokio::sync::mpsc::Sender<Result<BuiltMap, String>>,
     map_build_running: bool,
@@ -1220,8 +1223,13 @@ impl State {
                         }
                         self.mission.set_phase(phase, PhaseState::Running, 0.0);
                         let (scenario, tx) = (self.scenario.clone(), self.map_built.clone());
+                        let plot_dir = self.plot_dir.clone();
                         tokio::task::spawn_blocking(move || {
-                            let _ = tx.blocking_send(build_map_phase(&scenario, &source));
+                            let built = build_map_phase(&scenario, &source, plot_dir.is_some());
+                            if let (Ok(b), Some(dir)) = (&built, &plot_dir) {
+                                write_plots(dir, &b.plots);
+                            }
+                            let _ = tx.blocking_send(built);
                         });
                     }
                     return;
@@ -1257,6 +1265,21 @@ impl State {
             && self.published_revision != Some(self.mission.revision())
         {
             info!("mission finished");
+        }
+    }
+}
+
+/// Writes the map build's plots into `dir` (made if missing); a failure is logged, not fatal.
+fn write_plots(dir: &std::path::Path, plots: &[(&'static str, String)]) {
+    if let Err(e) = std::fs::create_dir_all(dir) {
+        warn!(dir = %dir.display(), "cannot make the plot folder: {e}");
+        return;
+    }
+    for (name, svg) in plots {
+        let path = dir.join(name);
+        match std::fs::write(&path, svg) {
+            Ok(()) => info!(plot = %path.display(), "map plot written"),
+            Err(e) => warn!(plot = %path.display(), "cannot write the map plot: {e}"),
         }
     }
 }
@@ -1315,6 +1338,7 @@ pub async fn run(
             .as_ref()
             .map(|f| setup.fleet.base_dir.join(&f.cloud)),
         fly_survey: setup.fleet.field.as_ref().is_some_and(|f| f.fly_survey),
+        plot_dir: setup.plot_dir.clone(),
         map_built: map_built_tx,
         map_build_running: false,
         book: FleetBook::new(expected),
