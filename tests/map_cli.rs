@@ -1,4 +1,5 @@
-//! `vigna map build` and `vigna map show` as a user runs them: a photogrammetric cloud of the
+//! `vigna map build`, `vigna map show` and `vigna bench map-fetch` as a user runs them: a
+//! photogrammetric cloud of the
 //! Barolo parcel written as an XYZ file, with the parcel's boundary as GeoJSON.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may panic on setup failures
@@ -145,4 +146,26 @@ fn bad_map_inputs_get_one_line_and_a_failure() {
         assert!(!err.contains("panicked"), "{err}");
     }
     assert!(!out_map.exists());
+}
+
+/// The distribution benchmark's figures (small: 3 agents, one round, a sparse cloud); no
+/// timing bound, only that every agent got the map and checked it.
+#[test]
+fn the_map_fetch_benchmark_prints_its_figures() {
+    let out = vigna(&[
+        "bench",
+        "map-fetch",
+        "--agents",
+        "3",
+        "--rounds",
+        "1",
+        "--density",
+        "20",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["map_version"], 2, "{v}");
+    assert!(v["map_bytes"].as_u64().unwrap() > 10_000, "{v}");
+    assert_eq!(v["one_agent_verified"]["n"], 3, "{v}");
+    assert_eq!(v["all_agents_verified"]["n"], 1, "{v}");
 }

@@ -1,6 +1,8 @@
 //! `vigna bench runtime`: the status query's round trip against a raw zenoh `get` on a trivial
 //! queryable (both served by a router process one hop away), and the coordinator's CPU share while
-//! simulated agents publish status. Prints JSON. Wall-clock timing lives here and nowhere else.
+//! simulated agents publish status. `vigna bench map-fetch`: a real coordinator's built map fetched
+//! at once by many agent sessions, each decoding it and checking its hash. Prints JSON. Wall-clock
+//! timing lives here and nowhere else.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -302,6 +304,134 @@ pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
             "target_cpu_pct": 5.0,
             "status_query_under_load": summary(loaded),
         },
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
+
+pub struct MapFetchBench {
+    pub agents: usize,
+    pub rounds: usize,
+    pub density_per_m2: f64,
+}
+
+/// One agent's fetch of `key`, as an agent does it: `get`, decode, check the hash. Its time, s.
+async fn fetch_verified(session: zenoh::Session, key: String, t0: Instant) -> anyhow::Result<f64> {
+    let m: vigna_wire::messages::MapResource =
+        vigna_net::get_one(&session, &key, Duration::from_secs(10))
+            .await
+            .map_err(anyhow::Error::msg)?
+            .ok_or_else(|| anyhow::anyhow!("nobody answered {key}"))?;
+    if vigna_wire::map_hash(&m.map) != m.hash {
+        anyhow::bail!("{key}: the map's hash does not match its content");
+    }
+    Ok(t0.elapsed().as_secs_f64())
+}
+
+/// A coordinator process builds the Barolo map (no vehicles, so the mission stops there) and
+/// serves it; `agents` client sessions then fetch it all at once, `rounds` times.
+pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
+    let vigna = sibling_binary("vigna")?;
+    let logs = std::env::temp_dir().join(format!("vigna-bench-map-{}", std::process::id()));
+    std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
+    let fleet_file = logs.join("fleet.toml");
+    std::fs::write(
+        &fleet_file,
+        format!(
+            "fleet = \"bench\"\nwait_for_fleet_s = 0.0\nmap_density_per_m2 = {:?}\n",
+            b.density_per_m2
+        ),
+    )?;
+    let ep = format!("tcp/127.0.0.1:{}", free_port()?);
+    let mut group = ChildGroup::new();
+    group.spawn(
+        "coordinator",
+        &vigna,
+        &[
+            "coordinator".into(),
+            "--listen".into(),
+            ep.clone(),
+            "--http".into(),
+            "off".into(),
+            "--fleet-file".into(),
+            fleet_file.display().to_string(),
+            "--ledger".into(),
+            logs.join("ledger.redb").display().to_string(),
+            "--new-mission".into(),
+        ],
+        &logs,
+    )?;
+    let watcher = client(&ep).await?;
+    let keys = FleetKeys::new(&FleetId::new("bench")?);
+    // wait for the built map (version 2; the prior map is version 1)
+    let t_build = Instant::now();
+    let version = loop {
+        let mission: Option<vigna_wire::messages::MissionStatus> =
+            vigna_net::get_one(&watcher, &keys.mission(), Duration::from_secs(2))
+                .await
+                .unwrap_or(None);
+        if let Some(v) = mission.and_then(|m| m.map_version).filter(|v| *v >= 2) {
+            break v;
+        }
+        if t_build.elapsed() > Duration::from_secs(120) {
+            group.stop_all(Duration::from_secs(3));
+            anyhow::bail!("no built map within 120 s (logs in {})", logs.display());
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    let key = keys.map(version);
+    let mut sessions = Vec::with_capacity(b.agents);
+    for _ in 0..b.agents {
+        sessions.push(client(&ep).await?);
+    }
+    let bytes = {
+        let replies = watcher
+            .get(&key)
+            .timeout(Duration::from_secs(10))
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let reply = replies
+            .recv_async()
+            .await
+            .map_err(|e| anyhow::anyhow!("{key}: {e}"))?;
+        reply
+            .result()
+            .map(|s| s.payload().len())
+            .map_err(|_| anyhow::anyhow!("{key}: error reply"))?
+    };
+    let (mut all, mut each) = (Vec::new(), Vec::new());
+    // round 0 warms the connections up and is not counted
+    for round in 0..=b.rounds {
+        let t0 = Instant::now();
+        let mut set = tokio::task::JoinSet::new();
+        for s in &sessions {
+            set.spawn(fetch_verified(s.clone(), key.clone(), t0));
+        }
+        let mut times = Vec::with_capacity(sessions.len());
+        while let Some(r) = set.join_next().await {
+            times.push(r.map_err(|e| anyhow::anyhow!("{e}"))??);
+        }
+        if round > 0 {
+            all.push(t0.elapsed().as_secs_f64() * 1e6);
+            each.extend(times.iter().map(|t| t * 1e6));
+        }
+    }
+    for s in sessions {
+        let _ = s.close().await;
+    }
+    let _ = watcher.close().await;
+    group.stop_all(Duration::from_secs(3));
+    let _ = std::fs::remove_dir_all(&logs);
+    let out = json!({
+        "bench": "map-fetch",
+        "map_version": version,
+        "map_bytes": bytes,
+        "density_per_m2": b.density_per_m2,
+        "agents": b.agents,
+        "rounds": b.rounds,
+        "all_agents_verified": summary(all),
+        "one_agent_verified": summary(each),
+        "target_all_agents_us": 1e6,
     });
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())

@@ -124,6 +124,22 @@ pub enum Command {
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
+    /// A coordinator's built map (the Barolo parcel, a few MB) fetched at once by 20 agent
+    /// sessions, each decoding it and checking its hash: time until all hold it.
+    MapFetch {
+        /// Print JSON only (the figures go to stdout either way).
+        #[arg(long)]
+        json: bool,
+        /// Agent sessions fetching at once.
+        #[arg(long, default_value_t = 20)]
+        agents: usize,
+        /// Timed rounds (after one warm-up round).
+        #[arg(long, default_value_t = 10)]
+        rounds: usize,
+        /// Points per m² of the simulated cloud the map is built from.
+        #[arg(long, default_value_t = 1500.0)]
+        density: f64,
+    },
     /// Status query round trip against raw zenoh, and the coordinator's CPU share under 100
     /// agents publishing at 10 Hz.
     Runtime {
@@ -576,6 +592,27 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
                 .await
             }
             BenchCommand::EchoServer { listen } => crate::bench::echo_server(&listen).await,
+            BenchCommand::MapFetch {
+                json: _,
+                agents,
+                rounds,
+                density,
+            } => {
+                if !(1..=1000).contains(&agents) || rounds == 0 || rounds > 1000 {
+                    anyhow::bail!(
+                        "--agents takes 1..=1000 and --rounds 1..=1000, got {agents} and {rounds}"
+                    );
+                }
+                if !(density.is_finite() && density > 0.0 && density <= 5000.0) {
+                    anyhow::bail!("--density takes a number in (0, 5000], got {density}");
+                }
+                crate::bench::map_fetch(crate::bench::MapFetchBench {
+                    agents,
+                    rounds,
+                    density_per_m2: density,
+                })
+                .await
+            }
             BenchCommand::Survey {
                 json: _,
                 steps,
