@@ -1,6 +1,6 @@
 //! `vigna map build`, `vigna map show` and `vigna bench map-fetch` as a user runs them: a
-//! photogrammetric cloud of the
-//! Barolo parcel written as an XYZ file, with the parcel's boundary as GeoJSON.
+//! photogrammetric cloud of the Barolo parcel written as an XYZ file, with the parcel's boundary
+//! as GeoJSON.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may panic on setup failures
 
