@@ -483,14 +483,22 @@ fn scenario_cmd(file: Option<PathBuf>, toml: bool, svg: Option<PathBuf>) -> anyh
         );
         println!("  boundary: {} vertices", s.boundary.len());
         println!(
-            "  rows: {}, {:.1}–{:.1} m long, {} m apart; {} plants, {} missing",
-            s.rows.len(),
-            lengths.iter().cloned().fold(f64::MAX, f64::min),
-            lengths.iter().cloned().fold(f64::MIN, f64::max),
-            s.spec.rows.spacing_m,
-            plants,
-            missing
+            "  home: ({:.1}, {:.1}) m east, north of the origin",
+            s.spec.home[0], s.spec.home[1]
         );
+        if !s.has_ground_truth() {
+            println!("  rows: none known (a field of your own: the map build finds them)");
+        } else {
+            println!(
+                "  rows: {}, {:.1}–{:.1} m long, {} m apart; {} plants, {} missing",
+                s.rows.len(),
+                lengths.iter().cloned().fold(f64::MAX, f64::min),
+                lengths.iter().cloned().fold(f64::MIN, f64::max),
+                s.spec.rows.spacing_m,
+                plants,
+                missing
+            );
+        }
     }
     if let Some(svg) = svg {
         crate::plots::scenario_svg(&s, &svg).map_err(|e| anyhow::anyhow!(e))?;
