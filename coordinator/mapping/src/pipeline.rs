@@ -814,6 +814,44 @@ impl RowTrack {
     }
 }
 
+/// [`RowTrack::v_at`] for many positions, the same value with one division instead of two:
+/// where `u` lies strictly inside a segment of increasing nodes that segment is the only one
+/// `v_at` can interpolate on, so it is found by a multiplication and checked; anything else
+/// (ends, a position on a node, nodes out of order) goes to `v_at` itself.
+struct TrackEval<'a> {
+    track: &'a RowTrack,
+    /// 1 / the first node step; `None` disables the fast path.
+    inv_step: Option<f64>,
+}
+
+impl<'a> TrackEval<'a> {
+    fn new(track: &'a RowTrack) -> Self {
+        let n = &track.nodes;
+        let sorted = n.windows(2).all(|w| w[0][0] < w[1][0]);
+        let inv_step = (n.len() >= 2 && sorted)
+            .then(|| 1.0 / (n[1][0] - n[0][0]))
+            .filter(|i| i.is_finite() && *i > 0.0);
+        Self { track, inv_step }
+    }
+
+    #[inline(always)]
+    fn v_at(&self, u: f64) -> f64 {
+        let n = &self.track.nodes;
+        if let Some(inv) = self.inv_step
+            && u > n[0][0]
+            && u < n[n.len() - 1][0]
+        {
+            let g = (((u - n[0][0]) * inv) as usize).min(n.len() - 2);
+            let (a, b) = (n[g], n[g + 1]);
+            if a[0] < u && u < b[0] {
+                let t = (u - a[0]) / (b[0] - a[0]).max(1e-9);
+                return a[1] + t * (b[1] - a[1]);
+            }
+        }
+        self.track.v_at(u)
+    }
+}
+
 #[inline]
 fn to_uv(o: &Orientation, x: f64, y: f64) -> (f64, f64) {
     let (s, c) = o.sin_cos;
@@ -1090,6 +1128,7 @@ pub fn assign_points(
         })
         .collect();
     let mean_v: Vec<f64> = tracks.iter().map(|t| t.mean_v()).collect();
+    let evals: Vec<TrackEval> = tracks.iter().map(TrackEval::new).collect();
     // How far any track strays from its mean across (curvature), to bound the candidates.
     let stray = tracks
         .iter()
@@ -1129,7 +1168,7 @@ pub fn assign_points(
             let (u, v) = to_uv(o, p[0] as f64, p[1] as f64);
             let lo = first_candidate(v - window);
             let mut best = (lim, u32::MAX);
-            for (k, t) in tracks.iter().enumerate().skip(lo) {
+            for (k, t) in evals.iter().enumerate().skip(lo) {
                 if mean_v[k] > v + window {
                     break;
                 }
@@ -1212,30 +1251,106 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 /// Noise filter before the hull: in each of 8 directions, the points within `band` of the
 /// outermost projection are taken as that side's surface, and everything beyond their median is
 /// dropped. A flat face (canopy top, side wall) ends at its mean surface instead of at its noise
-/// envelope, whatever the density; a corner is cut by about `band` / 2.
-fn trim_section(pts: &mut Vec<[f64; 2]>, band: f64) {
+/// envelope, whatever the density; a corner is cut by about `band` / 2. The kept points are
+/// moved to the front of `pts`, in their order; returns how many.
+fn trim_section(pts: &mut [[f64; 2]], band: f64) -> usize {
     if band <= 0.0 || pts.len() < 20 {
-        return;
+        return pts.len();
     }
-    let mut all: Vec<f64> = Vec::with_capacity(pts.len());
-    let mut proj: Vec<f64> = Vec::with_capacity(pts.len());
-    let mut lims = [0.0f64; 8];
     let dirs: [(f64, f64); 8] =
         std::array::from_fn(|k| (k as f64 * std::f64::consts::FRAC_PI_4).sin_cos());
+    // All 8 maxima in one pass (each folded over the points in order, as before).
+    // (Branch-free; NaN projections are skipped as `f64::max` skips them, and which zero a zero
+    // maximum is does not matter: only `max - band` is used.)
+    let mut max = [f64::NEG_INFINITY; 8];
+    for p in pts.iter() {
+        for (m, &(s, c)) in max.iter_mut().zip(&dirs) {
+            let v = p[0] * c + p[1] * s;
+            *m = if v > *m { v } else { *m };
+        }
+    }
+    let mut lims = [0.0f64; 8];
+    let mut proj: Vec<f64> = vec![0.0; pts.len()];
     for (k, lim) in lims.iter_mut().enumerate() {
         let (s, c) = dirs[k];
-        all.clear();
-        all.extend(pts.iter().map(|p| p[0] * c + p[1] * s));
-        let max = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        proj.clear();
-        proj.extend(all.iter().copied().filter(|&v| v >= max - band));
-        *lim = quantile(&mut proj, 0.5);
+        let lo = max[k] - band;
+        // The projections within the band, in the points' order, without a branch per point.
+        let mut n = 0;
+        for p in pts.iter() {
+            let v = p[0] * c + p[1] * s;
+            proj[n] = v;
+            n += (v >= lo) as usize;
+        }
+        *lim = quantile(&mut proj[..n], 0.5);
     }
-    pts.retain(|p| {
-        lims.iter()
-            .zip(&dirs)
-            .all(|(&lim, &(s, c))| p[0] * c + p[1] * s <= lim + 1e-12)
-    });
+    let mut n = 0;
+    for i in 0..pts.len() {
+        let p = pts[i];
+        if lims.iter().zip(&dirs).fold(true, |ok, (&lim, &(s, c))| {
+            ok & (p[0] * c + p[1] * s <= lim + 1e-12)
+        }) {
+            pts[n] = p;
+            n += 1;
+        }
+    }
+    n
+}
+
+/// Sorts points in the order [`geom::convex_hull`] sorts them (x, then y, both by
+/// `f64::total_cmp`; a total order, so the result is unique), so the hull's own sort finds them
+/// sorted: a counting sort into buckets by x (the bucket is monotone in x, so the buckets come
+/// in order), then each bucket sorted on its own.
+fn sort_like_hull(pts: &mut [[f64; 2]], scratch: &mut Vec<[f64; 2]>, count: &mut Vec<usize>) {
+    let cmp = |a: &[f64; 2], b: &[f64; 2]| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1]));
+    let n = pts.len();
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut finite = true;
+    for p in pts.iter() {
+        finite &= p[0].is_finite() && p[1].is_finite();
+        lo = lo.min(p[0]);
+        hi = hi.max(p[0]);
+    }
+    let scale = n as f64 / (hi - lo);
+    if !(n >= 32 && finite && scale.is_finite() && scale > 0.0) {
+        pts.sort_unstable_by(cmp);
+        return;
+    }
+    let bucket = |x: f64| (((x - lo) * scale) as usize).min(n - 1);
+    count.clear();
+    count.resize(n + 1, 0);
+    for p in pts.iter() {
+        count[bucket(p[0]) + 1] += 1;
+    }
+    for k in 0..n {
+        count[k + 1] += count[k];
+    }
+    scratch.clear();
+    scratch.resize(n, [0.0; 2]);
+    for p in pts.iter() {
+        let b = bucket(p[0]);
+        scratch[count[b]] = *p;
+        count[b] += 1;
+    }
+    pts.copy_from_slice(scratch);
+    // Now count[b] is the end of bucket b.
+    let mut start = 0;
+    for &end in &count[..n] {
+        let run = &mut pts[start..end];
+        if run.len() > 16 {
+            run.sort_unstable_by(cmp);
+        } else {
+            for i in 1..run.len() {
+                let x = run[i];
+                let mut j = i;
+                while j > 0 && cmp(&x, &run[j - 1]).is_lt() {
+                    run[j] = run[j - 1];
+                    j -= 1;
+                }
+                run[j] = x;
+            }
+        }
+        start = end;
+    }
 }
 
 /// Step 4c: a row's centre line, ends and eq.-21 mesh from its points (local x, y, height above
@@ -1250,16 +1365,16 @@ pub fn row_model(
     if points.len() < 3 * cfg.min_section_points {
         return None;
     }
-    // u, v, height, and the track's v at u (used twice below).
-    let uvh: Vec<[f64; 4]> = points
-        .iter()
-        .map(|p| {
-            let (u, v) = to_uv(o, p[0] as f64, p[1] as f64);
-            [u, v, p[2] as f64, track.v_at(u)]
-        })
-        .collect();
-    let umin0 = uvh.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
-    let umax0 = uvh.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max);
+    // u, v, height, and the track's v at u (used twice below), and the extent in u.
+    let tv = TrackEval::new(track);
+    let mut uvh: Vec<[f64; 4]> = Vec::with_capacity(points.len());
+    let (mut umin0, mut umax0) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in points {
+        let (u, v) = to_uv(o, p[0] as f64, p[1] as f64);
+        uvh.push([u, v, p[2] as f64, tv.v_at(u)]);
+        umin0 = umin0.min(u);
+        umax0 = umax0.max(u);
+    }
     // 1 m bins along the row: counts and mean across-row position.
     let nbins = ((umax0 - umin0).floor() as usize) + 1;
     let mut bins = vec![(0usize, 0.0f64); nbins];
@@ -1278,16 +1393,15 @@ pub fn row_model(
     let first = bins.iter().position(strong)?;
     let last = bins.iter().rposition(strong)?;
     let (ua, ub) = (umin0 + first as f64, umin0 + last as f64 + 1.0);
-    let umin = uvh
-        .iter()
-        .filter(|p| p[0] >= ua)
-        .map(|p| p[0])
-        .fold(f64::INFINITY, f64::min);
-    let umax = uvh
-        .iter()
-        .filter(|p| p[0] <= ub)
-        .map(|p| p[0])
-        .fold(f64::NEG_INFINITY, f64::max);
+    let (mut umin, mut umax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in &uvh {
+        if p[0] >= ua {
+            umin = umin.min(p[0]);
+        }
+        if p[0] <= ub {
+            umax = umax.max(p[0]);
+        }
+    }
     if umax.partial_cmp(&umin) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
@@ -1365,28 +1479,64 @@ pub fn row_model(
     // Cross-sections.
     let ds = cfg.section_m;
     let nsec = ((umax - umin) / ds).ceil().max(1.0) as usize;
-    let mut secs: Vec<Vec<[f64; 2]>> = vec![vec![]; nsec];
+    // The sections' points in one buffer, counted first (no reallocation), each section's in
+    // the points' order.
+    let mut sec_start = vec![0usize; nsec + 1];
     let mut su: Vec<(f64, f64)> = vec![(f64::INFINITY, f64::NEG_INFINITY); nsec];
-    for p in &uvh {
-        if p[0] < umin || p[0] > umax {
+    // Each point's section (u32::MAX outside [umin, umax]), computed once.
+    let sec_of: Vec<u32> = uvh
+        .iter()
+        .map(|p| {
+            if p[0] < umin || p[0] > umax {
+                return u32::MAX;
+            }
+            let k = (((p[0] - umin) / ds) as usize).min(nsec - 1);
+            sec_start[k + 1] += 1;
+            su[k].0 = su[k].0.min(p[0]);
+            su[k].1 = su[k].1.max(p[0]);
+            k as u32
+        })
+        .collect();
+    for k in 0..nsec {
+        sec_start[k + 1] += sec_start[k];
+    }
+    let mut buf: Vec<[f64; 2]> = vec![[0.0; 2]; sec_start[nsec]];
+    let mut next = sec_start[..nsec].to_vec();
+    for (p, &k) in uvh.iter().zip(&sec_of) {
+        if k == u32::MAX {
             continue;
         }
-        let k = (((p[0] - umin) / ds) as usize).min(nsec - 1);
-        secs[k].push([p[1] - (p[3] + center_corr(p[0])), p[2]]);
-        su[k].0 = su[k].0.min(p[0]);
-        su[k].1 = su[k].1.max(p[0]);
+        let k = k as usize;
+        buf[next[k]] = [p[1] - (p[3] + center_corr(p[0])), p[2]];
+        next[k] += 1;
+    }
+    drop(next);
+    drop(sec_of);
+    drop(uvh);
+    let mut secs: Vec<&mut [[f64; 2]]> = Vec::with_capacity(nsec);
+    let mut rest: &mut [[f64; 2]] = &mut buf;
+    for k in 0..nsec {
+        let (a, b) = std::mem::take(&mut rest).split_at_mut(sec_start[k + 1] - sec_start[k]);
+        secs.push(a);
+        rest = b;
     }
     let c = cfg.cgon_vertices;
     let polys: Vec<Vec<[f64; 2]>> = secs
         .into_par_iter()
-        .map(|mut pts| {
-            if pts.len() < cfg.min_section_points {
-                return vec![];
-            }
-            trim_section(&mut pts, cfg.surface_band_m);
-            geom::enclosing_cgon(&pts, c)
-        })
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(scratch, count), pts| {
+                if pts.len() < cfg.min_section_points {
+                    return vec![];
+                }
+                let n = trim_section(pts, cfg.surface_band_m);
+                let pts = &mut pts[..n];
+                sort_like_hull(pts, scratch, count);
+                geom::enclosing_cgon(pts, c)
+            },
+        )
         .collect();
+    drop(buf);
     let mut sections: Vec<(f64, Vec<[f64; 2]>)> = vec![];
     let mut mesh_vertices: Vec<[f64; 3]> = vec![];
     let mut mesh_triangles: Vec<[u32; 3]> = vec![];
@@ -2271,6 +2421,55 @@ mod tests {
                 assert_eq!(fx, (x - g.origin[0]) / cell);
                 assert_eq!(fy, (y - g.origin[1]) / cell);
             }
+        }
+    }
+
+    #[test]
+    fn sections_sort_like_the_hull_and_tracks_evaluate_like_v_at() {
+        let mut k = 7u64;
+        let mut rnd = || {
+            k = k
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (k >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut scratch, mut count) = (vec![], vec![]);
+        for n in [0usize, 1, 5, 31, 32, 33, 100, 2000] {
+            for case in 0..4 {
+                let mut pts: Vec<[f64; 2]> = (0..n)
+                    .map(|i| match case {
+                        0 => [rnd() - 0.5, rnd() * 2.0],
+                        // duplicates and signed zeros
+                        1 => [[0.0, -0.0, 0.25][i % 3], [-0.0, 0.0, 1.0][(i / 3) % 3]],
+                        // one far outlier: nearly every point in one bucket
+                        2 if i == 0 => [1e6, 0.0],
+                        2 => [rnd() * 1e-3, rnd()],
+                        _ => [(rnd() * 8.0).floor() * 0.1, rnd()],
+                    })
+                    .collect();
+                let mut want = pts.clone();
+                want.sort_unstable_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+                sort_like_hull(&mut pts, &mut scratch, &mut count);
+                let bits = |v: &[[f64; 2]]| -> Vec<[u64; 2]> {
+                    v.iter().map(|p| [p[0].to_bits(), p[1].to_bits()]).collect()
+                };
+                assert_eq!(bits(&pts), bits(&want), "n {n} case {case}");
+            }
+        }
+        let t = RowTrack {
+            nodes: (0..30)
+                .map(|i| [-7.0 + i as f64 * 4.0, (i as f64 * 0.37).sin()])
+                .collect(),
+            through_hole: false,
+        };
+        let e = TrackEval::new(&t);
+        assert!(e.inv_step.is_some());
+        for i in 0..20_000 {
+            let u = -12.0 + i as f64 * 0.00631;
+            assert_eq!(e.v_at(u).to_bits(), t.v_at(u).to_bits(), "{u}");
+        }
+        for n in &t.nodes {
+            assert_eq!(e.v_at(n[0]).to_bits(), t.v_at(n[0]).to_bits());
         }
     }
 
