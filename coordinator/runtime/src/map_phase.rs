@@ -54,16 +54,7 @@ fn numbers<T: serde::Serialize>(value: &T, out: &mut BTreeMap<String, f64>) {
 /// A footprint worth sampling: finite corners spanning more than a square metre (an image whose
 /// corner rays miss the ground is sent with zeros).
 fn usable(q: &[[f64; 2]; 4]) -> bool {
-    let finite = q.iter().flatten().all(|v| v.is_finite());
-    let area = 0.5
-        * (0..4)
-            .map(|k| {
-                let (a, b) = (q[k], q[(k + 1) % 4]);
-                a[0] * b[1] - b[0] * a[1]
-            })
-            .sum::<f64>()
-            .abs();
-    finite && area > 1.0
+    q.iter().flatten().all(|v| v.is_finite()) && vigna_domain::polygon::signed_area(q).abs() > 1.0
 }
 
 /// Runs the phase on `source`; with `plots`, also draws the map (see [`BuiltMap::plots`]).
