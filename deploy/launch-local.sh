@@ -9,8 +9,8 @@ bin=${VIGNA_BIN:-$here/target/release}
 endpoint=${VIGNA_ENDPOINT:-tcp/127.0.0.1:7447}
 out=${VIGNA_OUT:-vigna-out}
 mkdir -p "$out/logs"
-if [[ ! -x $bin/vigna || ! -x $bin/vigna-agent ]]; then
-  echo "launch-local: build first: cargo build --release --workspace" >&2
+if [[ ! -x $bin/vigna ]]; then
+  echo "launch-local: build first: cargo build --release" >&2
   exit 1
 fi
 pids=()
@@ -22,7 +22,7 @@ sleep 1
 slot=0
 for spec in uav-1:fixed-wing ugv-1:ugv4ws ugv-2:ugv4ws quad-1:quadrotor quad-2:quadrotor; do
   id=${spec%%:*}; kind=${spec##*:}
-  "$bin/vigna-agent" --kind "$kind" --id "$id" --connect "$endpoint" --cache-dir "$out/cache" --slot $slot \
+  "$bin/vigna" agent --kind "$kind" --id "$id" --connect "$endpoint" --cache-dir "$out/cache" --slot $slot \
     --plot-dir "$out/plots" >"$out/logs/$id.log" 2>&1 &
   pids+=($!)
   slot=$((slot + 1))

@@ -22,7 +22,7 @@ const PHASE_JS: &str = "document.getElementById('current-phase').dataset.phase";
 #[test]
 fn the_dashboard_shows_the_live_fleet() {
     chromium_path();
-    let port = vigna_coordinator::procs::free_port().expect("free port");
+    let port = vigna_cli::supervisor::free_port().expect("free port");
     // the fixed-wing flies its survey at once: it is the vehicle that moves
     let h = Harness::fleet_http(&DEFAULT_FLEET, 0.0, &["--time-scale", "5"], Some(port));
     let mut browser = Browser::launch();

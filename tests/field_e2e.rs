@@ -95,7 +95,7 @@ fn the_demo_runs_the_mission_on_a_cloud_and_boundary_of_the_users_own() {
         ),
     )
     .unwrap();
-    let port = vigna_coordinator::procs::free_port().unwrap();
+    let port = vigna_cli::supervisor::free_port().unwrap();
     let cloud = dir.path().join("mine.xyz");
     let boundary = dir.path().join("mine.geojson");
     let out = dir.path().join("out");

@@ -311,7 +311,7 @@ fn bad_configs_give_one_line_and_a_non_zero_exit() {
 
 #[test]
 fn status_without_a_coordinator_says_so_and_fails() {
-    let port = vigna_coordinator::procs::free_port().unwrap();
+    let port = vigna_cli::supervisor::free_port().unwrap();
     let ep = format!("tcp/127.0.0.1:{port}");
     let out = run_with_timeout(
         Command::new(VIGNA).args(["status", "--connect", &ep, "--timeout-ms", "1000"]),

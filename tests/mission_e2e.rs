@@ -122,7 +122,7 @@ fn the_demo_runs_every_phase_within_the_targets() {
 }
 
 fn vigna_coordinator_free_port() -> u16 {
-    vigna_coordinator::procs::free_port().expect("free port")
+    vigna_cli::supervisor::free_port().expect("free port")
 }
 
 #[test]

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use harness::{AGENT, VIGNA, agent, fleet_toml, fresh, run_with_timeout};
 use serde_json::Value;
-use vigna_coordinator::procs::{ChildGroup, free_port};
+use vigna_cli::supervisor::{ChildGroup, free_port};
 use vigna_net::{SessionSpec, build_config};
 use vigna_wire::messages::FleetStatus;
 use zenoh::Wait;

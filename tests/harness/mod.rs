@@ -4,16 +4,17 @@
 
 #![allow(dead_code)]
 
-pub mod proxy;
-
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use vigna_coordinator::procs::{ChildGroup, free_port};
+use vigna_cli::link_relay::LinkRelay;
+use vigna_cli::supervisor::{ChildGroup, free_port};
 
 pub const VIGNA: &str = env!("CARGO_BIN_EXE_vigna");
+/// `vigna-agent`, the deployments' alias of `vigna agent` (the harness starts agents as
+/// `vigna agent`; a few tests use the alias so that it stays working).
 pub const AGENT: &str = env!("CARGO_BIN_EXE_vigna-agent");
 
 /// The default fleet of the case study: 1 fixed-wing, 2 UGVs, 2 quadrotors.
@@ -223,13 +224,13 @@ impl Harness {
         h
     }
 
-    /// [`Harness::fleet_with`] with the agents connected through a [`proxy::LinkProxy`] the
+    /// [`Harness::fleet_with`] with the agents connected through a [`LinkRelay`] the
     /// test can cut.
     pub fn fleet_via_proxy(
         vehicles: &[(&str, &str)],
         density: f64,
         agent_args: &[&str],
-    ) -> (Self, proxy::LinkProxy) {
+    ) -> (Self, LinkRelay) {
         let mut h = Self::coordinator_http("test", vehicles, density, None);
         let port: u16 = h
             .endpoint
@@ -237,7 +238,7 @@ impl Harness {
             .next()
             .and_then(|p| p.parse().ok())
             .expect("the coordinator's port");
-        let link = proxy::LinkProxy::start(port);
+        let link = LinkRelay::start(port).expect("start the link relay");
         h.agent_connect = Some(link.endpoint());
         h.start_fleet_agents(vehicles, agent_args);
         (h, link)
@@ -337,6 +338,7 @@ impl Harness {
 
     pub fn start_agent_with(&mut self, id: &str, kind: &str, slot: usize, extra: &[&str]) {
         let args: Vec<String> = [
+            "agent",
             "--kind",
             kind,
             "--id",
@@ -362,7 +364,7 @@ impl Harness {
         .collect();
         let logs = self.logs();
         self.group
-            .spawn(id, Path::new(AGENT), &args, &logs)
+            .spawn(id, Path::new(VIGNA), &args, &logs)
             .expect("start agent");
     }
 

@@ -1,13 +1,14 @@
 //! The agent side of vigna: the vehicle plant interface ([`plant`]: simulated today, a real
 //! vehicle bridge later), the on-disk map cache ([`map_cache`]), the zenoh runtime ([`runtime`])
 //! the sorties that run a kind's planning and control through its tasks on a thread of their
-//! own ([`sortie`], with the map-to-planner glue in [`field`]) and the `vigna-agent` command line
-//! ([`cli`]).
+//! own ([`sortie`], with the map-to-planner glue in [`field`]) and the performance envelope
+//! each kind advertises to the coordinator's planning ([`envelope`]). The command line is
+//! `vigna agent`, in `vigna-cli`.
 //!
 //! Planning and control for each vehicle kind live in their own pure crates (`vigna-fixedwing`,
 //! `vigna-ugv`, `vigna-quadrotor`).
 
-pub mod cli;
+pub mod envelope;
 pub mod field;
 pub mod map_cache;
 pub mod plant;

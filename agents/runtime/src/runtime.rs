@@ -42,6 +42,9 @@ pub struct AgentSetup {
     pub plot_dir: Option<std::path::PathBuf>,
     /// Fault injection: inter-rows where this UGV's implement fails (see [`SortiePlan`]).
     pub fail_in_inter_rows: Vec<u32>,
+    /// The vehicle's performance envelope, advertised in every status (see
+    /// [`crate::envelope::performance_envelope`]).
+    pub envelope: Option<vigna_domain::PerformanceEnvelope>,
 }
 
 enum Event {
@@ -142,6 +145,7 @@ impl Agent {
             map_version: self.map.as_ref().map(|m| m.map.version),
             held_events: self.outbox.len().min(u32::MAX as usize) as u32,
             figures: self.figures.clone(),
+            envelope: self.setup.envelope,
         }
     }
 

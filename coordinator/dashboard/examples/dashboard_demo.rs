@@ -109,6 +109,7 @@ fn agent_status(kind: VehicleKind, name: &str, e: f64, n: f64, yaw: f64, t: f64)
         map_version: Some(2),
         held_events: 0,
         figures: BTreeMap::new(),
+        envelope: None,
     }
 }
 

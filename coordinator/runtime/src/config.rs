@@ -14,6 +14,11 @@ pub const DEFAULT_FLEET_TOML: &str = include_str!("../../../deploy/fleet.toml");
 pub struct VehicleEntry {
     pub id: AgentId,
     pub kind: VehicleKind,
+    /// The vehicle's performance envelope for the coordinator's planning (a survey aircraft's
+    /// `turn_radius_m`, `turn_step_rad`, `climb_gradient_max`), in place of the one its agent
+    /// advertises in its status.
+    #[serde(default)]
+    pub envelope: Option<vigna_domain::PerformanceEnvelope>,
 }
 
 /// A fleet file.
@@ -242,6 +247,10 @@ impl FleetConfig {
         for v in &cfg.vehicles {
             if !seen.insert(v.id.clone()) {
                 return Err(invalid(format!("vehicle id {} is listed twice", v.id)));
+            }
+            if let Some(e) = &v.envelope {
+                e.validate()
+                    .map_err(|why| invalid(format!("vehicle {}: envelope: {why}", v.id)))?;
             }
         }
         Ok(cfg)

@@ -201,6 +201,7 @@ mod tests {
             map_version: None,
             held_events: 0,
             figures: Default::default(),
+            envelope: None,
         }
     }
 

@@ -270,7 +270,7 @@ mod tests {
     }
 
     fn mission(finished: bool) -> Record {
-        let mut m = crate::mission::Mission::new(fleet(), "barolo")
+        let mut m = crate::mission_record::Mission::new(fleet(), "barolo")
             .status()
             .clone();
         m.finished = finished;

@@ -1,31 +1,29 @@
-//! The coordinator side of vigna and the `vigna` command line.
+//! The coordinator side of vigna: the mission's decisions and the zenoh service that carries
+//! them out. It knows no vehicle crate: what planning needs of a vehicle comes as its
+//! performance envelope (`vigna_domain::PerformanceEnvelope`). The command line is in
+//! `vigna-cli`.
 //!
-//! Pure parts: the fleet file ([`config`]), the fleet book of agents' presence and status
-//! ([`fleet`]), the mission state machine ([`mission`]), the task ledger ([`ledger`]), exactly-once
-//! delivery of the agents' events ([`inbox`]), the phases' glue to the survey and allocation
-//! crates ([`work`]), the prior map ([`prior_map`]), sharing work out again when vehicles are lost
-//! or come back ([`share`]). Thin runtimes over zenoh: the coordinator loop ([`runtime`]),
-//! `vigna status` ([`status_cmd`]), `vigna demo` ([`demo`]) and `vigna bench` ([`bench`]); the
-//! mission journal on disk ([`journal`]), `vigna map build/show` on files ([`map_cmd`]), child-process handling ([`procs`]) and SVG plots
-//! ([`plots`]).
+//! Pure parts: the coordinator's decisions as a state machine that takes inputs and returns
+//! effects ([`core`]), the fleet file ([`config`]), the fleet book of agents' presence and status
+//! ([`fleet`]), the mission's record of phase states ([`mission_record`]), the task ledger
+//! ([`ledger`]), exactly-once delivery of the agents' events ([`inbox`]), the survey task and
+//! its overlaps ([`survey_task`]), the passes and their allocation ([`passes`]), the map build
+//! ([`map_phase`]), the prior map ([`prior_map`]), handing work over when vehicles are lost or
+//! come back ([`handover`]).
+//! The service: the coordinator loop over zenoh ([`runtime`]) and the mission journal on disk
+//! ([`journal`]), replayed offline by the ledger audit ([`audit`]).
 
-pub mod bench;
-pub mod cli;
+pub mod audit;
 pub mod config;
-pub mod demo;
+pub mod core;
 pub mod fleet;
+pub mod handover;
 pub mod inbox;
 pub mod journal;
 pub mod ledger;
-pub mod ledger_cmd;
-pub mod map_cmd;
 pub mod map_phase;
-pub mod mission;
-pub mod plots;
+pub mod mission_record;
+pub mod passes;
 pub mod prior_map;
-pub mod procs;
 pub mod runtime;
-pub mod share;
-pub mod status_cmd;
-pub mod survey_cmd;
-pub mod work;
+pub mod survey_task;

@@ -27,6 +27,7 @@ pub enum CloudSource {
 
 /// The built map (version 0: the caller numbers it), its figures by name, and what the build
 /// warned about (holes in the survey, rows cut short).
+#[derive(Debug)]
 pub struct BuiltMap {
     pub map: VineyardMap,
     pub figures: BTreeMap<String, f64>,

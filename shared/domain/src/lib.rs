@@ -1,9 +1,10 @@
 //! Domain types shared by the coordinator and the agents: validated ids, WGS84 ↔ local ENU,
 //! plane polygons, the terrain trait and the synthetic hill, the scenario (boundary, terrain,
-//! ground-truth vine rows, TOML format), the map and the tasks.
+//! ground-truth vine rows, TOML format), the map, the tasks and a vehicle's performance envelope.
 //!
 //! No async, no zenoh, no clock: everything here is plain data and pure functions.
 
+pub mod envelope;
 pub mod files;
 pub mod geodesy;
 pub mod ids;
@@ -13,6 +14,7 @@ pub mod scenario;
 pub mod task;
 pub mod terrain;
 
+pub use envelope::PerformanceEnvelope;
 pub use geodesy::{Enu, GeoPoint, LocalFrame};
 pub use ids::{AgentId, FleetId, IdError, TaskId};
 pub use map::VineyardMap;

@@ -254,6 +254,38 @@ impl Clock for SystemClock {
     }
 }
 
+/// A clock that moves only when told to, for in-process tests: the runtimes' tickers keep
+/// sampling it every 100 ms of real time, so a test that advances it by ten minutes sees the
+/// coordinator act on ten minutes (a fleet deadline, a restart grace, a phase timeout) at its
+/// next tick.
+#[derive(Debug, Default)]
+pub struct ManualClock {
+    ms: std::sync::atomic::AtomicU64,
+}
+
+impl ManualClock {
+    /// A clock reading `start_ms`.
+    pub fn new(start_ms: u64) -> Self {
+        ManualClock {
+            ms: std::sync::atomic::AtomicU64::new(start_ms),
+        }
+    }
+
+    /// Moves the clock on by `by`.
+    pub fn advance(&self, by: std::time::Duration) {
+        self.ms.fetch_add(
+            by.as_millis().min(u128::from(u64::MAX)) as u64,
+            std::sync::atomic::Ordering::SeqCst,
+        );
+    }
+}
+
+impl Clock for ManualClock {
+    fn now_ms(&self) -> u64 {
+        self.ms.load(std::sync::atomic::Ordering::SeqCst)
+    }
+}
+
 /// Child processes started by `vigna demo` or a test harness set `VIGNA_PARENT_PID`; such a
 /// process asks the kernel for SIGTERM when its parent dies, so a killed launcher leaves no
 /// orphans. Returns `false` when the parent is already gone (the caller should exit).

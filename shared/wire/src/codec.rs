@@ -7,7 +7,7 @@
 use serde::{Serialize, de::DeserializeOwned};
 
 /// The format version written in front of every payload.
-pub const WIRE_VERSION: u8 = 1;
+pub const WIRE_VERSION: u8 = 2;
 
 /// A type that travels on the wire.
 pub trait WireMessage: Serialize + DeserializeOwned {
@@ -84,9 +84,9 @@ pub fn decode<T: WireMessage>(bytes: &[u8]) -> Result<T, CodecError> {
     Ok(msg)
 }
 
-/// The same message as JSON, for `?format=json` replies.
+/// The same message as JSON, for `?format=json` replies (through [`crate::json`]).
 pub fn to_json<T: WireMessage>(msg: &T) -> Result<Vec<u8>, CodecError> {
-    serde_json::to_vec(msg).map_err(|e| CodecError::Encode {
+    crate::json::to_vec(msg).map_err(|e| CodecError::Encode {
         what: T::NAME,
         reason: e.to_string(),
     })

@@ -1,9 +1,11 @@
 //! The wire: every message vigna sends ([`messages`], one module per direction), the one codec
 //! that turns them into bytes ([`codec`]: postcard behind a version byte), and the one module
-//! that builds zenoh keys ([`keys`]). No zenoh and no async here: the runtimes hand bytes in and
+//! that builds zenoh keys ([`keys`]), and the JSON writer every JSON output goes through
+//! ([`json`]: no `-0.0`). No zenoh and no async here: the runtimes hand bytes in and
 //! out.
 
 pub mod codec;
+pub mod json;
 pub mod keys;
 pub mod messages;
 

@@ -6,7 +6,9 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use vigna_domain::{AgentId, Enu, FleetId, GeoPoint, Task, TaskId, VehicleKind, VineyardMap};
+use vigna_domain::{
+    AgentId, Enu, FleetId, GeoPoint, PerformanceEnvelope, Task, TaskId, VehicleKind, VineyardMap,
+};
 
 use crate::codec::WireMessage;
 
@@ -68,6 +70,9 @@ pub mod agent_to_coordinator {
         pub held_events: u32,
         /// Controller figures (cross-track error, solve time, ...), by name.
         pub figures: BTreeMap<String, f64>,
+        /// How the vehicle can fly, for the coordinator's planning (the survey aircraft's turn
+        /// radius and climb limit); `None` for the kinds that need none.
+        pub envelope: Option<PerformanceEnvelope>,
     }
 
     /// A survey camera trigger.

@@ -43,6 +43,7 @@ fn status(id: &str, kind: VehicleKind, e: f64, n: f64, yaw: f64, st: AgentState)
         map_version: Some(2),
         held_events: 0,
         figures: BTreeMap::new(),
+        envelope: None,
     }
 }
 

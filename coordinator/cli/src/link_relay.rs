@@ -1,13 +1,14 @@
-//! A TCP relay between the agents and the coordinator that a test can cut: while cut, every
-//! relayed connection is shut down and new ones are closed as soon as they are accepted, as when
-//! the router's port is blocked. Threads only; stopped and joined when dropped.
+//! A TCP relay between the agents and the coordinator that a test (or `vigna demo --fault
+//! cut-link@...`) can cut: while cut, every relayed connection is shut down and new ones are
+//! closed as soon as they are accepted, as when the router's port is blocked. Threads only;
+//! stopped and joined when dropped.
 
 use std::net::{Shutdown, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
-pub struct LinkProxy {
+pub struct LinkRelay {
     port: u16,
     cut: Arc<AtomicBool>,
     stop: Arc<AtomicBool>,
@@ -15,11 +16,11 @@ pub struct LinkProxy {
     accept: Option<JoinHandle<()>>,
 }
 
-impl LinkProxy {
+impl LinkRelay {
     /// Relays a free loopback port to `target_port` on 127.0.0.1.
-    pub fn start(target_port: u16) -> Self {
-        let port = vigna_coordinator::procs::free_port().expect("free port");
-        let listener = TcpListener::bind(("127.0.0.1", port)).expect("bind the relay");
+    pub fn start(target_port: u16) -> std::io::Result<Self> {
+        let port = crate::supervisor::free_port()?;
+        let listener = TcpListener::bind(("127.0.0.1", port))?;
         let cut = Arc::new(AtomicBool::new(false));
         let stop = Arc::new(AtomicBool::new(false));
         let live: Arc<Mutex<Vec<TcpStream>>> = Arc::default();
@@ -49,13 +50,18 @@ impl LinkProxy {
                 pump(&outbound, &inbound);
             }
         });
-        Self {
+        Ok(Self {
             port,
             cut,
             stop,
             live,
             accept: Some(accept),
-        }
+        })
+    }
+
+    /// The loopback port it listens on.
+    pub fn port(&self) -> u16 {
+        self.port
     }
 
     /// The endpoint agents connect to.
@@ -95,7 +101,7 @@ fn pump(from: &TcpStream, to: &TcpStream) {
     });
 }
 
-impl Drop for LinkProxy {
+impl Drop for LinkRelay {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::SeqCst);
         self.shut_all();

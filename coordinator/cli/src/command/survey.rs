@@ -1,11 +1,23 @@
-//! `vigna survey plan` and `vigna mission show`: the phase-1 planner and the mission files, from
-//! the command line.
+//! `vigna survey plan`: the phase-1 planner, from the command line, writing mission files.
 
 use std::path::{Path, PathBuf};
 
 use vigna_domain::{GeoPoint, LocalFrame, Scenario, Terrain};
 use vigna_survey::mission::{self, AltitudeFrame, MissionOptions};
 use vigna_survey::{AltitudeSpec, SurveyRequest, plan_survey};
+
+#[derive(Debug, clap::Subcommand)]
+pub enum SurveyCommand {
+    /// Plan the snake grid over the parcel from the camera, the overlaps and the terrain, and
+    /// write it as a mission file.
+    Plan(SurveyPlanArgs),
+}
+
+pub fn run(which: SurveyCommand) -> anyhow::Result<()> {
+    match which {
+        SurveyCommand::Plan(args) => plan(args),
+    }
+}
 
 /// `vigna survey plan`'s arguments.
 #[derive(Debug, clap::Args)]
@@ -42,12 +54,6 @@ pub struct SurveyPlanArgs {
     pub json: bool,
 }
 
-/// A mission or boundary file, refused past the reader's own size limit.
-fn read(path: &Path, max: usize, what: &'static str) -> anyhow::Result<String> {
-    vigna_domain::files::read_text_limited(path, max as u64, what)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
-}
-
 fn write(path: &Path, text: &str) -> anyhow::Result<()> {
     std::fs::write(path, text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
@@ -55,7 +61,7 @@ fn write(path: &Path, text: &str) -> anyhow::Result<()> {
 pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
     let scenario = match &args.scenario {
         Some(p) => {
-            let spec = crate::config::load_scenario_spec(p)?;
+            let spec = vigna_coordinator::config::load_scenario_spec(p)?;
             Scenario::build(spec).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
         }
         None => Scenario::barolo(),
@@ -64,7 +70,7 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
     // ground is taken as flat at the boundary's first vertex (said in the output).
     let (frame, boundary, flat) = match &args.boundary {
         Some(p) => {
-            let b = vigna_survey::geojson_boundary::boundary_from_geojson(&read(
+            let b = vigna_survey::geojson_boundary::boundary_from_geojson(&super::read_text(
                 p,
                 vigna_survey::geojson_boundary::MAX_GEOJSON_BYTES,
                 "a GeoJSON boundary",
@@ -124,7 +130,7 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
         write(p, &mission::to_qgc_plan(&m)?)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&plan.figures)?);
+        println!("{}", vigna_wire::json::to_string_pretty(&plan.figures)?);
     } else {
         let f = &plan.figures;
         println!(
@@ -162,25 +168,6 @@ pub fn plan(args: SurveyPlanArgs) -> anyhow::Result<()> {
                 .as_ref()
                 .map_or(String::new(), |p| format!(" and {}", p.display()))
         );
-    }
-    Ok(())
-}
-
-pub fn show(file: &Path, json: bool) -> anyhow::Result<()> {
-    let m = mission::parse_mission(&read(file, mission::MAX_MISSION_BYTES, "a mission file")?)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
-    if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(
-                &serde_json::json!({ "summary": m.summary(), "items": m.sequence() })
-            )?
-        );
-    } else {
-        print!("{}", m.summary());
-        for it in m.sequence() {
-            println!("{it}");
-        }
     }
     Ok(())
 }

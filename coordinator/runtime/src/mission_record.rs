@@ -1,5 +1,6 @@
-//! The mission state machine: the phases in order, each pending, running, done, failed or not
-//! run (with the reason). Pure: time comes in as `now_ms`.
+//! The mission's record: the phases in order, each pending, running, done, failed or not run
+//! (with the reason), the map version and the task counts, as the mission status shows them.
+//! The decisions that move it are the core's (`crate::core`). Pure: time comes in as `now_ms`.
 
 use vigna_domain::FleetId;
 use vigna_wire::messages::{MissionStatus, Phase, PhaseReport, PhaseState, TaskCounts};

@@ -1,4 +1,4 @@
-//! Sharing in-field work out again when vehicles are lost or come back. Pure: the runtime gives
+//! Handing in-field work over when vehicles are lost or come back. Pure: the runtime gives
 //! the routes of the vehicles online and applies what comes back.
 //!
 //! The full allocation (`vigna_alloc`) plans the whole mission at the start; these are the

@@ -1,4 +1,5 @@
-//! `vigna-agent`: a thin main around `vigna_agents::cli`.
+//! `vigna-agent`: the same as `vigna agent`, under its own name for deployments (systemd units,
+//! a vehicle's companion computer).
 
 use std::process::ExitCode;
 
@@ -6,9 +7,9 @@ use clap::Parser;
 
 #[tokio::main]
 async fn main() -> ExitCode {
-    let args = vigna_agents::cli::AgentArgs::parse();
+    let args = vigna_cli::command::agent::AgentArgs::parse();
     vigna_net::init_tracing(vigna_net::SERVICE_LOG);
-    match vigna_agents::cli::main_with(args).await {
+    match vigna_cli::command::agent::run(args).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("vigna-agent: error: {e:#}");

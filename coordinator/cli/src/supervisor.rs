@@ -1,6 +1,6 @@
-//! Child processes of `vigna demo`, `vigna bench` and the test harness: started with their
-//! output in a log file, told to exit with their parent, stopped with SIGTERM then SIGKILL, and
-//! never left behind (dropping the group kills what is still running).
+//! The process supervisor of `vigna demo`, `vigna bench` and the test harness: child processes
+//! started with their output in a log file, told to exit with their parent, stopped with SIGTERM
+//! then SIGKILL, and never left behind (dropping the group kills what is still running).
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -15,6 +15,8 @@ pub struct Proc {
     pub name: String,
     pub child: Child,
     pub log: PathBuf,
+    /// Its exit was handed out by [`ChildGroup::new_exits`].
+    exit_reported: bool,
 }
 
 impl Proc {
@@ -69,9 +71,44 @@ impl ChildGroup {
             name: name.to_owned(),
             child,
             log,
+            exit_reported: false,
         });
         let last = self.procs.len() - 1;
         Ok(&mut self.procs[last])
+    }
+
+    /// Starts `name` again (after it exited or was killed), its earlier log kept as
+    /// `NAME-N.log`.
+    pub fn respawn(
+        &mut self,
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log_dir: &Path,
+    ) -> std::io::Result<&mut Proc> {
+        let log = log_dir.join(format!("{name}.log"));
+        for n in 1.. {
+            let kept = log_dir.join(format!("{name}-{n}.log"));
+            if !kept.exists() {
+                let _ = std::fs::rename(&log, kept);
+                break;
+            }
+        }
+        self.spawn(name, program, args, log_dir)
+    }
+
+    /// The processes that exited since the last call, each exit once, with its status.
+    pub fn new_exits(&mut self) -> Vec<(String, ExitStatus)> {
+        let mut out = vec![];
+        for p in &mut self.procs {
+            if !p.exit_reported
+                && let Some(status) = p.exited()
+            {
+                p.exit_reported = true;
+                out.push((p.name.clone(), status));
+            }
+        }
+        out
     }
 
     /// The process last started under `name`.
@@ -143,19 +180,16 @@ pub fn free_port() -> std::io::Result<u16> {
     ))
 }
 
-/// The directory holding this executable, where `vigna` and `vigna-agent` are built side by side.
-pub fn sibling_binary(name: &str) -> std::io::Result<PathBuf> {
+/// The running executable. `vigna demo`, `vigna bench` and the test harness start the
+/// coordinator as `EXE coordinator ...` and each agent as `EXE agent ...`, so the one binary the
+/// user built (`cargo run --release -- demo`) is all they need.
+pub fn vigna_exe() -> std::io::Result<PathBuf> {
     let exe = std::env::current_exe()?;
-    let dir = exe
-        .parent()
-        .ok_or_else(|| std::io::Error::other("the executable has no directory"))?;
-    let path = dir.join(name);
-    if path.is_file() {
-        Ok(path)
+    if exe.is_file() {
+        Ok(exe)
     } else {
         Err(std::io::Error::other(format!(
-            "{} not found next to {}: build both binaries with `cargo build --release --workspace`",
-            name,
+            "{} is gone (rebuilt or removed while running?)",
             exe.display()
         )))
     }

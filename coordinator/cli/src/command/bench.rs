@@ -13,7 +13,169 @@ use vigna_net::{SessionSpec, build_config, profiles};
 use vigna_wire::messages::{AgentState, AgentStatus, Pose};
 use vigna_wire::{AgentKey, FleetKeys, encode};
 
-use crate::procs::{ChildGroup, free_port, sibling_binary};
+use crate::supervisor::{ChildGroup, free_port, vigna_exe};
+
+#[derive(Debug, clap::Subcommand)]
+pub enum BenchCommand {
+    /// A coordinator's built map (the Barolo parcel, a few MB) fetched at once by 20 agent
+    /// sessions, each decoding it and checking its hash: time until all hold it.
+    MapFetch {
+        /// Print JSON only (the figures go to stdout either way).
+        #[arg(long)]
+        json: bool,
+        /// Agent sessions fetching at once.
+        #[arg(long, default_value_t = 20)]
+        agents: usize,
+        /// Timed rounds (after one warm-up round).
+        #[arg(long, default_value_t = 10)]
+        rounds: usize,
+        /// Points per m² of the simulated cloud the map is built from.
+        #[arg(long, default_value_t = 1500.0)]
+        density: f64,
+    },
+    /// Status query round trip against raw zenoh, and the coordinator's CPU share under 100
+    /// agents publishing at 10 Hz.
+    Runtime {
+        /// Print JSON only (the figures go to stdout either way).
+        #[arg(long)]
+        json: bool,
+        /// Number of queries for the round-trip figures.
+        #[arg(long, default_value_t = 2000)]
+        queries: usize,
+        /// Simulated agents for the CPU figure.
+        #[arg(long, default_value_t = 100)]
+        agents: usize,
+        /// Their status rate (Hz).
+        #[arg(long, default_value_t = 10.0)]
+        rate: f64,
+        /// Length of the CPU measurement (s).
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
+    /// Tube-MPC step time (p50/p99) and the offline tube computation, on the fixed-wing's
+    /// synthetic survey under 1 m/s turbulence.
+    Survey {
+        #[arg(long)]
+        json: bool,
+        /// Control steps per run.
+        #[arg(long, default_value_t = 5000)]
+        steps: usize,
+        /// Identical replays (the per-step minimum over replays filters pre-emption).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
+    /// RRT* on the vineyard U-turn problem (geometric and kinematic), the DWA step and the
+    /// wheel-speed QP. About a minute with the defaults.
+    Planner {
+        #[arg(long)]
+        json: bool,
+        /// Seeded runs per mode.
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Time limit of each run (ms).
+        #[arg(long, default_value_t = 1000)]
+        time_limit_ms: u64,
+    },
+    /// Quadrotor MPC step time, 12 states, 4 inputs, horizon 20, box limits.
+    Mpc {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 3000)]
+        steps: usize,
+    },
+    /// Task allocation: 17 passes / 4 vehicles against the exact optimum, 2000 tasks / 100
+    /// vehicles with the gap to a lower bound.
+    Alloc {
+        #[arg(long)]
+        json: bool,
+    },
+    /// The map-build pipeline on a simulated Barolo cloud: points per second and peak memory.
+    Map {
+        #[arg(long)]
+        json: bool,
+        /// Points per square metre of the simulated cloud (the paper's is 1500).
+        #[arg(long, default_value_t = 1500.0)]
+        density: f64,
+    },
+    /// (internal) A trivial zenoh queryable in router mode: the raw baseline of `bench runtime`.
+    #[command(hide = true)]
+    EchoServer {
+        #[arg(long)]
+        listen: String,
+    },
+}
+
+/// Runs one benchmark.
+pub async fn run(which: BenchCommand) -> anyhow::Result<()> {
+    match which {
+        BenchCommand::Runtime {
+            json: _,
+            queries,
+            agents,
+            rate,
+            seconds,
+        } => {
+            runtime(RuntimeBench {
+                queries,
+                agents,
+                rate_hz: rate,
+                seconds,
+            })
+            .await
+        }
+        BenchCommand::EchoServer { listen } => echo_server(&listen).await,
+        BenchCommand::MapFetch {
+            json: _,
+            agents,
+            rounds,
+            density,
+        } => {
+            if !(1..=1000).contains(&agents) || rounds == 0 || rounds > 1000 {
+                anyhow::bail!(
+                    "--agents takes 1..=1000 and --rounds 1..=1000, got {agents} and {rounds}"
+                );
+            }
+            if !(density.is_finite() && density > 0.0 && density <= 5000.0) {
+                anyhow::bail!("--density takes a number in (0, 5000], got {density}");
+            }
+            map_fetch(MapFetchBench {
+                agents,
+                rounds,
+                density_per_m2: density,
+            })
+            .await
+        }
+        BenchCommand::Survey {
+            json: _,
+            steps,
+            runs,
+        } => print(
+            &vigna_fixedwing::bench::tube_mpc_bench(steps, runs, 1)
+                .map_err(|e| anyhow::anyhow!("{e}"))?,
+        ),
+        BenchCommand::Planner {
+            json: _,
+            runs,
+            time_limit_ms,
+        } => {
+            let cfg = vigna_ugv::bench::BenchConfig {
+                runs,
+                time_limit: Duration::from_millis(time_limit_ms),
+                ..Default::default()
+            };
+            print(&vigna_ugv::bench::bench_planner(&cfg))
+        }
+        BenchCommand::Mpc { json: _, steps } => {
+            print(&vigna_quadrotor::bench::bench_mpc(steps, 1).map_err(|e| anyhow::anyhow!("{e}"))?)
+        }
+        BenchCommand::Alloc { json: _ } => {
+            print(&vigna_alloc::bench::run().map_err(|e| anyhow::anyhow!("{e}"))?)
+        }
+        BenchCommand::Map { json: _, density } => print(
+            &vigna_mapping::bench::run_map_bench(density, 1).map_err(|e| anyhow::anyhow!("{e}"))?,
+        ),
+    }
+}
 
 pub struct RuntimeBench {
     pub queries: usize,
@@ -26,7 +188,7 @@ const ECHO_KEY: &str = "bench/echo";
 
 /// Prints a phase crate's benchmark figures as JSON on stdout.
 pub fn print<T: serde::Serialize>(figures: &T) -> anyhow::Result<()> {
-    println!("{}", serde_json::to_string_pretty(figures)?);
+    println!("{}", vigna_wire::json::to_string_pretty(figures)?);
     Ok(())
 }
 
@@ -151,11 +313,12 @@ fn sim_status(id: &AgentId, seq: u64) -> AgentStatus {
         map_version: Some(1),
         held_events: 0,
         figures,
+        envelope: None,
     }
 }
 
 pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
-    let vigna = sibling_binary("vigna")?;
+    let vigna = vigna_exe()?;
     let logs = std::env::temp_dir().join(format!("vigna-bench-{}", std::process::id()));
     let (p1, p2) = (free_port()?, free_port()?);
     let (coord_ep, echo_ep) = (format!("tcp/127.0.0.1:{p1}"), format!("tcp/127.0.0.1:{p2}"));
@@ -305,7 +468,7 @@ pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
             "status_query_under_load": summary(loaded),
         },
     });
-    println!("{}", serde_json::to_string_pretty(&out)?);
+    println!("{}", vigna_wire::json::to_string_pretty(&out)?);
     Ok(())
 }
 
@@ -331,7 +494,7 @@ async fn fetch_verified(session: zenoh::Session, key: String, t0: Instant) -> an
 /// A coordinator process builds the Barolo map (no vehicles, so the mission stops there) and
 /// serves it; `agents` client sessions then fetch it all at once, `rounds` times.
 pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
-    let vigna = sibling_binary("vigna")?;
+    let vigna = vigna_exe()?;
     let logs = std::env::temp_dir().join(format!("vigna-bench-map-{}", std::process::id()));
     std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
     let fleet_file = logs.join("fleet.toml");
@@ -433,6 +596,6 @@ pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
         "one_agent_verified": summary(each),
         "target_all_agents_us": 1e6,
     });
-    println!("{}", serde_json::to_string_pretty(&out)?);
+    println!("{}", vigna_wire::json::to_string_pretty(&out)?);
     Ok(())
 }

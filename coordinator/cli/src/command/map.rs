@@ -10,6 +10,25 @@ use vigna_mapping::{MapConfig, Stage, build_map_with_progress, read_cloud};
 use vigna_wire::messages::MapResource;
 use vigna_wire::{decode, encode, map_hash};
 
+#[derive(Debug, clap::Subcommand)]
+pub enum MapCommand {
+    /// Build the map from a PLY, LAS, LAZ or XYZ/CSV cloud and write it as a map file.
+    Build(MapBuildArgs),
+    /// Summarise a map file: rows, their spacing, lengths and orientation, the grid.
+    Show {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+pub fn run(which: MapCommand) -> anyhow::Result<()> {
+    match which {
+        MapCommand::Build(args) => build(args),
+        MapCommand::Show { file, json } => show(&file, json),
+    }
+}
+
 #[derive(Debug, clap::Args)]
 pub struct MapBuildArgs {
     /// Point cloud: PLY (ASCII or binary), LAS, LAZ, or XYZ/CSV text, in metres of a local
@@ -164,7 +183,7 @@ pub fn build(args: MapBuildArgs) -> anyhow::Result<()> {
         f.insert("file_bytes".into(), json!(bytes.len()));
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&figures)?);
+        println!("{}", vigna_wire::json::to_string_pretty(&figures)?);
         return Ok(());
     }
     let size = if fig.reduction_pct >= 0.0 {
@@ -264,7 +283,7 @@ pub fn show(path: &Path, as_json: bool) -> anyhow::Result<()> {
     }
     let s = summary(&resource.map, &resource.hash, bytes.len());
     if as_json {
-        println!("{}", serde_json::to_string_pretty(&s)?);
+        println!("{}", vigna_wire::json::to_string_pretty(&s)?);
         return Ok(());
     }
     let f = |v: &serde_json::Value| v.as_f64().map_or("-".to_owned(), |x| format!("{x:.2}"));

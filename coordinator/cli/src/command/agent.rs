@@ -1,4 +1,4 @@
-//! `vigna-agent`: one vehicle's agent process.
+//! `vigna agent` (also installed as `vigna-agent`): one vehicle's agent process.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -7,9 +7,9 @@ use clap::Parser;
 use vigna_domain::{AgentId, FleetId, Scenario, ScenarioSpec, VehicleKind};
 use vigna_net::{SessionSpec, SystemClock, build_config, profiles};
 
-use crate::map_cache::MapCache;
-use crate::plant::ParkedVehicle;
-use crate::runtime::{AgentSetup, parking_spot, run};
+use vigna_agents::map_cache::MapCache;
+use vigna_agents::plant::ParkedVehicle;
+use vigna_agents::runtime::{AgentSetup, parking_spot};
 
 /// One vehicle's agent: plans and controls on board, reports its status over zenoh, keeps a
 /// cached copy of the map.
@@ -66,11 +66,33 @@ pub struct AgentArgs {
     pub fail_in_inter_row: Vec<u32>,
 }
 
-/// Runs `vigna-agent` with its arguments; the error is the one line the user sees.
-pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
+/// An agent ready to run: its zenoh config, its set-up and its vehicle.
+pub struct PreparedAgent {
+    pub config: zenoh::Config,
+    pub setup: AgentSetup,
+    pub plant: Box<dyn vigna_agents::plant::VehiclePlant>,
+}
+
+/// Runs the agent with its arguments until SIGINT or SIGTERM; the error is the one line the
+/// user sees.
+pub async fn run(args: AgentArgs) -> anyhow::Result<()> {
     if !vigna_net::exit_with_parent() {
         return Ok(());
     }
+    let a = prepare(args)?;
+    vigna_agents::runtime::run(
+        vigna_net::open(a.config),
+        a.setup,
+        a.plant,
+        Arc::new(SystemClock),
+        vigna_net::shutdown_signal(),
+    )
+    .await
+}
+
+/// Checks the arguments and builds the agent (the in-process tests run it on a session, clock
+/// and shutdown signal of their own).
+pub fn prepare(args: AgentArgs) -> anyhow::Result<PreparedAgent> {
     if !args.fail_in_inter_row.is_empty() && args.kind != VehicleKind::Ugv4ws {
         anyhow::bail!(
             "--fail-in-inter-row is for a ugv4ws agent, not a {}",
@@ -134,15 +156,14 @@ pub async fn main_with(args: AgentArgs) -> anyhow::Result<()> {
         mean_wind_enu_mps: [args.mean_wind[0], args.mean_wind[1], 0.0],
         plot_dir: args.plot_dir.clone(),
         fail_in_inter_rows: args.fail_in_inter_row.clone(),
+        envelope: vigna_agents::envelope::performance_envelope(args.kind)
+            .map_err(|e| anyhow::anyhow!("{} performance envelope: {e}", args.kind))?,
     };
-    run(
-        vigna_net::open(config),
+    Ok(PreparedAgent {
+        config,
         setup,
         plant,
-        Arc::new(SystemClock),
-        vigna_net::shutdown_signal(),
-    )
-    .await
+    })
 }
 
 #[cfg(test)]

@@ -7,17 +7,37 @@ use vigna_net::{SessionSpec, build_config, get_one, open, profiles};
 use vigna_wire::FleetKeys;
 use vigna_wire::messages::{FleetStatus, PhaseState};
 
+/// `vigna status`'s arguments.
+#[derive(Debug, clap::Args)]
 pub struct StatusArgs {
-    /// The router endpoint; `None` keeps the profile's (or the config file's).
+    /// Router endpoint to connect to (default: the profile's, tcp/127.0.0.1:7447 built in).
+    #[arg(long)]
     pub connect: Option<String>,
-    /// A zenoh config file replacing the built-in client profile.
+    /// A zenoh JSON5 config file replacing the built-in client profile, e.g. the secure
+    /// profile's observer.json5 (deploy/secure/).
+    #[arg(long)]
     pub zenoh_config: Option<std::path::PathBuf>,
-    /// `KEY=JSON5` patches of the zenoh config.
+    /// Patch the zenoh config: KEY=JSON5 (repeatable).
+    #[arg(long = "zenoh-set")]
     pub zenoh_set: Vec<String>,
+    /// Fleet name.
+    #[arg(long, default_value = "demo")]
     pub fleet: FleetId,
+    /// Print JSON instead of a table.
+    #[arg(long)]
     pub json: bool,
+    /// Refresh every half second until interrupted.
+    #[arg(long)]
     pub watch: bool,
+    /// How long to wait for the coordinator (ms).
+    #[arg(long = "timeout-ms", default_value = "3000", value_parser = parse_ms)]
     pub timeout: Duration,
+}
+
+fn parse_ms(s: &str) -> Result<Duration, String> {
+    s.parse::<u64>()
+        .map(Duration::from_millis)
+        .map_err(|e| format!("{s:?}: {e} (a whole number of milliseconds)"))
 }
 
 /// Formats a fleet status as the operator's table.
@@ -167,7 +187,7 @@ pub async fn run(args: StatusArgs) -> anyhow::Result<()> {
         match get_one::<FleetStatus>(&session, &key, args.timeout).await {
             Ok(Some(status)) => {
                 if args.json {
-                    println!("{}", serde_json::to_string_pretty(&status)?);
+                    println!("{}", vigna_wire::json::to_string_pretty(&status)?);
                 } else {
                     if args.watch {
                         // Clear the screen and go home, like `watch`.

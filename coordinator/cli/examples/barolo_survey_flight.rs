@@ -5,7 +5,7 @@
 //! turns the turbulence off, `--wind E,N` sets a mean wind, `--q NAME=S` / `--r NAME=S` try other
 //! MPC weights.
 //!
-//! `cargo build --release --workspace --examples && target/release/examples/barolo_survey_flight
+//! `cargo run --release -p vigna-cli --example barolo_survey_flight --
 //! [--seed S] [--seeds N] [--wind E,N] [--calm] [--csv F]`
 
 use std::io::Write;
@@ -23,7 +23,16 @@ fn main() {
             .and_then(|i| args.get(i + 1).cloned())
     };
     let scenario = Scenario::barolo();
-    let (_, figures, grid) = match vigna_coordinator::work::survey_task(&scenario) {
+    let envelope =
+        match vigna_agents::envelope::performance_envelope(vigna_domain::VehicleKind::FixedWing) {
+            Ok(Some(e)) => e,
+            other => {
+                eprintln!("the fixed-wing's performance envelope: {other:?}");
+                std::process::exit(1);
+            }
+        };
+    let (_, figures, grid) = match vigna_coordinator::survey_task::survey_task(&scenario, &envelope)
+    {
         Ok(t) => t,
         Err(e) => {
             eprintln!("survey planning: {e}");
@@ -121,7 +130,8 @@ fn main() {
                 serde_json::to_string(&caps).unwrap_or_default(),
             );
         }
-        let o = vigna_coordinator::work::capture_overlaps(&caps, spacing, &scenario.boundary);
+        let o =
+            vigna_coordinator::survey_task::capture_overlaps(&caps, spacing, &scenario.boundary);
         let m = &log.metrics;
         println!(
             "seed {seed}: dev alt {:.1} hdg {:.1} spd {:.1} | exceed {} | viol {} | infeas {} resets {} | cte max {:.1} mean {:.1} | front {:.1} side {:.1} | t {:.0} s done {}",
