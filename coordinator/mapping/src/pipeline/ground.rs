@@ -201,6 +201,30 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
     if pts.is_empty() {
         return Err(MapError::EmptyCloud);
     }
+    let mut g = empty_grid(cloud, cfg)?;
+    let (nx, ny) = (g.nx, g.ny);
+    let cc = CellCoords::new(&g);
+    // Pass 1: per-cell minimum and count.
+    let (mins, count) = cell_minima(pts, &cc, nx * ny);
+    let mut known: Vec<bool> = count.iter().map(|&c| c > 0).collect();
+    let mut rough = median3x3(&mins, nx, ny, &known);
+    let covered = known.clone();
+    fill_holes(&mut rough, &mut known, nx, ny);
+    g.z = rough;
+    g.count = count;
+    // Pass 2: mean of the points in the band above the rough surface.
+    let sums = band_sums(pts, &g, &cc, cfg.ground_band_m);
+    let (fine, mut known2) = slope_corrected_means(&g, &sums, &covered);
+    let mut z = median3x3(&fine, nx, ny, &known2);
+    fill_holes(&mut z, &mut known2, nx, ny);
+    g.z = z;
+    Ok(g)
+}
+
+/// The grid over the cloud's extent, its heights and counts zero. A sparse cloud gets larger
+/// cells than `cfg.ground_cell_m`; more than 5 million cells is an error.
+fn empty_grid(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, MapError> {
+    let pts = cloud.points();
     let b = cloud.bounds();
     let off = cloud.offset();
     // A sparse cloud gets larger cells (at least about four points a cell), and no grid has more
@@ -221,18 +245,20 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
         return Err(MapError::TooLarge { cell, cells });
     }
     let n = nx * ny;
-    let mut g = GroundModel {
+    Ok(GroundModel {
         origin,
         cell,
         nx,
         ny,
         z: vec![0.0; n],
         count: vec![0; n],
-    };
-    let cc = CellCoords::new(&g);
-    // Pass 1: per-cell minimum and count.
-    let (mins, count) = pts
-        .par_chunks(CHUNK)
+    })
+}
+
+/// Pass 1 of the ground model: the lowest point and the number of points in each of the `n`
+/// cells.
+fn cell_minima(pts: &[[f32; 3]], cc: &CellCoords, n: usize) -> (Vec<f32>, Vec<u32>) {
+    pts.par_chunks(CHUNK)
         .fold(
             || (vec![f32::INFINITY; n], vec![0u32; n]),
             |(mut m, mut c), ch| {
@@ -254,16 +280,14 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
                 }
                 (m, c)
             },
-        );
-    let mut known: Vec<bool> = count.iter().map(|&c| c > 0).collect();
-    let mut rough = median3x3(&mins, nx, ny, &known);
-    let covered = known.clone();
-    fill_holes(&mut rough, &mut known, nx, ny);
-    g.z = rough.clone();
-    g.count = count;
-    // Pass 2: mean of the points in the band above the rough surface. The sums are fixed-point
-    // (µm) integers, so the result does not depend on how the threads split the work.
-    let band = cfg.ground_band_m;
+        )
+}
+
+/// Pass 2 of the ground model: per cell, the sums of x, y and z of the points less than `band`
+/// above the rough surface `g`, and their count. The sums are fixed-point (µm) integers, so the
+/// result does not depend on how the threads split the work.
+fn band_sums(pts: &[[f32; 3]], g: &GroundModel, cc: &CellCoords, band: f64) -> Vec<[f64; 4]> {
+    let n = g.nx * g.ny;
     let fx = |v: f64| (v * 1e6).round() as i64;
     // The interpolated rough surface lies between the cell's bounds: most points are clearly
     // in or clearly out of the band, and only the others need the interpolation.
@@ -309,7 +333,7 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
                 a
             },
         );
-    let sums: Vec<[f64; 4]> = sums_i
+    sums_i
         .iter()
         .map(|e| {
             [
@@ -319,8 +343,19 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
                 e[3] as f64,
             ]
         })
-        .collect();
-    drop(sums_i);
+        .collect()
+}
+
+/// Per cell that the survey saw and that has band points, the band's mean height moved from the
+/// points' mean position to the cell centre along the slope of the rough surface `g`; and which
+/// cells got one.
+fn slope_corrected_means(
+    g: &GroundModel,
+    sums: &[[f64; 4]],
+    covered: &[bool],
+) -> (Vec<f32>, Vec<bool>) {
+    let (origin, cell, nx, ny) = (g.origin, g.cell, g.nx, g.ny);
+    let n = nx * ny;
     let mut fine = vec![0f32; n];
     let mut known2 = vec![false; n];
     for j in 0..ny {
@@ -339,10 +374,7 @@ pub fn ground_model(cloud: &PointCloud, cfg: &MapConfig) -> Result<GroundModel, 
             known2[k] = true;
         }
     }
-    let mut z = median3x3(&fine, nx, ny, &known2);
-    fill_holes(&mut z, &mut known2, nx, ny);
-    g.z = z;
-    Ok(g)
+    (fine, known2)
 }
 
 #[cfg(test)]
