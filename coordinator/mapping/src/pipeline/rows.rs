@@ -98,6 +98,60 @@ pub fn detect_rows(
     if canopy.is_empty() {
         return vec![];
     }
+    let [ulo, uhi, vlo, vhi] = uv_extent(canopy, o);
+    let bw = 0.05;
+    let ns = ((uhi - ulo) / cfg.slice_m).floor() as usize + 1;
+    let nb = ((vhi - vlo) / bw).floor() as usize + 1;
+    if (ns as u64) * (nb as u64) > 200_000_000 {
+        return vec![];
+    }
+    let grid = SliceGrid {
+        ulo,
+        vlo,
+        slice: cfg.slice_m,
+        bw,
+        ns,
+        nb,
+    };
+    let hist = slice_histogram(canopy, o, &grid);
+    let (peaks, mut all_vals) = slice_peaks(&hist, &grid, o.spacing_m);
+    if all_vals.is_empty() {
+        return vec![];
+    }
+    all_vals.sort_by(f64::total_cmp);
+    let ref_val = all_vals[(all_vals.len() as f64 * 0.9) as usize];
+    let thr = 0.2 * ref_val;
+    let tol = 0.3 * o.spacing_m;
+    // Link peaks into tracks.
+    let mut tracks = link_peaks(&peaks, thr, tol, &grid, cfg);
+    // Bridge tracks across survey holes: a track that ends where the next collinear one starts,
+    // with the stretch between them mostly unobserved.
+    bridge_holes(&mut tracks, tol, o, covered);
+    tracks.retain(|t| {
+        t.nodes.len() >= 2
+            && t.nodes[t.nodes.len() - 1][0] - t.nodes[0][0] + cfg.slice_m >= cfg.min_row_length_m
+    });
+    // Nodes at every slice centre (gaps interpolated), for direct indexing in `v_at`.
+    fill_slice_nodes(&mut tracks, cfg.slice_m);
+    // Flag the tracks that cross ground the survey did not see.
+    flag_holes(&mut tracks, o, covered);
+    tracks.sort_by(|a, b| a.mean_v().total_cmp(&b.mean_v()));
+    tracks
+}
+
+/// The slices along the rows (length `slice`, `ns` of them from u = `ulo`) and the across-row
+/// bins of each (width `bw`, `nb` of them from v = `vlo`).
+struct SliceGrid {
+    ulo: f64,
+    vlo: f64,
+    slice: f64,
+    bw: f64,
+    ns: usize,
+    nb: usize,
+}
+
+/// The canopy's extent in the orientation's frame: [u min, u max, v min, v max].
+fn uv_extent(canopy: &[[f32; 3]], o: &Orientation) -> [f64; 4] {
     let (mut ulo, mut uhi, mut vlo, mut vhi) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -111,20 +165,27 @@ pub fn detect_rows(
         vlo = vlo.min(v);
         vhi = vhi.max(v);
     }
-    let bw = 0.05;
-    let ns = ((uhi - ulo) / cfg.slice_m).floor() as usize + 1;
-    let nb = ((vhi - vlo) / bw).floor() as usize + 1;
-    if (ns as u64) * (nb as u64) > 200_000_000 {
-        return vec![];
-    }
-    let hist = canopy
+    [ulo, uhi, vlo, vhi]
+}
+
+/// Points per (slice, across-row bin), slice-major.
+fn slice_histogram(canopy: &[[f32; 3]], o: &Orientation, grid: &SliceGrid) -> Vec<u32> {
+    let SliceGrid {
+        ulo,
+        vlo,
+        slice,
+        bw,
+        ns,
+        nb,
+    } = *grid;
+    canopy
         .par_chunks(CHUNK)
         .fold(
             || vec![0u32; ns * nb],
             |mut h, ch| {
                 for p in ch {
                     let (u, v) = to_uv(o, p[0] as f64, p[1] as f64);
-                    let si = (((u - ulo) / cfg.slice_m) as usize).min(ns - 1);
+                    let si = (((u - ulo) / slice) as usize).min(ns - 1);
                     let bi = (((v - vlo) / bw) as usize).min(nb - 1);
                     h[si * nb + bi] += 1;
                 }
@@ -139,15 +200,21 @@ pub fn detect_rows(
                 }
                 a
             },
-        );
+        )
+}
+
+/// Per slice, the peaks of its across-row histogram as (v, smoothed count); and every peak's
+/// smoothed count.
+fn slice_peaks(hist: &[u32], grid: &SliceGrid, spacing_m: f64) -> (Vec<Vec<(f64, f64)>>, Vec<f64>) {
+    let (vlo, bw, ns, nb) = (grid.vlo, grid.bw, grid.ns, grid.nb);
     // Gaussian smoothing across with σ = 0.12 P (merges a canopy's two side walls into one peak
     // at its centre), then local maxima within ±0.3 P.
-    let sig = (0.12 * o.spacing_m / bw).max(1.0);
+    let sig = (0.12 * spacing_m / bw).max(1.0);
     let half = (3.0 * sig).ceil() as i64;
     let kern: Vec<f64> = (-half..=half)
         .map(|k| (-(k as f64).powi(2) / (2.0 * sig * sig)).exp())
         .collect();
-    let win = ((0.3 * o.spacing_m / bw) as usize).max(1);
+    let win = ((0.3 * spacing_m / bw) as usize).max(1);
     let mut peaks: Vec<Vec<(f64, f64)>> = vec![vec![]; ns];
     let mut all_vals = vec![];
     for (si, slot) in peaks.iter_mut().enumerate() {
@@ -188,18 +255,24 @@ pub fn detect_rows(
             }
         }
     }
-    if all_vals.is_empty() {
-        return vec![];
-    }
-    all_vals.sort_by(f64::total_cmp);
-    let ref_val = all_vals[(all_vals.len() as f64 * 0.9) as usize];
-    let thr = 0.2 * ref_val;
-    // Link peaks into tracks.
+    (peaks, all_vals)
+}
+
+/// Links the peaks of at least `thr` from slice to slice into tracks: each peak continues the
+/// nearest active track predicted within `tol` across, or starts one; a track with no peak for
+/// more than `cfg.max_gap_m` ends.
+fn link_peaks(
+    peaks: &[Vec<(f64, f64)>],
+    thr: f64,
+    tol: f64,
+    grid: &SliceGrid,
+    cfg: &MapConfig,
+) -> Vec<RowTrack> {
     struct Chain {
         nodes: Vec<[f64; 2]>,
         last_slice: usize,
     }
-    let tol = 0.3 * o.spacing_m;
+    let ulo = grid.ulo;
     let max_gap_slices = (cfg.max_gap_m / cfg.slice_m).ceil() as usize + 1;
     let mut active: Vec<Chain> = vec![];
     let mut done: Vec<Chain> = vec![];
@@ -251,15 +324,22 @@ pub fn detect_rows(
         done.extend(old);
     }
     done.extend(active);
-    let mut tracks: Vec<RowTrack> = done
-        .into_iter()
+    done.into_iter()
         .map(|c| RowTrack {
             nodes: c.nodes,
             through_hole: false,
         })
-        .collect();
-    // Bridge tracks across survey holes: a track that ends where the next collinear one starts,
-    // with the stretch between them mostly unobserved.
+        .collect()
+}
+
+/// Joins a track to the next collinear one that starts after it ends (within `tol` across) when
+/// at least half of the stretch between them is unobserved, until no more join.
+fn bridge_holes(
+    tracks: &mut Vec<RowTrack>,
+    tol: f64,
+    o: &Orientation,
+    covered: &dyn Fn(f64, f64) -> bool,
+) {
     tracks.sort_by(|a, b| a.nodes[0][0].total_cmp(&b.nodes[0][0]));
     let mut merged = true;
     while merged {
@@ -297,15 +377,15 @@ pub fn detect_rows(
             }
         }
     }
-    tracks.retain(|t| {
-        t.nodes.len() >= 2
-            && t.nodes[t.nodes.len() - 1][0] - t.nodes[0][0] + cfg.slice_m >= cfg.min_row_length_m
-    });
-    // Nodes at every slice centre (gaps interpolated), for direct indexing in `v_at`.
-    for t in &mut tracks {
+}
+
+/// Adds nodes at every slice centre between a track's nodes (linear), so that `v_at` can index
+/// them directly.
+fn fill_slice_nodes(tracks: &mut [RowTrack], slice_m: f64) {
+    for t in tracks.iter_mut() {
         let mut dense = vec![t.nodes[0]];
         for w in t.nodes.windows(2) {
-            let k = ((w[1][0] - w[0][0]) / cfg.slice_m).round() as usize;
+            let k = ((w[1][0] - w[0][0]) / slice_m).round() as usize;
             for q in 1..k {
                 let f = q as f64 / k as f64;
                 dense.push([
@@ -317,8 +397,12 @@ pub fn detect_rows(
         }
         t.nodes = dense;
     }
-    // Flag the tracks that cross ground the survey did not see.
-    for t in &mut tracks {
+}
+
+/// Sets `through_hole` on the tracks that pass over ground the survey did not see (sampled every
+/// metre along u).
+fn flag_holes(tracks: &mut [RowTrack], o: &Orientation, covered: &dyn Fn(f64, f64) -> bool) {
+    for t in tracks.iter_mut() {
         let (u0, u1) = (t.nodes[0][0], t.nodes[t.nodes.len() - 1][0]);
         let steps = (u1 - u0).ceil() as usize;
         let hole = (0..=steps).any(|k| {
@@ -328,8 +412,6 @@ pub fn detect_rows(
         });
         t.through_hole |= hole;
     }
-    tracks.sort_by(|a, b| a.mean_v().total_cmp(&b.mean_v()));
-    tracks
 }
 
 /// Step 4b: each canopy point's row (index into `tracks`), `u32::MAX` when none is within 0.45
