@@ -148,106 +148,12 @@ pub fn row_model(
         return None;
     }
     // u, v, height, and the track's v at u (used twice below), and the extent in u.
-    let tv = TrackEval::new(track);
-    let mut uvh: Vec<[f64; 4]> = Vec::with_capacity(points.len());
-    let (mut umin0, mut umax0) = (f64::INFINITY, f64::NEG_INFINITY);
-    for p in points {
-        let (u, v) = to_uv(o, p[0] as f64, p[1] as f64);
-        uvh.push([u, v, p[2] as f64, tv.v_at(u)]);
-        umin0 = umin0.min(u);
-        umax0 = umax0.max(u);
-    }
+    let (uvh, umin0, umax0) = row_frame(points, track, o);
     // 1 m bins along the row: counts and mean across-row position.
-    let nbins = ((umax0 - umin0).floor() as usize) + 1;
-    let mut bins = vec![(0usize, 0.0f64); nbins];
-    for p in &uvh {
-        let b = ((p[0] - umin0) as usize).min(nbins - 1);
-        bins[b].0 += 1;
-        bins[b].1 += p[1] - p[3];
-    }
-    let mut nonzero: Vec<f64> = bins
-        .iter()
-        .filter(|b| b.0 > 0)
-        .map(|b| b.0 as f64)
-        .collect();
-    let med = quantile(&mut nonzero, 0.5);
-    let strong = |b: &(usize, f64)| b.0 as f64 >= 0.05 * med && b.0 >= 3;
-    let first = bins.iter().position(strong)?;
-    let last = bins.iter().rposition(strong)?;
-    let (ua, ub) = (umin0 + first as f64, umin0 + last as f64 + 1.0);
-    let (mut umin, mut umax) = (f64::INFINITY, f64::NEG_INFINITY);
-    for p in &uvh {
-        if p[0] >= ua {
-            umin = umin.min(p[0]);
-        }
-        if p[0] <= ub {
-            umax = umax.max(p[0]);
-        }
-    }
-    if umax.partial_cmp(&umin) != Some(std::cmp::Ordering::Greater) {
-        return None;
-    }
-    // Centre offset per bin, smoothed over ±2 bins (missing bins skipped).
-    let off: Vec<Option<f64>> = bins
-        .iter()
-        .map(|b| {
-            if b.0 >= 3 {
-                Some(b.1 / b.0 as f64)
-            } else {
-                None
-            }
-        })
-        .collect();
-    let mut sm: Vec<Option<f64>> = (first..=last)
-        .map(|i| {
-            let (mut s, mut n) = (0.0, 0);
-            for x in off[i.saturating_sub(2)..=(i + 2).min(nbins - 1)]
-                .iter()
-                .flatten()
-            {
-                s += x;
-                n += 1;
-            }
-            if off[i].is_some() && n > 0 {
-                Some(s / n as f64)
-            } else {
-                None
-            }
-        })
-        .collect();
-    // Bins without points take the nearest known offsets (linearly between them).
-    let known: Vec<usize> = (0..sm.len()).filter(|&i| sm[i].is_some()).collect();
-    if known.is_empty() {
-        return None;
-    }
-    for i in 0..sm.len() {
-        if sm[i].is_none() {
-            let k = known.partition_point(|&j| j < i);
-            let v = match (k.checked_sub(1).map(|a| known[a]), known.get(k)) {
-                (Some(a), Some(&b)) => {
-                    let (va, vb) = (sm[a].unwrap_or(0.0), sm[b].unwrap_or(0.0));
-                    va + (i - a) as f64 / (b - a) as f64 * (vb - va)
-                }
-                (Some(a), None) => sm[a].unwrap_or(0.0),
-                (None, Some(&b)) => sm[b].unwrap_or(0.0),
-                (None, None) => 0.0,
-            };
-            sm[i] = Some(v);
-        }
-    }
-    let sm: Vec<f64> = sm.into_iter().map(|v| v.unwrap_or(0.0)).collect();
-    let sm0 = umin0 + first as f64 + 0.5;
-    // The centre's offset from the track at u.
-    let center_corr = |u: f64| -> f64 {
-        let f = (u - sm0).clamp(0.0, (sm.len() - 1) as f64);
-        let k = (f as usize).min(sm.len().saturating_sub(2));
-        if sm.len() == 1 {
-            sm[0]
-        } else {
-            sm[k] + (f - k as f64) * (sm[k + 1] - sm[k])
-        }
-    };
-    let center_v = |u: f64| -> f64 { track.v_at(u) + center_corr(u) };
+    let bins = along_bins(&uvh, umin0, umax0);
+    let (first, last, umin, umax) = row_extent(&uvh, &bins, umin0)?;
+    let corr = CentreOffset::new(&bins, first, last, umin0)?;
+    let center_v = |u: f64| -> f64 { track.v_at(u) + corr.at(u) };
     // Centre line every ≤ 2 m.
     let npieces = ((umax - umin) / 2.0).ceil().max(1.0) as usize;
     let centerline: Vec<[f64; 2]> = (0..=npieces)
@@ -261,6 +167,207 @@ pub fn row_model(
     // Cross-sections.
     let ds = cfg.section_m;
     let nsec = ((umax - umin) / ds).ceil().max(1.0) as usize;
+    let Sections { buf, start, su } = section_points(uvh, &corr, umin, umax, ds, nsec);
+    let polys = section_polygons(buf, &start, cfg);
+    let vertex = |u: f64, q: [f64; 2]| -> [f64; 3] {
+        let xy = from_uv(o, u, center_v(u) + q[0]);
+        [xy[0], xy[1], ground.height(xy[0], xy[1]) + q[1]]
+    };
+    let mesh = RowMesh::build(&polys, &su, umin, ds, cfg.cgon_vertices, &vertex);
+    let RowMesh {
+        sections,
+        vertices: mesh_vertices,
+        triangles: mesh_triangles,
+        volume,
+        empty,
+    } = mesh;
+    if sections.is_empty() {
+        return None;
+    }
+    let mut widths: Vec<f64> = sections
+        .iter()
+        .map(|(_, p)| {
+            p.iter().map(|q| q[0]).fold(f64::NEG_INFINITY, f64::max)
+                - p.iter().map(|q| q[0]).fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    let mut tops: Vec<f64> = sections
+        .iter()
+        .map(|(_, p)| p.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max))
+        .collect();
+    Some(RowModel {
+        centerline,
+        ends,
+        length_m,
+        width_m: quantile(&mut widths, 0.5),
+        height_m: quantile(&mut tops, 0.5),
+        volume_m3: volume,
+        gap_fraction: empty as f64 / nsec as f64,
+        mesh_vertices,
+        mesh_triangles,
+        sections,
+    })
+}
+
+/// The row's points as (u, v, height, the track's v at u), and their extent in u.
+fn row_frame(points: &[[f32; 3]], track: &RowTrack, o: &Orientation) -> (Vec<[f64; 4]>, f64, f64) {
+    let tv = TrackEval::new(track);
+    let mut uvh: Vec<[f64; 4]> = Vec::with_capacity(points.len());
+    let (mut umin0, mut umax0) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in points {
+        let (u, v) = to_uv(o, p[0] as f64, p[1] as f64);
+        uvh.push([u, v, p[2] as f64, tv.v_at(u)]);
+        umin0 = umin0.min(u);
+        umax0 = umax0.max(u);
+    }
+    (uvh, umin0, umax0)
+}
+
+/// 1 m bins along the row from `umin0`: each bin's point count and sum of offsets from the track.
+fn along_bins(uvh: &[[f64; 4]], umin0: f64, umax0: f64) -> Vec<(usize, f64)> {
+    let nbins = ((umax0 - umin0).floor() as usize) + 1;
+    let mut bins = vec![(0usize, 0.0f64); nbins];
+    for p in uvh {
+        let b = ((p[0] - umin0) as usize).min(nbins - 1);
+        bins[b].0 += 1;
+        bins[b].1 += p[1] - p[3];
+    }
+    bins
+}
+
+/// The row's ends: the first and last bin with at least 5 % of the median bin's points (and 3),
+/// and the extent in u of the points from the first to the last. `None` when none is strong or
+/// the extent is empty.
+fn row_extent(
+    uvh: &[[f64; 4]],
+    bins: &[(usize, f64)],
+    umin0: f64,
+) -> Option<(usize, usize, f64, f64)> {
+    let mut nonzero: Vec<f64> = bins
+        .iter()
+        .filter(|b| b.0 > 0)
+        .map(|b| b.0 as f64)
+        .collect();
+    let med = quantile(&mut nonzero, 0.5);
+    let strong = |b: &(usize, f64)| b.0 as f64 >= 0.05 * med && b.0 >= 3;
+    let first = bins.iter().position(strong)?;
+    let last = bins.iter().rposition(strong)?;
+    let (ua, ub) = (umin0 + first as f64, umin0 + last as f64 + 1.0);
+    let (mut umin, mut umax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in uvh {
+        if p[0] >= ua {
+            umin = umin.min(p[0]);
+        }
+        if p[0] <= ub {
+            umax = umax.max(p[0]);
+        }
+    }
+    if umax.partial_cmp(&umin) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    Some((first, last, umin, umax))
+}
+
+/// The centre line's offset from the track along the row: per 1 m bin from `first` to `last`,
+/// the mean offset of its points smoothed over ±2 bins, interpolated across bins without points.
+struct CentreOffset {
+    sm: Vec<f64>,
+    /// u of the first bin's centre.
+    sm0: f64,
+}
+
+impl CentreOffset {
+    fn new(bins: &[(usize, f64)], first: usize, last: usize, umin0: f64) -> Option<Self> {
+        let nbins = bins.len();
+        // Centre offset per bin, smoothed over ±2 bins (missing bins skipped).
+        let off: Vec<Option<f64>> = bins
+            .iter()
+            .map(|b| {
+                if b.0 >= 3 {
+                    Some(b.1 / b.0 as f64)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        let mut sm: Vec<Option<f64>> = (first..=last)
+            .map(|i| {
+                let (mut s, mut n) = (0.0, 0);
+                for x in off[i.saturating_sub(2)..=(i + 2).min(nbins - 1)]
+                    .iter()
+                    .flatten()
+                {
+                    s += x;
+                    n += 1;
+                }
+                if off[i].is_some() && n > 0 {
+                    Some(s / n as f64)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        // Bins without points take the nearest known offsets (linearly between them).
+        let known: Vec<usize> = (0..sm.len()).filter(|&i| sm[i].is_some()).collect();
+        if known.is_empty() {
+            return None;
+        }
+        for i in 0..sm.len() {
+            if sm[i].is_none() {
+                let k = known.partition_point(|&j| j < i);
+                let v = match (k.checked_sub(1).map(|a| known[a]), known.get(k)) {
+                    (Some(a), Some(&b)) => {
+                        let (va, vb) = (sm[a].unwrap_or(0.0), sm[b].unwrap_or(0.0));
+                        va + (i - a) as f64 / (b - a) as f64 * (vb - va)
+                    }
+                    (Some(a), None) => sm[a].unwrap_or(0.0),
+                    (None, Some(&b)) => sm[b].unwrap_or(0.0),
+                    (None, None) => 0.0,
+                };
+                sm[i] = Some(v);
+            }
+        }
+        let sm: Vec<f64> = sm.into_iter().map(|v| v.unwrap_or(0.0)).collect();
+        Some(Self {
+            sm,
+            sm0: umin0 + first as f64 + 0.5,
+        })
+    }
+
+    /// The centre's offset from the track at u.
+    #[inline]
+    fn at(&self, u: f64) -> f64 {
+        let (sm, sm0) = (&self.sm, self.sm0);
+        let f = (u - sm0).clamp(0.0, (sm.len() - 1) as f64);
+        let k = (f as usize).min(sm.len().saturating_sub(2));
+        if sm.len() == 1 {
+            sm[0]
+        } else {
+            sm[k] + (f - k as f64) * (sm[k + 1] - sm[k])
+        }
+    }
+}
+
+/// The points of a row's `nsec` cross-sections, in one buffer.
+struct Sections {
+    /// (across the centre line, height above ground), section after section, each section's
+    /// in the points' order.
+    buf: Vec<[f64; 2]>,
+    /// Section k's points are `buf[start[k]..start[k + 1]]`.
+    start: Vec<usize>,
+    /// Each section's extent in u (its points' lowest and highest u).
+    su: Vec<(f64, f64)>,
+}
+
+/// Sorts the points of [umin, umax] into sections of `ds` from `umin`; the others are left out.
+fn section_points(
+    uvh: Vec<[f64; 4]>,
+    corr: &CentreOffset,
+    umin: f64,
+    umax: f64,
+    ds: f64,
+    nsec: usize,
+) -> Sections {
     // The sections' points in one buffer, counted first (no reallocation), each section's in
     // the points' order.
     let mut sec_start = vec![0usize; nsec + 1];
@@ -289,12 +396,24 @@ pub fn row_model(
             continue;
         }
         let k = k as usize;
-        buf[next[k]] = [p[1] - (p[3] + center_corr(p[0])), p[2]];
+        buf[next[k]] = [p[1] - (p[3] + corr.at(p[0])), p[2]];
         next[k] += 1;
     }
-    drop(next);
-    drop(sec_of);
-    drop(uvh);
+    Sections {
+        buf,
+        start: sec_start,
+        su,
+    }
+}
+
+/// Each section's c-gon (eq. 21) after the noise trim; empty for a section with fewer than
+/// `cfg.min_section_points` points. The sections are trimmed and sorted in place in `buf`.
+fn section_polygons(
+    mut buf: Vec<[f64; 2]>,
+    sec_start: &[usize],
+    cfg: &MapConfig,
+) -> Vec<Vec<[f64; 2]>> {
+    let nsec = sec_start.len() - 1;
     let mut secs: Vec<&mut [[f64; 2]]> = Vec::with_capacity(nsec);
     let mut rest: &mut [[f64; 2]] = &mut buf;
     for k in 0..nsec {
@@ -302,9 +421,7 @@ pub fn row_model(
         secs.push(a);
         rest = b;
     }
-    let c = cfg.cgon_vertices;
-    let polys: Vec<Vec<[f64; 2]>> = secs
-        .into_par_iter()
+    secs.into_par_iter()
         .map_init(
             || (Vec::new(), Vec::new()),
             |(scratch, count), pts| {
@@ -314,102 +431,122 @@ pub fn row_model(
                 let n = trim_section(pts, cfg.surface_band_m);
                 let pts = &mut pts[..n];
                 sort_like_hull(pts, scratch, count);
-                geom::enclosing_cgon(pts, c)
+                geom::enclosing_cgon(pts, cfg.cgon_vertices)
             },
         )
-        .collect();
-    drop(buf);
-    let mut sections: Vec<(f64, Vec<[f64; 2]>)> = vec![];
-    let mut mesh_vertices: Vec<[f64; 3]> = vec![];
-    let mut mesh_triangles: Vec<[u32; 3]> = vec![];
-    let mut volume = 0.0;
-    let mut empty = 0usize;
-    let mut k = 0;
-    let vertex = |u: f64, q: [f64; 2]| -> [f64; 3] {
-        let xy = from_uv(o, u, center_v(u) + q[0]);
-        [xy[0], xy[1], ground.height(xy[0], xy[1]) + q[1]]
-    };
-    while k < nsec {
-        if polys[k].is_empty() {
-            empty += 1;
-            k += 1;
-            continue;
+        .collect()
+}
+
+/// The row's mesh from its sections' c-gons: each run of non-empty sections becomes a closed
+/// tube (2c triangles between consecutive c-gons, a fan at each end); the volume by the
+/// trapezoid rule along each run; empty sections counted.
+struct RowMesh {
+    /// (u, c-gon) of every non-empty section.
+    sections: Vec<(f64, Vec<[f64; 2]>)>,
+    vertices: Vec<[f64; 3]>,
+    triangles: Vec<[u32; 3]>,
+    volume: f64,
+    empty: usize,
+}
+
+impl RowMesh {
+    /// `vertex(u, (across, height))` places a c-gon's vertex in local x, y, z.
+    fn build(
+        polys: &[Vec<[f64; 2]>],
+        su: &[(f64, f64)],
+        umin: f64,
+        ds: f64,
+        c: usize,
+        vertex: &impl Fn(f64, [f64; 2]) -> [f64; 3],
+    ) -> Self {
+        let mut mesh = RowMesh {
+            sections: vec![],
+            vertices: vec![],
+            triangles: vec![],
+            volume: 0.0,
+            empty: 0,
+        };
+        let nsec = polys.len();
+        let mut k = 0;
+        while k < nsec {
+            if polys[k].is_empty() {
+                mesh.empty += 1;
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < nsec && !polys[k].is_empty() {
+                k += 1;
+            }
+            let end = k; // exclusive
+            // The u of each section of the run: its points' first and last u at the ends.
+            let us: Vec<f64> = (start..end)
+                .map(|i| {
+                    if i == start {
+                        su[i].0
+                    } else if i + 1 == end {
+                        su[i].1
+                    } else {
+                        umin + (i as f64 + 0.5) * ds
+                    }
+                })
+                .collect();
+            mesh.add_volume(&polys[start..end], &us, su[start], ds);
+            let base = mesh.add_sections(&polys[start..end], &us, vertex);
+            mesh.add_tube_triangles(base, c as u32, (end - start) as u32);
         }
-        let start = k;
-        while k < nsec && !polys[k].is_empty() {
-            k += 1;
-        }
-        let end = k; // exclusive
-        let us: Vec<f64> = (start..end)
-            .map(|i| {
-                if i == start {
-                    su[i].0
-                } else if i + 1 == end {
-                    su[i].1
-                } else {
-                    umin + (i as f64 + 0.5) * ds
-                }
-            })
-            .collect();
-        let areas: Vec<f64> = (start..end).map(|i| geom::area(&polys[i])).collect();
-        if end - start == 1 {
-            volume += areas[0] * (su[start].1 - su[start].0).max(ds * 0.5);
+        mesh
+    }
+
+    /// Adds the volume of a run of non-empty sections at `us`: the trapezoid rule between them,
+    /// or for a single section its area over its points' extent `su0` (at least Δs / 2).
+    fn add_volume(&mut self, polys: &[Vec<[f64; 2]>], us: &[f64], su0: (f64, f64), ds: f64) {
+        let areas: Vec<f64> = polys.iter().map(|p| geom::area(p)).collect();
+        if polys.len() == 1 {
+            self.volume += areas[0] * (su0.1 - su0.0).max(ds * 0.5);
         } else {
-            for i in 0..end - start - 1 {
-                volume += (us[i + 1] - us[i]) * (areas[i] + areas[i + 1]) / 2.0;
+            for i in 0..polys.len() - 1 {
+                self.volume += (us[i + 1] - us[i]) * (areas[i] + areas[i + 1]) / 2.0;
             }
         }
-        let base = mesh_vertices.len() as u32;
-        for (i, sec) in (start..end).enumerate() {
-            for q in &polys[sec] {
-                mesh_vertices.push(vertex(us[i], *q));
+    }
+
+    /// Adds the sections of a run and their vertices; returns the index of the run's first
+    /// vertex.
+    fn add_sections(
+        &mut self,
+        polys: &[Vec<[f64; 2]>],
+        us: &[f64],
+        vertex: &impl Fn(f64, [f64; 2]) -> [f64; 3],
+    ) -> u32 {
+        let base = self.vertices.len() as u32;
+        for (i, poly) in polys.iter().enumerate() {
+            for q in poly {
+                self.vertices.push(vertex(us[i], *q));
             }
-            sections.push((us[i], polys[sec].clone()));
+            self.sections.push((us[i], poly.clone()));
         }
-        let cc = c as u32;
-        let nstrip = (end - start) as u32;
-        // End caps (fans), the start one facing backwards.
+        base
+    }
+
+    /// The triangles of a tube of `nstrip` c-gons of `cc` vertices from vertex `base`: end caps
+    /// (fans, the start one facing backwards), then 2c triangles between consecutive c-gons.
+    fn add_tube_triangles(&mut self, base: u32, cc: u32, nstrip: u32) {
         for t in 1..cc - 1 {
-            mesh_triangles.push([base, base + t + 1, base + t]);
+            self.triangles.push([base, base + t + 1, base + t]);
             let l = base + (nstrip - 1) * cc;
-            mesh_triangles.push([l, l + t, l + t + 1]);
+            self.triangles.push([l, l + t, l + t + 1]);
         }
         for s in 0..nstrip - 1 {
             let a = base + s * cc;
             let b = a + cc;
             for i in 0..cc {
                 let j = (i + 1) % cc;
-                mesh_triangles.push([a + i, a + j, b + j]);
-                mesh_triangles.push([a + i, b + j, b + i]);
+                self.triangles.push([a + i, a + j, b + j]);
+                self.triangles.push([a + i, b + j, b + i]);
             }
         }
     }
-    if sections.is_empty() {
-        return None;
-    }
-    let mut widths: Vec<f64> = sections
-        .iter()
-        .map(|(_, p)| {
-            p.iter().map(|q| q[0]).fold(f64::NEG_INFINITY, f64::max)
-                - p.iter().map(|q| q[0]).fold(f64::INFINITY, f64::min)
-        })
-        .collect();
-    let mut tops: Vec<f64> = sections
-        .iter()
-        .map(|(_, p)| p.iter().map(|q| q[1]).fold(f64::NEG_INFINITY, f64::max))
-        .collect();
-    Some(RowModel {
-        centerline,
-        ends,
-        length_m,
-        width_m: quantile(&mut widths, 0.5),
-        height_m: quantile(&mut tops, 0.5),
-        volume_m3: volume,
-        gap_fraction: empty as f64 / nsec as f64,
-        mesh_vertices,
-        mesh_triangles,
-        sections,
-    })
 }
 
 #[cfg(test)]
