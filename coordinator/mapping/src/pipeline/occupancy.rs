@@ -50,6 +50,58 @@ pub fn occupancy_grid(
     rows: &[(Vec<[f64; 2]>, f64)],
     resolution: f64,
 ) -> Result<GridOutput, MapError> {
+    let mut r = boundary_and_rows(boundary, rows, resolution)?;
+    let mut warnings = vec![];
+    let mut virtual_obstacles = vec![];
+    // Per end side, per row: (end point, crossing, boundary edge).
+    let mut hits: [Vec<Option<EndHit>>; 2] = [vec![], vec![]];
+    for (ri, (line, _)) in rows.iter().enumerate() {
+        for (side, hit) in row_end_hits(line, boundary).into_iter().enumerate() {
+            match hit {
+                Some((e, g, edge)) => {
+                    mark_capsule(
+                        &mut r,
+                        e,
+                        g,
+                        0.75 * resolution,
+                        OccupancyGrid::VIRTUAL,
+                        |c| c == OccupancyGrid::CANOPY,
+                    );
+                    virtual_obstacles.push([e, g]);
+                    hits[side].push(Some((e, g, edge)));
+                }
+                None => {
+                    warnings.push(format!(
+                        "row {ri}: end {side} does not reach the boundary along the row line"
+                    ));
+                    hits[side].push(None);
+                }
+            }
+        }
+    }
+    let turning_areas = turning_areas(boundary, &hits);
+    let grid = OccupancyGrid {
+        origin: r.origin,
+        resolution_m: resolution,
+        cols: r.nx as u32,
+        rows: r.ny as u32,
+        cells: r.data,
+    };
+    Ok(GridOutput {
+        grid,
+        virtual_obstacles,
+        turning_areas,
+        warnings,
+    })
+}
+
+/// The raster over the boundary's bounding box: outside, free inside the boundary, canopy under
+/// the rows' footprints (capsules of their widths along their centre lines).
+fn boundary_and_rows(
+    boundary: &[[f64; 2]],
+    rows: &[(Vec<[f64; 2]>, f64)],
+    resolution: f64,
+) -> Result<Raster, MapError> {
     let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
     for p in boundary {
         for k in 0..2 {
@@ -79,108 +131,103 @@ pub fn occupancy_grid(
             );
         }
     }
-    let mut warnings = vec![];
-    let mut virtual_obstacles = vec![];
-    // Per end side, per row: (end point, crossing, boundary edge, parameter along the edge).
-    let mut hits: [Vec<Option<EndHit>>; 2] = [vec![], vec![]];
-    for (ri, (line, _)) in rows.iter().enumerate() {
-        let pl = Polyline::new(line);
-        let len = pl.length();
-        for side in 0..2 {
-            let (e, inner) = if side == 0 {
-                (line[0], pl.at(len.min(2.0)).0)
-            } else {
-                (line[line.len() - 1], pl.at((len - 2.0).max(0.0)).0)
-            };
-            let d = [e[0] - inner[0], e[1] - inner[1]];
-            let n = d[0].hypot(d[1]);
-            let hit = if n > 1e-9 {
-                let d = [d[0] / n, d[1] / n];
-                geom::ray_polygon(e, d, boundary)
-                    .map(|(t, edge)| (e, [e[0] + t * d[0], e[1] + t * d[1]], edge))
-            } else {
-                None
-            };
-            match hit {
-                Some((e, g, edge)) => {
-                    mark_capsule(
-                        &mut r,
-                        e,
-                        g,
-                        0.75 * resolution,
-                        OccupancyGrid::VIRTUAL,
-                        |c| c == OccupancyGrid::CANOPY,
-                    );
-                    virtual_obstacles.push([e, g]);
-                    hits[side].push(Some((e, g, edge)));
-                }
-                None => {
-                    warnings.push(format!(
-                        "row {ri}: end {side} does not reach the boundary along the row line"
-                    ));
-                    hits[side].push(None);
-                }
-            }
+    Ok(r)
+}
+
+/// Where the ray from each end of a row's centre line (first, last), in the direction from the
+/// point 2 m inside to the end, first crosses the boundary, and which edge it crosses; `None`
+/// when it does not.
+fn row_end_hits(line: &[[f64; 2]], boundary: &[[f64; 2]]) -> [Option<EndHit>; 2] {
+    let pl = Polyline::new(line);
+    let len = pl.length();
+    [0, 1].map(|side| {
+        let (e, inner) = if side == 0 {
+            (line[0], pl.at(len.min(2.0)).0)
+        } else {
+            (line[line.len() - 1], pl.at((len - 2.0).max(0.0)).0)
+        };
+        let d = [e[0] - inner[0], e[1] - inner[1]];
+        let n = d[0].hypot(d[1]);
+        if n > 1e-9 {
+            let d = [d[0] / n, d[1] / n];
+            geom::ray_polygon(e, d, boundary)
+                .map(|(t, edge)| (e, [e[0] + t * d[0], e[1] + t * d[1]], edge))
+        } else {
+            None
         }
-    }
-    let mut turning_areas = vec![];
-    let nb = boundary.len();
-    for side_hits in &hits {
-        for w in side_hits.windows(2) {
-            let (Some((e1, g1, a)), Some((e2, g2, b))) = (w[0], w[1]) else {
-                continue;
-            };
-            // Walk the boundary from g1 to g2 both ways, keep the shorter.
-            let walk = |forward: bool| -> (Vec<[f64; 2]>, f64) {
-                let mut v = vec![];
-                let mut k = a;
-                let mut guard = 0;
-                while k != b && guard <= nb {
-                    if forward {
-                        k = (k + 1) % nb;
-                        v.push(boundary[k]);
-                    } else {
-                        v.push(boundary[k]);
-                        k = (k + nb - 1) % nb;
-                    }
-                    guard += 1;
-                }
-                let mut pts = vec![g1];
-                pts.extend(&v);
-                pts.push(g2);
-                (v, geom::polyline_len(&pts))
-            };
-            let (f, lf) = walk(true);
-            let (bw, lb) = walk(false);
-            let mid = if lf <= lb { f } else { bw };
-            let mut poly = vec![e1, g1];
-            poly.extend(mid);
-            poly.push(g2);
-            poly.push(e2);
-            poly.dedup();
-            let ar = geom::area(&poly);
-            if ar.abs() < 1e-6 {
-                continue;
-            }
-            if ar < 0.0 {
-                poly.reverse();
-            }
-            turning_areas.push(poly);
-        }
-    }
-    let grid = OccupancyGrid {
-        origin: r.origin,
-        resolution_m: resolution,
-        cols: r.nx as u32,
-        rows: r.ny as u32,
-        cells: r.data,
-    };
-    Ok(GridOutput {
-        grid,
-        virtual_obstacles,
-        turning_areas,
-        warnings,
     })
+}
+
+/// The turning areas: between neighbouring row ends on the same side that both reach the
+/// boundary, the polygon of the two ends, their crossings and the shorter way along the boundary
+/// between the crossings (counter-clockwise; degenerate ones left out).
+fn turning_areas(boundary: &[[f64; 2]], hits: &[Vec<Option<EndHit>>; 2]) -> Vec<Vec<[f64; 2]>> {
+    let mut turning_areas = vec![];
+    for side_hits in hits {
+        for w in side_hits.windows(2) {
+            let (Some(h1), Some(h2)) = (w[0], w[1]) else {
+                continue;
+            };
+            if let Some(poly) = turning_area(boundary, h1, h2) {
+                turning_areas.push(poly);
+            }
+        }
+    }
+    turning_areas
+}
+
+/// The turning area between two row ends' hits, `None` when it has no area.
+fn turning_area(
+    boundary: &[[f64; 2]],
+    (e1, g1, a): EndHit,
+    (e2, g2, b): EndHit,
+) -> Option<Vec<[f64; 2]>> {
+    // Walk the boundary from g1 to g2 both ways, keep the shorter.
+    let (f, lf) = boundary_walk(boundary, a, b, [g1, g2], true);
+    let (bw, lb) = boundary_walk(boundary, a, b, [g1, g2], false);
+    let mid = if lf <= lb { f } else { bw };
+    let mut poly = vec![e1, g1];
+    poly.extend(mid);
+    poly.push(g2);
+    poly.push(e2);
+    poly.dedup();
+    let ar = geom::area(&poly);
+    if ar.abs() < 1e-6 {
+        return None;
+    }
+    if ar < 0.0 {
+        poly.reverse();
+    }
+    Some(poly)
+}
+
+/// The boundary's vertices from the end of edge `a` to edge `b` (forward) or from the start of
+/// edge `a` backwards, and the length of the path `g1`, those vertices, `g2`.
+fn boundary_walk(
+    boundary: &[[f64; 2]],
+    a: usize,
+    b: usize,
+    [g1, g2]: [[f64; 2]; 2],
+    forward: bool,
+) -> (Vec<[f64; 2]>, f64) {
+    let nb = boundary.len();
+    let mut v = vec![];
+    let mut k = a;
+    let mut guard = 0;
+    while k != b && guard <= nb {
+        if forward {
+            k = (k + 1) % nb;
+            v.push(boundary[k]);
+        } else {
+            v.push(boundary[k]);
+            k = (k + nb - 1) % nb;
+        }
+        guard += 1;
+    }
+    let mut pts = vec![g1];
+    pts.extend(&v);
+    pts.push(g2);
+    (v, geom::polyline_len(&pts))
 }
 
 #[cfg(test)]
