@@ -18,17 +18,18 @@
 //! 6. [`build_map`]: all of it, into a [`VineyardMap`] and its [`MapFigures`].
 //!
 //! One file a step: `ground.rs`, `canopy.rs`, `orientation.rs`, `rows.rs` (tracks, the points'
-//! assignment and grouping), `row_model.rs` (a row's centre line and mesh), `occupancy.rs`; this
-//! file holds the configuration, the errors, the results and the orchestration of step 6.
+//! assignment and grouping), `row_model.rs` (a row's centre line and mesh), `occupancy.rs`,
+//! `assemble.rs` (the map's own parts and the figures); this file holds the configuration, the
+//! errors, the results and the orchestration.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vigna_domain::GeoPoint;
-use vigna_domain::map::{MapSource, MappedRow, Mesh, TerrainGrid, VineyardMap};
+use vigna_domain::map::{MapSource, VineyardMap};
 
 use crate::cloud::PointCloud;
-use crate::geom::{self, Raster};
 
+mod assemble;
 mod canopy;
 mod ground;
 mod occupancy;
@@ -204,6 +205,7 @@ pub struct MapFigures {
 /// Points per unit of parallel work.
 const CHUNK: usize = 1 << 16;
 
+/// The value of rank round((n − 1) · q) of `v` (reordered), NaN when empty.
 fn quantile(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -214,24 +216,6 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 }
 
 // ------------------------------------------------------------------ step 6: the map
-
-/// The boundary from the cloud alone: the convex hull of the ground cells that have points.
-fn boundary_from_cloud(g: &GroundModel, off: [f64; 3]) -> Vec<[f64; 2]> {
-    let mut pts = vec![];
-    for j in 0..g.ny {
-        for i in 0..g.nx {
-            if g.count[j * g.nx + i] > 0 {
-                for (di, dj) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)] {
-                    pts.push([
-                        off[0] + g.origin[0] + (i as f64 + di) * g.cell,
-                        off[1] + g.origin[1] + (j as f64 + dj) * g.cell,
-                    ]);
-                }
-            }
-        }
-    }
-    geom::convex_hull(&pts)
-}
 
 /// Everything the pipeline found, beyond the map itself (for plots and tests).
 #[derive(Debug, Clone, PartialEq)]
@@ -313,39 +297,12 @@ pub fn build_map_with_progress(
     let off = cloud.offset();
     progress(Stage::Ground);
     let ground = ground_model(cloud, cfg)?;
-    let boundary: Vec<[f64; 2]> = match boundary {
-        Some(b) => vigna_domain::polygon::validate_simple_polygon(b)
-            .map_err(|e| MapError::BadBoundary(e.to_string()))?,
-        None => {
-            let b = boundary_from_cloud(&ground, off);
-            vigna_domain::polygon::validate_simple_polygon(&b)
-                .map_err(|e| MapError::BadBoundary(format!("from the cloud: {e}")))?
-        }
-    };
+    let boundary = assemble::parcel_boundary(boundary, &ground, off)?;
     let local_boundary: Vec<[f64; 2]> = boundary
         .iter()
         .map(|p| [p[0] - off[0], p[1] - off[1]])
         .collect();
-    // Ground cells inside the boundary, and how many saw points.
-    let mut inside_cells = Raster {
-        origin: ground.origin,
-        cell: ground.cell,
-        nx: ground.nx,
-        ny: ground.ny,
-        data: vec![0; ground.nx * ground.ny],
-    };
-    inside_cells.fill_polygon(&local_boundary, 1);
-    let n_inside = inside_cells.data.iter().filter(|&&v| v != 0).count();
-    let n_seen = inside_cells
-        .data
-        .iter()
-        .zip(&ground.count)
-        .filter(|(v, c)| **v != 0 && **c > 0)
-        .count();
-    if n_seen == 0 {
-        return Err(MapError::NoOverlap);
-    }
-    let uncovered_fraction = 1.0 - n_seen as f64 / n_inside.max(1) as f64;
+    let uncovered_fraction = assemble::uncovered_fraction(&ground, &local_boundary)?;
     let mut warnings = vec![];
     if uncovered_fraction > 0.01 {
         warnings.push(format!(
@@ -354,45 +311,12 @@ pub fn build_map_with_progress(
         ));
     }
     // A finer inside-mask for the canopy (0.25 m).
-    let mut inside = Raster::new(
-        [ground.origin[0], ground.origin[1]],
-        [
-            ground.origin[0] + ground.nx as f64 * ground.cell,
-            ground.origin[1] + ground.ny as f64 * ground.cell,
-        ],
-        0.25,
-    );
-    inside.fill_polygon(&local_boundary, 1);
+    let inside = assemble::inside_mask(&ground, &local_boundary);
     progress(Stage::Canopy);
     let mut canopy = canopy_points(cloud, &ground, Some(&inside), cfg);
     let orientation = row_orientation(&canopy, cfg);
-    let covered = |x: f64, y: f64| ground.cell_of(x, y).is_some_and(|k| ground.count[k] > 0);
     let (tracks, row_models) = match orientation {
-        Some(o) => {
-            progress(Stage::Rows);
-            let tracks = detect_rows(&canopy, &o, &covered, cfg);
-            let assign = assign_points(&canopy, &o, &tracks, cfg);
-            let mut assign = assign;
-            let ranges = group_in_place(&mut canopy, &mut assign, tracks.len());
-            drop(assign);
-            progress(Stage::Meshes);
-            let models: Vec<(usize, RowModel)> = ranges
-                .par_iter()
-                .enumerate()
-                .filter_map(|(i, r)| {
-                    row_model(&canopy[r.clone()], &tracks[i], &o, &ground, cfg).map(|m| (i, m))
-                })
-                .collect();
-            let models: Vec<(usize, RowModel)> = models
-                .into_iter()
-                .filter(|(_, m)| m.length_m >= cfg.min_row_length_m)
-                .collect();
-            let tracks: Vec<RowTrack> = models.iter().map(|(i, _)| tracks[*i].clone()).collect();
-            (
-                tracks,
-                models.into_iter().map(|(_, m)| m).collect::<Vec<_>>(),
-            )
-        }
+        Some(o) => rows_and_models(&mut canopy, &o, &ground, cfg, progress),
         None => (vec![], vec![]),
     };
     let canopy_count = canopy.len() as u64;
@@ -409,59 +333,9 @@ pub fn build_map_with_progress(
         .collect();
     let grid = occupancy_grid(&boundary, &grid_rows, cfg.grid_resolution_m)?;
     warnings.extend(grid.warnings.iter().cloned());
-    let rows: Vec<MappedRow> = row_models
-        .iter()
-        .enumerate()
-        .map(|(i, m)| MappedRow {
-            index: i as u32,
-            centerline: m.centerline.iter().map(|p| w2(*p)).collect(),
-            ends: [w2(m.ends[0]), w2(m.ends[1])],
-            width_m: m.width_m,
-            height_m: m.height_m,
-            mesh: Mesh {
-                vertices: m
-                    .mesh_vertices
-                    .iter()
-                    .map(|v| {
-                        [
-                            (v[0] + off[0]) as f32,
-                            (v[1] + off[1]) as f32,
-                            (v[2] + off[2]) as f32,
-                        ]
-                    })
-                    .collect(),
-                triangles: m.mesh_triangles.clone(),
-            },
-        })
-        .collect();
+    let rows = assemble::mapped_rows(&row_models, off);
     // Decimated terrain.
-    let tc = cfg.terrain_cell_m;
-    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
-    for p in &boundary {
-        for k in 0..2 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    let tcols = ((hi[0] - lo[0]) / tc).ceil() as u32 + 1;
-    let trows = ((hi[1] - lo[1]) / tc).ceil() as u32 + 1;
-    let mut heights = Vec::with_capacity((tcols * trows) as usize);
-    for j in 0..trows {
-        for i in 0..tcols {
-            let (x, y) = (
-                lo[0] + i as f64 * tc - off[0],
-                lo[1] + j as f64 * tc - off[1],
-            );
-            heights.push((ground.height(x, y) + off[2]) as f32);
-        }
-    }
-    let terrain = TerrainGrid {
-        origin: lo,
-        cell_m: tc,
-        cols: tcols,
-        rows: trows,
-        heights,
-    };
+    let terrain = assemble::terrain_grid(&boundary, &ground, off, cfg.terrain_cell_m);
     let map = VineyardMap {
         version: 0,
         source: MapSource::PointCloud,
@@ -473,52 +347,52 @@ pub fn build_map_with_progress(
         turning_areas: grid.turning_areas.clone(),
         grid: Some(grid.grid.clone()),
     };
-    let map_bytes = postcard::to_stdvec(&map)
-        .map_err(|e| MapError::Encode(e.to_string()))?
-        .len() as u64;
-    let raw_bytes = cloud.raw_bytes();
-    let mut sp: Vec<f64> = tracks
-        .windows(2)
-        .map(|w| w[1].mean_v() - w[0].mean_v())
-        .collect();
-    let row_spacing_m = if sp.is_empty() {
-        orientation.map_or(f64::NAN, |o| o.spacing_m)
-    } else {
-        quantile(&mut sp, 0.5)
+    let detail = BuildDetail {
+        ground,
+        orientation,
+        tracks,
+        rows: row_models,
     };
-    let figures = MapFigures {
-        input_points: cloud.len() as u64,
+    let counts = assemble::Counts {
         canopy_points: canopy_count,
         uncovered_fraction,
-        rows_detected: row_models.len(),
-        row_direction_deg: orientation.map_or(f64::NAN, |o| o.direction.to_degrees()),
-        row_spacing_m,
-        row_lengths_m: row_models.iter().map(|m| m.length_m).collect(),
-        canopy_volume_m3: row_models.iter().map(|m| m.volume_m3).sum(),
-        row_gap_fraction: row_models.iter().map(|m| m.gap_fraction).collect(),
-        rows_through_holes: tracks
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| t.through_hole)
-            .map(|(i, _)| i as u32)
-            .collect(),
-        virtual_obstacles: map.virtual_obstacles.len(),
-        turning_areas: map.turning_areas.len(),
         grid_cols: grid.grid.cols,
         grid_rows: grid.grid.rows,
-        map_bytes,
-        raw_bytes,
-        reduction_pct: 100.0 * (1.0 - map_bytes as f64 / raw_bytes.max(1) as f64),
-        warnings,
     };
-    Ok((
-        map,
-        figures,
-        BuildDetail {
-            ground,
-            orientation,
-            tracks,
-            rows: row_models,
-        },
-    ))
+    let figures = assemble::map_figures(cloud, &map, &detail, counts, warnings)?;
+    Ok((map, figures, detail))
+}
+
+/// Steps 4a–c for an orientation: the tracks, the canopy grouped by track in place, each
+/// track's row model; the rows shorter than `cfg.min_row_length_m` and their tracks left out.
+fn rows_and_models(
+    canopy: &mut [[f32; 3]],
+    o: &Orientation,
+    ground: &GroundModel,
+    cfg: &MapConfig,
+    progress: &mut dyn FnMut(Stage),
+) -> (Vec<RowTrack>, Vec<RowModel>) {
+    let covered = |x: f64, y: f64| ground.cell_of(x, y).is_some_and(|k| ground.count[k] > 0);
+    progress(Stage::Rows);
+    let tracks = detect_rows(canopy, o, &covered, cfg);
+    let mut assign = assign_points(canopy, o, &tracks, cfg);
+    let ranges = group_in_place(canopy, &mut assign, tracks.len());
+    drop(assign);
+    progress(Stage::Meshes);
+    let models: Vec<(usize, RowModel)> = ranges
+        .par_iter()
+        .enumerate()
+        .filter_map(|(i, r)| {
+            row_model(&canopy[r.clone()], &tracks[i], o, ground, cfg).map(|m| (i, m))
+        })
+        .collect();
+    let models: Vec<(usize, RowModel)> = models
+        .into_iter()
+        .filter(|(_, m)| m.length_m >= cfg.min_row_length_m)
+        .collect();
+    let tracks: Vec<RowTrack> = models.iter().map(|(i, _)| tracks[*i].clone()).collect();
+    (
+        tracks,
+        models.into_iter().map(|(_, m)| m).collect::<Vec<_>>(),
+    )
 }

@@ -2,7 +2,7 @@
 //! LiDAR file and determinism.
 
 use super::*;
-use crate::geom::Polyline;
+use crate::geom::{self, Polyline};
 use crate::quality::quality;
 use crate::simulate::{SimConfig, simulate_cloud};
 use vigna_domain::map::OccupancyGrid;
