@@ -234,6 +234,67 @@ pub(super) fn read_ply_sized<R: BufRead>(
     input_bytes: Option<u64>,
 ) -> Result<ReadOutcome, ReadError> {
     let header = read_ply_header(&mut r, name, limits)?;
+    let (vi, sel) = vertex_selection(&header, name)?;
+    let mut warnings = vec![];
+    if sel[2].is_none() {
+        warnings.push("the vertex element has no z property; z reads as 0".to_string());
+    }
+    let vertex = &header.elements[vi];
+    let declared = vertex.count;
+    if declared > limits.max_points {
+        return Err(err(
+            name,
+            ReadProblem::TooManyPoints {
+                count: declared,
+                max: limits.max_points,
+            },
+        ));
+    }
+    // Elements before the vertices are skipped record by record; one without properties has
+    // records of no bytes at all, so its count (whatever it says) costs nothing to skip.
+    let skipped: Vec<&Element> = header.elements[..vi]
+        .iter()
+        .filter(|el| !el.props.is_empty())
+        .collect();
+    let body = Body {
+        name,
+        vertex,
+        sel,
+        declared,
+        input_bytes,
+    };
+    let cloud = match header.format {
+        CloudFormat::PlyAscii => {
+            let tok = Tokens {
+                r,
+                line: Vec::new(),
+                pos: 0,
+                line_no: header.lines,
+                max_line: limits.max_line_bytes,
+            };
+            read_ascii_body(tok, &skipped, &body)?
+        }
+        CloudFormat::PlyBinaryLittleEndian | CloudFormat::PlyBinaryBigEndian => {
+            let big = header.format == CloudFormat::PlyBinaryBigEndian;
+            read_binary_body(r, &skipped, &body, big)?
+        }
+        _ => None,
+    };
+    let mut cloud = cloud.ok_or_else(|| err(name, ReadProblem::Empty))?;
+    cloud.shrink_to_fit();
+    Ok(ReadOutcome {
+        cloud,
+        format: header.format,
+        declared_points: Some(declared),
+        warnings,
+    })
+}
+
+/// The vertex element's index and which of its properties are x, y and z (x and y required).
+fn vertex_selection(
+    header: &PlyHeader,
+    name: &str,
+) -> Result<(usize, [Option<usize>; 3]), ReadError> {
     let vi = header
         .elements
         .iter()
@@ -247,151 +308,174 @@ pub(super) fn read_ply_sized<R: BufRead>(
                 },
             )
         })?;
-    let vertex = header.elements[vi].clone();
-    let idx = xyz_indices(&vertex);
-    let mut warnings = vec![];
+    let idx = xyz_indices(&header.elements[vi]);
     let ix = idx[0].ok_or_else(|| err(name, ReadProblem::NoCoordinate("x")))?;
     let iy = idx[1].ok_or_else(|| err(name, ReadProblem::NoCoordinate("y")))?;
-    if idx[2].is_none() {
-        warnings.push("the vertex element has no z property; z reads as 0".to_string());
-    }
-    let sel = [Some(ix), Some(iy), idx[2]];
-    let mut cloud = None;
-    let declared = vertex.count;
-    if declared > limits.max_points {
-        return Err(err(
-            name,
-            ReadProblem::TooManyPoints {
-                count: declared,
-                max: limits.max_points,
-            },
-        ));
-    }
-    // Elements before the vertices are skipped record by record; one without properties has
-    // records of no bytes at all, so its count (whatever it says) costs nothing to skip.
-    let skipped = header.elements[..vi]
-        .iter()
-        .filter(|el| !el.props.is_empty());
+    Ok((vi, [Some(ix), Some(iy), idx[2]]))
+}
+
+/// What the body readers take from the header and the caller.
+struct Body<'a> {
+    /// The file, for errors.
+    name: &'a str,
+    vertex: &'a Element,
+    /// The vertex properties that are x, y, z.
+    sel: [Option<usize>; 3],
+    declared: u64,
+    /// The input's size when known, to bound the reservation.
+    input_bytes: Option<u64>,
+}
+
+/// An ASCII body: the `skipped` elements' records, then the vertices; `None` without any.
+fn read_ascii_body<R: BufRead>(
+    mut tok: Tokens<R>,
+    skipped: &[&Element],
+    body: &Body,
+) -> Result<Option<PointCloud>, ReadError> {
+    let Body {
+        name,
+        vertex,
+        sel,
+        declared,
+        input_bytes,
+    } = *body;
     let nprops = vertex.props.len() as u64;
-    match header.format {
-        CloudFormat::PlyAscii => {
-            let mut tok = Tokens {
-                r,
-                line: Vec::new(),
-                pos: 0,
-                line_no: header.lines,
-                max_line: limits.max_line_bytes,
-            };
-            for el in skipped {
-                for _ in 0..el.count {
-                    ascii_record(&mut tok, el, &[None; 3], name, 0, declared)?;
-                }
-            }
-            // An ASCII record is at least one character and one separator a property.
-            let reserve = reservation(declared, input_bytes, 2 * nprops);
-            let mut c: Option<PointCloud> = None;
-            for i in 0..declared {
-                let p = ascii_record(&mut tok, &vertex, &sel, name, i, declared)?;
-                push_checked(&mut c, p, i, name, reserve)?;
-            }
-            cloud = c;
+    for el in skipped {
+        for _ in 0..el.count {
+            ascii_record(&mut tok, el, &[None; 3], name, 0, declared)?;
         }
-        CloudFormat::PlyBinaryLittleEndian | CloudFormat::PlyBinaryBigEndian => {
-            let big = header.format == CloudFormat::PlyBinaryBigEndian;
-            for el in skipped {
-                for _ in 0..el.count {
-                    binary_record(&mut r, el, &[None; 3], big, name, 0, declared)?;
-                }
-            }
-            let fixed: Option<Vec<(usize, Scalar)>> = {
-                let mut off = 0;
-                let mut v = vec![];
-                for p in &vertex.props {
-                    match p.kind {
-                        PropKind::Scalar(s) => {
-                            v.push((off, s));
-                            off += s.size();
-                        }
-                        PropKind::List(..) => {
-                            v.clear();
-                            break;
-                        }
-                    }
-                }
-                if v.len() == vertex.props.len() {
-                    Some(v)
-                } else {
-                    None
-                }
-            };
-            let mut c: Option<PointCloud> = None;
-            if let Some(layout) = fixed {
-                let rec: usize = vertex
-                    .props
-                    .iter()
-                    .map(|p| {
-                        if let PropKind::Scalar(s) = p.kind {
-                            s.size()
-                        } else {
-                            0
-                        }
-                    })
-                    .sum();
-                // Chunks of up to 64 Ki records and 4 MiB (a header may declare thousands of
-                // properties), never more records than declared.
-                let per_chunk = CHUNK.min((4 << 20) / rec.max(1)).max(1);
-                let per_chunk = per_chunk.min(declared.max(1) as usize);
-                let reserve = reservation(declared, input_bytes, rec as u64);
-                let mut buf = vec![0u8; rec * per_chunk];
-                let mut i: u64 = 0;
-                while i < declared {
-                    let n = ((declared - i) as usize).min(per_chunk);
-                    let bytes = &mut buf[..n * rec];
-                    let got = read_up_to(&mut r, bytes)
-                        .map_err(|e| err(name, ReadProblem::Io(e.to_string())))?;
-                    let whole = got / rec;
-                    for k in 0..whole {
-                        let b = &bytes[k * rec..(k + 1) * rec];
-                        let mut p = [0.0; 3];
-                        for (d, s) in sel.iter().enumerate() {
-                            if let Some(pi) = s {
-                                let (o, t) = layout[*pi];
-                                p[d] = t.decode(&b[o..], big);
-                            }
-                        }
-                        push_checked(&mut c, p, i + k as u64, name, reserve)?;
-                    }
-                    if got < n * rec {
-                        return Err(err(
-                            name,
-                            ReadProblem::Truncated {
-                                expected: declared,
-                                got: i + whole as u64,
-                            },
-                        ));
-                    }
-                    i += n as u64;
-                }
-            } else {
-                // With lists a record is at least one byte a property.
-                let reserve = reservation(declared, input_bytes, nprops);
-                for i in 0..declared {
-                    let p = binary_record(&mut r, &vertex, &sel, big, name, i, declared)?;
-                    push_checked(&mut c, p, i, name, reserve)?;
-                }
-            }
-            cloud = c;
-        }
-        _ => {}
     }
-    let mut cloud = cloud.ok_or_else(|| err(name, ReadProblem::Empty))?;
-    cloud.shrink_to_fit();
-    Ok(ReadOutcome {
-        cloud,
-        format: header.format,
-        declared_points: Some(declared),
-        warnings,
-    })
+    // An ASCII record is at least one character and one separator a property.
+    let reserve = reservation(declared, input_bytes, 2 * nprops);
+    let mut c: Option<PointCloud> = None;
+    for i in 0..declared {
+        let p = ascii_record(&mut tok, vertex, &sel, name, i, declared)?;
+        push_checked(&mut c, p, i, name, reserve)?;
+    }
+    Ok(c)
+}
+
+/// A binary body: the `skipped` elements' records, then the vertices, in chunks when their
+/// records have a fixed layout; `None` without any.
+fn read_binary_body<R: BufRead>(
+    mut r: R,
+    skipped: &[&Element],
+    body: &Body,
+    big: bool,
+) -> Result<Option<PointCloud>, ReadError> {
+    let Body {
+        name,
+        vertex,
+        sel,
+        declared,
+        input_bytes,
+    } = *body;
+    for el in skipped {
+        for _ in 0..el.count {
+            binary_record(&mut r, el, &[None; 3], big, name, 0, declared)?;
+        }
+    }
+    if let Some(layout) = fixed_layout(vertex) {
+        return read_fixed_records(r, &layout, body, big);
+    }
+    let nprops = vertex.props.len() as u64;
+    let mut c: Option<PointCloud> = None;
+    // With lists a record is at least one byte a property.
+    let reserve = reservation(declared, input_bytes, nprops);
+    for i in 0..declared {
+        let p = binary_record(&mut r, vertex, &sel, big, name, i, declared)?;
+        push_checked(&mut c, p, i, name, reserve)?;
+    }
+    Ok(c)
+}
+
+/// Each property's (byte offset, type) in a vertex record when every property is a scalar;
+/// `None` when there is a list (records of varying length).
+fn fixed_layout(vertex: &Element) -> Option<Vec<(usize, Scalar)>> {
+    let mut off = 0;
+    let mut v = vec![];
+    for p in &vertex.props {
+        match p.kind {
+            PropKind::Scalar(s) => {
+                v.push((off, s));
+                off += s.size();
+            }
+            PropKind::List(..) => {
+                v.clear();
+                break;
+            }
+        }
+    }
+    if v.len() == vertex.props.len() {
+        Some(v)
+    } else {
+        None
+    }
+}
+
+/// Vertex records of a fixed `layout`, read in chunks of up to 64 Ki records and 4 MiB and
+/// decoded in place.
+fn read_fixed_records<R: Read>(
+    mut r: R,
+    layout: &[(usize, Scalar)],
+    body: &Body,
+    big: bool,
+) -> Result<Option<PointCloud>, ReadError> {
+    let Body {
+        name,
+        vertex,
+        sel,
+        declared,
+        input_bytes,
+    } = *body;
+    let mut c: Option<PointCloud> = None;
+    let rec: usize = vertex
+        .props
+        .iter()
+        .map(|p| {
+            if let PropKind::Scalar(s) = p.kind {
+                s.size()
+            } else {
+                0
+            }
+        })
+        .sum();
+    // Chunks of up to 64 Ki records and 4 MiB (a header may declare thousands of
+    // properties), never more records than declared.
+    let per_chunk = CHUNK.min((4 << 20) / rec.max(1)).max(1);
+    let per_chunk = per_chunk.min(declared.max(1) as usize);
+    let reserve = reservation(declared, input_bytes, rec as u64);
+    let mut buf = vec![0u8; rec * per_chunk];
+    let mut i: u64 = 0;
+    while i < declared {
+        let n = ((declared - i) as usize).min(per_chunk);
+        let bytes = &mut buf[..n * rec];
+        let got =
+            read_up_to(&mut r, bytes).map_err(|e| err(name, ReadProblem::Io(e.to_string())))?;
+        let whole = got / rec;
+        for k in 0..whole {
+            let b = &bytes[k * rec..(k + 1) * rec];
+            let mut p = [0.0; 3];
+            for (d, s) in sel.iter().enumerate() {
+                if let Some(pi) = s {
+                    let (o, t) = layout[*pi];
+                    p[d] = t.decode(&b[o..], big);
+                }
+            }
+            push_checked(&mut c, p, i + k as u64, name, reserve)?;
+        }
+        if got < n * rec {
+            return Err(err(
+                name,
+                ReadProblem::Truncated {
+                    expected: declared,
+                    got: i + whole as u64,
+                },
+            ));
+        }
+        i += n as u64;
+    }
+    Ok(c)
 }
 
 /// A whitespace token stream over lines (ASCII PLY records may in principle span lines).
