@@ -84,27 +84,7 @@ pub fn simulate_cloud(
     footprints: &[[[f64; 2]; 4]],
     cfg: &SimConfig,
 ) -> Result<PointCloud, SimError> {
-    for (name, v) in [
-        ("density_per_m2", cfg.density_per_m2),
-        ("mask_cell_m", cfg.mask_cell_m),
-        ("side_density_factor", cfg.side_density_factor),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(SimError::BadParameter(name));
-        }
-    }
-    if !(cfg.noise_m.is_finite() && cfg.noise_m >= 0.0) {
-        return Err(SimError::BadParameter("noise_m"));
-    }
-    if !(cfg.grass_height_m.is_finite() && cfg.grass_height_m >= 0.0) {
-        return Err(SimError::BadParameter("grass_height_m"));
-    }
-    if let Some(i) = footprints
-        .iter()
-        .position(|q| q.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())))
-    {
-        return Err(SimError::BadFootprint(i));
-    }
+    check_config(footprints, cfg)?;
     let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
     for p in &scn.boundary {
         for k in 0..2 {
@@ -116,37 +96,13 @@ pub fn simulate_cloud(
     if est > 5e8 {
         return Err(SimError::TooLarge(est as u64));
     }
-    let mut cover = Raster::new(lo, hi, cfg.mask_cell_m);
-    cover.fill_polygon(&scn.boundary, 1);
-    if !footprints.is_empty() {
-        let mut fp = Raster::new(lo, hi, cfg.mask_cell_m);
-        for q in footprints {
-            fp.fill_polygon(q, 1);
-        }
-        cover.and(&fp);
-    }
-    let mut canopy = Raster::new(lo, hi, cfg.mask_cell_m);
+    let cover = coverage_mask(scn, footprints, cfg, lo, hi);
     let lines: Vec<Polyline> = scn
         .rows
         .iter()
         .map(|r| Polyline::new(&r.centerline))
         .collect();
-    for (row, line) in scn.rows.iter().zip(&lines) {
-        for (a, b) in plant_intervals(row, line.length()) {
-            let step = cfg.mask_cell_m / 2.0;
-            let w = row.canopy.width_m / 2.0;
-            let mut s = a;
-            while s <= b {
-                let (p, d) = line.at(s);
-                let mut t = -w;
-                while t <= w {
-                    canopy.set([p[0] - d[1] * t, p[1] + d[0] * t], 1);
-                    t += step;
-                }
-                s += step;
-            }
-        }
-    }
+    let canopy = canopy_mask(scn, &lines, cfg, lo, hi);
     let h = 1.0 / cfg.density_per_m2.sqrt();
     let nx = ((hi[0] - lo[0]) / h).ceil() as usize;
     let ny = ((hi[1] - lo[1]) / h).ceil() as usize;
@@ -196,6 +152,81 @@ pub fn simulate_cloud(
     Ok(PointCloud::from_local([0.0, 0.0, z0], out))
 }
 
+/// The configuration's numbers are finite and in range, and the footprints' vertices finite.
+fn check_config(footprints: &[[[f64; 2]; 4]], cfg: &SimConfig) -> Result<(), SimError> {
+    for (name, v) in [
+        ("density_per_m2", cfg.density_per_m2),
+        ("mask_cell_m", cfg.mask_cell_m),
+        ("side_density_factor", cfg.side_density_factor),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(SimError::BadParameter(name));
+        }
+    }
+    if !(cfg.noise_m.is_finite() && cfg.noise_m >= 0.0) {
+        return Err(SimError::BadParameter("noise_m"));
+    }
+    if !(cfg.grass_height_m.is_finite() && cfg.grass_height_m >= 0.0) {
+        return Err(SimError::BadParameter("grass_height_m"));
+    }
+    if let Some(i) = footprints
+        .iter()
+        .position(|q| q.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())))
+    {
+        return Err(SimError::BadFootprint(i));
+    }
+    Ok(())
+}
+
+/// Where the survey saw the parcel: inside the boundary and, when there are footprints, inside
+/// one of them.
+fn coverage_mask(
+    scn: &Scenario,
+    footprints: &[[[f64; 2]; 4]],
+    cfg: &SimConfig,
+    lo: [f64; 2],
+    hi: [f64; 2],
+) -> Raster {
+    let mut cover = Raster::new(lo, hi, cfg.mask_cell_m);
+    cover.fill_polygon(&scn.boundary, 1);
+    if !footprints.is_empty() {
+        let mut fp = Raster::new(lo, hi, cfg.mask_cell_m);
+        for q in footprints {
+            fp.fill_polygon(q, 1);
+        }
+        cover.and(&fp);
+    }
+    cover
+}
+
+/// Where a present plant's canopy top hides the ground (each row's `lines` its centre line).
+fn canopy_mask(
+    scn: &Scenario,
+    lines: &[Polyline],
+    cfg: &SimConfig,
+    lo: [f64; 2],
+    hi: [f64; 2],
+) -> Raster {
+    let mut canopy = Raster::new(lo, hi, cfg.mask_cell_m);
+    for (row, line) in scn.rows.iter().zip(lines) {
+        for (a, b) in plant_intervals(row, line.length()) {
+            let step = cfg.mask_cell_m / 2.0;
+            let w = row.canopy.width_m / 2.0;
+            let mut s = a;
+            while s <= b {
+                let (p, d) = line.at(s);
+                let mut t = -w;
+                while t <= w {
+                    canopy.set([p[0] - d[1] * t, p[1] + d[0] * t], 1);
+                    t += step;
+                }
+                s += step;
+            }
+        }
+    }
+    canopy
+}
+
 /// The along-row intervals covered by present plants (each plant owns plant_spacing around it),
 /// clipped to the centre line, merged when contiguous.
 pub(crate) fn plant_intervals(row: &VineRow, length: f64) -> Vec<(f64, f64)> {
@@ -216,145 +247,184 @@ pub(crate) fn plant_intervals(row: &VineRow, length: f64) -> Vec<(f64, f64)> {
     out
 }
 
+/// Where a job's points go: counted only (`out` is `None`), or written with their noise.
+struct Emitter<'o> {
+    out: Option<&'o mut [[f32; 3]]>,
+    /// Points so far.
+    n: usize,
+    noise: f64,
+    z0: f64,
+}
+
+impl Emitter<'_> {
+    fn writing(&self) -> bool {
+        self.out.is_some()
+    }
+
+    /// Writes the point (x, y, z) plus noise (three normal draws, for x, y and z in turn).
+    fn emit(&mut self, rng: &mut ChaCha8Rng, x: f64, y: f64, z: f64) {
+        if let Some(o) = self.out.as_deref_mut() {
+            let (ex, ey, ez): (f64, f64, f64) = if self.noise > 0.0 {
+                (
+                    rng.sample::<f64, _>(StandardNormal) * self.noise,
+                    rng.sample::<f64, _>(StandardNormal) * self.noise,
+                    rng.sample::<f64, _>(StandardNormal) * self.noise,
+                )
+            } else {
+                (0.0, 0.0, 0.0)
+            };
+            if let Some(slot) = o.get_mut(self.n) {
+                *slot = [(x + ex) as f32, (y + ey) as f32, (z + ez - self.z0) as f32];
+            }
+        }
+        self.n += 1;
+    }
+
+    /// Counts a point without drawing or writing it.
+    fn count(&mut self) {
+        self.n += 1;
+    }
+}
+
 impl Ctx<'_> {
     /// Counts (`out == None`) or writes the points of one job; both walk the same strata.
-    fn run(&self, job: &Job, k: u64, mut out: Option<&mut [[f32; 3]]>) -> usize {
+    fn run(&self, job: &Job, k: u64, out: Option<&mut [[f32; 3]]>) -> usize {
         let mut rng =
             ChaCha8Rng::seed_from_u64(self.cfg.seed ^ (k.wrapping_mul(0x9E37_79B9_7F4A_7C15)));
-        let mut n = 0usize;
-        let noise = self.cfg.noise_m;
-        let z0 = self.z0;
-        let writing = out.is_some();
-        let mut emit = |rng: &mut ChaCha8Rng, x: f64, y: f64, z: f64, n: &mut usize| {
-            if let Some(o) = out.as_deref_mut() {
-                let (ex, ey, ez): (f64, f64, f64) = if noise > 0.0 {
-                    (
-                        rng.sample::<f64, _>(StandardNormal) * noise,
-                        rng.sample::<f64, _>(StandardNormal) * noise,
-                        rng.sample::<f64, _>(StandardNormal) * noise,
-                    )
-                } else {
-                    (0.0, 0.0, 0.0)
-                };
-                if let Some(slot) = o.get_mut(*n) {
-                    *slot = [(x + ex) as f32, (y + ey) as f32, (z + ez - z0) as f32];
-                }
-            }
-            *n += 1;
+        let mut em = Emitter {
+            out,
+            n: 0,
+            noise: self.cfg.noise_m,
+            z0: self.z0,
         };
         match job {
-            Job::Ground { j0, j1 } => {
-                for j in *j0..*j1 {
-                    let yc = self.y0 + (j as f64 + 0.5) * self.h;
-                    for i in 0..self.nx {
-                        let xc = self.x0 + (i as f64 + 0.5) * self.h;
-                        if self.cover.get([xc, yc]) == 0 || self.canopy.get([xc, yc]) != 0 {
-                            continue;
-                        }
-                        if writing {
-                            let x = xc + (rng.random::<f64>() - 0.5) * self.h;
-                            let y = yc + (rng.random::<f64>() - 0.5) * self.h;
-                            let z = self.scn.terrain.height(x, y)
-                                + rng.random::<f64>() * self.cfg.grass_height_m;
-                            emit(&mut rng, x, y, z, &mut n);
-                        } else {
-                            n += 1;
-                        }
-                    }
+            Job::Ground { j0, j1 } => self.ground(*j0, *j1, &mut rng, &mut em),
+            Job::Row(row, line) => {
+                self.canopy_walls(row, line, &mut rng, &mut em);
+                self.end_posts(row, line, &mut rng, &mut em);
+            }
+        }
+        em.n
+    }
+
+    /// The ground strata of rows `j0..j1` that are covered and not under a canopy top, with
+    /// grass.
+    fn ground(&self, j0: usize, j1: usize, rng: &mut ChaCha8Rng, em: &mut Emitter) {
+        for j in j0..j1 {
+            let yc = self.y0 + (j as f64 + 0.5) * self.h;
+            for i in 0..self.nx {
+                let xc = self.x0 + (i as f64 + 0.5) * self.h;
+                if self.cover.get([xc, yc]) == 0 || self.canopy.get([xc, yc]) != 0 {
+                    continue;
+                }
+                if em.writing() {
+                    let x = xc + (rng.random::<f64>() - 0.5) * self.h;
+                    let y = yc + (rng.random::<f64>() - 0.5) * self.h;
+                    let z = self.scn.terrain.height(x, y)
+                        + rng.random::<f64>() * self.cfg.grass_height_m;
+                    em.emit(rng, x, y, z);
+                } else {
+                    em.count();
                 }
             }
-            Job::Row(row, line) => {
-                let c = row.canopy;
-                let w = c.width_m / 2.0;
-                let h = self.h;
-                let hv = self.h / self.cfg.side_density_factor.sqrt();
-                let len = line.length();
-                for (a, b) in plant_intervals(row, len) {
-                    let ns = ((b - a) / h).round().max(1.0) as usize;
-                    let ds = (b - a) / ns as f64;
-                    let nt = (2.0 * w / h).round().max(1.0) as usize;
-                    let dt = 2.0 * w / nt as f64;
-                    let nz = ((c.top_m - c.bottom_m) / hv).round().max(1.0) as usize;
-                    let dz = (c.top_m - c.bottom_m) / nz as f64;
-                    for is in 0..ns {
-                        let sc = a + (is as f64 + 0.5) * ds;
-                        // Top surface.
-                        for it in 0..nt {
-                            let tc = -w + (it as f64 + 0.5) * dt;
-                            let (p, d) = line.at(sc);
-                            if self.cover.get([p[0] - d[1] * tc, p[1] + d[0] * tc]) == 0 {
-                                continue;
-                            }
-                            if writing {
-                                let s = sc + (rng.random::<f64>() - 0.5) * ds;
-                                let t = tc + (rng.random::<f64>() - 0.5) * dt;
-                                let (p, d) = line.at(s);
-                                let (x, y) = (p[0] - d[1] * t, p[1] + d[0] * t);
-                                let z = self.scn.terrain.height(x, y) + c.top_m;
-                                emit(&mut rng, x, y, z, &mut n);
-                            } else {
-                                n += 1;
-                            }
-                        }
-                        // The two sides, from the canopy's bottom to its top.
-                        for side in [-w, w] {
-                            let (p, d) = line.at(sc);
-                            if self.cover.get([p[0] - d[1] * side, p[1] + d[0] * side]) == 0 {
-                                continue;
-                            }
-                            for iz in 0..nz {
-                                if writing {
-                                    let s = sc + (rng.random::<f64>() - 0.5) * ds;
-                                    let zc = c.bottom_m + (iz as f64 + rng.random::<f64>()) * dz;
-                                    let (p, d) = line.at(s);
-                                    let (x, y) = (p[0] - d[1] * side, p[1] + d[0] * side);
-                                    let z = self.scn.terrain.height(x, y) + zc;
-                                    emit(&mut rng, x, y, z, &mut n);
-                                } else {
-                                    n += 1;
-                                }
-                            }
-                        }
-                    }
-                }
-                // End posts: 0.1 m square, from the ground to the canopy's top, at both ends.
-                let post = 0.05;
-                for s_end in [0.0, len] {
-                    let (p, d) = line.at(s_end);
-                    if self.cover.get(p) == 0 {
+        }
+    }
+
+    /// A row's canopy where plants are present: per stratum along the row, its top surface, then
+    /// its two sides from the canopy's bottom to its top.
+    fn canopy_walls(&self, row: &VineRow, line: &Polyline, rng: &mut ChaCha8Rng, em: &mut Emitter) {
+        let c = row.canopy;
+        let w = c.width_m / 2.0;
+        let h = self.h;
+        let hv = self.h / self.cfg.side_density_factor.sqrt();
+        let len = line.length();
+        for (a, b) in plant_intervals(row, len) {
+            let ns = ((b - a) / h).round().max(1.0) as usize;
+            let ds = (b - a) / ns as f64;
+            let nt = (2.0 * w / h).round().max(1.0) as usize;
+            let dt = 2.0 * w / nt as f64;
+            let nz = ((c.top_m - c.bottom_m) / hv).round().max(1.0) as usize;
+            let dz = (c.top_m - c.bottom_m) / nz as f64;
+            for is in 0..ns {
+                let sc = a + (is as f64 + 0.5) * ds;
+                // Top surface.
+                for it in 0..nt {
+                    let tc = -w + (it as f64 + 0.5) * dt;
+                    let (p, d) = line.at(sc);
+                    if self.cover.get([p[0] - d[1] * tc, p[1] + d[0] * tc]) == 0 {
                         continue;
                     }
-                    let g = self.scn.terrain.height(p[0], p[1]);
-                    let nzp = (c.top_m / hv).round().max(1.0) as usize;
-                    let nq = ((2.0 * post) / hv).ceil().max(1.0) as usize;
-                    for face in 0..4 {
-                        for iq in 0..nq {
-                            for iz in 0..nzp {
-                                if writing {
-                                    let q = -post
-                                        + (iq as f64 + rng.random::<f64>())
-                                            * (2.0 * post / nq as f64);
-                                    let (a, t) = match face {
-                                        0 => (q, -post),
-                                        1 => (q, post),
-                                        2 => (-post, q),
-                                        _ => (post, q),
-                                    };
-                                    let x = p[0] + d[0] * a - d[1] * t;
-                                    let y = p[1] + d[1] * a + d[0] * t;
-                                    let z = g
-                                        + (iz as f64 + rng.random::<f64>()) * c.top_m / nzp as f64;
-                                    emit(&mut rng, x, y, z, &mut n);
-                                } else {
-                                    n += 1;
-                                }
-                            }
+                    if em.writing() {
+                        let s = sc + (rng.random::<f64>() - 0.5) * ds;
+                        let t = tc + (rng.random::<f64>() - 0.5) * dt;
+                        let (p, d) = line.at(s);
+                        let (x, y) = (p[0] - d[1] * t, p[1] + d[0] * t);
+                        let z = self.scn.terrain.height(x, y) + c.top_m;
+                        em.emit(rng, x, y, z);
+                    } else {
+                        em.count();
+                    }
+                }
+                // The two sides, from the canopy's bottom to its top.
+                for side in [-w, w] {
+                    let (p, d) = line.at(sc);
+                    if self.cover.get([p[0] - d[1] * side, p[1] + d[0] * side]) == 0 {
+                        continue;
+                    }
+                    for iz in 0..nz {
+                        if em.writing() {
+                            let s = sc + (rng.random::<f64>() - 0.5) * ds;
+                            let zc = c.bottom_m + (iz as f64 + rng.random::<f64>()) * dz;
+                            let (p, d) = line.at(s);
+                            let (x, y) = (p[0] - d[1] * side, p[1] + d[0] * side);
+                            let z = self.scn.terrain.height(x, y) + zc;
+                            em.emit(rng, x, y, z);
+                        } else {
+                            em.count();
                         }
                     }
                 }
             }
         }
-        n
+    }
+
+    /// End posts: 0.1 m square, from the ground to the canopy's top, at both ends of a row.
+    fn end_posts(&self, row: &VineRow, line: &Polyline, rng: &mut ChaCha8Rng, em: &mut Emitter) {
+        let c = row.canopy;
+        let hv = self.h / self.cfg.side_density_factor.sqrt();
+        let len = line.length();
+        let post = 0.05;
+        for s_end in [0.0, len] {
+            let (p, d) = line.at(s_end);
+            if self.cover.get(p) == 0 {
+                continue;
+            }
+            let g = self.scn.terrain.height(p[0], p[1]);
+            let nzp = (c.top_m / hv).round().max(1.0) as usize;
+            let nq = ((2.0 * post) / hv).ceil().max(1.0) as usize;
+            for face in 0..4 {
+                for iq in 0..nq {
+                    for iz in 0..nzp {
+                        if em.writing() {
+                            let q = -post
+                                + (iq as f64 + rng.random::<f64>()) * (2.0 * post / nq as f64);
+                            let (a, t) = match face {
+                                0 => (q, -post),
+                                1 => (q, post),
+                                2 => (-post, q),
+                                _ => (post, q),
+                            };
+                            let x = p[0] + d[0] * a - d[1] * t;
+                            let y = p[1] + d[1] * a + d[0] * t;
+                            let z = g + (iz as f64 + rng.random::<f64>()) * c.top_m / nzp as f64;
+                            em.emit(rng, x, y, z);
+                        } else {
+                            em.count();
+                        }
+                    }
+                }
+            }
+        }
     }
 }
 
