@@ -1,6 +1,7 @@
 use super::*;
 use crate::plan::{SurveyRequest, barolo_boundary, barolo_hill, plan_survey};
 use proptest::prelude::*;
+use serde_json::Value;
 
 const MP_WPL: &str = include_str!("../../data/missions/qgc_MissionPlanner.waypoints.txt");
 const SECTION_PLAN: &str = include_str!("../../data/missions/qgc_SectionTest.plan");
