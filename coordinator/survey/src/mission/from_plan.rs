@@ -81,72 +81,11 @@ pub fn mission_from_plan(
     opts: &MissionOptions,
     to_geo: &dyn Fn(f64, f64, f64) -> (f64, f64, f64),
 ) -> Result<Mission, MissionError> {
-    finite("home east", opts.home_enu[0])?;
-    finite("home north", opts.home_enu[1])?;
-    finite("home altitude", opts.home_alt_amsl_m)?;
-    finite("take-off altitude", opts.takeoff_alt_m)?;
-    finite("take-off pitch", opts.takeoff_pitch_deg)?;
-    if !(opts.accept_radius_m.is_finite() && opts.accept_radius_m >= 0.0) {
-        return Err(MissionError::Invalid(format!(
-            "acceptance radius must be finite and >= 0, got {}",
-            opts.accept_radius_m
-        )));
-    }
-    let speed = opts.speed_mps.unwrap_or(plan.cruise_speed_mps);
-    if !(speed.is_finite() && speed > 0.0) {
-        return Err(MissionError::Invalid(format!(
-            "speed must be finite and > 0, got {speed}"
-        )));
-    }
-    if plan.waypoints.is_empty() {
-        return Err(MissionError::Invalid("the plan has no waypoints".into()));
-    }
-    let geo = |e: f64, n: f64, a: f64| -> Result<(f64, f64, f64), MissionError> {
-        let (lat, lon, alt) = to_geo(e, n, a);
-        if lat.is_finite()
-            && lon.is_finite()
-            && alt.is_finite()
-            && lat.abs() <= 90.0
-            && lon.abs() <= 180.0
-        {
-            Ok((lat, lon, alt))
-        } else {
-            Err(MissionError::Invalid(format!(
-                "ENU ({e:.2}, {n:.2}, {a:.2}) maps to an invalid position ({lat}, {lon}, {alt})"
-            )))
-        }
-    };
+    let speed = check_options(plan, opts)?;
+    let geo = |e: f64, n: f64, a: f64| checked_geo(to_geo, e, n, a);
     let (hlat, hlon, halt) = geo(opts.home_enu[0], opts.home_enu[1], opts.home_alt_amsl_m)?;
     let mut items = Vec::with_capacity(plan.waypoints.len() + 7);
-    let mut home = MissionItem::new(frame::GLOBAL, cmd::NAV_WAYPOINT, [0.0; 4], hlat, hlon, halt);
-    home.current = true;
-    items.push(home);
-    items.push(MissionItem::new(
-        frame::GLOBAL_RELATIVE_ALT,
-        cmd::NAV_TAKEOFF,
-        [opts.takeoff_pitch_deg, 0.0, 0.0, 0.0],
-        hlat,
-        hlon,
-        opts.takeoff_alt_m,
-    ));
-    // p1 = 1: ground speed; p3 = −1: throttle unchanged.
-    items.push(MissionItem::new(
-        frame::MISSION,
-        cmd::DO_CHANGE_SPEED,
-        [1.0, speed, -1.0, 0.0],
-        0.0,
-        0.0,
-        0.0,
-    ));
-    // p3 = 1: trigger once immediately.
-    items.push(MissionItem::new(
-        frame::MISSION,
-        cmd::DO_SET_CAM_TRIGG_DIST,
-        [plan.figures.trigger_distance_m, 0.0, 1.0, 0.0],
-        0.0,
-        0.0,
-        0.0,
-    ));
+    items.extend(start_items(plan, opts, (hlat, hlon, halt), speed));
     for w in &plan.waypoints {
         let (lat, lon, alt) = geo(w.east, w.north, w.alt_amsl_m)?;
         let (f, z) = match opts.altitude_frame {
@@ -170,33 +109,7 @@ pub fn mission_from_plan(
         0.0,
         0.0,
     ));
-    match opts.end {
-        MissionEnd::Land { east, north } => {
-            let (lat, lon, _) = geo(
-                finite("landing east", east)?,
-                finite("landing north", north)?,
-                opts.home_alt_amsl_m,
-            )?;
-            items.push(MissionItem::new(
-                frame::GLOBAL_RELATIVE_ALT,
-                cmd::NAV_LAND,
-                [0.0; 4],
-                lat,
-                lon,
-                0.0,
-            ));
-        }
-        MissionEnd::ReturnToLaunch => {
-            items.push(MissionItem::new(
-                frame::MISSION,
-                cmd::NAV_RETURN_TO_LAUNCH,
-                [0.0; 4],
-                0.0,
-                0.0,
-                0.0,
-            ));
-        }
-    }
+    items.push(end_item(opts, to_geo)?);
     for (i, it) in items.iter_mut().enumerate() {
         it.seq = i as u32;
     }
@@ -209,4 +122,126 @@ pub fn mission_from_plan(
         firmware_type: Some(3),
         vehicle_type: Some(1),
     })
+}
+
+/// The options' numbers are finite and in range and the plan has waypoints; the speed to fly
+/// (the options', or the plan's cruise speed).
+fn check_options(plan: &SurveyPlan, opts: &MissionOptions) -> Result<f64, MissionError> {
+    finite("home east", opts.home_enu[0])?;
+    finite("home north", opts.home_enu[1])?;
+    finite("home altitude", opts.home_alt_amsl_m)?;
+    finite("take-off altitude", opts.takeoff_alt_m)?;
+    finite("take-off pitch", opts.takeoff_pitch_deg)?;
+    if !(opts.accept_radius_m.is_finite() && opts.accept_radius_m >= 0.0) {
+        return Err(MissionError::Invalid(format!(
+            "acceptance radius must be finite and >= 0, got {}",
+            opts.accept_radius_m
+        )));
+    }
+    let speed = opts.speed_mps.unwrap_or(plan.cruise_speed_mps);
+    if !(speed.is_finite() && speed > 0.0) {
+        return Err(MissionError::Invalid(format!(
+            "speed must be finite and > 0, got {speed}"
+        )));
+    }
+    if plan.waypoints.is_empty() {
+        return Err(MissionError::Invalid("the plan has no waypoints".into()));
+    }
+    Ok(speed)
+}
+
+/// `to_geo(e, n, a)`, checked to be a valid position.
+fn checked_geo(
+    to_geo: &dyn Fn(f64, f64, f64) -> (f64, f64, f64),
+    e: f64,
+    n: f64,
+    a: f64,
+) -> Result<(f64, f64, f64), MissionError> {
+    let (lat, lon, alt) = to_geo(e, n, a);
+    if lat.is_finite()
+        && lon.is_finite()
+        && alt.is_finite()
+        && lat.abs() <= 90.0
+        && lon.abs() <= 180.0
+    {
+        Ok((lat, lon, alt))
+    } else {
+        Err(MissionError::Invalid(format!(
+            "ENU ({e:.2}, {n:.2}, {a:.2}) maps to an invalid position ({lat}, {lon}, {alt})"
+        )))
+    }
+}
+
+/// The items before the waypoints: home (current), take-off, speed change and camera trigger
+/// distance.
+fn start_items(
+    plan: &SurveyPlan,
+    opts: &MissionOptions,
+    (hlat, hlon, halt): (f64, f64, f64),
+    speed: f64,
+) -> Vec<MissionItem> {
+    let mut home = MissionItem::new(frame::GLOBAL, cmd::NAV_WAYPOINT, [0.0; 4], hlat, hlon, halt);
+    home.current = true;
+    vec![
+        home,
+        MissionItem::new(
+            frame::GLOBAL_RELATIVE_ALT,
+            cmd::NAV_TAKEOFF,
+            [opts.takeoff_pitch_deg, 0.0, 0.0, 0.0],
+            hlat,
+            hlon,
+            opts.takeoff_alt_m,
+        ),
+        // p1 = 1: ground speed; p3 = −1: throttle unchanged.
+        MissionItem::new(
+            frame::MISSION,
+            cmd::DO_CHANGE_SPEED,
+            [1.0, speed, -1.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+        ),
+        // p3 = 1: trigger once immediately.
+        MissionItem::new(
+            frame::MISSION,
+            cmd::DO_SET_CAM_TRIGG_DIST,
+            [plan.figures.trigger_distance_m, 0.0, 1.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+        ),
+    ]
+}
+
+/// The last item: landing at the options' point, or return to launch.
+fn end_item(
+    opts: &MissionOptions,
+    to_geo: &dyn Fn(f64, f64, f64) -> (f64, f64, f64),
+) -> Result<MissionItem, MissionError> {
+    match opts.end {
+        MissionEnd::Land { east, north } => {
+            let (lat, lon, _) = checked_geo(
+                to_geo,
+                finite("landing east", east)?,
+                finite("landing north", north)?,
+                opts.home_alt_amsl_m,
+            )?;
+            Ok(MissionItem::new(
+                frame::GLOBAL_RELATIVE_ALT,
+                cmd::NAV_LAND,
+                [0.0; 4],
+                lat,
+                lon,
+                0.0,
+            ))
+        }
+        MissionEnd::ReturnToLaunch => Ok(MissionItem::new(
+            frame::MISSION,
+            cmd::NAV_RETURN_TO_LAUNCH,
+            [0.0; 4],
+            0.0,
+            0.0,
+            0.0,
+        )),
+    }
 }
