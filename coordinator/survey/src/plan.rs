@@ -283,34 +283,7 @@ pub fn plan_survey(req: &SurveyRequest<'_>) -> Result<SurveyPlan, SurveyError> {
     let tol = positive("AGL tolerance (m)", req.agl_tolerance_m)?;
     let step = positive("terrain step (m)", req.terrain_step_m)?;
 
-    let agl = match req.altitude {
-        AltitudeSpec::Gsd(g) => {
-            let g = positive("GSD (m/px)", g)?;
-            let h = cam.agl_for_gsd(g);
-            if h < air.agl_min_m || h > air.agl_max_m {
-                return Err(SurveyError::GsdUnreachable {
-                    gsd_m: g,
-                    agl_m: h,
-                    min_m: air.agl_min_m,
-                    max_m: air.agl_max_m,
-                });
-            }
-            h
-        }
-        AltitudeSpec::Agl(h) => {
-            let h = positive("height above ground (m)", h)?;
-            if h < air.agl_min_m || h > air.agl_max_m {
-                return Err(SurveyError::AglOutOfRange {
-                    agl_m: h,
-                    min_m: air.agl_min_m,
-                    max_m: air.agl_max_m,
-                });
-            }
-            h
-        }
-    };
-    // Rounded to 1e-9 m so that a GSD of 0.1 m/px gives 144 m, not 143.99999999999997 m.
-    let agl = (agl * 1e9).round() / 1e9;
+    let agl = survey_agl(req)?;
     let speed_max = cam.max_ground_speed(agl, front);
     if speed_max < air.cruise_speed_min_mps {
         return Err(SurveyError::TooSlow {
@@ -339,38 +312,8 @@ pub fn plan_survey(req: &SurveyRequest<'_>) -> Result<SurveyPlan, SurveyError> {
     )?;
 
     // Densify every leg of the path.
-    let mut dense: Vec<GridPoint> = Vec::with_capacity(grid.path.len() * 3);
-    for (i, p) in grid.path.iter().enumerate() {
-        dense.push(*p);
-        if let Some(q) = grid.path.get(i + 1) {
-            let extra =
-                densify::densify_leg([p.east, p.north], [q.east, q.north], req.terrain, tol, step)?;
-            let transect = if p.kind == PointKind::LeadOut {
-                q.transect
-            } else {
-                p.transect
-            };
-            dense.extend(extra.into_iter().map(|e| GridPoint {
-                east: e[0],
-                north: e[1],
-                kind: PointKind::Densified,
-                transect,
-            }));
-        }
-    }
-    let mut waypoints = Vec::with_capacity(dense.len());
-    for p in &dense {
-        let t = densify::height(req.terrain, [p.east, p.north])?;
-        waypoints.push(SurveyWaypoint {
-            east: p.east,
-            north: p.north,
-            terrain_m: t,
-            alt_amsl_m: t + agl,
-            agl_m: agl,
-            kind: p.kind,
-            transect: p.transect,
-        });
-    }
+    let dense = densified_path(&grid.path, req.terrain, tol, step)?;
+    let waypoints = waypoints_at(&dense, req.terrain, agl)?;
     let path3: Vec<[f64; 3]> = waypoints
         .iter()
         .map(|w| [w.east, w.north, w.alt_amsl_m])
@@ -407,6 +350,93 @@ pub fn plan_survey(req: &SurveyRequest<'_>) -> Result<SurveyPlan, SurveyError> {
         front_overlap_pct_at_cruise: 100.0 * cam.front_overlap_at(agl, cruise),
         boundary,
     })
+}
+
+/// The height above ground to fly: the request's, or the one of its GSD, within the airframe's
+/// range; rounded to 1e-9 m.
+fn survey_agl(req: &SurveyRequest<'_>) -> Result<f64, SurveyError> {
+    let cam = &req.camera;
+    let air = &req.airframe;
+    let agl = match req.altitude {
+        AltitudeSpec::Gsd(g) => {
+            let g = positive("GSD (m/px)", g)?;
+            let h = cam.agl_for_gsd(g);
+            if h < air.agl_min_m || h > air.agl_max_m {
+                return Err(SurveyError::GsdUnreachable {
+                    gsd_m: g,
+                    agl_m: h,
+                    min_m: air.agl_min_m,
+                    max_m: air.agl_max_m,
+                });
+            }
+            h
+        }
+        AltitudeSpec::Agl(h) => {
+            let h = positive("height above ground (m)", h)?;
+            if h < air.agl_min_m || h > air.agl_max_m {
+                return Err(SurveyError::AglOutOfRange {
+                    agl_m: h,
+                    min_m: air.agl_min_m,
+                    max_m: air.agl_max_m,
+                });
+            }
+            h
+        }
+    };
+    // Rounded to 1e-9 m so that a GSD of 0.1 m/px gives 144 m, not 143.99999999999997 m.
+    Ok((agl * 1e9).round() / 1e9)
+}
+
+/// The grid path with the densification points of each leg inserted after its start (a lead-out
+/// leg's points belong to the next transect).
+fn densified_path(
+    path: &[GridPoint],
+    terrain: &dyn Fn(f64, f64) -> f64,
+    tol: f64,
+    step: f64,
+) -> Result<Vec<GridPoint>, SurveyError> {
+    let mut dense: Vec<GridPoint> = Vec::with_capacity(path.len() * 3);
+    for (i, p) in path.iter().enumerate() {
+        dense.push(*p);
+        if let Some(q) = path.get(i + 1) {
+            let extra =
+                densify::densify_leg([p.east, p.north], [q.east, q.north], terrain, tol, step)?;
+            let transect = if p.kind == PointKind::LeadOut {
+                q.transect
+            } else {
+                p.transect
+            };
+            dense.extend(extra.into_iter().map(|e| GridPoint {
+                east: e[0],
+                north: e[1],
+                kind: PointKind::Densified,
+                transect,
+            }));
+        }
+    }
+    Ok(dense)
+}
+
+/// The points as waypoints `agl` above the terrain.
+fn waypoints_at(
+    dense: &[GridPoint],
+    terrain: &dyn Fn(f64, f64) -> f64,
+    agl: f64,
+) -> Result<Vec<SurveyWaypoint>, SurveyError> {
+    let mut waypoints = Vec::with_capacity(dense.len());
+    for p in dense {
+        let t = densify::height(terrain, [p.east, p.north])?;
+        waypoints.push(SurveyWaypoint {
+            east: p.east,
+            north: p.north,
+            terrain_m: t,
+            alt_amsl_m: t + agl,
+            agl_m: agl,
+            kind: p.kind,
+            transect: p.transect,
+        });
+    }
+    Ok(waypoints)
 }
 
 /// The Barolo test parcel in ENU metres around the scenario origin (44.61535 N, 7.9253 E): the
