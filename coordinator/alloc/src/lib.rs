@@ -33,8 +33,11 @@
 pub mod bench;
 pub mod bound;
 pub mod cost;
+pub mod energy;
 pub mod error;
 pub mod exact;
+pub mod export;
+mod lns;
 pub mod model;
 pub mod plan;
 mod problem;
@@ -45,12 +48,17 @@ pub use bound::{LowerBound, lower_bound};
 pub use cost::{
     CostClass, HeadlandCost, InterRowLine, Stop, StraightLine, TravelCost, u_turn_length,
 };
+pub use energy::{EnergyInput, FixedWingEnergy, FleetEnergy, QuadrotorEnergy, UgvEnergy};
 pub use error::AllocError;
 pub use exact::solve_exact;
+pub use export::{ExportedInstance, export_instance};
 pub use model::{
     Direction, PassDirection, Point, Requirement, Task, Vehicle, VehicleKind, WorkKind, eligible,
     requirement_from_slopes,
 };
 pub use plan::{Leg, Plan, Route, UnassignedReason, UnassignedTask};
 pub use realloc::{Progress, ReallocRequest, Reallocation, reallocate};
-pub use solve::{AllocConfig, Effort, allocate};
+pub use solve::{
+    AllocConfig, Clock, Effort, SearchTrace, SolveOptions, Strategy, TimeBudget, allocate,
+    allocate_traced, allocate_with,
+};

@@ -24,6 +24,12 @@ pub struct Route {
     pub finish_s: f64,
     /// Distance driven or flown in metres (time × speed: work plus travel).
     pub distance_m: f64,
+    /// Energy the route takes, J, when planned with an energy model.
+    #[serde(default)]
+    pub energy_j: Option<f64>,
+    /// The vehicle's energy before the route, J, when planned with an energy model.
+    #[serde(default)]
+    pub remaining_energy_j: Option<f64>,
 }
 
 /// Why a task is not in any route.

@@ -3,7 +3,9 @@
 //! insertion/removal deltas shared by the heuristic, the exact solver and the bound.
 
 use crate::cost::{CostClass, Stop, TravelCost};
+use crate::energy::EnergyInput;
 use crate::error::AllocError;
+use crate::export::{ExportedEnergy, ExportedEnergyClass};
 use crate::model::{Direction, Task, Vehicle, eligible};
 use crate::plan::{Leg, Plan, Route, UnassignedReason, UnassignedTask};
 
@@ -26,6 +28,23 @@ pub(crate) struct TaskData {
     pub eligible: Vec<u32>,
 }
 
+/// The energy side of an instance, in "energy-seconds" of each vehicle's transit power: a
+/// route's energy is `P_transit · (route time + Σ extra)` where a pass's `extra` is its energy
+/// over the transit power minus its work time, so the check is
+/// `route time + Σ extra ≤ remaining / P_transit` and costs table look-ups only.
+#[derive(Debug, Clone)]
+pub(crate) struct EnergyData {
+    transit_w: Vec<f64>,
+    eclass_of: Vec<usize>,
+    /// Per energy class, per caller task (orig index), forward and reverse, J.
+    work_j: Vec<Vec<[f64; 2]>>,
+    /// Per energy class, per internal node `2 t + rev`, extra energy-seconds.
+    extra: Vec<Vec<f64>>,
+    /// Per vehicle, remaining energy in its energy-seconds.
+    cap_es: Vec<f64>,
+    remaining_j: Vec<f64>,
+}
+
 pub(crate) struct Problem<'a> {
     pub tasks: Vec<TaskData>,
     pub vehicles: &'a [Vehicle],
@@ -39,6 +58,7 @@ pub(crate) struct Problem<'a> {
     nnodes: usize,
     /// Travel-time calls / lookups performed (for the evaluation budget).
     pub evals: std::cell::Cell<u64>,
+    pub(crate) energy: Option<EnergyData>,
 }
 
 impl<'a> Problem<'a> {
@@ -50,6 +70,19 @@ impl<'a> Problem<'a> {
         cost: &'a dyn TravelCost,
         ret: bool,
         candidates: &[usize],
+    ) -> Result<(Self, Vec<UnassignedTask>), AllocError> {
+        Self::new_with_energy(all_tasks, vehicles, cost, ret, candidates, None)
+    }
+
+    /// [`Problem::new`] with an energy model: routes must fit in each vehicle's remaining
+    /// energy (and time is then not limited separately).
+    pub fn new_with_energy(
+        all_tasks: &'a [Task],
+        vehicles: &'a [Vehicle],
+        cost: &'a dyn TravelCost,
+        ret: bool,
+        candidates: &[usize],
+        energy: Option<&EnergyInput>,
     ) -> Result<(Self, Vec<UnassignedTask>), AllocError> {
         let mut classes: Vec<CostClass> = Vec::new();
         let class_of = vehicles
@@ -76,7 +109,12 @@ impl<'a> Problem<'a> {
             dense: None,
             nnodes: 0,
             evals: std::cell::Cell::new(0),
+            energy: None,
         };
+        if let Some(e) = energy {
+            e.check()?;
+            p.energy = Some(energy_data(all_tasks, vehicles, e)?);
+        }
         // Provisional node list: all candidates, so that single-task checks can use `travel`.
         let mut unassigned = Vec::new();
         let mut kept = Vec::new();
@@ -122,6 +160,7 @@ impl<'a> Problem<'a> {
         }
         p.nnodes = p.stops.len();
         p.build_dense(classes.len())?;
+        p.fill_extra();
         // Single-task endurance filter.
         let n = p.tasks.len();
         let mut keep = vec![true; n];
@@ -131,8 +170,13 @@ impl<'a> Problem<'a> {
                 .iter()
                 .copied()
                 .filter(|&v| {
-                    let best = p.single_time(v as usize, k as u32);
-                    best.is_finite() && best <= vehicles[v as usize].endurance_s * (1.0 + EPS)
+                    let v = v as usize;
+                    let t = k as u32;
+                    p.dirs(t).any(|r| {
+                        let route = [(t, r)];
+                        let time = p.route_time(v, &route);
+                        time.is_finite() && p.fits(v, &route, time)
+                    })
                 })
                 .collect();
             if elig.is_empty() {
@@ -162,6 +206,7 @@ impl<'a> Problem<'a> {
             p.nnodes = p.stops.len();
             p.build_dense(classes.len())?;
         }
+        p.fill_extra();
         let nt = p.tasks.len();
         p.can = vec![vec![false; nt]; vehicles.len()];
         for (k, t) in p.tasks.iter().enumerate() {
@@ -234,7 +279,99 @@ impl<'a> Problem<'a> {
     /// Endurance with a relative tolerance; infinite endurance stays infinite, but an infinite
     /// route time is never feasible (callers check `is_finite`).
     pub fn endurance(&self, v: usize) -> f64 {
+        if self.energy.is_some() {
+            return f64::INFINITY;
+        }
         self.vehicles[v].endurance_s * (1.0 + EPS) + EPS
+    }
+
+    /// Remaining energy of `v` in its energy-seconds (with tolerance); infinite without an
+    /// energy model.
+    pub fn ecap(&self, v: usize) -> f64 {
+        match &self.energy {
+            Some(e) => e.cap_es[v] * (1.0 + EPS) + EPS,
+            None => f64::INFINITY,
+        }
+    }
+
+    /// Extra energy-seconds of task `t` in direction `rev` for `v` (0 without energy).
+    #[inline]
+    pub fn extra(&self, v: usize, t: u32, rev: bool) -> f64 {
+        match &self.energy {
+            Some(e) => e.extra[e.eclass_of[v]][2 * t as usize + usize::from(rev)],
+            None => 0.0,
+        }
+    }
+
+    /// Σ extra over a route.
+    pub fn route_extra(&self, v: usize, route: &[Visit]) -> f64 {
+        match &self.energy {
+            Some(e) => {
+                let x = &e.extra[e.eclass_of[v]];
+                route
+                    .iter()
+                    .map(|&(t, r)| x[2 * t as usize + usize::from(r)])
+                    .sum()
+            }
+            None => 0.0,
+        }
+    }
+
+    /// Does `route` (of time `time`) fit `v`'s endurance and energy?
+    pub fn fits(&self, v: usize, route: &[Visit], time: f64) -> bool {
+        time <= self.endurance(v)
+            && (self.energy.is_none() || time + self.route_extra(v, route) <= self.ecap(v))
+    }
+
+    /// Energy of a route of time `time`, J (`None` without an energy model).
+    pub fn route_energy_j(&self, v: usize, route: &[Visit], time: f64) -> Option<f64> {
+        self.energy
+            .as_ref()
+            .map(|e| e.transit_w[v] * (time + self.route_extra(v, route)))
+    }
+
+    fn fill_extra(&mut self) {
+        let Some(mut e) = self.energy.take() else {
+            return;
+        };
+        let nclass = e.work_j.len();
+        e.extra = (0..nclass)
+            .map(|c| {
+                let rep = e.eclass_of.iter().position(|&x| x == c).unwrap_or(0);
+                let mut x = vec![0.0; 2 * self.tasks.len()];
+                for (k, d) in self.tasks.iter().enumerate() {
+                    for rev in [false, true] {
+                        let wj = e.work_j[c][d.orig][usize::from(rev)];
+                        x[2 * k + usize::from(rev)] =
+                            wj / e.transit_w[rep] - self.work(rep, k as u32);
+                    }
+                }
+                x
+            })
+            .collect();
+        self.energy = Some(e);
+    }
+
+    /// The energy part of an export, tasks in the caller's order.
+    pub fn energy_export(&self, _ntasks: usize) -> Option<ExportedEnergy> {
+        let e = self.energy.as_ref()?;
+        let classes = e
+            .work_j
+            .iter()
+            .enumerate()
+            .map(|(c, w)| {
+                let rep = e.eclass_of.iter().position(|&x| x == c).unwrap_or(0);
+                ExportedEnergyClass {
+                    transit_power_w: e.transit_w[rep],
+                    work_j: w.clone(),
+                }
+            })
+            .collect();
+        Some(ExportedEnergy {
+            class_of_vehicle: e.eclass_of.clone(),
+            classes,
+            remaining_j: e.remaining_j.clone(),
+        })
     }
 
     #[inline]
@@ -261,12 +398,6 @@ impl<'a> Problem<'a> {
     /// Class index of vehicle `v` (vehicles of one class share travel times).
     pub fn class(&self, v: usize) -> usize {
         self.class_of[v]
-    }
-
-    fn single_time(&self, v: usize, t: u32) -> f64 {
-        self.dirs(t)
-            .map(|r| self.route_time(v, &[(t, r)]))
-            .fold(f64::INFINITY, f64::min)
     }
 
     /// Completion time of a route (including the return to the start when configured).
@@ -372,6 +503,10 @@ impl<'a> Problem<'a> {
             out[k].1 = r;
             r = from[k][usize::from(r)] == 1;
         }
+        if !self.fits(v, &out, best.0) {
+            // The fastest directions break the energy limit: callers see no improvement.
+            return (f64::INFINITY, route.to_vec());
+        }
         (best.0, out)
     }
 
@@ -417,11 +552,18 @@ impl<'a> Problem<'a> {
             tail[k] = self.work(v, route[k].0) + after;
         }
         let cap = self.endurance(v);
+        let ecap = self.ecap(v);
+        let base_extra = self.route_extra(v, route);
+        let flip_extra = |k: usize| {
+            let (t, r) = route[k];
+            self.extra(v, t, !r) - self.extra(v, t, r)
+        };
         let mut best: Option<(usize, usize, bool, f64)> = None;
         for i in first..l {
             let prev = if i == 0 { start } else { ends(i - 1, false).1 };
             for flip in [true, false] {
                 let mut internal = self.work(v, route[i].0);
+                let mut dextra = if flip { flip_extra(i) } else { 0.0 };
                 let reversible = |k: usize| {
                     let d = &self.tasks[route[k].0 as usize];
                     d.fwd && d.rev
@@ -436,6 +578,9 @@ impl<'a> Problem<'a> {
                     // New block order: j, j−1, …, i.
                     internal += self.work(v, route[j].0)
                         + self.travel(v, ends(j, flip).1, ends(j - 1, flip).0);
+                    if flip {
+                        dextra += flip_extra(j);
+                    }
                     let first_entry = ends(j, flip).0;
                     let last_exit = ends(i, flip).1;
                     let after = if j + 1 < l {
@@ -448,6 +593,7 @@ impl<'a> Problem<'a> {
                     let nt = pre[i] + self.travel(v, prev, first_entry) + internal + after;
                     if nt < time - EPS * (1.0 + time)
                         && nt <= cap
+                        && nt + base_extra + dextra <= ecap
                         && best.is_none_or(|b| nt < b.3 - EPS)
                     {
                         best = Some((i, j, flip, nt));
@@ -484,6 +630,7 @@ impl<'a> Problem<'a> {
             return None;
         }
         let cap = self.endurance(v);
+        let ecap = self.ecap(v) - self.route_extra(v, route);
         let mut best: Option<(usize, bool, f64)> = None;
         let work = self.work(v, t);
         for pos in first..=route.len() {
@@ -497,7 +644,11 @@ impl<'a> Problem<'a> {
                     d += self.travel(v, o, nx);
                 }
                 let nt = time + d;
-                if nt <= cap && nt.is_finite() && best.is_none_or(|b| nt < b.2 - EPS) {
+                if nt <= cap
+                    && nt.is_finite()
+                    && nt + self.extra(v, t, rev) <= ecap
+                    && best.is_none_or(|b| nt < b.2 - EPS)
+                {
                     best = Some((pos, rev, nt));
                 }
             }
@@ -559,24 +710,32 @@ impl<'a> Problem<'a> {
         let can_flip = block
             .iter()
             .all(|&(t, _)| self.tasks[t as usize].fwd && self.tasks[t as usize].rev);
-        let orient: Vec<(bool, (usize, usize, f64))> = [false, true]
+        let orient: Vec<(bool, (usize, usize, f64), f64)> = [false, true]
             .into_iter()
             .filter(|&r| !r || can_flip)
-            .map(|r| (r, self.block_cost(v, block, r)))
+            .map(|r| {
+                let x: f64 = block.iter().map(|&(t, d)| self.extra(v, t, d ^ r)).sum();
+                (r, self.block_cost(v, block, r), x)
+            })
             .collect();
         let cap = self.endurance(v);
+        let ecap = self.ecap(v) - self.route_extra(v, route);
         let mut best: Option<(usize, bool, f64)> = None;
         for pos in first..=route.len() {
             let prev = self.prev_node(v, route, pos);
             let next = self.next_node(v, route, pos);
             let skip = next.map_or(0.0, |nx| self.travel(v, prev, nx));
-            for &(r, (en, ex, internal)) in &orient {
+            for &(r, (en, ex, internal), x) in &orient {
                 let mut d = self.travel(v, prev, en) + internal - skip;
                 if let Some(nx) = next {
                     d += self.travel(v, ex, nx);
                 }
                 let nt = time + d;
-                if nt <= cap && nt.is_finite() && best.is_none_or(|b| nt < b.2 - EPS) {
+                if nt <= cap
+                    && nt.is_finite()
+                    && nt + x <= ecap
+                    && best.is_none_or(|b| nt < b.2 - EPS)
+                {
                     best = Some((pos, r, nt));
                 }
             }
@@ -629,6 +788,8 @@ impl<'a> Problem<'a> {
                 legs,
                 finish_s: time,
                 distance_m: dist,
+                energy_j: self.route_energy_j(v, route, time),
+                remaining_energy_j: self.energy.as_ref().map(|e| e.remaining_j[v]),
             });
         }
         unassigned.sort_by(|a, b| a.task_id.cmp(&b.task_id));
@@ -643,6 +804,68 @@ impl<'a> Problem<'a> {
             evaluations,
         }
     }
+}
+
+/// Per-vehicle transit power, energy classes (kind, speed), pass energies and capacities.
+fn energy_data(
+    tasks: &[Task],
+    vehicles: &[Vehicle],
+    e: &EnergyInput,
+) -> Result<EnergyData, AllocError> {
+    let mut keys: Vec<(crate::model::VehicleKind, u64)> = Vec::new();
+    let mut eclass_of = Vec::with_capacity(vehicles.len());
+    let mut transit_w = Vec::with_capacity(vehicles.len());
+    let mut cap_es = Vec::with_capacity(vehicles.len());
+    let mut remaining_j = Vec::with_capacity(vehicles.len());
+    for (i, v) in vehicles.iter().enumerate() {
+        let key = (v.kind, v.speed_mps.to_bits());
+        let c = match keys.iter().position(|k| *k == key) {
+            Some(c) => c,
+            None => {
+                keys.push(key);
+                keys.len() - 1
+            }
+        };
+        eclass_of.push(c);
+        let w = e.model.transit_power_w(v.kind, v.speed_mps);
+        if !(w.is_finite() && w > 0.0) {
+            return Err(AllocError::InvalidVehicle {
+                id: v.id.clone(),
+                reason: format!("the energy model gives a transit power of {w} W"),
+            });
+        }
+        transit_w.push(w);
+        let rj = e.remaining_of(i, v);
+        remaining_j.push(rj);
+        cap_es.push(rj / w);
+    }
+    let work_j = keys
+        .iter()
+        .map(|key| {
+            let rep = vehicles
+                .iter()
+                .find(|v| (v.kind, v.speed_mps.to_bits()) == *key)
+                .unwrap_or(&vehicles[0]);
+            tasks
+                .iter()
+                .enumerate()
+                .map(|(k, t)| {
+                    [
+                        e.task_energy_j(rep, k, t, Direction::Forward),
+                        e.task_energy_j(rep, k, t, Direction::Reverse),
+                    ]
+                })
+                .collect()
+        })
+        .collect();
+    Ok(EnergyData {
+        transit_w,
+        eclass_of,
+        work_j,
+        extra: Vec::new(),
+        cap_es,
+        remaining_j,
+    })
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ use crate::error::AllocError;
 use crate::model::{Direction, PassDirection, Task, Vehicle, validate};
 use crate::plan::Plan;
 use crate::problem::{Problem, Visit};
-use crate::solve::{AllocConfig, Sol, finish, search_with_tasks};
+use crate::solve::{AllocConfig, Limits, Sol, effort_cap, finish, search};
 
 /// Last reported progress on a task in hand.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -229,8 +229,9 @@ pub fn reallocate(
             }
         }
         // Trim to the remaining endurance (unpinning the task in hand if even that does not fit).
-        let cap = p.endurance(v);
-        while !init.routes[v].is_empty() && p.route_time(v, &init.routes[v]) > cap {
+        while !init.routes[v].is_empty()
+            && !p.fits(v, &init.routes[v], p.route_time(v, &init.routes[v]))
+        {
             if let Some((k, _)) = init.routes[v].pop() {
                 claimed[k as usize] = false;
             }
@@ -241,8 +242,9 @@ pub fn reallocate(
     init.unassigned = (0..p.n() as u32)
         .filter(|&k| !claimed[k as usize])
         .collect();
-    let sol = search_with_tasks(&p, init, cfg, Some(&remaining));
-    let plan = finish(&p, &remaining, sol, pre, cfg);
+    let limits = Limits::new(&p, effort_cap(&p, cfg), None);
+    let out = search(&p, init, cfg, Some(&remaining), &limits);
+    let plan = finish(&p, &remaining, out.sol, pre, cfg, out.bound);
     let mut reassigned = Vec::new();
     for r in &plan.routes {
         for l in &r.legs {

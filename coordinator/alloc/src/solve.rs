@@ -23,7 +23,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::bound;
 use crate::cost::TravelCost;
+use crate::energy::EnergyInput;
 use crate::error::AllocError;
+use crate::lns::{Lns, LnsStats, StopRule};
 use crate::model::{Task, Vehicle, validate};
 use crate::plan::{Plan, UnassignedReason, UnassignedTask};
 use crate::problem::{EPS, Problem, Visit};
@@ -52,6 +54,23 @@ pub struct AllocConfig {
     pub max_evaluations: u64,
     /// Compute the lower bound and the gap into the plan.
     pub compute_bound: bool,
+    /// Which search runs.
+    #[serde(default)]
+    pub strategy: Strategy,
+}
+
+/// The search used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Strategy {
+    /// The classic search up to 300 tasks, the target-driven ruin and recreate
+    /// ([`crate::lns`]) above.
+    #[default]
+    Auto,
+    /// Construction plus local search on the critical route (restarts on small instances).
+    Classic,
+    /// Target-driven ruin and recreate, whatever the size.
+    Lns,
 }
 
 impl Default for AllocConfig {
@@ -62,26 +81,130 @@ impl Default for AllocConfig {
             effort: Effort::Auto,
             max_evaluations: 400_000_000,
             compute_bound: true,
+            strategy: Strategy::Auto,
         }
+    }
+}
+
+/// A clock the caller provides (the library never reads the wall clock itself): seconds since
+/// any fixed origin, non-decreasing.
+pub trait Clock {
+    fn now_s(&self) -> f64;
+}
+
+/// A search time budget, measured on the caller's clock from the call's start.
+#[derive(Clone, Copy)]
+pub struct TimeBudget<'a> {
+    pub clock: &'a dyn Clock,
+    pub limit_s: f64,
+}
+
+/// Optional inputs of [`allocate_with`] (and [`crate::repair`]).
+#[derive(Clone, Copy, Default)]
+pub struct SolveOptions<'a> {
+    /// Plan with this energy model: each route must fit in its vehicle's remaining energy.
+    pub energy: Option<&'a EnergyInput>,
+    /// Stop the search when this budget is spent (it also stops at
+    /// [`AllocConfig::max_evaluations`]); the result then depends on the machine's speed.
+    pub budget: Option<TimeBudget<'a>>,
+}
+
+/// What stops a search: an evaluation count and, optionally, a deadline on the caller's clock.
+pub(crate) struct Limits<'a> {
+    pub max_evals: u64,
+    pub deadline: Option<(&'a dyn Clock, f64)>,
+}
+
+impl<'a> Limits<'a> {
+    pub fn new(p: &Problem<'_>, max_evals: u64, budget: Option<TimeBudget<'a>>) -> Self {
+        Self {
+            max_evals: p.evals.get().saturating_add(max_evals),
+            deadline: budget.map(|b| (b.clock, b.clock.now_s() + b.limit_s.max(0.0))),
+        }
+    }
+    pub fn expired(&self) -> bool {
+        self.deadline.is_some_and(|(c, end)| c.now_s() >= end)
+    }
+}
+
+impl StopRule for Limits<'_> {
+    fn stop(&self, p: &Problem<'_>) -> bool {
+        p.evals.get() >= self.max_evals || self.expired()
     }
 }
 
 /// Allocate `tasks` to `vehicles`, minimising the makespan, then the total distance, under
 /// capabilities, requirements and endurance. Tasks that cannot be assigned are listed in
-/// [`Plan::unassigned`] with the reason.
+/// [`Plan::unassigned`] with the reason. Deterministic for a given [`AllocConfig::seed`].
 pub fn allocate(
     tasks: &[Task],
     vehicles: &[Vehicle],
     cost: &dyn TravelCost,
     cfg: &AllocConfig,
 ) -> Result<Plan, AllocError> {
+    allocate_with(tasks, vehicles, cost, cfg, &SolveOptions::default())
+}
+
+/// [`allocate`] with an energy model and/or a time budget.
+pub fn allocate_with(
+    tasks: &[Task],
+    vehicles: &[Vehicle],
+    cost: &dyn TravelCost,
+    cfg: &AllocConfig,
+    opts: &SolveOptions<'_>,
+) -> Result<Plan, AllocError> {
+    allocate_traced(tasks, vehicles, cost, cfg, opts).map(|x| x.0)
+}
+
+/// Figures of the large-instance search (for the benchmarks).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct SearchTrace {
+    /// Makespan after the construction, s.
+    pub construct_makespan_s: f64,
+    /// Ruin-and-recreate iterations, accepted ones, and new bests among them.
+    pub iterations: u64,
+    pub accepted: u64,
+    pub improvements: u64,
+}
+
+/// [`allocate_with`], also returning the large-instance search's figures (`None` for the
+/// classic search).
+pub fn allocate_traced(
+    tasks: &[Task],
+    vehicles: &[Vehicle],
+    cost: &dyn TravelCost,
+    cfg: &AllocConfig,
+    opts: &SolveOptions<'_>,
+) -> Result<(Plan, Option<SearchTrace>), AllocError> {
     validate(tasks, vehicles)?;
     cost.check(tasks)?;
     let all: Vec<usize> = (0..tasks.len()).collect();
-    let (p, pre) = Problem::new(tasks, vehicles, cost, cfg.return_to_start, &all)?;
+    let (p, pre) = Problem::new_with_energy(
+        tasks,
+        vehicles,
+        cost,
+        cfg.return_to_start,
+        &all,
+        opts.energy,
+    )?;
     let init = Sol::empty(&p);
-    let sol = search_with_tasks(&p, init, cfg, Some(tasks));
-    Ok(finish(&p, tasks, sol, pre, cfg))
+    let limits = Limits::new(&p, effort_cap(&p, cfg), opts.budget);
+    let out = search(&p, init, cfg, Some(tasks), &limits);
+    let trace = out.stats.map(|s| SearchTrace {
+        construct_makespan_s: s.construct_makespan,
+        iterations: s.iterations,
+        accepted: s.accepted,
+        improvements: s.improvements,
+    });
+    Ok((finish(&p, tasks, out.sol, pre, cfg, out.bound), trace))
+}
+
+/// The evaluation cap of a search.
+pub(crate) fn effort_cap(p: &Problem<'_>, cfg: &AllocConfig) -> u64 {
+    match cfg.effort {
+        Effort::Auto if p.n() > LARGE => cfg.max_evaluations.min(AUTO_LARGE_EVALS),
+        _ => cfg.max_evaluations,
+    }
 }
 
 pub(crate) fn finish(
@@ -90,6 +213,7 @@ pub(crate) fn finish(
     sol: Sol,
     mut unassigned: Vec<UnassignedTask>,
     cfg: &AllocConfig,
+    known_bound: Option<f64>,
 ) -> Plan {
     for &t in &sol.unassigned {
         unassigned.push(UnassignedTask {
@@ -100,8 +224,13 @@ pub(crate) fn finish(
     let evals = p.evals.get();
     let mut plan = p.to_plan(tasks, &sol.routes, unassigned, evals);
     if cfg.compute_bound {
-        let assigned: Vec<u32> = sol.routes.iter().flatten().map(|&(t, _)| t).collect();
-        let lb = bound::bound_for(p, &assigned).value_s;
+        let lb = match known_bound {
+            Some(lb) if sol.unassigned.is_empty() => lb,
+            _ => {
+                let assigned: Vec<u32> = sol.routes.iter().flatten().map(|&(t, _)| t).collect();
+                bound::bound_for(p, &assigned).value_s
+            }
+        };
         plan.lower_bound_s = Some(lb);
         plan.gap = (lb > 0.0).then(|| (plan.makespan_s - lb) / lb);
     }
@@ -160,9 +289,10 @@ fn better(a: (usize, f64, f64), b: (usize, f64, f64)) -> bool {
     a.2 < b.2 - EPS * (1.0 + b.2.abs())
 }
 
-struct Search<'p, 'a> {
+struct Search<'p, 'a, 'l> {
     p: &'p Problem<'a>,
     budget: u64,
+    limits: &'l Limits<'l>,
     /// Candidate vehicles for distance relocations of each task (all eligible ones for small
     /// instances; the owners of its nearest tasks for large ones), refreshed per pass.
     near: Option<Vec<Vec<u32>>>,
@@ -171,9 +301,9 @@ struct Search<'p, 'a> {
     bidders: Option<Vec<Vec<u32>>>,
 }
 
-impl Search<'_, '_> {
+impl Search<'_, '_, '_> {
     fn out_of_budget(&self) -> bool {
-        self.p.evals.get() >= self.budget
+        self.p.evals.get() >= self.budget || self.limits.expired()
     }
 
     /// Insert `t` where the makespan stays lowest, then where it adds the least distance.
@@ -436,8 +566,9 @@ impl Search<'_, '_> {
             let l = s.routes[v].len();
             let mut inner = vec![0.0; l + 1];
             let mut ok = vec![true; l + 1];
+            let mut extra = vec![0.0; l + 1];
             for k in (0..l).rev() {
-                let t = s.routes[v][k].0;
+                let (t, r) = s.routes[v][k];
                 let link = if k + 1 < l {
                     p.travel(w, ends(v, k).1, ends(v, k + 1).0)
                 } else {
@@ -445,8 +576,19 @@ impl Search<'_, '_> {
                 };
                 inner[k] = p.work(w, t) + link + inner[k + 1];
                 ok[k] = ok[k + 1] && p.can(w, t);
+                extra[k] = extra[k + 1] + if ok[k] { p.extra(w, t, r) } else { 0.0 };
             }
-            (inner, ok)
+            (inner, ok, extra)
+        };
+        // Σ extra of route v's first k visits, for v itself.
+        let head_extra = |v: usize| {
+            let mut out = Vec::with_capacity(s.routes[v].len() + 1);
+            out.push(0.0);
+            for &(t, r) in &s.routes[v] {
+                let last = out.last().copied().unwrap_or(0.0);
+                out.push(last + p.extra(v, t, r));
+            }
+            out
         };
         // Time for `w`, standing at `from` at time `t0`, to do route `v` from k and finish.
         let finish = |w: usize, t0: f64, from: usize, v: usize, k: usize, inner: &[f64]| {
@@ -467,6 +609,7 @@ impl Search<'_, '_> {
             t0 + p.travel(w, from, ends(v, k).0) + inner[k] + back
         };
         let (pre_c, nodes_c) = prefix(c);
+        let hx_c = head_extra(c);
         let mut best: Option<(f64, usize, usize, usize)> = None;
         for b in 0..p.m() {
             if b == c || self.out_of_budget() {
@@ -474,8 +617,9 @@ impl Search<'_, '_> {
             }
             let lb = s.routes[b].len();
             let (pre_b, nodes_b) = prefix(b);
-            let (c_for_b, c_ok_b) = tails(c, b);
-            let (b_for_c, b_ok_c) = tails(b, c);
+            let hx_b = head_extra(b);
+            let (c_for_b, c_ok_b, cx_b) = tails(c, b);
+            let (b_for_c, b_ok_c, bx_c) = tails(b, c);
             for i in s.pinned[c]..=lc {
                 if !c_ok_b[i] {
                     continue;
@@ -485,12 +629,16 @@ impl Search<'_, '_> {
                         continue;
                     }
                     let nc = finish(c, pre_c[i], nodes_c[i], b, j, &b_for_c);
-                    if nc >= goal || nc > p.endurance(c) {
+                    if nc >= goal || nc > p.endurance(c) || nc + hx_c[i] + bx_c[j] > p.ecap(c) {
                         continue;
                     }
                     let nb = finish(b, pre_b[j], nodes_b[j], c, i, &c_for_b);
                     let mx = nc.max(nb);
-                    if mx < goal && nb <= p.endurance(b) && best.is_none_or(|x| mx < x.0) {
+                    if mx < goal
+                        && nb <= p.endurance(b)
+                        && nb + hx_b[j] + cx_b[i] <= p.ecap(b)
+                        && best.is_none_or(|x| mx < x.0)
+                    {
                         best = Some((mx, b, i, j));
                     }
                 }
@@ -618,7 +766,10 @@ impl Search<'_, '_> {
                 let ta = s.time[a];
                 let na = ta + p.remove_delta(a, &s.routes[a], pos);
                 let sa = p.vehicles[a].speed_mps;
-                if na > p.endurance(a) {
+                let (_, r0) = s.routes[a][pos];
+                if na > p.endurance(a)
+                    || na + p.route_extra(a, &s.routes[a]) - p.extra(a, t, r0) > p.ecap(a)
+                {
                     // Only possible with a cost model that breaks the triangle inequality.
                     pos += 1;
                     continue;
@@ -748,7 +899,7 @@ impl Search<'_, '_> {
             s.refresh(p, v);
             // Removing passes can lengthen a route only under a cost model that breaks the
             // triangle inequality; keep every route within its endurance regardless.
-            while s.time[v] > p.endurance(v) && s.routes[v].len() > s.pinned[v] {
+            while !p.fits(v, &s.routes[v], s.time[v]) && s.routes[v].len() > s.pinned[v] {
                 if let Some((t, _)) = s.routes[v].pop() {
                     removed.push(t);
                 }
@@ -839,14 +990,66 @@ fn neighbour_lists(p: &Problem<'_>, tasks: &[Task], k: usize) -> Vec<Vec<u32>> {
     out
 }
 
+/// A search's result: the solution, the lower bound when the search computed it (for all the
+/// tasks), and the large-instance search's figures.
+pub(crate) struct SearchOut {
+    pub sol: Sol,
+    pub bound: Option<f64>,
+    pub stats: Option<LnsStats>,
+}
+
 /// Run the whole search from `init` (which may already hold pinned visits and a warm start:
 /// its `unassigned` tasks are inserted first). `tasks` (the caller's slice) enables the
-/// neighbour filter on large instances.
-pub(crate) fn search_with_tasks(
+/// neighbour lists on large instances.
+pub(crate) fn search(
     p: &Problem<'_>,
     init: Sol,
     cfg: &AllocConfig,
     tasks: Option<&[Task]>,
+    limits: &Limits<'_>,
+) -> SearchOut {
+    let large = match cfg.strategy {
+        Strategy::Auto => p.n() > LARGE,
+        Strategy::Classic => false,
+        Strategy::Lns => true,
+    };
+    match tasks {
+        Some(ts) if large => {
+            let all: Vec<u32> = (0..p.n() as u32).collect();
+            let lb = bound::bound_for(p, &all).value_s;
+            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+            let mut lns = Lns::new(p, ts);
+            let mut s = init;
+            for v in 0..p.m() {
+                s.refresh(p, v);
+            }
+            lns.construct(&mut s, lb * 1.05, &mut rng);
+            let mut stats = LnsStats {
+                construct_makespan: s.makespan(),
+                ..Default::default()
+            };
+            let sol = lns.improve(s, lb, &mut rng, limits, &mut stats);
+            SearchOut {
+                sol,
+                bound: Some(lb),
+                stats: Some(stats),
+            }
+        }
+        _ => SearchOut {
+            sol: classic_search(p, init, cfg, tasks, limits),
+            bound: None,
+            stats: None,
+        },
+    }
+}
+
+/// The construction, local search and (small instances) restarts with ruin-and-recreate.
+fn classic_search(
+    p: &Problem<'_>,
+    init: Sol,
+    cfg: &AllocConfig,
+    tasks: Option<&[Task]>,
+    limits: &Limits<'_>,
 ) -> Sol {
     let n = p.n();
     let (restarts, perturbations) = match cfg.effort {
@@ -872,15 +1075,11 @@ pub(crate) fn search_with_tasks(
         _ => None,
     };
     let bidders = (n > LARGE).then(|| nearest_bidders(p, 20));
-    // Large instances under `Auto` get a fixed evaluation budget (about 0.5 s of a core with the
-    // headland model): construction plus a few local-search rounds.
-    let cap = match cfg.effort {
-        Effort::Auto if n > LARGE => cfg.max_evaluations.min(AUTO_LARGE_EVALS),
-        _ => cfg.max_evaluations,
-    };
+    let _ = start_evals;
     let mut se = Search {
         p,
-        budget: start_evals.saturating_add(cap),
+        budget: limits.max_evals,
+        limits,
         near: None,
         bidders,
     };

@@ -1,0 +1,361 @@
+#!/usr/bin/env python3
+"""Solve a vigna allocation instance with Google OR-Tools' routing solver, for comparison.
+
+Reads the JSON written by `vigna_alloc::export` (`vigna bench alloc --export FILE`), rebuilds the
+travel-time matrix of the headland model exactly as `HeadlandCost::path_length` computes it
+(checked against the travel times the Rust side sampled into the file), and solves the
+minimum-makespan vehicle routing problem:
+
+- one node per (pass, allowed direction); the two directions of a pass form a mandatory
+  disjunction (exactly one is visited);
+- one depot node per vehicle (routes start and end at the vehicle's start when the instance says
+  `return_to_start`, else they end at a free dummy end);
+- capability: each node's vehicle variable restricted to the vehicles the allocator allows for
+  the pass (what `SetAllowedVehiclesForIndex` does);
+- transit = service time (pass length / vehicle speed) of the node left + travel time, per vehicle
+  class (kind, speed), in milliseconds;
+- a "time" dimension whose per-vehicle capacity is the vehicle's endurance, with a global span
+  cost (makespan minimisation) of `--span-coefficient` per millisecond on top of the arc costs
+  (the transit times, so the total time is the secondary objective);
+- an "energy" dimension when the instance has an energy model (work and transit joules,
+  capacity = remaining joules).
+
+Each time limit (`--limits 1 10`) is a separate solve from scratch (first solution
+PATH_CHEAPEST_ARC, then guided local search until the limit). Prints one JSON object on stdout:
+the routes of every run (task ids and directions), the makespan OR-Tools reports (from its own
+integer milliseconds) and the wall time of the solve. The Rust side re-evaluates the routes with
+its own cost model; this script's numbers are only reported beside.
+
+Usage: ortools_alloc.py INSTANCE.json [--limits 1 10] [--span-coefficient 100]
+Exit status 3 with {"status": "ortools_missing"} when the ortools package is not installed.
+"""
+
+import argparse
+import json
+import math
+import sys
+import time
+
+
+def fail(status, detail):
+    print(json.dumps({"status": status, "detail": detail}))
+    sys.exit(3)
+
+
+try:
+    import numpy as np
+except ImportError as e:  # pragma: no cover - reported, not faked
+    fail("numpy_missing", str(e))
+try:
+    import ortools
+    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+except ImportError as e:  # pragma: no cover
+    fail("ortools_missing", str(e))
+
+SCALE = 1000.0  # integer milliseconds
+
+
+def u_turn(r, d):
+    """Vectorised `u_turn_length(r, d)` of cost.rs."""
+    d = np.abs(d)
+    if r <= 0.0:
+        return d
+    pi_turn = math.pi * r + (d - 2.0 * r)
+    phi = np.arccos(np.clip((r + 0.5 * d) / (2.0 * r), -1.0, 1.0))
+    omega = r * (math.pi + 4.0 * phi)
+    return np.where(d >= 2.0 * r, pi_turn, omega)
+
+
+class Headland:
+    """The headland model of cost.rs (HeadlandCost::path_length), vectorised over targets."""
+
+    def __init__(self, cost):
+        rows = cost["inter_rows"]
+        self.ax = np.array([r["end_a"]["east"] for r in rows], dtype=float)
+        self.ay = np.array([r["end_a"]["north"] for r in rows], dtype=float)
+        self.bx = np.array([r["end_b"]["east"] for r in rows], dtype=float)
+        self.by = np.array([r["end_b"]["north"] for r in rows], dtype=float)
+        dx, dy = self.bx - self.ax, self.by - self.ay
+        ln = np.sqrt(dx * dx + dy * dy)
+        ok = ln > 0.0
+        self.ux = np.where(ok, dx / np.where(ok, ln, 1.0), 1.0)
+        self.uy = np.where(ok, dy / np.where(ok, ln, 1.0), 0.0)
+        self.len = np.where(ok, ln, 0.0)
+        self.r_ugv = float(cost["ugv_turn_radius_m"])
+        self.r_uav = float(cost["uav_turn_radius_m"])
+
+    def locate(self, x, y, row):
+        """Per stop: s along the row (clamped), distance off the centre line; row < 0 = open."""
+        r = np.where(row >= 0, row, 0)
+        px, py = x - self.ax[r], y - self.ay[r]
+        ux, uy, ln = self.ux[r], self.uy[r], self.len[r]
+        along = px * ux + py * uy
+        off = np.abs(px * uy - py * ux)
+        s = np.clip(along, 0.0, ln)
+        beyond = np.abs(along - s)
+        off = np.where(beyond > 0.0, np.sqrt(off * off + beyond * beyond), off)
+        return s, off
+
+    def lengths_from(self, kind, fx, fy, frow, tx, ty, trow, ts, toff):
+        """Path lengths from one stop to every target stop (targets pre-located)."""
+        radius = self.r_ugv if kind == "ugv" else self.r_uav
+        straight = np.sqrt((tx - fx) ** 2 + (ty - fy) ** 2)
+        tr = np.where(trow >= 0, trow, 0)
+        t_open = trow < 0
+        if frow < 0:
+            da = np.sqrt((self.ax[tr] - fx) ** 2 + (self.ay[tr] - fy) ** 2)
+            db = np.sqrt((self.bx[tr] - fx) ** 2 + (self.by[tr] - fy) ** 2)
+            into = toff + np.minimum(da + ts, db + (self.len[tr] - ts))
+            return np.where(t_open, straight, into)
+        ps, poff = self.locate(np.array([fx]), np.array([fy]), np.array([frow]))
+        ps, poff = float(ps[0]), float(poff[0])
+        ux, uy, li = self.ux[frow], self.uy[frow], self.len[frow]
+        ax, ay, bx, by = self.ax[frow], self.ay[frow], self.bx[frow], self.by[frow]
+        # to the open
+        oa = ps + np.sqrt((tx - ax) ** 2 + (ty - ay) ** 2)
+        ob = (li - ps) + np.sqrt((tx - bx) ** 2 + (ty - by) ** 2)
+        to_open = poff + np.minimum(oa, ob)
+        # same row
+        same = poff + np.abs(ps - ts) + toff
+
+        # other rows
+        def side(eix, eiy, ejx, ejy, out_sign):
+            wx, wy = ejx - eix, ejy - eiy
+            lateral = np.abs(wx * uy - wy * ux)
+            along = (wx * ux + wy * uy) * out_sign
+            return u_turn(radius, lateral) + np.abs(along)
+
+        via_a = ps + side(ax, ay, self.ax[tr], self.ay[tr], -1.0) + ts
+        via_b = (li - ps) + side(bx, by, self.bx[tr], self.by[tr], 1.0) + (self.len[tr] - ts)
+        other = poff + np.minimum(via_a, via_b) + toff
+        return np.where(t_open, to_open, np.where(trow == frow, same, other))
+
+
+def build(inst):
+    tasks, vehicles = inst["tasks"], inst["vehicles"]
+    allowed = inst["allowed_vehicles"]
+    h = Headland(inst["cost"])
+    # nodes: (task index, reverse) for every allowed direction of an assignable task, then depots
+    nodes = []
+    for k, t in enumerate(tasks):
+        if not allowed[k]:
+            continue
+        d = t.get("direction", "either")
+        if d in ("forward", "either"):
+            nodes.append((k, False))
+        if d in ("reverse", "either"):
+            nodes.append((k, True))
+    ntask_nodes = len(nodes)
+    nv = len(vehicles)
+    n = ntask_nodes + nv
+
+    def pt(p):
+        return p["east"], p["north"]
+
+    ex, ey, erow = np.zeros(n), np.zeros(n), np.full(n, -1, dtype=np.int64)  # entries
+    ox, oy, orow = np.zeros(n), np.zeros(n), np.full(n, -1, dtype=np.int64)  # exits
+    for i, (k, rev) in enumerate(nodes):
+        t = tasks[k]
+        a, b = pt(t["entry"]), pt(t["exit"])
+        if rev:
+            a, b = b, a
+        ex[i], ey[i] = a
+        ox[i], oy[i] = b
+        erow[i] = orow[i] = t["inter_row"]
+    for v, veh in enumerate(vehicles):
+        i = ntask_nodes + v
+        ex[i], ey[i] = pt(veh["start"])
+        ox[i], oy[i] = ex[i], ey[i]
+        r = veh.get("start_inter_row")
+        erow[i] = orow[i] = -1 if r is None else r
+    es, eoff = h.locate(ex, ey, erow)
+    es = np.where(erow >= 0, es, 0.0)
+    eoff = np.where(erow >= 0, eoff, 0.0)
+    return h, nodes, ntask_nodes, (ex, ey, erow, es, eoff), (ox, oy, orow)
+
+
+def travel_matrix(h, kind, speed, entries, exits):
+    """Seconds from the exit of node i to the entry of node j (0 on the diagonal)."""
+    ex, ey, erow, es, eoff = entries
+    ox, oy, orow = exits
+    n = len(ex)
+    m = np.empty((n, n))
+    for i in range(n):
+        m[i] = h.lengths_from(kind, ox[i], oy[i], int(orow[i]), ex, ey, erow, es, eoff) / speed
+    np.fill_diagonal(m, 0.0)
+    return m
+
+
+def check_samples(h, inst):
+    """Largest absolute difference (s) between our rebuild and the Rust-sampled travel times."""
+    worst = 0.0
+    for smp in inst.get("travel_samples", []):
+        veh = inst["vehicles"][smp["vehicle"]]
+        f, t = smp["from"], smp["to"]
+        frow = -1 if f.get("inter_row") is None else f["inter_row"]
+        trow = np.array([-1 if t.get("inter_row") is None else t["inter_row"]])
+        tx, ty = np.array([t["at"]["east"]]), np.array([t["at"]["north"]])
+        ts, toff = h.locate(tx, ty, trow)
+        ts = np.where(trow >= 0, ts, 0.0)
+        toff = np.where(trow >= 0, toff, 0.0)
+        length = h.lengths_from(
+            veh["kind"], f["at"]["east"], f["at"]["north"], frow, tx, ty, trow, ts, toff
+        )[0]
+        same = (
+            f["at"] == t["at"] and f.get("inter_row") == t.get("inter_row")
+        )  # the allocator's a == b case
+        ours = 0.0 if same else length / veh["speed_mps"]
+        worst = max(worst, abs(ours - smp["time_s"]))
+    return worst
+
+
+def solve(inst, limits, span_coefficient):
+    t0 = time.monotonic()
+    tasks, vehicles = inst["tasks"], inst["vehicles"]
+    allowed = inst["allowed_vehicles"]
+    h, nodes, ntn, entries, exits = build(inst)
+    err = check_samples(h, inst)
+    if not err <= 1e-6:
+        fail("matrix_mismatch", f"rebuilt travel times differ from the sampled ones by {err} s")
+    nv = len(vehicles)
+    n = ntn + nv
+    ret = bool(inst["return_to_start"])
+    energy = inst.get("energy")
+    # vehicle classes: (kind, speed) share travel times
+    classes, class_of = [], []
+    for veh in vehicles:
+        key = (veh["kind"], veh["speed_mps"])
+        if key not in classes:
+            classes.append(key)
+        class_of.append(classes.index(key))
+    time_mats, energy_mats = [], []
+    for ci, (kind, speed) in enumerate(classes):
+        tm = travel_matrix(h, kind, speed, entries, exits)
+        service = np.zeros(n)
+        for i, (k, _rev) in enumerate(nodes):
+            service[i] = tasks[k]["length_m"] / speed
+        if not ret:
+            tm[:, ntn:] = 0.0  # free end at the depot node: no trip home
+        transit = tm + service[:, None]
+        np.fill_diagonal(transit, 0.0)
+        time_mats.append(np.rint(transit * SCALE).astype(np.int64).tolist())
+        if energy is not None:
+            ec = energy["classes"][ci]
+            work_j = np.zeros(n)
+            for i, (k, rev) in enumerate(nodes):
+                work_j[i] = ec["work_j"][k][1 if rev else 0]
+            ej = tm * ec["transit_power_w"] + work_j[:, None]
+            np.fill_diagonal(ej, 0.0)
+            energy_mats.append(np.ceil(ej).astype(np.int64).tolist())
+    build_s = time.monotonic() - t0
+    runs = []
+    for limit in limits:
+        runs.append(
+            solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_coefficient)
+        )
+    return {
+        "status": "ok",
+        "ortools_version": ortools.__version__,
+        "nodes": n,
+        "matrix_max_abs_err_s": err,
+        "build_s": build_s,
+        "span_coefficient": span_coefficient,
+        "runs": runs,
+    }
+
+
+def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_coefficient):
+    tasks, vehicles = inst["tasks"], inst["vehicles"]
+    allowed = inst["allowed_vehicles"]
+    nv = len(vehicles)
+    n = ntn + nv
+    depots = [ntn + v for v in range(nv)]
+    manager = pywrapcp.RoutingIndexManager(n, nv, depots, depots)
+    routing = pywrapcp.RoutingModel(manager)
+    cbs = [routing.RegisterTransitMatrix(m) for m in time_mats]
+    per_vehicle = [cbs[class_of[v]] for v in range(nv)]
+    for v in range(nv):
+        routing.SetArcCostEvaluatorOfVehicle(per_vehicle[v], v)
+    cap = []
+    for veh in vehicles:
+        e = veh["endurance_s"]
+        cap.append(int(min(e * SCALE, 2**62)) if e is not None and math.isfinite(e) else 2**62)
+    if energy_mats:
+        # with an energy model the endurance is energy, not time (as in the allocator)
+        cap = [2**62] * nv
+    routing.AddDimensionWithVehicleTransitAndCapacity(per_vehicle, 0, cap, True, "time")
+    tdim = routing.GetDimensionOrDie("time")
+    tdim.SetGlobalSpanCostCoefficient(span_coefficient)
+    if energy_mats:
+        ecb = [routing.RegisterTransitMatrix(m) for m in energy_mats]
+        ecap = [int(x) for x in inst["energy"]["remaining_j"]]
+        routing.AddDimensionWithVehicleTransitAndCapacity(
+            [ecb[class_of[v]] for v in range(nv)], 0, ecap, True, "energy"
+        )
+    by_task = {}
+    for i, (k, _rev) in enumerate(nodes):
+        by_task.setdefault(k, []).append(i)
+    for k, ids in by_task.items():
+        idx = [manager.NodeToIndex(i) for i in ids]
+        if len(allowed[k]) < nv:
+            for ix in idx:
+                # the vehicles allowed (-1: the inactive direction of the disjunction); this
+                # ortools build's SetAllowedVehiclesForIndex binding rejects Python lists
+                routing.VehicleVar(ix).SetValues([-1] + [int(v) for v in allowed[k]])
+        if len(idx) > 1:
+            routing.AddDisjunction(idx)  # mandatory: exactly one direction
+    params = pywrapcp.DefaultRoutingSearchParameters()
+    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
+    params.local_search_metaheuristic = (
+        routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    )
+    params.time_limit.FromMilliseconds(int(limit * 1000))
+    t0 = time.monotonic()
+    sol = routing.SolveWithParameters(params)
+    wall = time.monotonic() - t0
+    out = {
+        "time_limit_s": limit,
+        "solve_wall_s": wall,
+        "solver_status": int(routing.status()),
+    }
+    if sol is None:
+        out["status"] = "no_solution"
+        return out
+    routes, makespan = [], 0
+    for v in range(nv):
+        idx = routing.Start(v)
+        legs = []
+        while not routing.IsEnd(idx):
+            node = manager.IndexToNode(idx)
+            if node < ntn:
+                k, rev = nodes[node]
+                legs.append(
+                    {"task_id": tasks[k]["id"], "direction": "reverse" if rev else "forward"}
+                )
+            idx = sol.Value(routing.NextVar(idx))
+        makespan = max(makespan, sol.Value(tdim.CumulVar(idx)))
+        routes.append({"vehicle_id": vehicles[v]["id"], "legs": legs})
+    out["status"] = "solution"
+    out["objective"] = sol.ObjectiveValue()
+    out["reported_makespan_s"] = makespan / SCALE
+    out["routes"] = routes
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("instance")
+    ap.add_argument("--limits", type=float, nargs="+", default=[1.0, 10.0])
+    ap.add_argument("--span-coefficient", type=int, default=100)
+    a = ap.parse_args()
+    with open(a.instance) as f:
+        inst = json.load(f)
+    if inst.get("format") != "vigna-alloc-instance/1":
+        fail("bad_format", f"unknown format {inst.get('format')!r}")
+    if inst.get("cost", {}).get("model", "headland") != "headland":
+        fail("bad_format", "only the headland cost model is supported")
+    print(json.dumps(solve(inst, a.limits, a.span_coefficient)))
+
+
+if __name__ == "__main__":
+    main()
