@@ -18,9 +18,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::cost::TravelCost;
+use crate::cost::{InterRowLine, TravelCost};
 use crate::error::AllocError;
-use crate::model::{Task, Vehicle, validate};
+use crate::model::{Point, Task, Vehicle, validate};
 use crate::problem::Problem;
 use crate::solve::AllocConfig;
 
@@ -35,6 +35,12 @@ pub struct LowerBound {
     pub class_load_s: f64,
     /// The vehicle class that gives bound 2.
     pub binding_vehicles: Vec<String>,
+    /// Bound 3, the corridor cover (0 when the cost model has no corridors).
+    #[serde(default)]
+    pub corridor_s: f64,
+    /// The vehicle class that gives bound 3.
+    #[serde(default)]
+    pub corridor_vehicles: Vec<String>,
 }
 
 /// Lower bound on the makespan for doing every task that some vehicle could do on its own.
@@ -61,6 +67,8 @@ pub(crate) fn bound_for(p: &Problem<'_>, tasks: &[u32]) -> LowerBound {
             longest_single_s: 0.0,
             class_load_s: 0.0,
             binding_vehicles: Vec::new(),
+            corridor_s: 0.0,
+            corridor_vehicles: Vec::new(),
         };
     }
     // Cheapest inbound travel from another task's exit, per class.
@@ -135,9 +143,26 @@ pub(crate) fn bound_for(p: &Problem<'_>, tasks: &[u32]) -> LowerBound {
         }
         unions.push(all);
     }
+    let corridor = p.cost.corridors().map(|rows| CorridorData::new(p, rows, tasks));
+    let mut corridor_best: (f64, Vec<u64>) = (0.0, Vec::new());
     let mut class_load: f64 = 0.0;
     let mut binding = Vec::new();
     for u in &unions {
+        if let Some(cd) = &corridor {
+            let inside_u = |t: u32| {
+                p.tasks[t as usize]
+                    .eligible
+                    .iter()
+                    .all(|&v| u[v as usize / 64] & (1 << (v % 64)) != 0)
+            };
+            let members: Vec<usize> = (0..m)
+                .filter(|&v| u[v / 64] & (1 << (v % 64)) != 0)
+                .collect();
+            let lb = cd.bound(p, &members, inside_u);
+            if lb > corridor_best.0 {
+                corridor_best = (lb, u.clone());
+            }
+        }
         let size: u32 = u.iter().map(|w| w.count_ones()).sum();
         if size == 0 {
             continue;
@@ -167,11 +192,137 @@ pub(crate) fn bound_for(p: &Problem<'_>, tasks: &[u32]) -> LowerBound {
         })
         .map(|v| p.vehicles[v].id.clone())
         .collect();
+    let ids_of = |set: &[u64]| -> Vec<String> {
+        (0..m)
+            .filter(|&v| set.get(v / 64).is_some_and(|w| w & (1 << (v % 64)) != 0))
+            .map(|v| p.vehicles[v].id.clone())
+            .collect()
+    };
     LowerBound {
-        value_s: longest.max(class_load),
+        value_s: longest.max(class_load).max(corridor_best.0),
         longest_single_s: longest,
         class_load_s: class_load,
         binding_vehicles,
+        corridor_s: corridor_best.0,
+        corridor_vehicles: ids_of(&corridor_best.1),
+    }
+}
+
+/// The corridor-cover bound. In a corridor model a vehicle works on the passes of inter-row `i`
+/// only from inside it, entering and leaving at its ends, so the part of row `i` it covers is a
+/// dip from end A (to depth `x`, `2x` metres), a dip from end B, or a traversal (the row's
+/// length). For a vehicle set `U`, the passes only `U` can do must be covered by `U`'s dips and
+/// traversals, so `U`'s metres inside row `i` are at least
+/// `c_i = min(len_i, min_split 2·x + 2·(len_i − y))` where every such pass lies in `[0, x]` or
+/// `[y, len_i]`. Each vehicle of `U` that works at all also travels `a_v` outside the rows (from
+/// its start to the nearest row end of those rows, and back when routes return), so with
+/// makespan `M`, `Σ_{v ∈ U} max(0, s_v M − a_v) ≥ Σ_i c_i`: the bound is the least such `M`.
+/// Rows in which some vehicle starts are left out (a vehicle there need not enter at an end).
+struct CorridorData {
+    /// Per task (position in `tasks`): row and its along-row interval.
+    items: Vec<(u32, usize, f64, f64)>,
+    lens: Vec<f64>,
+    ends: Vec<(Point, Point)>,
+}
+
+impl CorridorData {
+    fn new(p: &Problem<'_>, rows: &[InterRowLine], tasks: &[u32]) -> Self {
+        let excluded: Vec<u32> = p.vehicles.iter().filter_map(|v| v.start_inter_row).collect();
+        let mut items = Vec::with_capacity(tasks.len());
+        let lens: Vec<f64> = rows.iter().map(|l| l.end_a.dist(l.end_b)).collect();
+        for &t in tasks {
+            let Some(row) = p.stops[2 * t as usize].inter_row else {
+                continue;
+            };
+            let r = row as usize;
+            if r >= rows.len() || excluded.contains(&row) {
+                continue;
+            }
+            let l = &rows[r];
+            let len = lens[r];
+            let s_of = |q: Point| {
+                if len <= 0.0 {
+                    return 0.0;
+                }
+                let (ux, uy) = (
+                    (l.end_b.east - l.end_a.east) / len,
+                    (l.end_b.north - l.end_a.north) / len,
+                );
+                ((q.east - l.end_a.east) * ux + (q.north - l.end_a.north) * uy).clamp(0.0, len)
+            };
+            let a = s_of(p.stops[2 * t as usize].at);
+            let b = s_of(p.stops[2 * t as usize + 1].at);
+            items.push((t, r, a.min(b), a.max(b)));
+        }
+        let ends = rows.iter().map(|l| (l.end_a, l.end_b)).collect();
+        Self { items, lens, ends }
+    }
+
+    fn bound(&self, p: &Problem<'_>, members: &[usize], inside: impl Fn(u32) -> bool) -> f64 {
+        if members.is_empty() {
+            return 0.0;
+        }
+        let mut by_row: std::collections::BTreeMap<usize, Vec<(f64, f64)>> = Default::default();
+        for &(t, r, lo, hi) in &self.items {
+            if inside(t) {
+                by_row.entry(r).or_default().push((lo, hi));
+            }
+        }
+        if by_row.is_empty() {
+            return 0.0;
+        }
+        let mut need = 0.0;
+        for (&r, iv) in by_row.iter_mut() {
+            let len = self.lens[r];
+            // Sorted by hi: a west dip to depth x covers a prefix; the rest needs an east dip
+            // from the least lo among them.
+            iv.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let k = iv.len();
+            let mut suffix_lo = vec![len; k + 1];
+            for i in (0..k).rev() {
+                suffix_lo[i] = suffix_lo[i + 1].min(iv[i].0);
+            }
+            let mut c = len;
+            for split in 0..=k {
+                let west = if split == 0 { 0.0 } else { iv[split - 1].1 };
+                let east = if split == k { 0.0 } else { len - suffix_lo[split] };
+                c = c.min(2.0 * west + 2.0 * east);
+            }
+            need += c;
+        }
+        // Outside travel of each member: to the nearest end of these rows (and back).
+        let legs = if p.ret { 2.0 } else { 1.0 };
+        let mut pts: Vec<(f64, f64)> = members
+            .iter()
+            .map(|&v| {
+                let veh = &p.vehicles[v];
+                let a = if veh.start_inter_row.is_some() {
+                    0.0
+                } else {
+                    by_row
+                        .keys()
+                        .map(|&r| {
+                            let (ea, eb) = self.ends[r];
+                            veh.start.dist(ea).min(veh.start.dist(eb))
+                        })
+                        .fold(f64::INFINITY, f64::min)
+                };
+                (legs * a, veh.speed_mps)
+            })
+            .collect();
+        // Least M with Σ max(0, s M − a) ≥ need: sweep the break points a / s.
+        pts.sort_by(|x, y| (x.0 / x.1).total_cmp(&(y.0 / y.1)));
+        let (mut sum_s, mut sum_a) = (0.0, 0.0);
+        for i in 0..pts.len() {
+            sum_s += pts[i].1;
+            sum_a += pts[i].0;
+            let m = (need + sum_a) / sum_s;
+            let next = pts.get(i + 1).map_or(f64::INFINITY, |q| q.0 / q.1);
+            if m <= next {
+                return m;
+            }
+        }
+        (need + sum_a) / sum_s.max(f64::MIN_POSITIVE)
     }
 }
 

@@ -52,6 +52,20 @@ pub trait TravelCost {
     fn check(&self, _tasks: &[Task]) -> Result<(), AllocError> {
         Ok(())
     }
+
+    /// The inter-rows as corridors, when the model is one in which a vehicle enters and leaves
+    /// inter-row `i` (a stop with `inter_row = Some(i)`) only at its two ends and moves along it
+    /// at its speed (time = metres along the row / speed). The lower bound then adds the
+    /// corridor-cover bound; a model that does not behave so must return `None` (the default).
+    fn corridors(&self) -> Option<&[InterRowLine]> {
+        None
+    }
+
+    /// The model itself when it is exactly [`HeadlandCost`] (its `travel_time` unchanged): the
+    /// allocator then locates every stop once and evaluates travel without the trait call.
+    fn as_headland(&self) -> Option<&HeadlandCost> {
+        None
+    }
 }
 
 /// Straight-line travel at the vehicle's speed.
@@ -105,7 +119,8 @@ pub struct HeadlandCost {
     pub uav_turn_radius_m: f64,
 }
 
-struct Located {
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Located {
     row: usize,
     /// Distance along the row from `end_a`, clamped to the row.
     s: f64,
@@ -153,7 +168,7 @@ impl HeadlandCost {
         }
     }
 
-    fn locate(&self, stop: &Stop) -> Option<Located> {
+    pub(crate) fn locate(&self, stop: &Stop) -> Option<Located> {
         let row = stop.inter_row? as usize;
         let line = self.inter_rows.get(row)?;
         let (ux, uy, len) = unit(line);
@@ -182,8 +197,21 @@ impl HeadlandCost {
 
     /// Path length in metres between two stops for a vehicle kind.
     pub fn path_length(&self, kind: VehicleKind, from: &Stop, to: &Stop) -> f64 {
+        self.length_located(kind, from, self.locate(from), to, self.locate(to))
+    }
+
+    /// [`Self::path_length`] with both stops already located by [`Self::locate`].
+    #[inline]
+    pub(crate) fn length_located(
+        &self,
+        kind: VehicleKind,
+        from: &Stop,
+        fl: Option<Located>,
+        to: &Stop,
+        tl: Option<Located>,
+    ) -> f64 {
         let r = self.radius(kind);
-        match (self.locate(from), self.locate(to)) {
+        match (fl, tl) {
             (None, None) => from.at.dist(to.at),
             (Some(p), None) => {
                 let line = &self.inter_rows[p.row];
@@ -239,6 +267,14 @@ impl TravelCost for HeadlandCost {
 
     fn straight_line_speed(&self, vehicle: &Vehicle) -> Option<f64> {
         Some(vehicle.speed_mps)
+    }
+
+    fn corridors(&self) -> Option<&[InterRowLine]> {
+        Some(&self.inter_rows)
+    }
+
+    fn as_headland(&self) -> Option<&HeadlandCost> {
+        Some(self)
     }
 
     fn check(&self, tasks: &[Task]) -> Result<(), AllocError> {

@@ -5,7 +5,7 @@
 //! works on a target `τ` instead: it minimises the total excess `Σ_v max(0, T_v − τ)` of the route
 //! times over `τ` (then the total time), which every route above the target feels. Each time the
 //! excess reaches zero the solution's makespan is below `τ`: it is kept as the best and `τ` drops
-//! to 0.3 % below it.
+//! to 1 % below it (measured against 0.3 % and 3 %: 306 s against 312 s at 0.8 s).
 //!
 //! - construction: every task, farthest first (its best single round trip), inserted where it
 //!   adds the least excess, then the least time, among its candidate vehicles (the owners of its
@@ -33,6 +33,8 @@ use crate::solve::Sol;
 
 /// Weight of the excess over the target against the total time.
 const W: f64 = 1000.0;
+/// The target drops this far below each solution that meets it.
+const STEP: f64 = 0.01;
 /// Candidates ranked by travel among this many nearest by midpoint.
 const PRE_NEIGHBOURS: usize = 40;
 /// Nearest tasks kept per task.
@@ -61,6 +63,9 @@ pub(crate) struct Lns<'p, 'a> {
     pos: Vec<u32>,
     xsum: Vec<f64>,
     tau: f64,
+    /// Construction mode: an insertion that would end above the target is scored by the
+    /// route's resulting time (earliest finish first) rather than by the excess it adds.
+    building: bool,
 }
 
 /// Outcome figures of a run (for the module docs' measurements and the bench).
@@ -115,6 +120,7 @@ impl<'p, 'a> Lns<'p, 'a> {
             pos: vec![0; n],
             xsum: vec![0.0; p.m()],
             tau: 0.0,
+            building: false,
         }
     }
 
@@ -243,8 +249,12 @@ impl<'p, 'a> Lns<'p, 'a> {
                         continue;
                     }
                     // Small noise breaks ties between equivalent positions.
-                    let score =
-                        W * (self.excess(nt) - ex0) + d * (1.0 + 0.02 * rng.random::<f64>());
+                    let noise = 1.0 + 0.02 * rng.random::<f64>();
+                    let score = if self.building && nt > self.tau {
+                        W * W + nt * noise
+                    } else {
+                        W * (self.excess(nt) - ex0) + d * noise
+                    };
                     if best.is_none_or(|b| score < b.0) {
                         best = Some((score, v, pos, rev, nt));
                     }
@@ -289,11 +299,13 @@ impl<'p, 'a> Lns<'p, 'a> {
                 .then(a.cmp(&b))
         });
         let mut left = Vec::new();
+        self.building = true;
         for t in order {
             if !self.insert(s, t, rng) {
                 left.push(t);
             }
         }
+        self.building = false;
         for v in 0..self.p.m() {
             self.redirect(s, v);
             self.reindex(s, v);
@@ -353,7 +365,7 @@ impl<'p, 'a> Lns<'p, 'a> {
         };
         let mut best = s.clone();
         let mut best_key = key(&best);
-        self.tau = (best_key.1 * (1.0 - 0.003)).max(lb);
+        self.tau = (best_key.1 * (1.0 - STEP)).max(lb);
         let mut cur_obj = self.objective(&s);
         let mut backup: Vec<(usize, Vec<Visit>, f64)> = Vec::new();
         let mut removed: Vec<u32> = Vec::new();
@@ -443,7 +455,7 @@ impl<'p, 'a> Lns<'p, 'a> {
                 }
                 if s.time.iter().all(|&t| t <= self.tau) {
                     // Target met: aim 0.3 % lower.
-                    self.tau = (k.1 * (1.0 - 0.003)).max(lb * (1.0 - 1e-9));
+                    self.tau = (k.1 * (1.0 - STEP)).max(lb * (1.0 - 1e-9));
                     cur_obj = self.objective(&s);
                 }
             } else {

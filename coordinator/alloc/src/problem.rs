@@ -2,7 +2,7 @@
 //! table for small instances, direct calls to the model for large ones), route evaluation and
 //! insertion/removal deltas shared by the heuristic, the exact solver and the bound.
 
-use crate::cost::{CostClass, Stop, TravelCost};
+use crate::cost::{CostClass, HeadlandCost, Located, Stop, TravelCost};
 use crate::energy::EnergyInput;
 use crate::error::AllocError;
 use crate::export::{ExportedEnergy, ExportedEnergyClass};
@@ -59,6 +59,9 @@ pub(crate) struct Problem<'a> {
     /// Travel-time calls / lookups performed (for the evaluation budget).
     pub evals: std::cell::Cell<u64>,
     pub(crate) energy: Option<EnergyData>,
+    /// The headland model with every stop located once (when the model is one and no dense
+    /// table is built).
+    fast: Option<(&'a HeadlandCost, Vec<Option<Located>>)>,
 }
 
 impl<'a> Problem<'a> {
@@ -110,6 +113,7 @@ impl<'a> Problem<'a> {
             nnodes: 0,
             evals: std::cell::Cell::new(0),
             energy: None,
+            fast: None,
         };
         if let Some(e) = energy {
             e.check()?;
@@ -220,7 +224,12 @@ impl<'a> Problem<'a> {
     fn build_dense(&mut self, nclasses: usize) -> Result<(), AllocError> {
         let nn = self.nnodes;
         self.dense = None;
+        self.fast = None;
         if nclasses.saturating_mul(nn).saturating_mul(nn) > DENSE_LIMIT {
+            if let Some(h) = self.cost.as_headland() {
+                let loc = self.stops.iter().map(|s| h.locate(s)).collect();
+                self.fast = Some((h, loc));
+            }
             return Ok(());
         }
         let mut reps = vec![usize::MAX; nclasses];
@@ -383,9 +392,14 @@ impl<'a> Problem<'a> {
                 if a == b {
                     return 0.0;
                 }
-                let t = self
-                    .cost
-                    .travel_time(&self.vehicles[v], &self.stops[a], &self.stops[b]);
+                let veh = &self.vehicles[v];
+                let t = match &self.fast {
+                    Some((h, loc)) => {
+                        h.length_located(veh.kind, &self.stops[a], loc[a], &self.stops[b], loc[b])
+                            / veh.speed_mps
+                    }
+                    None => self.cost.travel_time(veh, &self.stops[a], &self.stops[b]),
+                };
                 if t.is_nan() {
                     f64::INFINITY
                 } else {

@@ -928,8 +928,11 @@ fn argmax(x: &[f64]) -> Option<usize> {
     best
 }
 
-/// Evaluation budget of `Effort::Auto` on large instances.
-const AUTO_LARGE_EVALS: u64 = 12_000_000;
+/// Evaluation budget of `Effort::Auto` on large instances: the classic start, then ruin and
+/// recreate (about 0.7 s of one free core in all on the 2000 x 100 bench).
+const AUTO_LARGE_EVALS: u64 = 24_000_000;
+/// Of which the classic construction and local search that start the large search.
+const CLASSIC_START_EVALS: u64 = 12_000_000;
 
 /// Longest block of consecutive passes moved between routes at once.
 const MAX_BLOCK: usize = 8;
@@ -1023,6 +1026,15 @@ pub(crate) fn search(
             for v in 0..p.m() {
                 s.refresh(p, v);
             }
+            // Start from the classic construction and local search (measured: 299 s after it
+            // on the 2000 x 100 bench, against 413 s from the LNS's own far-first
+            // construction), then ruin and recreate with what is left.
+            let lim = Limits {
+                max_evals: p.evals.get().saturating_add(CLASSIC_START_EVALS).min(limits.max_evals),
+                deadline: limits.deadline,
+            };
+            s = classic_search(p, s, cfg, tasks, &lim);
+            // Whatever the classic search could not place is inserted by the LNS construction.
             lns.construct(&mut s, lb * 1.05, &mut rng);
             let mut stats = LnsStats {
                 construct_makespan: s.makespan(),
