@@ -5,20 +5,35 @@
 //!   some passes UGV-only (spraying) and some UAV-only (steep); the heuristic is checked against
 //!   the exact optimum (target: within 5 % in ≤ 5 ms);
 //! - `large`: 2000 segment tasks on 250 inter-rows and 100 vehicles (60 UGVs, 40 quadrotors),
-//!   with the gap to the lower bound (target: ≤ 1 s).
+//!   with the gap to the lower bound, the search given a budget of 0.85 s of process CPU time
+//!   (the machine is shared: CPU time is what the search gets; the wall time is reported too),
+//!   the classic search's result beside it, and, when asked ([`BenchOptions::ortools`]),
+//!   OR-Tools' routing solver on the same instance at 1 s and 10 s;
+//! - `repair`: the large plan after 60 s of work with 10 vehicles lost, repaired through
+//!   [`crate::repair`] within 0.3 s of CPU.
+//!
+//! [`run_with`] also writes the large instance as JSON ([`BenchOptions::export`]).
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::bound::lower_bound;
+use crate::bound::{LowerBound, lower_bound};
 use crate::cost::HeadlandCost;
 use crate::error::AllocError;
 use crate::exact::solve_exact;
+use crate::export::export_instance;
 use crate::model::{PassDirection, Point, Requirement, Task, Vehicle, VehicleKind, WorkKind};
-use crate::solve::{AllocConfig, allocate};
+use crate::ortools::{OrToolsReport, run_ortools};
+use crate::plan::Plan;
+use crate::realloc::{Progress, RepairRequest, VehicleState, repair};
+use crate::solve::{
+    AllocConfig, Clock, SearchTrace, SolveOptions, Strategy, TimeBudget, allocate,
+    allocate_traced,
+};
 
 /// The paper's 4WS minimum turning radius, 1.5 / (2 tan 23°).
 pub const UGV_TURN_RADIUS_M: f64 = 1.77;
@@ -219,28 +234,87 @@ pub struct LargeBench {
     pub tasks: usize,
     pub vehicles: usize,
     pub runs: usize,
-    /// Solve time (construction + local search + bound), microseconds.
+    /// Solve time (problem set-up, bound, construction and search), wall clock, microseconds.
     pub p50_us: f64,
     pub p99_us: f64,
     /// Mean CPU time per run (process CPU over all runs), microseconds, when available.
     pub cpu_mean_us: Option<f64>,
+    /// The search's budget, s of process CPU time (the budget clock).
+    pub budget_cpu_s: f64,
     /// Of which the lower bound, microseconds (one run).
     pub bound_us: f64,
     pub makespan_s: f64,
     pub lower_bound_s: f64,
+    /// The bound's parts: longest single task, per-class load, corridor cover.
+    pub bound: LowerBound,
     /// `(makespan − bound) / bound`.
     pub gap: f64,
     pub unassigned: usize,
+    /// Every run's CPU time at most 1 s.
     pub within_1_s: bool,
+    pub gap_within_0_15: bool,
     pub total_distance_m: f64,
+    /// The large search's figures (construction makespan, iterations) of the last run.
+    pub trace: Option<SearchTrace>,
+    /// The classic search alone (construction and local search, `Strategy::Classic`, its
+    /// default evaluation cap), for comparison.
+    pub classic_makespan_s: f64,
+    pub classic_cpu_s: Option<f64>,
+    /// OR-Tools on the same instance (or why not).
+    pub ortools: OrToolsReport,
+    /// Where the instance was written, when asked.
+    pub exported_to: Option<String>,
 }
 
-/// Both benchmarks.
+/// A repair on the large instance: the plan after 60 s, 10 vehicles lost.
+#[derive(Debug, Clone, Serialize)]
+pub struct RepairBench {
+    pub lost_vehicles: usize,
+    pub remaining_tasks: usize,
+    pub wall_us: f64,
+    pub cpu_s: Option<f64>,
+    pub budget_cpu_s: f64,
+    pub makespan_s: f64,
+    pub lower_bound_s: Option<f64>,
+    pub gap: Option<f64>,
+    pub unassigned: usize,
+    pub reassigned: usize,
+    pub fallback_used: bool,
+}
+
+/// All benchmarks.
 #[derive(Debug, Clone, Serialize)]
 pub struct AllocBench {
     pub small: SmallBench,
     pub large: LargeBench,
+    pub repair: RepairBench,
 }
+
+/// What [`run_with`] does beyond the default benchmarks (the CLI's `--export FILE` and
+/// `--ortools`).
+#[derive(Debug, Clone, Default)]
+pub struct BenchOptions {
+    /// Write the large instance as JSON here.
+    pub export: Option<PathBuf>,
+    /// Also solve it with OR-Tools (python3 and the `ortools` package) at `ortools_limits_s`.
+    pub ortools: bool,
+    /// Time limits of the OR-Tools runs, s (default 1 and 10).
+    pub ortools_limits_s: Vec<f64>,
+}
+
+/// Process CPU time as a [`Clock`] (10 ms resolution), for budgets on a shared machine.
+pub struct CpuClock;
+
+impl Clock for CpuClock {
+    fn now_s(&self) -> f64 {
+        process_cpu_s().unwrap_or(0.0)
+    }
+}
+
+/// The search budget of the large benchmark, s of CPU.
+pub const LARGE_BUDGET_CPU_S: f64 = 0.85;
+/// The search budget of the repair benchmark, s of CPU.
+pub const REPAIR_BUDGET_CPU_S: f64 = 0.3;
 
 /// Run the 17-pass benchmark `runs` times (at least 1).
 pub fn bench_small(runs: usize) -> Result<SmallBench, AllocError> {
@@ -283,29 +357,91 @@ pub fn bench_small(runs: usize) -> Result<SmallBench, AllocError> {
     })
 }
 
-/// Run the 2000-task benchmark `runs` times (at least 1).
+/// Run the 2000-task benchmark `runs` times (at least 1), without OR-Tools.
 pub fn bench_large(runs: usize) -> Result<LargeBench, AllocError> {
+    bench_large_with(runs, &BenchOptions::default())
+}
+
+/// The 2000-task benchmark with the export and the OR-Tools comparison when asked.
+pub fn bench_large_with(runs: usize, opts: &BenchOptions) -> Result<LargeBench, AllocError> {
     let inst = large_instance(2000);
-    let cfg = AllocConfig::default();
+    let cfg = AllocConfig {
+        max_evaluations: u64::MAX,
+        ..AllocConfig::default()
+    };
+    let clock = CpuClock;
+    let budget = SolveOptions {
+        energy: None,
+        budget: Some(TimeBudget {
+            clock: &clock,
+            limit_s: LARGE_BUDGET_CPU_S,
+        }),
+    };
     let mut times = Vec::with_capacity(runs.max(1));
-    let mut plan = None;
-    let cpu0 = process_cpu_s();
+    let mut cpus = Vec::with_capacity(runs.max(1));
+    let mut last: Option<(Plan, Option<SearchTrace>)> = None;
     for _ in 0..runs.max(1) {
+        let c0 = process_cpu_s();
         let t0 = Instant::now();
-        let p = allocate(&inst.tasks, &inst.vehicles, &inst.cost, &cfg)?;
+        let r = allocate_traced(&inst.tasks, &inst.vehicles, &inst.cost, &cfg, &budget)?;
         times.push(t0.elapsed().as_secs_f64() * 1e6);
-        plan = Some(p);
+        if let Some(c) = c0.zip(process_cpu_s()).map(|(a, b)| b - a) {
+            cpus.push(c);
+        }
+        last = Some(r);
     }
-    let cpu_mean_us = cpu0
-        .zip(process_cpu_s())
-        .map(|(a, b)| (b - a) * 1e6 / times.len() as f64);
-    let plan = plan.ok_or_else(|| AllocError::InvalidInput("no run".into()))?;
+    let cpu_mean_us =
+        (!cpus.is_empty()).then(|| cpus.iter().sum::<f64>() * 1e6 / cpus.len() as f64);
+    let within_1_s = !cpus.is_empty() && cpus.iter().all(|&c| c <= 1.0);
+    let (plan, trace) = last.ok_or_else(|| AllocError::InvalidInput("no run".into()))?;
     times.sort_by(f64::total_cmp);
     let t0 = Instant::now();
     let lb = lower_bound(&inst.tasks, &inst.vehicles, &inst.cost, &cfg)?;
     let bound_us = t0.elapsed().as_secs_f64() * 1e6;
     let p99 = percentile(&times, 0.99);
     let lbv = plan.lower_bound_s.unwrap_or(lb.value_s);
+    // The classic search alone, at its own default cap.
+    let classic_cfg = AllocConfig {
+        strategy: Strategy::Classic,
+        ..AllocConfig::default()
+    };
+    let c0 = process_cpu_s();
+    let classic = allocate(&inst.tasks, &inst.vehicles, &inst.cost, &classic_cfg)?;
+    let classic_cpu_s = c0.zip(process_cpu_s()).map(|(a, b)| b - a);
+    // Export and OR-Tools.
+    let mut exported_to = None;
+    let mut ortools = OrToolsReport::not_requested();
+    if opts.export.is_some() || opts.ortools {
+        let ex = export_instance(
+            &inst.tasks,
+            &inst.vehicles,
+            &inst.cost,
+            cfg.return_to_start,
+            None,
+            3000,
+        )?;
+        let path = opts
+            .export
+            .clone()
+            .unwrap_or_else(|| std::env::temp_dir().join("vigna-alloc-large.json"));
+        std::fs::write(&path, ex.to_json()?)
+            .map_err(|e| AllocError::InvalidInput(format!("writing {}: {e}", path.display())))?;
+        if opts.export.is_some() {
+            exported_to = Some(path.display().to_string());
+        }
+        if opts.ortools {
+            let limits = if opts.ortools_limits_s.is_empty() {
+                vec![1.0, 10.0]
+            } else {
+                opts.ortools_limits_s.clone()
+            };
+            ortools = run_ortools(&ex, &path, &limits);
+        }
+        if opts.export.is_none() {
+            let _ = std::fs::remove_file(&path);
+        }
+    }
+    let gap = plan.gap.unwrap_or(f64::NAN);
     Ok(LargeBench {
         tasks: inst.tasks.len(),
         vehicles: inst.vehicles.len(),
@@ -313,20 +449,118 @@ pub fn bench_large(runs: usize) -> Result<LargeBench, AllocError> {
         p50_us: percentile(&times, 0.5),
         p99_us: p99,
         cpu_mean_us,
+        budget_cpu_s: LARGE_BUDGET_CPU_S,
         bound_us,
         makespan_s: plan.makespan_s,
         lower_bound_s: lbv,
-        gap: plan.gap.unwrap_or(f64::NAN),
+        bound: lb,
+        gap,
         unassigned: plan.unassigned.len(),
-        within_1_s: p99 <= 1e6,
+        within_1_s,
+        gap_within_0_15: gap <= 0.15,
         total_distance_m: plan.total_distance_m,
+        trace,
+        classic_makespan_s: classic.makespan_s,
+        classic_cpu_s,
+        ortools,
+        exported_to,
     })
 }
 
-/// Both benchmarks with the default run counts (500 small, 3 large).
+/// The repair benchmark: the large instance's plan, 60 s later, with every tenth vehicle lost.
+pub fn bench_repair() -> Result<RepairBench, AllocError> {
+    let inst = large_instance(2000);
+    let cfg = AllocConfig::default();
+    let plan = allocate(&inst.tasks, &inst.vehicles, &inst.cost, &cfg)?;
+    let now = 60.0;
+    let mut done = std::collections::BTreeSet::new();
+    let mut states = Vec::new();
+    for (r, v) in plan.routes.iter().zip(&inst.vehicles) {
+        let mut st = VehicleState {
+            vehicle_id: v.id.clone(),
+            online: !v.id.ends_with('0'),
+            position: v.start,
+            inter_row: None,
+            energy_j: None,
+            in_hand: None,
+        };
+        for l in &r.legs {
+            let t = inst
+                .tasks
+                .iter()
+                .find(|t| t.id == l.task_id)
+                .ok_or_else(|| AllocError::UnknownTask(l.task_id.clone()))?;
+            let (a, b) = t.ends(l.direction);
+            if l.end_s <= now {
+                done.insert(l.task_id.clone());
+                st.position = b;
+                st.inter_row = Some(t.inter_row);
+            } else if l.start_s <= now {
+                let f = ((now - l.start_s) / (l.end_s - l.start_s)).clamp(0.0, 1.0);
+                st.position = a.lerp(b, f);
+                st.inter_row = Some(t.inter_row);
+                st.in_hand = Some(Progress {
+                    task_id: l.task_id.clone(),
+                    vehicle_id: v.id.clone(),
+                    done_m: f * t.length_m,
+                    direction: Some(l.direction),
+                });
+            }
+        }
+        states.push(st);
+    }
+    // Endurance left after 60 s.
+    let vehicles: Vec<Vehicle> = inst
+        .vehicles
+        .iter()
+        .map(|v| Vehicle {
+            endurance_s: v.endurance_s - now,
+            ..v.clone()
+        })
+        .collect();
+    let clock = CpuClock;
+    let req = RepairRequest {
+        tasks: &inst.tasks,
+        vehicles: &vehicles,
+        states: &states,
+        previous: &plan,
+        done: &done,
+        energy: None,
+        budget: Some(TimeBudget {
+            clock: &clock,
+            limit_s: REPAIR_BUDGET_CPU_S,
+        }),
+    };
+    let c0 = process_cpu_s();
+    let t0 = Instant::now();
+    let r = repair(&req, &inst.cost, &cfg)?;
+    let wall_us = t0.elapsed().as_secs_f64() * 1e6;
+    let cpu_s = c0.zip(process_cpu_s()).map(|(a, b)| b - a);
+    Ok(RepairBench {
+        lost_vehicles: states.iter().filter(|s| !s.online).count(),
+        remaining_tasks: r.tasks.len(),
+        wall_us,
+        cpu_s,
+        budget_cpu_s: REPAIR_BUDGET_CPU_S,
+        makespan_s: r.makespan_s,
+        lower_bound_s: r.lower_bound_s,
+        gap: r.gap,
+        unassigned: r.plan.unassigned.len(),
+        reassigned: r.reassigned.len(),
+        fallback_used: r.fallback_used,
+    })
+}
+
+/// All benchmarks with the default run counts (500 small, 3 large), no export, no OR-Tools.
 pub fn run() -> Result<AllocBench, AllocError> {
+    run_with(&BenchOptions::default())
+}
+
+/// All benchmarks, with the export and the OR-Tools comparison when `opts` asks.
+pub fn run_with(opts: &BenchOptions) -> Result<AllocBench, AllocError> {
     Ok(AllocBench {
         small: bench_small(500)?,
-        large: bench_large(3)?,
+        large: bench_large_with(3, opts)?,
+        repair: bench_repair()?,
     })
 }

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::cost::{HeadlandCost, Stop, TravelCost};
 use crate::energy::EnergyInput;
 use crate::error::AllocError;
-use crate::model::{Task, Vehicle, validate};
+use crate::model::{Direction, Task, Vehicle, validate};
 use crate::problem::Problem;
 
 /// The format tag written into (and expected from) the file.
@@ -169,5 +169,99 @@ pub fn export_instance(
         allowed_vehicles: allowed,
         travel_samples,
         energy,
+    })
+}
+
+/// One route of another solver: vehicle id and `(task id, direction)` in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ForeignRoute {
+    pub vehicle_id: String,
+    pub legs: Vec<ForeignLeg>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ForeignLeg {
+    pub task_id: String,
+    pub direction: Direction,
+}
+
+/// Another solver's routes re-evaluated with this crate's cost model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// Latest finish, s (our cost model, including the trip home when routes return).
+    pub makespan_s: f64,
+    pub total_time_s: f64,
+    /// Every assignable task exactly once, on a capable vehicle, in an allowed direction,
+    /// within endurance and energy.
+    pub feasible: bool,
+    /// What is wrong, when not feasible.
+    pub problems: Vec<String>,
+    /// Assignable tasks in no route.
+    pub missing: usize,
+}
+
+/// Re-evaluate `routes` on the instance with our cost model (the check that another solver's
+/// makespan is the one our model gives its routes).
+pub fn evaluate_routes(
+    tasks: &[Task],
+    vehicles: &[Vehicle],
+    cost: &dyn TravelCost,
+    return_to_start: bool,
+    energy: Option<&EnergyInput>,
+    routes: &[ForeignRoute],
+) -> Result<Evaluation, AllocError> {
+    validate(tasks, vehicles)?;
+    cost.check(tasks)?;
+    let all: Vec<usize> = (0..tasks.len()).collect();
+    let (p, _) = Problem::new_with_energy(tasks, vehicles, cost, return_to_start, &all, energy)?;
+    let internal: std::collections::HashMap<&str, u32> = p
+        .tasks
+        .iter()
+        .enumerate()
+        .map(|(k, d)| (tasks[d.orig].id.as_str(), k as u32))
+        .collect();
+    let mut problems = Vec::new();
+    let mut seen = vec![false; p.n()];
+    let (mut makespan, mut total) = (0.0f64, 0.0);
+    for r in routes {
+        let Some(v) = vehicles.iter().position(|v| v.id == r.vehicle_id) else {
+            problems.push(format!("unknown vehicle {}", r.vehicle_id));
+            continue;
+        };
+        let mut route = Vec::with_capacity(r.legs.len());
+        for l in &r.legs {
+            let Some(&k) = internal.get(l.task_id.as_str()) else {
+                problems.push(format!("unknown or unassignable task {}", l.task_id));
+                continue;
+            };
+            if std::mem::replace(&mut seen[k as usize], true) {
+                problems.push(format!("task {} visited twice", l.task_id));
+            }
+            if !p.can(v, k) {
+                problems.push(format!("{} may not do {}", r.vehicle_id, l.task_id));
+            }
+            let rev = l.direction == Direction::Reverse;
+            if !p.dirs(k).any(|x| x == rev) {
+                problems.push(format!("{} driven in a forbidden direction", l.task_id));
+            }
+            route.push((k, rev));
+        }
+        let time = p.route_time(v, &route);
+        if !p.fits(v, &route, time) {
+            problems.push(format!("{} beyond its endurance or energy", r.vehicle_id));
+        }
+        makespan = makespan.max(time);
+        total += time;
+    }
+    let missing = seen.iter().filter(|s| !**s).count();
+    if missing > 0 {
+        problems.push(format!("{missing} tasks in no route"));
+    }
+    Ok(Evaluation {
+        makespan_s: makespan,
+        total_time_s: total,
+        feasible: problems.is_empty(),
+        problems,
+        missing,
     })
 }

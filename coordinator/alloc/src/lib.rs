@@ -38,6 +38,7 @@ pub mod error;
 pub mod exact;
 pub mod export;
 mod lns;
+pub mod ortools;
 pub mod model;
 pub mod plan;
 mod problem;
@@ -51,13 +52,15 @@ pub use cost::{
 pub use energy::{EnergyInput, FixedWingEnergy, FleetEnergy, QuadrotorEnergy, UgvEnergy};
 pub use error::AllocError;
 pub use exact::solve_exact;
-pub use export::{ExportedInstance, export_instance};
+pub use export::{Evaluation, ExportedInstance, ForeignRoute, evaluate_routes, export_instance};
 pub use model::{
     Direction, PassDirection, Point, Requirement, Task, Vehicle, VehicleKind, WorkKind, eligible,
     requirement_from_slopes,
 };
 pub use plan::{Leg, Plan, Route, UnassignedReason, UnassignedTask};
-pub use realloc::{Progress, ReallocRequest, Reallocation, reallocate};
+pub use realloc::{
+    Progress, ReallocRequest, Reallocation, Repair, RepairRequest, VehicleState, reallocate, repair,
+};
 pub use solve::{
     AllocConfig, Clock, Effort, SearchTrace, SolveOptions, Strategy, TimeBudget, allocate,
     allocate_traced, allocate_with,

@@ -13,7 +13,9 @@ use crate::error::AllocError;
 use crate::model::{Direction, PassDirection, Task, Vehicle, validate};
 use crate::plan::Plan;
 use crate::problem::{Problem, Visit};
-use crate::solve::{AllocConfig, Limits, Sol, effort_cap, finish, search};
+use crate::energy::EnergyInput;
+use crate::model::Point;
+use crate::solve::{AllocConfig, Limits, Sol, SolveOptions, TimeBudget, effort_cap, finish, search};
 
 /// Last reported progress on a task in hand.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,6 +86,162 @@ pub fn reallocate(
     cost: &dyn TravelCost,
     cfg: &AllocConfig,
 ) -> Result<Reallocation, AllocError> {
+    reallocate_inner(req, cost, cfg, &SolveOptions::default()).map(|x| x.0)
+}
+
+/// One vehicle as the coordinator knows it at a repair (after a loss, a failure or a rejoin).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleState {
+    pub vehicle_id: String,
+    /// Offline vehicles are left out of the new plan (their passes not started are re-planned;
+    /// their pass in hand too, from what was done).
+    pub online: bool,
+    /// Current position, and the inter-row it is in (`None` = in the open).
+    pub position: Point,
+    #[serde(default)]
+    pub inter_row: Option<u32>,
+    /// Remaining energy, J; `None` = the vehicle's `endurance_s` read as energy (see
+    /// [`EnergyInput::remaining_j`]). Used only when the request has an energy model.
+    #[serde(default)]
+    pub energy_j: Option<f64>,
+    /// The pass it is working on: kept first in its route, in its direction, from the metres
+    /// done (so running work is not reshuffled).
+    #[serde(default)]
+    pub in_hand: Option<Progress>,
+}
+
+/// Everything a repair needs.
+#[derive(Clone, Copy)]
+pub struct RepairRequest<'a> {
+    /// The mission's tasks, as originally allocated.
+    pub tasks: &'a [Task],
+    /// The fleet (kind, capabilities, speed, endurance); positions and energy come from
+    /// `states`.
+    pub vehicles: &'a [Vehicle],
+    /// One per vehicle of `vehicles` that the coordinator knows about (a vehicle without a
+    /// state keeps its `start` and counts as online).
+    pub states: &'a [VehicleState],
+    pub previous: &'a Plan,
+    /// Ids of completed tasks.
+    pub done: &'a BTreeSet<String>,
+    /// The energy model (its `task_grade` in the order of `tasks`, its `remaining_j` ignored:
+    /// the states give it).
+    pub energy: Option<&'a EnergyInput>,
+    /// The search's time budget; when it runs out with passes unplaced, they are placed by the
+    /// greedy repair instead ([`Repair::fallback_used`]).
+    pub budget: Option<TimeBudget<'a>>,
+}
+
+/// The outcome of a repair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Repair {
+    /// Routes of the online vehicles, times from now; passes nobody can do are in
+    /// `plan.unassigned` with the reason (no capable vehicle online, beyond every endurance or
+    /// energy, or no room in the fleet).
+    pub plan: Plan,
+    /// The remaining tasks the plan refers to (partly done ones cut to what is left).
+    pub tasks: Vec<Task>,
+    /// Tasks whose vehicle changed.
+    pub reassigned: Vec<String>,
+    /// The plan's makespan, lower bound and gap (also in `plan`), for the report.
+    pub makespan_s: f64,
+    pub lower_bound_s: Option<f64>,
+    pub gap: Option<f64>,
+    /// The time budget ran out before the search placed every pass, and the greedy repair did.
+    pub fallback_used: bool,
+}
+
+/// Re-plan the passes not yet started after a loss, a failure or a rejoin: each online
+/// vehicle's pass in hand stays first in its route (position and remaining energy pinned), the
+/// rest is searched again within the budget. Deterministic for a seed when no budget is given.
+pub fn repair(
+    req: &RepairRequest<'_>,
+    cost: &dyn TravelCost,
+    cfg: &AllocConfig,
+) -> Result<Repair, AllocError> {
+    validate(req.tasks, req.vehicles)?;
+    let mut vehicles = req.vehicles.to_vec();
+    let mut offline = BTreeSet::new();
+    let mut in_progress = Vec::new();
+    let mut remaining_j: Vec<f64> = Vec::new();
+    let mut known = BTreeSet::new();
+    for st in req.states {
+        let Some(v) = vehicles.iter_mut().find(|v| v.id == st.vehicle_id) else {
+            return Err(AllocError::UnknownVehicle(st.vehicle_id.clone()));
+        };
+        if !known.insert(st.vehicle_id.as_str()) {
+            return Err(AllocError::InvalidInput(format!(
+                "two states for vehicle {}",
+                st.vehicle_id
+            )));
+        }
+        if !st.position.is_finite() {
+            return Err(AllocError::InvalidVehicle {
+                id: st.vehicle_id.clone(),
+                reason: "position must be finite".into(),
+            });
+        }
+        v.start = st.position;
+        v.start_inter_row = st.inter_row;
+        if !st.online {
+            offline.insert(st.vehicle_id.clone());
+        }
+        if let Some(pr) = &st.in_hand {
+            if pr.vehicle_id != st.vehicle_id {
+                return Err(AllocError::InvalidInput(format!(
+                    "vehicle {} reports a pass in hand of {}",
+                    st.vehicle_id, pr.vehicle_id
+                )));
+            }
+            in_progress.push(pr.clone());
+        }
+    }
+    let energy = req.energy.map(|e| {
+        for (i, v) in vehicles.iter().enumerate() {
+            let st = req.states.iter().find(|s| s.vehicle_id == v.id);
+            remaining_j.push(
+                st.and_then(|s| s.energy_j)
+                    .unwrap_or_else(|| e.remaining_of(i, v)),
+            );
+        }
+        EnergyInput {
+            model: e.model,
+            task_grade: e.task_grade.clone(),
+            remaining_j,
+        }
+    });
+    let rq = ReallocRequest {
+        tasks: req.tasks,
+        vehicles: &vehicles,
+        previous: req.previous,
+        done: req.done,
+        in_progress: &in_progress,
+        offline: &offline,
+    };
+    let opts = SolveOptions {
+        energy: energy.as_ref(),
+        budget: req.budget,
+    };
+    let (r, fallback_used) = reallocate_inner(&rq, cost, cfg, &opts)?;
+    Ok(Repair {
+        makespan_s: r.plan.makespan_s,
+        lower_bound_s: r.plan.lower_bound_s,
+        gap: r.plan.gap,
+        plan: r.plan,
+        tasks: r.tasks,
+        reassigned: r.reassigned,
+        fallback_used,
+    })
+}
+
+/// [`reallocate`] with options (energy aligned with `req.tasks` and `req.vehicles`); also says
+/// whether the greedy fallback placed passes.
+fn reallocate_inner(
+    req: &ReallocRequest<'_>,
+    cost: &dyn TravelCost,
+    cfg: &AllocConfig,
+    opts: &SolveOptions<'_>,
+) -> Result<(Reallocation, bool), AllocError> {
     validate(req.tasks, req.vehicles)?;
     let task_ix: BTreeMap<&str, usize> = req
         .tasks
@@ -142,9 +300,17 @@ pub fn reallocate(
         })
     };
 
-    // The remaining work.
+    // The remaining work (and the grade of each remaining task, for the energy model).
     let mut remaining: Vec<Task> = Vec::new();
-    for t in req.tasks {
+    let mut grades: Vec<f64> = Vec::new();
+    for (k, t) in req.tasks.iter().enumerate() {
+        let g = opts
+            .energy
+            .and_then(|e| e.task_grade.get(k).copied())
+            .unwrap_or(0.0);
+        if !req.done.contains(&t.id) {
+            grades.push(g);
+        }
         if req.done.contains(&t.id) {
             continue;
         }
@@ -180,8 +346,26 @@ pub fn reallocate(
         .filter(|v| !req.offline.contains(&v.id))
         .cloned()
         .collect();
+    let energy = opts.energy.map(|e| EnergyInput {
+        model: e.model,
+        task_grade: grades,
+        remaining_j: req
+            .vehicles
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| !req.offline.contains(&v.id))
+            .map(|(i, v)| e.remaining_of(i, v))
+            .collect(),
+    });
     let all: Vec<usize> = (0..remaining.len()).collect();
-    let (p, pre) = Problem::new(&remaining, &online, cost, cfg.return_to_start, &all)?;
+    let (p, pre) = Problem::new_with_energy(
+        &remaining,
+        &online,
+        cost,
+        cfg.return_to_start,
+        &all,
+        energy.as_ref(),
+    )?;
     let internal: BTreeMap<&str, u32> = p
         .tasks
         .iter()
@@ -242,7 +426,7 @@ pub fn reallocate(
     init.unassigned = (0..p.n() as u32)
         .filter(|&k| !claimed[k as usize])
         .collect();
-    let limits = Limits::new(&p, effort_cap(&p, cfg), None);
+    let limits = Limits::new(&p, effort_cap(&p, cfg), opts.budget);
     let out = search(&p, init, cfg, Some(&remaining), &limits);
     let plan = finish(&p, &remaining, out.sol, pre, cfg, out.bound);
     let mut reassigned = Vec::new();
@@ -254,9 +438,12 @@ pub fn reallocate(
         }
     }
     reassigned.sort();
-    Ok(Reallocation {
-        plan,
-        tasks: remaining,
-        reassigned,
-    })
+    Ok((
+        Reallocation {
+            plan,
+            tasks: remaining,
+            reassigned,
+        },
+        out.fallback_used,
+    ))
 }

@@ -349,7 +349,8 @@ impl Search<'_, '_, '_> {
     fn construct(&self, s: &mut Sol, order: &[u32]) {
         let mut left = Vec::new();
         for &t in order {
-            if !self.insert_greedy(s, t) {
+            // Past the time budget the rest is left to the greedy completion.
+            if self.limits.expired() || !self.insert_greedy(s, t) {
                 left.push(t);
             }
         }
@@ -999,6 +1000,38 @@ pub(crate) struct SearchOut {
     pub sol: Sol,
     pub bound: Option<f64>,
     pub stats: Option<LnsStats>,
+    /// The time budget ran out with tasks unplaced, and the greedy completion placed them.
+    pub fallback_used: bool,
+}
+
+/// The greedy repair: each unplaced task appended to the capable vehicle that would finish it
+/// earliest within its endurance and energy (no search, `O(tasks × vehicles)`). Returns whether
+/// it placed any.
+pub(crate) fn greedy_complete(p: &Problem<'_>, s: &mut Sol) -> bool {
+    let mut left = Vec::new();
+    let mut any = false;
+    for t in std::mem::take(&mut s.unassigned) {
+        let mut best: Option<(f64, usize, bool)> = None;
+        for &v in &p.tasks[t as usize].eligible {
+            let v = v as usize;
+            let end = s.routes[v].len().max(s.pinned[v]);
+            if let Some((_, r, nt)) = p.best_insert(v, &s.routes[v], s.time[v], end, t)
+                && best.is_none_or(|b| nt < b.0)
+            {
+                best = Some((nt, v, r));
+            }
+        }
+        match best {
+            Some((_, v, r)) => {
+                s.routes[v].push((t, r));
+                s.refresh(p, v);
+                any = true;
+            }
+            None => left.push(t),
+        }
+    }
+    s.unassigned = left;
+    any
 }
 
 /// Run the whole search from `init` (which may already hold pinned visits and a warm start:
@@ -1034,24 +1067,33 @@ pub(crate) fn search(
                 deadline: limits.deadline,
             };
             s = classic_search(p, s, cfg, tasks, &lim);
-            // Whatever the classic search could not place is inserted by the LNS construction.
+            // Whatever the classic search could not place is inserted by the LNS construction
+            // (cheap insertion, no search: the greedy repair when the budget cut the start).
+            let cut = limits.expired() && !s.unassigned.is_empty();
             lns.construct(&mut s, lb * 1.05, &mut rng);
             let mut stats = LnsStats {
                 construct_makespan: s.makespan(),
                 ..Default::default()
             };
-            let sol = lns.improve(s, lb, &mut rng, limits, &mut stats);
+            let mut sol = lns.improve(s, lb, &mut rng, limits, &mut stats);
+            let fallback_used = cut || (limits.expired() && greedy_complete(p, &mut sol));
             SearchOut {
                 sol,
                 bound: Some(lb),
                 stats: Some(stats),
+                fallback_used,
             }
         }
-        _ => SearchOut {
-            sol: classic_search(p, init, cfg, tasks, limits),
-            bound: None,
-            stats: None,
-        },
+        _ => {
+            let mut sol = classic_search(p, init, cfg, tasks, limits);
+            let fallback_used = limits.expired() && greedy_complete(p, &mut sol);
+            SearchOut {
+                sol,
+                bound: None,
+                stats: None,
+                fallback_used,
+            }
+        }
     }
 }
 

@@ -21,7 +21,7 @@ minimum-makespan vehicle routing problem:
   capacity = remaining joules).
 
 Each time limit (`--limits 1 10`) is a separate solve from scratch (first solution
-PATH_CHEAPEST_ARC, then guided local search until the limit). Prints one JSON object on stdout:
+`--first-solution`, PATH_CHEAPEST_ARC by default, then guided local search until the limit). Prints one JSON object on stdout:
 the routes of every run (task ids and directions), the makespan OR-Tools reports (from its own
 integer milliseconds) and the wall time of the solve. The Rust side re-evaluates the routes with
 its own cost model; this script's numbers are only reported beside.
@@ -53,6 +53,7 @@ except ImportError as e:  # pragma: no cover
     fail("ortools_missing", str(e))
 
 SCALE = 1000.0  # integer milliseconds
+FIRST_SOLUTION = "PATH_CHEAPEST_ARC"  # --first-solution
 
 
 def u_turn(r, d):
@@ -305,7 +306,9 @@ def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_c
         if len(idx) > 1:
             routing.AddDisjunction(idx)  # mandatory: exactly one direction
     params = pywrapcp.DefaultRoutingSearchParameters()
-    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
+    params.first_solution_strategy = getattr(
+        routing_enums_pb2.FirstSolutionStrategy, FIRST_SOLUTION
+    )
     params.local_search_metaheuristic = (
         routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     )
@@ -347,7 +350,9 @@ def main():
     ap.add_argument("instance")
     ap.add_argument("--limits", type=float, nargs="+", default=[1.0, 10.0])
     ap.add_argument("--span-coefficient", type=int, default=100)
+    ap.add_argument("--first-solution", default=FIRST_SOLUTION)
     a = ap.parse_args()
+    globals()["FIRST_SOLUTION"] = a.first_solution
     with open(a.instance) as f:
         inst = json.load(f)
     if inst.get("format") != "vigna-alloc-instance/1":
