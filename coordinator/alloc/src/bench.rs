@@ -31,8 +31,7 @@ use crate::ortools::{OrToolsReport, run_ortools};
 use crate::plan::Plan;
 use crate::realloc::{Progress, RepairRequest, VehicleState, repair};
 use crate::solve::{
-    AllocConfig, Clock, SearchTrace, SolveOptions, Strategy, TimeBudget, allocate,
-    allocate_traced,
+    AllocConfig, Clock, SearchTrace, SolveOptions, Strategy, TimeBudget, allocate, allocate_traced,
 };
 
 /// The paper's 4WS minimum turning radius, 1.5 / (2 tan 23°).

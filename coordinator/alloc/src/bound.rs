@@ -143,7 +143,10 @@ pub(crate) fn bound_for(p: &Problem<'_>, tasks: &[u32]) -> LowerBound {
         }
         unions.push(all);
     }
-    let corridor = p.cost.corridors().map(|rows| CorridorData::new(p, rows, tasks));
+    let corridor = p
+        .cost
+        .corridors()
+        .map(|rows| CorridorData::new(p, rows, tasks));
     let mut corridor_best: (f64, Vec<u64>) = (0.0, Vec::new());
     let mut class_load: f64 = 0.0;
     let mut binding = Vec::new();
@@ -227,7 +230,11 @@ struct CorridorData {
 
 impl CorridorData {
     fn new(p: &Problem<'_>, rows: &[InterRowLine], tasks: &[u32]) -> Self {
-        let excluded: Vec<u32> = p.vehicles.iter().filter_map(|v| v.start_inter_row).collect();
+        let excluded: Vec<u32> = p
+            .vehicles
+            .iter()
+            .filter_map(|v| v.start_inter_row)
+            .collect();
         let mut items = Vec::with_capacity(tasks.len());
         let lens: Vec<f64> = rows.iter().map(|l| l.end_a.dist(l.end_b)).collect();
         for &t in tasks {
@@ -285,7 +292,11 @@ impl CorridorData {
             let mut c = len;
             for split in 0..=k {
                 let west = if split == 0 { 0.0 } else { iv[split - 1].1 };
-                let east = if split == k { 0.0 } else { len - suffix_lo[split] };
+                let east = if split == k {
+                    0.0
+                } else {
+                    len - suffix_lo[split]
+                };
                 c = c.min(2.0 * west + 2.0 * east);
             }
             need += c;

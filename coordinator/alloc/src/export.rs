@@ -48,7 +48,8 @@ pub struct ExportedEnergy {
     /// Energy class of each vehicle.
     pub class_of_vehicle: Vec<usize>,
     pub classes: Vec<ExportedEnergyClass>,
-    /// Remaining energy of each vehicle, J (its capacity in the routing model).
+    /// Remaining energy of each vehicle, J (its capacity in the routing model; an unlimited
+    /// one is written as f64::MAX).
     pub remaining_j: Vec<f64>,
 }
 
@@ -156,12 +157,25 @@ pub fn export_instance(
             });
         }
     }
-    let energy = p.energy_export(tasks.len());
+    let mut energy = p.energy_export(tasks.len());
+    if let Some(e) = &mut energy {
+        for r in &mut e.remaining_j {
+            *r = r.min(f64::MAX);
+        }
+    }
+    // JSON has no infinity: an unlimited endurance is written as f64::MAX.
+    let vehicles: Vec<Vehicle> = vehicles
+        .iter()
+        .map(|v| Vehicle {
+            endurance_s: v.endurance_s.min(f64::MAX),
+            ..v.clone()
+        })
+        .collect();
     Ok(ExportedInstance {
         format: FORMAT.to_string(),
         return_to_start,
         tasks: tasks.to_vec(),
-        vehicles: vehicles.to_vec(),
+        vehicles,
         cost: ExportedCost {
             model: "headland".into(),
             headland: cost.clone(),

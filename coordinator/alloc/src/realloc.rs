@@ -9,13 +9,15 @@ use std::collections::{BTreeMap, BTreeSet};
 use serde::{Deserialize, Serialize};
 
 use crate::cost::TravelCost;
+use crate::energy::EnergyInput;
 use crate::error::AllocError;
+use crate::model::Point;
 use crate::model::{Direction, PassDirection, Task, Vehicle, validate};
 use crate::plan::Plan;
 use crate::problem::{Problem, Visit};
-use crate::energy::EnergyInput;
-use crate::model::Point;
-use crate::solve::{AllocConfig, Limits, Sol, SolveOptions, TimeBudget, effort_cap, finish, search};
+use crate::solve::{
+    AllocConfig, Limits, Sol, SolveOptions, TimeBudget, effort_cap, finish, search,
+};
 
 /// Last reported progress on a task in hand.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

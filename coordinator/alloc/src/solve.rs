@@ -840,6 +840,9 @@ impl Search<'_, '_, '_> {
     }
 
     fn local_search(&mut self, s: &mut Sol, neighbours: &Option<Vec<Vec<u32>>>) {
+        if self.out_of_budget() {
+            return;
+        }
         for v in 0..self.p.m() {
             self.intra(s, v);
         }
@@ -856,7 +859,7 @@ impl Search<'_, '_, '_> {
             }
             // Fit left-over tasks if room appeared.
             let mut c = false;
-            if !s.unassigned.is_empty() {
+            if !s.unassigned.is_empty() && !self.out_of_budget() {
                 let left = std::mem::take(&mut s.unassigned);
                 for t in left {
                     if self.insert_greedy(s, t) {
@@ -1063,7 +1066,11 @@ pub(crate) fn search(
             // on the 2000 x 100 bench, against 413 s from the LNS's own far-first
             // construction), then ruin and recreate with what is left.
             let lim = Limits {
-                max_evals: p.evals.get().saturating_add(CLASSIC_START_EVALS).min(limits.max_evals),
+                max_evals: p
+                    .evals
+                    .get()
+                    .saturating_add(CLASSIC_START_EVALS)
+                    .min(limits.max_evals),
                 deadline: limits.deadline,
             };
             s = classic_search(p, s, cfg, tasks, &lim);

@@ -289,7 +289,7 @@ def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_c
     tdim.SetGlobalSpanCostCoefficient(span_coefficient)
     if energy_mats:
         ecb = [routing.RegisterTransitMatrix(m) for m in energy_mats]
-        ecap = [int(x) for x in inst["energy"]["remaining_j"]]
+        ecap = [int(min(x, 2**62)) for x in inst["energy"]["remaining_j"]]
         routing.AddDimensionWithVehicleTransitAndCapacity(
             [ecb[class_of[v]] for v in range(nv)], 0, ecap, True, "energy"
         )
