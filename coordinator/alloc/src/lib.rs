@@ -16,8 +16,20 @@
 //!   2-opt* tail exchange, swap, or-opt and 2-opt local search with direction choice; seeded
 //!   ruin-and-recreate restarts on small instances);
 //! - [`exact`]: Held–Karp per vehicle plus a subset-partition programme, exact for ≤ 18 tasks;
-//! - [`bound`]: lower bound (longest single task; per-class load with inbound travel) and gap;
+//! - [`bound`]: lower bound (longest single task; per-class load with inbound travel; corridor
+//!   cover: passes only one class can do must be reached from a row end) and gap;
+//! - `lns`: above 300 tasks, ruin and recreate against a makespan target, started from the
+//!   classic search. Measured on the 2000 x 100 bench (shared 2-core machine, CPU budget
+//!   0.85 s): classic search alone 288 s, LNS from its own construction 311 s, LNS from the
+//!   classic search 281 s; bound 180.2 -> 182.3 s with the corridor cover; gap 0.66 -> 0.54
+//!   (target 0.15 not reached: the bound, not only the search, is weak on this instance);
+//! - [`energy`]: per-kind energy model (quadrotor thrust, UGV traction on the slope, fixed-wing
+//!   cruise), used by [`allocate_with`] and [`repair`] through [`EnergyInput`];
+//! - [`export`] / [`ortools`]: the instance as JSON, `tools/ortools_alloc.py`, and OR-Tools'
+//!   routes re-evaluated with our model;
 //! - [`realloc`]: re-allocation of the remaining work after progress and vehicles going offline;
+//!   [`repair`] pins each vehicle's pass in hand, position and energy, searches within a time
+//!   budget and says when the greedy fallback placed passes;
 //! - [`plan`]: the result (routes, legs with times and directions, unassigned tasks and why);
 //! - [`mod@bench`]: the allocation benchmarks (17 passes / 4 vehicles; 2000 tasks / 100 vehicles).
 //!
