@@ -26,6 +26,7 @@
 //!   timings; the only module that reads the clock.
 pub mod bench;
 pub mod control;
+pub mod curves;
 pub mod dubins;
 pub mod dwa;
 pub mod kinematics;
