@@ -1,58 +1,60 @@
-//! Iterations to the first solution on the U-turn problem (machine-independent), with settings
-//! from the environment: KIN=1 (kinematic mode), Q=0 (no quartile heuristic), SCOPE=1 (quartiles
-//! over the candidate set, the default; 0 = whole tree), GB, K, STEP, TR, GCR, RUNS, MAXIT.
-use vigna_ugv::bench::{stats, vineyard_uturn_world};
-use vigna_ugv::rrt_star::{PlannerMode, QuartileScope, RrtConfig, RrtStar};
+//! One planner variant on the U-turn problem, summarised on one line, with settings from the
+//! environment: KIN=1 (kinematic, default), REV=1 (Reeds-Shepp), Q=0 (no quartile heuristic),
+//! GB, K, KRRT, ETA, GCR, TR, INF, RUNS, MS (time limit, ms).
+use std::time::Duration;
+
+use vigna_ugv::bench::{BenchConfig, bench_variant, kinematic_config};
+use vigna_ugv::rrt_star::{PlannerMode, RrtConfig};
 
 fn main() {
-    let (world, start, goal) = vineyard_uturn_world();
     let env = |k: &str, d: f64| {
         std::env::var(k)
             .ok()
             .and_then(|v| v.parse().ok())
             .unwrap_or(d)
     };
+    let base = kinematic_config(env("REV", 0.0) > 0.5, env("Q", 1.0) > 0.5);
     let cfg = RrtConfig {
-        goal_bias: env("GB", 0.05),
-        step: env("STEP", 6.0),
-        quartile_heuristic: env("Q", 1.0) > 0.5,
-        quartile_scope: if env("SCOPE", 1.0) > 0.5 {
-            QuartileScope::Candidates
-        } else {
-            QuartileScope::Tree
-        },
-        truncate_extensions: env("TR", 0.0) > 0.5,
-        goal_connect_radius: env("GCR", 6.0),
-        candidates: env("K", 8.0) as usize,
-        ..RrtConfig::default()
+        goal_bias: env("GB", base.goal_bias),
+        candidates: env("K", base.candidates as f64) as usize,
+        k_rrt: env("KRRT", base.k_rrt),
+        kinematic_step: env("ETA", base.kinematic_step),
+        goal_connect_radius: env("GCR", base.goal_connect_radius),
+        kinematic_truncate: env("TR", 1.0) > 0.5,
+        informed: env("INF", 1.0) > 0.5,
+        ..base
     };
-    let mode = if env("KIN", 0.0) > 0.5 {
+    let mode = if env("KIN", 1.0) > 0.5 {
         PlannerMode::Kinematic
     } else {
         PlannerMode::Geometric { radius: 0.5 }
     };
-    let mut it = Vec::new();
-    let mut ln = Vec::new();
-    let t0 = std::time::Instant::now();
-    let mut total_it = 0usize;
-    for seed in 0..env("RUNS", 20.0) as u64 {
-        let mut t = RrtStar::new(&world, mode, cfg.clone(), start, goal, seed).expect("planner");
-        t.run_until(env("MAXIT", 50_000.0) as usize, |t| t.best_cost().is_some());
-        it.push(
-            t.first_solution_iteration()
-                .unwrap_or(env("MAXIT", 50_000.0) as usize) as f64,
-        );
-        ln.push(t.best_cost().unwrap_or(f64::NAN));
-        total_it += t.iterations();
+    let bc = BenchConfig {
+        runs: env("RUNS", 20.0) as usize,
+        time_limit: Duration::from_millis(env("MS", 1000.0) as u64),
+        ..BenchConfig::default()
+    };
+    let f = bench_variant("tune", mode, &cfg, &bc);
+    let p = |s: &Option<vigna_ugv::bench::Stats>| {
+        s.as_ref()
+            .map_or("-".to_string(), |s| format!("{:.1}/{:.1}", s.p50, s.p90))
+    };
+    print!(
+        "solved {}/{} t1 p50/p90 {} ms; first len {};",
+        f.solved,
+        f.runs,
+        p(&f.first_solution_ms),
+        p(&f.first_length_m)
+    );
+    for m in &f.marks {
+        print!(" @{}ms {}/{} len {};", m.at_ms, m.solved, f.runs, p(&m.length_m));
     }
-    let s = stats(&it).expect("stats");
     println!(
-        "iterations to first solution p50 {} p90 {} max {}; cost p50 {:.2}; {} iterations in {:?}",
-        s.p50,
-        s.p90,
-        s.max,
-        stats(&ln).map_or(0.0, |s| s.p50),
-        total_it,
-        t0.elapsed()
+        " shortcut {} ({} ms); nodes/s {:.0} checks/s {:.0} it/s {:.0}",
+        p(&f.shortcut_length_m),
+        p(&f.shortcut_ms),
+        f.nodes_per_s,
+        f.collision_checks_per_s,
+        f.iterations_per_s
     );
 }

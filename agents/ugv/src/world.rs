@@ -158,9 +158,66 @@ impl Grid {
     }
 }
 
+/// A convex obstacle (polygon or segment) in `f64` for the separating-axis pre-test of
+/// [`PlanningWorld::collides`]: its vertices and unit edge normals.
+struct ConvexF64 {
+    verts: Vec<[f64; 2]>,
+    normals: Vec<[f64; 2]>,
+}
+
+impl ConvexF64 {
+    fn new(verts: &[[f64; 2]]) -> Self {
+        let n = verts.len();
+        let edges = if n == 2 { 1 } else { n };
+        let normals = (0..edges)
+            .filter_map(|i| {
+                let (a, b) = (verts[i], verts[(i + 1) % n]);
+                let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                let l = dx.hypot(dy);
+                (l > 1e-12).then(|| [dy / l, -dx / l])
+            })
+            .collect();
+        Self {
+            verts: verts.to_vec(),
+            normals,
+        }
+    }
+
+    /// Separating-axis test against the rectangle (centre `c`, unit axes `u`, `v`, half extents
+    /// `hl`, `hw`): `Some(false)` when an axis separates them by more than `tol`, `Some(true)`
+    /// when they overlap by more than `tol` on every axis, `None` in between (left to parry).
+    fn rect_test(&self, c: [f64; 2], u: [f64; 2], v: [f64; 2], hl: f64, hw: f64, tol: f64) -> Option<bool> {
+        let mut all_deep = true;
+        // `false` when axis `a` separates the shapes by more than `tol`
+        let mut overlaps = |a: [f64; 2]| -> bool {
+            let cc = c[0] * a[0] + c[1] * a[1];
+            let r = hl * (u[0] * a[0] + u[1] * a[1]).abs() + hw * (v[0] * a[0] + v[1] * a[1]).abs();
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for p in &self.verts {
+                let d = p[0] * a[0] + p[1] * a[1];
+                lo = lo.min(d);
+                hi = hi.max(d);
+            }
+            let gap = (lo - (cc + r)).max((cc - r) - hi);
+            if gap > -tol {
+                all_deep = false;
+            }
+            gap <= tol
+        };
+        if !overlaps(u) || !overlaps(v) || !self.normals.iter().all(|&n| overlaps(n)) {
+            return Some(false);
+        }
+        all_deep.then_some(true)
+    }
+}
+
+/// Beyond this distance from contact the `f64` pre-test decides alone; closer, parry does (m).
+const SAT_TOL: f64 = 2e-3;
+
 /// The planning world: obstacles, turning areas and a broad-phase grid.
 pub struct PlanningWorld {
     shapes: Vec<ObstacleShape>,
+    convex: Vec<Option<ConvexF64>>,
     grid: Grid,
     turning_areas: Vec<Vec<[f64; 2]>>,
     bounds: Aabb,
@@ -284,6 +341,7 @@ impl PlanningWorld {
         turning_areas: &[Vec<[f64; 2]>],
     ) -> Result<Self, WorldError> {
         let mut shapes = Vec::new();
+        let mut convex_f64 = Vec::new();
         let mut aabbs = Vec::new();
         let mut bmin = [f64::INFINITY; 2];
         let mut bmax = [f64::NEG_INFINITY; 2];
@@ -320,6 +378,7 @@ impl PlanningWorld {
                 )
             };
             aabbs.push(grow(&poly, &mut bmin, &mut bmax));
+            convex_f64.push(matches!(shape, ObstacleShape::Convex(_)).then(|| ConvexF64::new(&poly)));
             shapes.push(shape);
         }
         for (i, s) in obstacle_segments.iter().enumerate() {
@@ -331,6 +390,7 @@ impl PlanningWorld {
             }
             aabbs.push(grow(&s[..], &mut bmin, &mut bmax));
             shapes.push(ObstacleShape::Seg(Segment::new(pt(s[0]), pt(s[1]))));
+            convex_f64.push(Some(ConvexF64::new(&s[..])));
         }
         let mut areas = Vec::new();
         for (i, a) in turning_areas.iter().enumerate() {
@@ -365,6 +425,7 @@ impl PlanningWorld {
         }
         Ok(Self {
             shapes,
+            convex: convex_f64,
             grid,
             turning_areas: areas,
             bounds: Aabb {
@@ -400,6 +461,20 @@ impl PlanningWorld {
                 for x in x0..=x1 {
                     for &k in &self.grid.cells[y * self.grid.nx + x] {
                         if f(&self.shapes[k as usize]) {
+                            return;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn for_candidate_ids(&self, min: [f64; 2], max: [f64; 2], mut f: impl FnMut(u32) -> bool) {
+        if let Some((x0, y0, x1, y1)) = self.grid.cell_range(min, max) {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    for &k in &self.grid.cells[y * self.grid.nx + x] {
+                        if f(k) {
                             return;
                         }
                     }
@@ -444,14 +519,34 @@ impl PlanningWorld {
                 let cub = Cuboid::new(Vector::new(half_length as Real, half_width as Real));
                 let m = iso(pose);
                 let ident = Isometry::identity();
-                self.for_candidates(min, max, |s| {
+                let (sn, cs) = pose.theta.sin_cos();
+                let (u, v) = ([cs, sn], [-sn, cs]);
+                let mut seen = [u32::MAX; 16];
+                let mut n_seen = 0usize;
+                self.for_candidate_ids(min, max, |k| {
+                    // a shape spanning several cells is tested once
+                    if seen[..n_seen].contains(&k) {
+                        return false;
+                    }
+                    if n_seen < seen.len() {
+                        seen[n_seen] = k;
+                        n_seen += 1;
+                    }
+                    let s = &self.shapes[k as usize];
                     if let ObstacleShape::NonConvex(_, verts) = s
                         && point_in_polygon(pose.xy(), verts)
                     {
                         hit = true;
                         return true;
                     }
-                    hit = query::intersection_test(&m, &cub, &ident, s.shape()).unwrap_or(true);
+                    // the f64 separating-axis test decides unless the shapes are within
+                    // SAT_TOL of touching, where parry's own (f32) answer is kept
+                    let quick = self.convex[k as usize].as_ref().and_then(|c| {
+                        c.rect_test(pose.xy(), u, v, half_length, half_width, SAT_TOL)
+                    });
+                    hit = quick.unwrap_or_else(|| {
+                        query::intersection_test(&m, &cub, &ident, s.shape()).unwrap_or(true)
+                    });
                     hit
                 });
             }
@@ -628,6 +723,41 @@ mod tests {
             w.swept_disc_free(0.5, [2.0, 3.0], [4.0, -3.0]),
             w.segment_free(0.5, [2.0, 3.0], [4.0, -3.0], 0.01)
         );
+    }
+
+    #[test]
+    fn the_f64_pre_test_agrees_with_parry() {
+        // a convex quadrilateral, a thin row and a segment; rectangles at random poses around them
+        let w = PlanningWorld::new(
+            &[
+                vec![[0.0, 0.0], [2.0, 0.3], [1.7, 1.9], [0.2, 1.2]],
+                square(4.0, -0.3, 14.0, 0.3),
+            ],
+            &[[[-3.0, -3.0], [1.0, -2.0]]],
+            &[],
+        )
+        .expect("world");
+        let cub = Cuboid::new(Vector::new(0.75 as Real, 0.5 as Real));
+        let ident = Isometry::identity();
+        let mut disagree = 0;
+        let mut hits = 0;
+        for k in 0..20_000 {
+            let f = k as f64;
+            let pose = Pose2::new(
+                -4.0 + 18.0 * (0.5 + 0.5 * (0.731 * f).sin()),
+                -4.0 + 6.5 * (0.5 + 0.5 * (1.177 * f).cos()),
+                3.0 * (0.377 * f).sin(),
+            );
+            let ours = w.collides(&Footprint::ugv_body(), pose);
+            let parry = w
+                .shapes
+                .iter()
+                .any(|s| query::intersection_test(&iso(pose), &cub, &ident, s.shape()).unwrap_or(true));
+            hits += usize::from(parry);
+            disagree += usize::from(ours != parry);
+        }
+        assert!(hits > 2000, "{hits}");
+        assert_eq!(disagree, 0);
     }
 
     proptest::proptest! {

@@ -1,6 +1,12 @@
-//! Benchmarks: the vineyard U-turn problem for RRT* (geometric and kinematic modes), the DWA step
-//! and the wheel-speed QP solve. The only module that reads the wall clock.
+//! Benchmarks: the vineyard U-turn problem for RRT* (geometric mode, and the kinematic mode with
+//! Dubins and with Reeds–Shepp steering, with and without the quartile heuristic), optionally
+//! beside the OMPL anchor in the same run ([`ompl`]), and the DWA step and wheel-speed QP
+//! timings. The only module that reads the wall clock.
 
+mod ompl;
+mod planner;
+
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
@@ -8,8 +14,11 @@ use serde::Serialize;
 use crate::control::WheelQp;
 use crate::dwa::{Dwa, DwaConfig, DwaState};
 use crate::kinematics::VehicleParams;
-use crate::rrt_star::{PlannerMode, RrtConfig, RrtStar};
+use crate::rrt_star::{PlannerMode, RrtConfig};
 use crate::world::{PlanningWorld, Pose2};
+
+pub use ompl::{OmplAnchor, OmplRow, OmplSpace, parse_anchor_output, run_anchor};
+pub use planner::{MarkFigures, PlannerFigures, RunTrace, bench_variant};
 
 /// The vineyard U-turn problem: 12 rows 60 m long along x, 2.5 m apart (row i at y = 2.5 i),
 /// canopy 0.6 m wide, 6 m headlands at both ends, world 72 × 32.5 m fenced. Returns the world,
@@ -80,35 +89,17 @@ pub fn stats(v: &[f64]) -> Option<Stats> {
     })
 }
 
-/// Figures for one planner mode.
+/// A target of issue 23 and whether this run met it.
 #[derive(Debug, Clone, Serialize)]
-pub struct PlannerFigures {
-    /// "geometric" or "kinematic".
-    pub mode: String,
-    /// Seeded runs.
-    pub runs: usize,
-    /// Runs that found a solution within the time limit.
-    pub solved: usize,
-    /// Time to the first solution (ms).
-    pub first_solution_ms: Option<Stats>,
-    /// Length of the first solution (m).
-    pub first_length_m: Option<Stats>,
-    /// Best length after 100 ms (m), runs that had a solution by then.
-    pub best_length_100ms_m: Option<Stats>,
-    /// Best length after the full time limit (m).
-    pub best_length_final_m: Option<Stats>,
-    /// Kinematic mode: the final best path after shortcutting with exact connections (m).
-    pub best_length_final_shortcut_m: Option<Stats>,
-    /// Time limit per run (ms).
-    pub time_limit_ms: f64,
-    /// Goal tolerance used (m).
-    pub goal_tolerance_m: f64,
-    /// Iterations per run at the time limit (median).
-    pub iterations_p50: f64,
-    /// Iterations to the first solution (machine-independent).
-    pub first_solution_iterations: Option<Stats>,
-    /// Tree nodes at the first solution.
-    pub first_solution_nodes: Option<Stats>,
+pub struct TargetCheck {
+    /// What is measured.
+    pub name: String,
+    /// The measured value (null when not measured, e.g. a percentile on unsolved runs).
+    pub value: Option<f64>,
+    /// The bound (or the OMPL figure it is compared with).
+    pub bound: Option<f64>,
+    /// Met.
+    pub met: bool,
 }
 
 /// All figures.
@@ -118,26 +109,42 @@ pub struct PlannerBench {
     pub geometric: PlannerFigures,
     /// Geometric mode with the problem's discrete checks every 0.1 m.
     pub geometric_sampled: PlannerFigures,
-    /// Kinematic mode (4WS footprint and turning limit).
+    /// Kinematic mode, Dubins steering (forward only): the 1.5 × 1.0 m footprint swept every
+    /// 0.1 m of arc, turning radius 1.767 m.
     pub kinematic: PlannerFigures,
+    /// Kinematic mode, Reeds–Shepp steering (reverse at 1.3× cost, 1.5 m a cusp).
+    pub kinematic_reeds_shepp: PlannerFigures,
+    /// The same two without the quartile heuristic (extension from the nearest candidate).
+    pub kinematic_no_quartiles: Option<PlannerFigures>,
+    /// Reeds–Shepp without the quartile heuristic.
+    pub kinematic_reeds_shepp_no_quartiles: Option<PlannerFigures>,
+    /// The OMPL anchor's figures from the same run (`BenchConfig::ompl_anchor`).
+    pub ompl: Option<OmplAnchor>,
+    /// The issue's targets, checked on this run.
+    pub targets: Vec<TargetCheck>,
     /// DWA step time (µs).
     pub dwa_step_us: Option<Stats>,
     /// Wheel-speed QP solve time (µs).
     pub wheel_qp_us: Option<Stats>,
-    /// Reference: the 100 ms / 1 s targets are for the geometric mode: p90 first solution
-    /// ≤ 20 ms, best length within 3 % of 32.5 m after 100 ms.
+    /// What the figures mean.
     pub target_note: String,
 }
 
 /// Benchmark settings.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct BenchConfig {
-    /// Seeded runs per mode (≥ 20 for the report).
+    /// Seeded runs per variant (≥ 20 for the report).
     pub runs: usize,
     /// Time limit per run.
     pub time_limit: Duration,
     /// Samples of the DWA and QP timings.
     pub samples: usize,
+    /// Run the kinematic variants a second time without the quartile heuristic.
+    pub quartile_ablation: bool,
+    /// The OMPL anchor binary (`vineyard_ompl_kin`, built from /work/shared/anchors); when set it
+    /// runs after our planners with the same run count and time limit and its tables are parsed
+    /// into [`PlannerBench::ompl`].
+    pub ompl_anchor: Option<PathBuf>,
 }
 
 impl Default for BenchConfig {
@@ -146,6 +153,8 @@ impl Default for BenchConfig {
             runs: 20,
             time_limit: Duration::from_secs(1),
             samples: 2000,
+            quartile_ablation: true,
+            ompl_anchor: None,
         }
     }
 }
@@ -154,92 +163,30 @@ fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
-/// Runs one mode of the U-turn benchmark.
+/// Runs one mode of the U-turn benchmark with the default planner settings of that mode.
 pub fn bench_planner_mode(
     mode: PlannerMode,
     exact_edges: bool,
     cfg: &BenchConfig,
 ) -> PlannerFigures {
-    let (world, start, goal) = vineyard_uturn_world();
-    let kinematic = matches!(mode, PlannerMode::Kinematic);
-    let rrt_cfg = if kinematic {
-        // the goal is joined exactly by a Dubins connection, so the 0.05 m tolerance holds
-        RrtConfig::default()
-    } else {
-        RrtConfig {
-            exact_edges,
-            ..RrtConfig::default()
-        }
+    let rrt = RrtConfig {
+        exact_edges,
+        ..RrtConfig::default()
     };
-    let mut first_t = Vec::new();
-    let mut first_len = Vec::new();
-    let mut len_100 = Vec::new();
-    let mut len_final = Vec::new();
-    let mut len_short = Vec::new();
-    let mut iters = Vec::new();
-    let mut first_iters = Vec::new();
-    let mut first_nodes = Vec::new();
-    let mut solved = 0;
-    for seed in 0..cfg.runs as u64 {
-        let Ok(mut t) = RrtStar::new(&world, mode, rrt_cfg.clone(), start, goal, seed) else {
-            continue;
-        };
-        let t0 = Instant::now();
-        let mut first: Option<(Duration, f64)> = None;
-        let mut at100: Option<f64> = None;
-        let limit = cfg.time_limit;
-        loop {
-            t.run_until(64, |t| first.is_none() && t.best_cost().is_some());
-            let el = t0.elapsed();
-            if first.is_none()
-                && let Some(p) = t.best_path()
-            {
-                first = Some((el, p.length));
-                first_iters.push(t.first_solution_iteration().unwrap_or(0) as f64);
-                first_nodes.push(t.node_count() as f64);
-            }
-            if at100.is_none() && el >= Duration::from_millis(100) {
-                at100 = Some(t.best_path().map_or(f64::NAN, |p| p.length));
-            }
-            if el >= limit {
-                break;
-            }
-        }
-        iters.push(t.iterations() as f64);
-        if let Some((d, l)) = first {
-            solved += 1;
-            first_t.push(ms(d));
-            first_len.push(l);
-        }
-        if let Some(l) = at100.filter(|l| l.is_finite()) {
-            len_100.push(l);
-        }
-        if let Some(p) = t.best_path() {
-            len_final.push(p.length);
-            if kinematic {
-                len_short.push(t.shortcut(&p).length);
-            }
-        }
-    }
-    PlannerFigures {
-        mode: match (kinematic, exact_edges) {
-            (true, _) => "kinematic (footprint swept every 0.1 m)",
-            (false, true) => "geometric (edges swept exactly)",
-            (false, false) => "geometric (edges sampled every 0.1 m)",
-        }
-        .into(),
-        runs: cfg.runs,
-        solved,
-        first_solution_ms: stats(&first_t),
-        first_length_m: stats(&first_len),
-        best_length_100ms_m: stats(&len_100),
-        best_length_final_m: stats(&len_final),
-        best_length_final_shortcut_m: stats(&len_short),
-        time_limit_ms: ms(cfg.time_limit),
-        goal_tolerance_m: rrt_cfg.goal_tolerance,
-        iterations_p50: stats(&iters).map_or(0.0, |s| s.p50),
-        first_solution_iterations: stats(&first_iters),
-        first_solution_nodes: stats(&first_nodes),
+    let name = match (mode, exact_edges) {
+        (PlannerMode::Kinematic, _) => "kinematic",
+        (_, true) => "geometric (edges swept exactly)",
+        (_, false) => "geometric (edges sampled every 0.1 m)",
+    };
+    bench_variant(name, mode, &rrt, cfg)
+}
+
+/// The kinematic planner settings of the benchmark: Dubins (`reverse` false) or Reeds–Shepp.
+pub fn kinematic_config(reverse: bool, quartiles: bool) -> RrtConfig {
+    RrtConfig {
+        allow_reverse: reverse,
+        quartile_heuristic: quartiles,
+        ..RrtConfig::default()
     }
 }
 
@@ -282,15 +229,41 @@ pub fn bench_wheel_qp(samples: usize) -> Option<Stats> {
     stats(&out)
 }
 
-/// Runs the whole planner benchmark (both modes, DWA and QP timings).
+/// Runs the whole planner benchmark: both modes, both steering variants (with and without the
+/// quartile heuristic), the OMPL anchor when configured, the DWA and QP timings.
 pub fn bench_planner(cfg: &BenchConfig) -> PlannerBench {
+    let kin = |name: &str, reverse: bool, q: bool| {
+        bench_variant(name, PlannerMode::Kinematic, &kinematic_config(reverse, q), cfg)
+    };
+    let geometric = bench_planner_mode(PlannerMode::Geometric { radius: 0.5 }, true, cfg);
+    let geometric_sampled = bench_planner_mode(PlannerMode::Geometric { radius: 0.5 }, false, cfg);
+    let kinematic = kin("kinematic, Dubins (forward only)", false, true);
+    let kinematic_reeds_shepp = kin("kinematic, Reeds-Shepp (reverse 1.3x, cusp 1.5 m)", true, true);
+    let (kinematic_no_quartiles, kinematic_reeds_shepp_no_quartiles) = if cfg.quartile_ablation {
+        (
+            Some(kin("kinematic, Dubins, no quartile heuristic", false, false)),
+            Some(kin("kinematic, Reeds-Shepp, no quartile heuristic", true, false)),
+        )
+    } else {
+        (None, None)
+    };
+    let ompl = cfg
+        .ompl_anchor
+        .as_ref()
+        .map(|p| run_anchor(p, cfg.runs, cfg.time_limit));
+    let targets = planner::targets(&kinematic, &kinematic_reeds_shepp, ompl.as_ref());
     PlannerBench {
-        geometric: bench_planner_mode(PlannerMode::Geometric { radius: 0.5 }, true, cfg),
-        geometric_sampled: bench_planner_mode(PlannerMode::Geometric { radius: 0.5 }, false, cfg),
-        kinematic: bench_planner_mode(PlannerMode::Kinematic, true, cfg),
+        geometric,
+        geometric_sampled,
+        kinematic,
+        kinematic_reeds_shepp,
+        kinematic_no_quartiles,
+        kinematic_reeds_shepp_no_quartiles,
+        ompl,
+        targets,
         dwa_step_us: bench_dwa(cfg.samples),
         wheel_qp_us: bench_wheel_qp(cfg.samples),
-        target_note: "geometric: first solution p90 <= 20 ms, best length <= 33.475 m (32.5 m + 3 %) after 100 ms; DWA step <= 2000 us; wheel QP <= 50 us".into(),
+        target_note: "every run counts at every mark: an unsolved run is an infinite length and time (null in a percentile that falls on one); first_solution_ms includes building the planner. Kinematic targets (issue 23, Dubins): first solution p90 <= 20 ms, all runs solved by 100 ms, length p50 <= 34.0 m after 100 ms and <= 33.3 m after 1 s (hand-built U-turn 32.59 m); Reeds-Shepp no slower than OMPL BIT*. Geometric: p90 <= 20 ms, <= 33.475 m after 100 ms. DWA step <= 2000 us; wheel QP <= 50 us".into(),
     }
 }
 
