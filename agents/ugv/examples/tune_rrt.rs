@@ -47,7 +47,13 @@ fn main() {
         p(&f.first_length_m)
     );
     for m in &f.marks {
-        print!(" @{}ms {}/{} len {};", m.at_ms, m.solved, f.runs, p(&m.length_m));
+        print!(
+            " @{}ms {}/{} len {};",
+            m.at_ms,
+            m.solved,
+            f.runs,
+            p(&m.length_m)
+        );
     }
     println!(
         " shortcut {} ({} ms); nodes/s {:.0} checks/s {:.0} it/s {:.0}",

@@ -146,7 +146,17 @@ pub fn pieces_cost(pieces: &[Piece], costs: &CurveCosts, entry: Option<i8>) -> f
 const EPS: f64 = 1e-10;
 
 fn m2pi(a: f64) -> f64 {
-    let r = a.rem_euclid(TAU);
+    // the arguments are heading differences of a few turns at most: a loop beats fmod
+    let mut r = a;
+    if !r.is_finite() {
+        return 0.0;
+    }
+    while r < 0.0 {
+        r += TAU;
+    }
+    while r >= TAU {
+        r -= TAU;
+    }
     if r >= TAU - EPS { 0.0 } else { r }
 }
 
@@ -165,7 +175,7 @@ fn dot(a: V, b: V) -> f64 {
     a[0] * b[0] + a[1] * b[1]
 }
 fn norm(a: V) -> f64 {
-    a[0].hypot(a[1])
+    (a[0] * a[0] + a[1] * a[1]).sqrt()
 }
 /// Unit heading vector.
 fn dir_of(h: f64) -> V {
@@ -199,8 +209,9 @@ enum Seg {
 
 /// The normalised problem: start at the origin heading 0, goal (x, y, φ), radius 1.
 struct Problem {
-    goal: V,
     phi: f64,
+    /// The goal's L and R circle centres.
+    goal_circles: [V; 2],
     gears: Gears,
     costs: CurveCosts,
     entry: Option<i8>,
@@ -215,11 +226,34 @@ impl Problem {
         [0.0, sigma]
     }
     fn goal_circle(&self, sigma: f64) -> V {
-        add(self.goal, mul(left_of(self.phi), sigma))
+        self.goal_circles[usize::from(sigma < 0.0)]
     }
 
     /// Cheapest choice of directions for `segs`; keeps it when it beats the best so far.
+    /// The best cost so far (in units of ρ), infinite before the first configuration.
+    fn bound(&self) -> f64 {
+        self.best.as_ref().map_or(f64::INFINITY, |b| b.0)
+    }
+
     fn offer(&mut self, segs: &[Seg]) {
+        // every piece costs at least its shorter way round: skip the DP when that is no better
+        let lower: f64 = segs
+            .iter()
+            .map(|seg| match *seg {
+                Seg::Arc { sigma, h0, h1 } => {
+                    let f = m2pi(sigma * (h1 - h0));
+                    if self.gears == Gears::Both {
+                        f.min(TAU - f)
+                    } else {
+                        f
+                    }
+                }
+                Seg::Line { s } => s.abs(),
+            })
+            .sum();
+        if lower >= self.bound() {
+            return;
+        }
         // dp state: index 0 = last piece forward, 1 = reverse, 2 = nothing driven yet
         let mut best = [f64::INFINITY; 3];
         match self.entry {
@@ -233,11 +267,7 @@ impl Problem {
             let (lf, lr) = match *seg {
                 Seg::Arc { sigma, h0, h1 } => {
                     let f = m2pi(sigma * (h1 - h0));
-                    if f <= EPS {
-                        (0.0, 0.0)
-                    } else {
-                        (f, TAU - f)
-                    }
+                    if f <= EPS { (0.0, 0.0) } else { (f, TAU - f) }
                 }
                 Seg::Line { s } => {
                     if s.abs() <= EPS {
@@ -279,12 +309,12 @@ impl Problem {
             }
             best = next;
         }
-        let (mut state, cost) = best
-            .iter()
-            .enumerate()
-            .fold((0usize, f64::INFINITY), |acc, (k, &c)| {
-                if c < acc.1 { (k, c) } else { acc }
-            });
+        let (mut state, cost) =
+            best.iter()
+                .enumerate()
+                .fold((0usize, f64::INFINITY), |acc, (k, &c)| {
+                    if c < acc.1 { (k, c) } else { acc }
+                });
         if !cost.is_finite() || self.best.as_ref().is_some_and(|b| b.0 <= cost) {
             return;
         }
@@ -305,28 +335,49 @@ impl Problem {
     /// Common tangent lines of circle `c1` (on side `s1` of the line's heading) and `c3` (side
     /// `s3`): (heading, signed length from the tangent point on c1 to the one on c3, the two
     /// tangent points).
-    fn tangents(c1: V, s1: f64, c3: V, s3: f64) -> impl Iterator<Item = (f64, f64, V, V)> {
+    fn tangents(
+        &self,
+        c1: V,
+        s1: f64,
+        c3: V,
+        s3: f64,
+    ) -> impl Iterator<Item = (f64, f64, V, V)> + use<> {
         let d = sub(c3, c1);
         let k = s3 - s1;
         let d2 = dot(d, d);
         let ok = d2 >= k * k && d2 > EPS;
-        let r = if ok { (d2 - k * k).max(0.0).sqrt() } else { 0.0 };
-        let alpha = d[1].atan2(d[0]);
-        [r, -r]
-            .into_iter()
-            .take(if ok { if r > EPS { 2 } else { 1 } } else { 0 })
-            .map(move |s| {
-                let h = alpha - k.atan2(s);
-                let n = left_of(h);
-                (h, s, sub(c1, mul(n, s1)), sub(c3, mul(n, s3)))
-            })
+        let r = if ok {
+            (d2 - k * k).max(0.0).sqrt()
+        } else {
+            0.0
+        };
+        let alpha = if ok { d[1].atan2(d[0]) } else { 0.0 };
+        // forward only: a straight driven in reverse is never used
+        let n = match (ok, r > EPS, self.gears) {
+            (false, _, _) => 0,
+            (true, false, _) | (true, true, Gears::Forward) => 1,
+            (true, true, Gears::Both) => 2,
+        };
+        [r, -r].into_iter().take(n).map(move |s| {
+            let h = if k == 0.0 {
+                if s >= 0.0 {
+                    alpha
+                } else {
+                    alpha - std::f64::consts::PI
+                }
+            } else {
+                alpha - k.atan2(s)
+            };
+            let n = left_of(h);
+            (h, s, sub(c1, mul(n, s1)), sub(c3, mul(n, s3)))
+        })
     }
 
     fn csc(&mut self) {
         for s1 in [1.0, -1.0] {
             for s3 in [1.0, -1.0] {
                 let (c1, c3) = (Self::start_circle(s1), self.goal_circle(s3));
-                for (h, s, _, _) in Self::tangents(c1, s1, c3, s3) {
+                for (h, s, _, _) in self.tangents(c1, s1, c3, s3) {
                     if self.gears == Gears::Forward && s < 0.0 {
                         continue;
                     }
@@ -377,7 +428,7 @@ impl Problem {
             let (c1, c3) = (Self::start_circle(s), self.goal_circle(s));
             let d = sub(c3, c1);
             let dl = norm(d);
-            if dl < EPS || dl > 4.0 {
+            if !(EPS..=4.0).contains(&dl) {
                 continue;
             }
             let mid = mul(add(c1, c3), 0.5);
@@ -435,7 +486,17 @@ impl Problem {
                 let cg = self.goal_circle(b);
                 let side1 = if at_start { -a } else { a };
                 let sideg = if at_goal { -b } else { b };
-                for (h, s, _, _) in Self::tangents(c1, side1, cg, sideg) {
+                let quarters = f64::from(u8::from(at_start) + u8::from(at_goal));
+                let r = {
+                    let d = sub(cg, c1);
+                    let k = sideg - side1;
+                    (dot(d, d) - k * k).max(0.0).sqrt()
+                };
+                // at least the quarter arcs and what of the straight they cannot take up
+                if quarters * FRAC_PI_2 + (r - 2.0 * quarters).max(0.0) >= self.bound() {
+                    continue;
+                }
+                for (h, s, _, _) in self.tangents(c1, side1, cg, sideg) {
                     let e = dir_of(h);
                     let e1s: &[f64] = if at_start { &[1.0, -1.0] } else { &[0.0] };
                     let e2s: &[f64] = if at_goal { &[1.0, -1.0] } else { &[0.0] };
@@ -465,9 +526,11 @@ impl Problem {
                                 };
                                 n += 1;
                             }
-                            segs[n] = Seg::Line {
-                                s: s + 2.0 * e2 - 2.0 * e1,
-                            };
+                            let line = s + 2.0 * e2 - 2.0 * e1;
+                            if quarters * FRAC_PI_2 + line.abs() >= self.bound() {
+                                continue;
+                            }
+                            segs[n] = Seg::Line { s: line };
                             n += 1;
                             if at_goal {
                                 let k = add(cg, mul(e, e2));
@@ -517,9 +580,12 @@ pub fn shortest(
     }
     let (s, c) = a.theta.sin_cos();
     let (dx, dy) = (b.x - a.x, b.y - a.y);
+    let goal = [(c * dx + s * dy) / rho, (-s * dx + c * dy) / rho];
+    let phi = wrap_angle(b.theta - a.theta);
+    let lg = left_of(phi);
     let mut p = Problem {
-        goal: [(c * dx + s * dy) / rho, (-s * dx + c * dy) / rho],
-        phi: wrap_angle(b.theta - a.theta),
+        phi,
+        goal_circles: [add(goal, lg), sub(goal, lg)],
         gears,
         costs: *costs,
         entry,
@@ -614,7 +680,11 @@ mod tests {
         for (a, b, d, _) in pairs {
             let c = shortest(a, b, 1.0, Gears::Forward, &CurveCosts::LENGTH, None).expect("c");
             assert!(lands(a, b, &c), "{a:?} -> {b:?}: {c:?}");
-            assert!((c.length - d).abs() < 1e-6, "{a:?} -> {b:?}: ours {} ompl {d}", c.length);
+            assert!(
+                (c.length - d).abs() < 1e-6,
+                "{a:?} -> {b:?}: ours {} ompl {d}",
+                c.length
+            );
             assert!(c.pieces().iter().all(|p| p.dir == 1));
         }
     }
@@ -624,7 +694,11 @@ mod tests {
         for (a, b, _, r) in ompl_pairs() {
             let c = shortest(a, b, 1.0, Gears::Both, &CurveCosts::LENGTH, None).expect("c");
             assert!(lands(a, b, &c), "{a:?} -> {b:?}: {c:?}");
-            assert!((c.length - r).abs() < 1e-6, "{a:?} -> {b:?}: ours {} ompl {r}", c.length);
+            assert!(
+                (c.length - r).abs() < 1e-6,
+                "{a:?} -> {b:?}: ours {} ompl {r}",
+                c.length
+            );
         }
     }
 
@@ -634,11 +708,19 @@ mod tests {
         for k in 0..400 {
             let f = k as f64;
             let a = Pose2::new(0.3 * f.sin(), -0.2 * f.cos(), (1.7 * f).sin() * 3.0);
-            let b = Pose2::new(6.0 * (0.37 * f).sin(), 5.0 * (0.91 * f).cos(), (0.53 * f).cos() * 3.1);
+            let b = Pose2::new(
+                6.0 * (0.37 * f).sin(),
+                5.0 * (0.91 * f).cos(),
+                (0.53 * f).cos() * 3.1,
+            );
             let ours = shortest(a, b, 1.77, Gears::Forward, &CurveCosts::LENGTH, None).expect("c");
             let words = dubins_all(a, b, 1.77);
             let (l, _) = words.first().expect("word");
-            assert!((ours.length - l).abs() < 1e-6, "{a:?} {b:?}: {} vs {l}", ours.length);
+            assert!(
+                (ours.length - l).abs() < 1e-6,
+                "{a:?} {b:?}: {} vs {l}",
+                ours.length
+            );
         }
     }
 
@@ -652,13 +734,20 @@ mod tests {
             cusp: 1.5,
         };
         let c = shortest(a, b, 1.77, Gears::Both, &w, None).expect("c");
-        assert!((c.cost - 2.6).abs() < 1e-9 && c.pieces().len() == 1, "{c:?}");
+        assert!(
+            (c.cost - 2.6).abs() < 1e-9 && c.pieces().len() == 1,
+            "{c:?}"
+        );
         let c = shortest(a, b, 1.77, Gears::Both, &w, Some(1)).expect("c");
         assert!((c.cost - 4.1).abs() < 1e-9, "{c:?}");
         // the weighted curve is never cheaper than its length, nor dearer than the forward one
         for k in 0..200 {
             let f = k as f64;
-            let b = Pose2::new(4.0 * (0.7 * f).sin(), 4.0 * (1.3 * f).cos(), 3.0 * (0.29 * f).sin());
+            let b = Pose2::new(
+                4.0 * (0.7 * f).sin(),
+                4.0 * (1.3 * f).cos(),
+                3.0 * (0.29 * f).sin(),
+            );
             let rs = shortest(a, b, 1.77, Gears::Both, &w, Some(1)).expect("rs");
             let du = shortest(a, b, 1.77, Gears::Forward, &w, Some(1)).expect("d");
             assert!(lands(a, b, &rs));
@@ -676,7 +765,11 @@ mod tests {
         for k in 0..300 {
             let f = k as f64;
             let a = Pose2::new(0.0, 0.0, (0.77 * f).sin() * 3.0);
-            let b = Pose2::new(3.0 * (0.41 * f).sin(), 3.0 * (1.1 * f).cos(), (0.2 * f).cos() * PI);
+            let b = Pose2::new(
+                3.0 * (0.41 * f).sin(),
+                3.0 * (1.1 * f).cos(),
+                (0.2 * f).cos() * PI,
+            );
             let l = CurveCosts::LENGTH;
             let ab = shortest(a, b, 1.0, Gears::Both, &l, None).expect("ab");
             let ba = shortest(b, a, 1.0, Gears::Both, &l, None).expect("ba");

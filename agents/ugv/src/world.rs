@@ -186,7 +186,15 @@ impl ConvexF64 {
     /// Separating-axis test against the rectangle (centre `c`, unit axes `u`, `v`, half extents
     /// `hl`, `hw`): `Some(false)` when an axis separates them by more than `tol`, `Some(true)`
     /// when they overlap by more than `tol` on every axis, `None` in between (left to parry).
-    fn rect_test(&self, c: [f64; 2], u: [f64; 2], v: [f64; 2], hl: f64, hw: f64, tol: f64) -> Option<bool> {
+    fn rect_test(
+        &self,
+        c: [f64; 2],
+        u: [f64; 2],
+        v: [f64; 2],
+        hl: f64,
+        hw: f64,
+        tol: f64,
+    ) -> Option<bool> {
         let mut all_deep = true;
         // `false` when axis `a` separates the shapes by more than `tol`
         let mut overlaps = |a: [f64; 2]| -> bool {
@@ -378,7 +386,8 @@ impl PlanningWorld {
                 )
             };
             aabbs.push(grow(&poly, &mut bmin, &mut bmax));
-            convex_f64.push(matches!(shape, ObstacleShape::Convex(_)).then(|| ConvexF64::new(&poly)));
+            convex_f64
+                .push(matches!(shape, ObstacleShape::Convex(_)).then(|| ConvexF64::new(&poly)));
             shapes.push(shape);
         }
         for (i, s) in obstacle_segments.iter().enumerate() {
@@ -737,7 +746,7 @@ mod tests {
             &[],
         )
         .expect("world");
-        let cub = Cuboid::new(Vector::new(0.75 as Real, 0.5 as Real));
+        let cub = Cuboid::new(Vector::new(0.75, 0.5));
         let ident = Isometry::identity();
         let mut disagree = 0;
         let mut hits = 0;
@@ -749,10 +758,9 @@ mod tests {
                 3.0 * (0.377 * f).sin(),
             );
             let ours = w.collides(&Footprint::ugv_body(), pose);
-            let parry = w
-                .shapes
-                .iter()
-                .any(|s| query::intersection_test(&iso(pose), &cub, &ident, s.shape()).unwrap_or(true));
+            let parry = w.shapes.iter().any(|s| {
+                query::intersection_test(&iso(pose), &cub, &ident, s.shape()).unwrap_or(true)
+            });
             hits += usize::from(parry);
             disagree += usize::from(ours != parry);
         }

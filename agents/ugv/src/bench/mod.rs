@@ -233,16 +233,33 @@ pub fn bench_wheel_qp(samples: usize) -> Option<Stats> {
 /// quartile heuristic), the OMPL anchor when configured, the DWA and QP timings.
 pub fn bench_planner(cfg: &BenchConfig) -> PlannerBench {
     let kin = |name: &str, reverse: bool, q: bool| {
-        bench_variant(name, PlannerMode::Kinematic, &kinematic_config(reverse, q), cfg)
+        bench_variant(
+            name,
+            PlannerMode::Kinematic,
+            &kinematic_config(reverse, q),
+            cfg,
+        )
     };
     let geometric = bench_planner_mode(PlannerMode::Geometric { radius: 0.5 }, true, cfg);
     let geometric_sampled = bench_planner_mode(PlannerMode::Geometric { radius: 0.5 }, false, cfg);
     let kinematic = kin("kinematic, Dubins (forward only)", false, true);
-    let kinematic_reeds_shepp = kin("kinematic, Reeds-Shepp (reverse 1.3x, cusp 1.5 m)", true, true);
+    let kinematic_reeds_shepp = kin(
+        "kinematic, Reeds-Shepp (reverse 1.3x, cusp 1.5 m)",
+        true,
+        true,
+    );
     let (kinematic_no_quartiles, kinematic_reeds_shepp_no_quartiles) = if cfg.quartile_ablation {
         (
-            Some(kin("kinematic, Dubins, no quartile heuristic", false, false)),
-            Some(kin("kinematic, Reeds-Shepp, no quartile heuristic", true, false)),
+            Some(kin(
+                "kinematic, Dubins, no quartile heuristic",
+                false,
+                false,
+            )),
+            Some(kin(
+                "kinematic, Reeds-Shepp, no quartile heuristic",
+                true,
+                false,
+            )),
         )
     } else {
         (None, None)

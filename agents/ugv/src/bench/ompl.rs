@@ -206,7 +206,10 @@ BITstar           14/20        10.4      215.7      728.8      42.56 |    39.42 
         assert_eq!(spaces.len(), 2);
         assert_eq!(spaces[0].space, "dubins");
         let rc = &spaces[0].planners[0];
-        assert_eq!((rc.planner.as_str(), rc.solved, rc.runs), ("RRTConnect", 20, 20));
+        assert_eq!(
+            (rc.planner.as_str(), rc.solved, rc.runs),
+            ("RRTConnect", 20, 20)
+        );
         assert_eq!(rc.t1_p90_ms, Some(23.3));
         assert_eq!(rc.cost_100ms_med_m, None);
         let b = &spaces[1].planners[0];
@@ -216,7 +219,11 @@ BITstar           14/20        10.4      215.7      728.8      42.56 |    39.42 
 
     #[test]
     fn a_missing_binary_is_reported_not_fatal() {
-        let a = run_anchor(Path::new("/nonexistent/vineyard_ompl_kin"), 1, Duration::from_millis(10));
+        let a = run_anchor(
+            Path::new("/nonexistent/vineyard_ompl_kin"),
+            1,
+            Duration::from_millis(10),
+        );
         assert!(a.error.is_some() && a.spaces.is_empty());
     }
 }

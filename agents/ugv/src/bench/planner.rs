@@ -97,7 +97,13 @@ impl PlannerFigures {
     }
 }
 
-fn run_once(mode: PlannerMode, rrt: &RrtConfig, seed: u64, limit: Duration, marks: &[f64]) -> RunTrace {
+fn run_once(
+    mode: PlannerMode,
+    rrt: &RrtConfig,
+    seed: u64,
+    limit: Duration,
+    marks: &[f64],
+) -> RunTrace {
     let (world, start, goal) = vineyard_uturn_world();
     let t0 = Instant::now();
     let mut trace = RunTrace {
@@ -174,12 +180,23 @@ pub fn bench_variant(
         .map(|seed| run_once(mode, rrt, seed, cfg.time_limit, &marks))
         .collect();
     let n = runs.len().max(1) as f64;
-    let solved = runs.iter().filter(|r| r.first_solution_ms.is_some()).count();
-    let col = |f: &dyn Fn(&RunTrace) -> Option<f64>| -> Vec<f64> { runs.iter().filter_map(f).collect() };
-    let all = |f: &dyn Fn(&RunTrace) -> Option<f64>| -> Vec<f64> { runs.iter().map(|r| or_inf(f(r))).collect() };
+    let solved = runs
+        .iter()
+        .filter(|r| r.first_solution_ms.is_some())
+        .count();
+    let col =
+        |f: &dyn Fn(&RunTrace) -> Option<f64>| -> Vec<f64> { runs.iter().filter_map(f).collect() };
+    let all = |f: &dyn Fn(&RunTrace) -> Option<f64>| -> Vec<f64> {
+        runs.iter().map(|r| or_inf(f(r))).collect()
+    };
     let per_s = |f: &dyn Fn(&RunTrace) -> f64| {
-        stats(&runs.iter().map(|r| f(r) / (r.run_ms.max(1e-3) / 1e3)).collect::<Vec<_>>())
-            .map_or(0.0, |s| s.p50)
+        stats(
+            &runs
+                .iter()
+                .map(|r| f(r) / (r.run_ms.max(1e-3) / 1e3))
+                .collect::<Vec<_>>(),
+        )
+        .map_or(0.0, |s| s.p50)
     };
     let mark_figs = marks
         .iter()
@@ -230,9 +247,16 @@ fn finite(v: Option<f64>) -> Option<f64> {
 }
 
 /// The targets on this run's figures (the OMPL comparisons only with the anchor).
-pub fn targets(dubins: &PlannerFigures, rs: &PlannerFigures, ompl: Option<&OmplAnchor>) -> Vec<TargetCheck> {
+pub fn targets(
+    dubins: &PlannerFigures,
+    rs: &PlannerFigures,
+    ompl: Option<&OmplAnchor>,
+) -> Vec<TargetCheck> {
     let p90 = finite(dubins.first_solution_ms.as_ref().map(|s| s.p90));
-    let at = |f: &PlannerFigures, m: f64| f.mark(m).and_then(|m| finite(m.length_m.as_ref().map(|s| s.p50)));
+    let at = |f: &PlannerFigures, m: f64| {
+        f.mark(m)
+            .and_then(|m| finite(m.length_m.as_ref().map(|s| s.p50)))
+    };
     let mut out = vec![
         check("Dubins: first solution p90 (ms)", p90, Some(20.0)),
         check(
@@ -240,8 +264,16 @@ pub fn targets(dubins: &PlannerFigures, rs: &PlannerFigures, ompl: Option<&OmplA
             dubins.mark(100.0).map(|m| (dubins.runs - m.solved) as f64),
             Some(0.0),
         ),
-        check("Dubins: length p50 after 100 ms (m)", at(dubins, 100.0), Some(34.0)),
-        check("Dubins: length p50 after 1 s (m)", at(dubins, 1000.0), Some(33.3)),
+        check(
+            "Dubins: length p50 after 100 ms (m)",
+            at(dubins, 100.0),
+            Some(34.0),
+        ),
+        check(
+            "Dubins: length p50 after 1 s (m)",
+            at(dubins, 1000.0),
+            Some(33.3),
+        ),
     ];
     if let Some(o) = ompl {
         let row = |space: &str, planner: &str| {
@@ -251,7 +283,11 @@ pub fn targets(dubins: &PlannerFigures, rs: &PlannerFigures, ompl: Option<&OmplA
                 .and_then(|s| s.planners.iter().find(|r| r.planner == planner))
         };
         if let Some(r) = row("dubins", "RRTConnect") {
-            out.push(check("Dubins: first solution p90 vs OMPL RRTConnect p90 (ms)", p90, r.t1_p90_ms));
+            out.push(check(
+                "Dubins: first solution p90 vs OMPL RRTConnect p90 (ms)",
+                p90,
+                r.t1_p90_ms,
+            ));
         }
         if let Some(b) = row("reeds_shepp", "BITstar") {
             let rs_t = rs.first_solution_ms.as_ref();

@@ -105,7 +105,7 @@ impl Default for RrtConfig {
             quartile_heuristic: true,
             quartile_scope: QuartileScope::Candidates,
             informed: true,
-            kinematic_step: 8.0,
+            kinematic_step: 2.5,
             k_rrt: 2.0 * std::f64::consts::E,
             allow_reverse: true,
             reverse_cost: 1.3,
@@ -204,4 +204,3 @@ impl PlannedPath {
         out
     }
 }
-

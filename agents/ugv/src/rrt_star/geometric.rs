@@ -177,5 +177,4 @@ impl RrtStar<'_> {
             stack.extend_from_slice(&self.children[c as usize]);
         }
     }
-
 }

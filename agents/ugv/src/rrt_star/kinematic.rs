@@ -183,7 +183,13 @@ impl RrtStar<'_> {
     }
 
     /// Step 2: the cheapest free parent for `new_pose`, starting from the extension's.
-    fn choose_parent(&self, new_pose: Pose2, from_id: u32, curve: Curve, near: &[u32]) -> (u32, Curve) {
+    fn choose_parent(
+        &self,
+        new_pose: Pose2,
+        from_id: u32,
+        curve: Curve,
+        near: &[u32],
+    ) -> (u32, Curve) {
         let best_total = self.nodes[from_id as usize].cost + curve.cost;
         let mut opts: Vec<(f64, u32, Curve)> = Vec::new();
         for &nb in near {
@@ -270,8 +276,7 @@ impl RrtStar<'_> {
         let best = self.best_cost().unwrap_or(f64::INFINITY);
         let n = &self.nodes[id as usize];
         let gd = n.goal_dist;
-        if n.cost + gd >= best - 1e-9 || (best.is_infinite() && gd > self.cfg.goal_connect_radius)
-        {
+        if n.cost + gd >= best - 1e-9 || (best.is_infinite() && gd > self.cfg.goal_connect_radius) {
             return;
         }
         let pose = n.pose;

@@ -119,5 +119,4 @@ impl RrtStar<'_> {
         order.sort_by_key(|&i| class[i]); // stable: ties keep the distance-to-sample order
         order
     }
-
 }

@@ -57,7 +57,6 @@ impl RrtStar<'_> {
         [centre[0] + ca * ux - sa * uy, centre[1] + sa * ux + ca * uy]
     }
 
-
     /// A state of the kinematic informed set, or `None` after 64 rejections.
     fn sample_informed_kinematic(&mut self, c_best: f64, theta: f64) -> Option<Pose2> {
         let c_min = dist(self.start.xy(), self.goal.xy());
@@ -74,12 +73,14 @@ impl RrtStar<'_> {
             if !self.in_bounds(x) {
                 continue;
             }
-            let to = crate::curves::shortest(self.start, x, self.rho, self.gears, &self.costs, None);
+            let to =
+                crate::curves::shortest(self.start, x, self.rho, self.gears, &self.costs, None);
             let Some(a) = to else { continue };
             if a.cost >= c_best {
                 continue;
             }
-            let from = crate::curves::shortest(x, self.goal, self.rho, self.gears, &self.costs, None);
+            let from =
+                crate::curves::shortest(x, self.goal, self.rho, self.gears, &self.costs, None);
             if from.is_some_and(|b| a.cost + b.cost < c_best) {
                 return Some(x);
             }

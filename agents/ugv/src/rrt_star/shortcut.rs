@@ -104,10 +104,12 @@ impl RrtStar<'_> {
                 };
                 let sub_c = pieces_cost(&sub, &self.costs, entry) + cusp(sub.last().map(|p| p.dir));
                 let to = if j + 1 == m { goal_pose } else { st[j].0 };
-                let Some(c) = shortest(st[i].0, to, self.rho, self.gears, &self.costs, entry) else {
+                let Some(c) = shortest(st[i].0, to, self.rho, self.gears, &self.costs, entry)
+                else {
                     continue;
                 };
-                if c.cost + cusp(Some(c.last_dir())) < sub_c - 1e-9 && self.curve_free(st[i].0, &c) {
+                if c.cost + cusp(Some(c.last_dir())) < sub_c - 1e-9 && self.curve_free(st[i].0, &c)
+                {
                     found = Some((j, c));
                     break;
                 }

@@ -1,8 +1,8 @@
 //! Planner tests (both modes).
 
 use super::*;
-use crate::kinematics::wrap_angle;
 use crate::bench::vineyard_uturn_world;
+use crate::kinematics::wrap_angle;
 
 #[test]
 fn geometric_solves_uturn_and_path_is_valid() {
@@ -34,8 +34,7 @@ fn geometric_solves_uturn_and_path_is_valid() {
 fn rewiring_improves_with_iterations() {
     let (world, start, goal) = vineyard_uturn_world();
     let mode = PlannerMode::Geometric { radius: 0.5 };
-    let mut t =
-        RrtStar::new(&world, mode, RrtConfig::default(), start, goal, 3).expect("planner");
+    let mut t = RrtStar::new(&world, mode, RrtConfig::default(), start, goal, 3).expect("planner");
     t.run_until(50_000, |t| t.best_cost().is_some());
     let first = t.best_cost().expect("first solution");
     t.run_until(20_000, |_| false);
