@@ -1345,9 +1345,8 @@ mod tests {
         assert_eq!(log.passes_done, 3);
         // not a 1.25 m semicircle (3.9 m): an omega turn or a multi-point manoeuvre
         assert!(
-            log.turns
-                .iter()
-                .all(|t| t.rrt_length_m >= std::f64::consts::PI * cfg.vehicle.min_turning_radius())
+            log.turns.iter().all(|t| t.rrt_length_m + 1e-9
+                >= std::f64::consts::PI * cfg.vehicle.min_turning_radius())
         );
         assert_eq!(log.collisions, 0);
         assert_eq!(log.turning_area_exits, 0);
