@@ -9,9 +9,12 @@
 //! - [`kinematics`]: the 4WS kinematic model: side-slip β, yaw rate, ICR, each wheel's Ackermann
 //!   angle, ICR distance (eq. 28) and no-slip speed v_ij = Ω r_ij (eq. 29); R_min ≈ 1.77 m.
 //! - [`rrt_star`]: RRT* (Karaman & Frazzoli 2011) with the goal-distance quartile heuristic
-//!   (eq. 22), geometric (disc) and kinematic (steering primitives, footprint sweep, forward and
-//!   reverse) modes; [`dubins`] supplies the exact connections the kinematic mode uses to join the
-//!   goal and to shortcut its result.
+//!   (eq. 22), geometric (disc) and kinematic modes; the kinematic mode is RRT* on SE(2) with
+//!   exact steering from [`curves`] (Dubins forward, Reeds–Shepp with reverse at the config's
+//!   reverse and cusp costs), a k-d tree near set, lazy edge checks and informed sampling.
+//! - [`curves`]: the exact Dubins and Reeds–Shepp curves from the circle geometry, checked
+//!   against OMPL's lengths; [`dubins`] keeps the closed-form Dubins words (an independent check)
+//!   and the `Piece` type.
 //! - [`dwa`]: the dynamic window approach with the cost J = α·d_O + β·d_goal (eq. 23), circular
 //!   safety zone and receding horizon.
 //! - [`control`]: the proportional steering law on a virtual wheel at the CoG (eqs. 24–26) and
