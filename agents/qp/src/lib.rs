@@ -193,3 +193,14 @@ pub enum QpError {
     #[error("the Hessian is not positive definite")]
     NotPositiveDefinite,
 }
+
+/// Which QP solver an MPC uses: a configuration switch shared by the controllers.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpSolver {
+    /// [`DenseQp`] on the condensed problem, warm-started, with clarabel as the fallback.
+    #[default]
+    ActiveSet,
+    /// clarabel only (the reference).
+    Clarabel,
+}

@@ -1,70 +1,177 @@
 //! The MPC step-time benchmark (`vigna bench mpc --json`): 12 states, 4 inputs, horizon 20,
-//! box limits on the inputs and on eight states, solved by clarabel with the solver reused
-//! between steps (only `q` and `b` updated). The problem sequence is a closed loop of the
-//! discrete hover model tracking a 3 m/s circle of 6 m radius with seeded state noise and a
-//! kick every 3 s, so every step solves a different QP and some have active bounds. Wall-clock timing
-//! (`std::time::Instant`) is used in this module only.
+//! box limits on the inputs and on eight states, in the loop the controller really runs in.
+//!
+//! Scenario: [`crate::sim::Flight`] (the runtime's loop: measure, [`crate::control::QuadController::step`],
+//! apply) flies the synthetic 4-row block (30 m rows, 2.8 m apart, 12 % slope) at full
+//! take-off mass on the nonlinear plant ([`crate::sim::SimPlant`]: rigid body, rotor lags,
+//! sensor noise) in a gusty 3 m/s wind ([`crate::wind`]: Dryden turbulence plus discrete
+//! gusts). Missions are flown back to back (seeds `seed`, `seed + 1`, …) until `steps` MPC
+//! steps have been solved. The MPC solve ([`crate::mpc::Mpc::solve`]: vector update and QP
+//! solve) is timed inside that loop through [`crate::control::QuadController::step_with`].
+//!
+//! Both solvers run in the same benchmark, each driving its own closed loop: the warm-started
+//! active-set solver (default) and clarabel alone (`solver = "clarabel"`, the previous
+//! default). Each episode is replayed `RUNS` times (the runs are deterministic) and the per-step
+//! minimum over the runs is reported beside the first run's figures: it removes pre-emption by
+//! other processes on a shared machine. The replay then takes every QP of the active-set
+//! episode, in order, and solves it again with clarabel at the controller's tolerance and at
+//! 1e-9, and with a fresh active-set solver for its KKT certificate: the largest deviation of
+//! the first input (as a fraction of the input's box width) and the largest KKT residual.
+//!
+//! Wall-clock timing (`std::time::Instant`) is used in this module only.
 
 use std::time::Instant;
 
 use nalgebra::{Vector3, Vector4};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 use serde::Serialize;
+use vigna_qp::QpSolver;
 
 use crate::error::QuadError;
-use crate::model::{Airframe, AirframeConfig, G, State12, idx};
-use crate::mpc::{Mpc, MpcConfig};
+use crate::model::{Airframe, AirframeConfig, State12};
+use crate::mpc::{Formulation, Mpc, MpcConfig};
+use crate::scenario::{synthetic_block, synthetic_terrain};
+use crate::sim::{Flight, QuadConfig, QuadMetrics};
+use crate::wind::WindConfig;
+
+/// Identical replays of each episode (the per-step minimum filters pre-emption).
+pub const RUNS: usize = 3;
+
+/// One solver's figures in the closed loop.
+#[derive(Debug, Clone, Serialize)]
+pub struct SolverFigures {
+    /// The solver driving this episode.
+    pub solver: QpSolver,
+    /// MPC steps solved (timed).
+    pub steps: usize,
+    /// Missions flown to collect them.
+    pub missions: usize,
+    /// MPC solve time in the loop, first run: median, 99th percentile, worst, mean (µs).
+    pub step_p50_us: f64,
+    pub step_p99_us: f64,
+    pub step_max_us: f64,
+    pub step_mean_us: f64,
+    /// The same figures of the per-step minimum over [`RUNS`] identical runs (µs).
+    pub step_min_of_runs_p50_us: f64,
+    pub step_min_of_runs_p99_us: f64,
+    pub step_min_of_runs_max_us: f64,
+    /// Solver iterations per step (active set: rows added plus removed; clarabel:
+    /// interior-point iterations).
+    pub iterations_p50: f64,
+    pub iterations_p99: f64,
+    pub iterations_max: u32,
+    pub iterations_mean: f64,
+    /// Steps whose solution holds at least one constraint row at a bound (active set: its
+    /// final working set is not empty; clarabel: a row within 1e-4 of its width from a bound).
+    pub steps_with_active_constraint: usize,
+    /// Largest number of active rows in one step.
+    pub max_active_constraints: usize,
+    /// Steps the active-set solver handed to clarabel (iteration cap or numerical trouble).
+    pub fallbacks: u64,
+    /// `fallbacks / steps`.
+    pub fallback_fraction: f64,
+    /// Steps neither solver solved (the controller's hover-then-land fallback).
+    pub mpc_failures: u64,
+    /// Closed-loop figures over the missions: worst 3-D deviation from the reference (m),
+    /// RMS deviation (m), worst height error in the passes (m), passes flown end to end,
+    /// passes flown, all landed, worst landing error (m).
+    pub pos_dev_max_m: f64,
+    pub pos_dev_rms_m: f64,
+    pub agl_err_max_m: f64,
+    pub passes_done: usize,
+    pub passes_total: usize,
+    pub all_landed: bool,
+    pub landing_error_max_m: f64,
+}
+
+/// The replay of the active-set episode through clarabel.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplayFigures {
+    /// QPs replayed (every MPC step of the active-set episode).
+    pub steps: usize,
+    /// Largest `max_k |u0_active_set,k − u0_clarabel,k| / (hi_k − lo_k)` against clarabel at
+    /// the controller's settings.
+    pub max_u0_deviation_box_fraction: f64,
+    /// The same against clarabel on the condensed QP at tolerance 1e-10.
+    pub max_u0_deviation_box_fraction_tight: f64,
+    /// Largest KKT residual (scaled, see `vigna_qp::kkt`) of the active-set solutions.
+    pub max_kkt_residual: f64,
+    /// Steps where one solver found a solution and the other reported infeasibility or
+    /// failed.
+    pub verdict_disagreements: usize,
+}
+
+/// Both solvers and the replay on one scenario.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScenarioFigures {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The active-set solver in its own closed loop.
+    pub active_set: SolverFigures,
+    /// clarabel alone in its own closed loop.
+    pub clarabel: SolverFigures,
+    /// Every QP of the active-set episode solved again by clarabel.
+    pub replay: ReplayFigures,
+}
 
 /// Figures of the MPC benchmark.
 #[derive(Debug, Clone, Serialize)]
 pub struct MpcBenchReport {
     /// Benchmark name.
     pub name: &'static str,
-    /// QP formulation used.
-    pub formulation: crate::mpc::Formulation,
+    /// What was flown.
+    pub scenario: &'static str,
+    /// clarabel's QP formulation (reference and fallback).
+    pub formulation: Formulation,
     /// State dimension.
     pub states: usize,
     /// Input dimension.
     pub inputs: usize,
     /// Horizon.
     pub horizon: usize,
-    /// QP variables.
+    /// Variables of the condensed QP (the active-set solver's).
     pub qp_variables: usize,
-    /// QP constraint rows.
-    pub qp_constraints: usize,
-    /// Timed steps.
+    /// Its general rows (state boxes over the horizon); the variables also have bounds.
+    pub qp_general_rows: usize,
+    /// clarabel's QP size (variables, constraint rows).
+    pub clarabel_qp_size: (usize, usize),
+    /// Timed MPC steps of the default (active-set) solver over the scenarios.
     pub steps: usize,
-    /// Median step time (vector update + solve), µs.
+    /// The default solver's first-run step time, worst over the scenarios, µs.
     pub p50_us: f64,
-    /// 99th percentile step time, µs.
     pub p99_us: f64,
-    /// Worst step time, µs.
     pub max_us: f64,
-    /// Mean step time, µs.
-    pub mean_us: f64,
-    /// One-off setup time (condensing, DARE, clarabel setup), µs.
+    /// The same from the per-step minimum over the identical runs, µs.
+    pub min_of_runs_p50_us: f64,
+    pub min_of_runs_p99_us: f64,
+    /// Active-set fallbacks to clarabel over the scenarios, and their fraction of the steps.
+    pub fallbacks: u64,
+    pub fallback_fraction: f64,
+    /// One-off MPC set-up (condensing, DARE, Cholesky and `M`, clarabel), µs.
     pub setup_us: f64,
-    /// Mean clarabel iterations per step.
-    pub mean_iterations: f64,
-    /// Steps that did not solve.
-    pub failures: usize,
-    /// Steps with at least one input at its bound.
-    pub steps_with_active_input_bound: usize,
-    /// Steps answered by the problem without the state boxes (its prediction inside them).
-    pub steps_screened: usize,
-    /// Target for p99, µs.
+    /// Per scenario: both solvers and the replay.
+    pub scenarios: Vec<ScenarioFigures>,
+    /// Targets: step p50 and p99 (µs), fallbacks as a fraction of the steps.
+    pub target_p50_us: f64,
     pub target_p99_us: f64,
-    /// Mean on-CPU time per step of the benchmark thread, µs (Linux `schedstat`; unlike the
-    /// wall-clock figures it does not grow when other processes compete for the cores).
-    pub cpu_mean_us: Option<f64>,
+    pub target_fallback_fraction: f64,
 }
 
-/// On-CPU time of the calling thread, ns (Linux only).
-fn thread_cpu_ns() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    s.split_whitespace().next()?.parse().ok()
+/// One MPC problem of the episode, as the controller posed it.
+#[derive(Debug, Clone)]
+struct Problem {
+    x0: State12,
+    refs: Vec<State12>,
+    uff: Vec<Vector4<f64>>,
+    dist: Vector3<f64>,
+}
+
+struct Episode {
+    times: Vec<f64>,
+    iterations: Vec<u32>,
+    active: Vec<usize>,
+    fallbacks: u64,
+    metrics: Vec<QuadMetrics>,
+    problems: Vec<Problem>,
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -75,159 +182,365 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[k.min(sorted.len() - 1)]
 }
 
-/// Run the benchmark for `steps` MPC steps (after 50 warm-up steps) with the default airframe
-/// and MPC configuration.
+/// The two benchmark flights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scenario {
+    /// The survey as flown: 3 m/s in the rows, full take-off mass, gusty 3 m/s wind. The
+    /// constraints are rarely active.
+    Survey,
+    /// The same block flown hard: 6 m/s in the rows and on the overflight, 5 m/s² lateral and
+    /// longitudinal acceleration on the reference, gusty 4 m/s wind, full take-off mass: the
+    /// tilt, rate and thrust limits become active in the accelerations and turns.
+    Aggressive,
+}
+
+/// The benchmark flight's configuration for a scenario.
+pub fn bench_flight_config(mpc: &MpcConfig, scenario: Scenario) -> QuadConfig {
+    let mut cfg = QuadConfig {
+        airframe: AirframeConfig {
+            payload_kg: 3.0,
+            ..Default::default()
+        },
+        wind: WindConfig::gusty(3.0, 2.0),
+        mpc: mpc.clone(),
+        ..Default::default()
+    };
+    if scenario == Scenario::Aggressive {
+        cfg.wind = WindConfig::gusty(4.0, 2.0);
+        let r = &mut cfg.reference;
+        r.cruise_speed_mps = 6.0;
+        r.overflight_speed_mps = 6.0;
+        r.lateral_acc_mps2 = 5.0;
+        r.longitudinal_acc_mps2 = 5.0;
+        r.vertical_acc_mps2 = 3.0;
+        r.climb_rate_mps = 2.0;
+    }
+    cfg
+}
+
+/// Fly missions until `steps` MPC steps are solved, timing each solve; `record` keeps every
+/// problem for the replay.
+fn episode(
+    mpc: &MpcConfig,
+    scenario: Scenario,
+    steps: usize,
+    seed: u64,
+    record: bool,
+) -> Result<Episode, QuadError> {
+    let block = synthetic_block(30.0, 2.8, 0.4);
+    let cfg = bench_flight_config(mpc, scenario);
+    let mut ep = Episode {
+        times: Vec::with_capacity(steps + 4000),
+        iterations: Vec::with_capacity(steps + 4000),
+        active: Vec::with_capacity(steps + 4000),
+        fallbacks: 0,
+        metrics: Vec::new(),
+        problems: Vec::new(),
+    };
+    let clarabel = mpc.solver == QpSolver::Clarabel;
+    let mut k = 0;
+    while ep.times.len() < steps.max(1) {
+        let mut flight = Flight::new(
+            &block.path,
+            block.home,
+            &cfg,
+            &synthetic_terrain,
+            &block.rows,
+            seed + k,
+        )?;
+        k += 1;
+        while !flight.is_done() {
+            let ep_ref = &mut ep;
+            flight.step_with(&mut |m: &mut Mpc, x0, refs, uff, dist| {
+                let start = Instant::now();
+                let r = m.solve(x0, refs, uff, dist);
+                let el = start.elapsed().as_secs_f64() * 1e6;
+                // bookkeeping after the clock stopped
+                ep_ref.times.push(el);
+                if let Ok(s) = &r {
+                    ep_ref.iterations.push(s.iterations);
+                    ep_ref.fallbacks += u64::from(s.fallback);
+                    ep_ref.active.push(if clarabel || s.fallback {
+                        m.active_rows(1e-4)
+                    } else {
+                        s.active_constraints
+                    });
+                }
+                if record {
+                    ep_ref.problems.push(Problem {
+                        x0: *x0,
+                        refs: refs.to_vec(),
+                        uff: uff.to_vec(),
+                        dist: *dist,
+                    });
+                }
+                r
+            })?;
+        }
+        ep.metrics.push(flight.finish().metrics);
+    }
+    Ok(ep)
+}
+
+fn figures(solver: QpSolver, runs: &[Episode]) -> SolverFigures {
+    let first = &runs[0];
+    let n = first.times.len();
+    let mut t = first.times.clone();
+    t.sort_by(f64::total_cmp);
+    let mut best = first.times.clone();
+    for r in &runs[1..] {
+        // identical runs: the same steps in the same order
+        for (b, v) in best.iter_mut().zip(&r.times) {
+            *b = b.min(*v);
+        }
+    }
+    best.sort_by(f64::total_cmp);
+    let mut it: Vec<f64> = first.iterations.iter().map(|&v| f64::from(v)).collect();
+    it.sort_by(f64::total_cmp);
+    let m = &first.metrics;
+    let fails: u64 = m.iter().map(|x| x.mpc_failures).sum();
+    let (dev_sq, dev_n) = m.iter().fold((0.0, 0.0), |(s, c), x| {
+        (
+            s + x.pos_dev_rms_m.powi(2) * x.flight_time_s,
+            c + x.flight_time_s,
+        )
+    });
+    SolverFigures {
+        solver,
+        steps: n,
+        missions: m.len(),
+        step_p50_us: percentile(&t, 0.5),
+        step_p99_us: percentile(&t, 0.99),
+        step_max_us: t.last().copied().unwrap_or(f64::NAN),
+        step_mean_us: t.iter().sum::<f64>() / n.max(1) as f64,
+        step_min_of_runs_p50_us: percentile(&best, 0.5),
+        step_min_of_runs_p99_us: percentile(&best, 0.99),
+        step_min_of_runs_max_us: best.last().copied().unwrap_or(f64::NAN),
+        iterations_p50: percentile(&it, 0.5),
+        iterations_p99: percentile(&it, 0.99),
+        iterations_max: first.iterations.iter().copied().max().unwrap_or(0),
+        iterations_mean: it.iter().sum::<f64>() / it.len().max(1) as f64,
+        steps_with_active_constraint: first.active.iter().filter(|&&a| a > 0).count(),
+        max_active_constraints: first.active.iter().copied().max().unwrap_or(0),
+        fallbacks: first.fallbacks,
+        fallback_fraction: first.fallbacks as f64 / n.max(1) as f64,
+        mpc_failures: fails,
+        pos_dev_max_m: m.iter().map(|x| x.pos_dev_max_m).fold(0.0, f64::max),
+        pos_dev_rms_m: if dev_n > 0.0 {
+            (dev_sq / dev_n).sqrt()
+        } else {
+            0.0
+        },
+        agl_err_max_m: m.iter().map(|x| x.agl_err_max_m).fold(0.0, f64::max),
+        passes_done: m.iter().map(|x| x.passes_done).sum(),
+        passes_total: m.iter().map(|x| x.passes_total).sum(),
+        all_landed: m.iter().all(|x| x.landed),
+        landing_error_max_m: m.iter().map(|x| x.landing_error_m).fold(0.0, f64::max),
+    }
+}
+
+/// Replay every recorded problem through clarabel (controller settings, and condensed at
+/// 1e-10) and a fresh
+/// active-set solver (same order, so the same warm starts).
+fn replay(cfg: &MpcConfig, problems: &[Problem]) -> Result<ReplayFigures, QuadError> {
+    let af = Airframe::new(&bench_flight_config(cfg, Scenario::Survey).airframe)?;
+    let mut asq = Mpc::new(
+        &af,
+        &MpcConfig {
+            solver: QpSolver::ActiveSet,
+            ..cfg.clone()
+        },
+        0.0,
+    )?;
+    let mut cl = Mpc::new(
+        &af,
+        &MpcConfig {
+            solver: QpSolver::Clarabel,
+            ..cfg.clone()
+        },
+        0.0,
+    )?;
+    // the tight reference: clarabel on the condensed QP at 1e-10 (the sparse form at 1e-9
+    // still leaves the weakly weighted thrust a few tenths of a newton off: its direction in
+    // the cost is flat)
+    let mut tight = Mpc::new(
+        &af,
+        &MpcConfig {
+            solver: QpSolver::Clarabel,
+            formulation: Formulation::Condensed,
+            tolerance: 1e-10,
+            max_iter: 400,
+            ..cfg.clone()
+        },
+        0.0,
+    )?;
+    let (lo, hi) = asq.input_box();
+    let dev = |a: &[f64; 4], b: &[f64; 4]| {
+        (0..4)
+            .map(|k| (a[k] - b[k]).abs() / (hi[k] - lo[k]))
+            .fold(0.0, f64::max)
+    };
+    let mut out = ReplayFigures {
+        steps: problems.len(),
+        max_u0_deviation_box_fraction: 0.0,
+        max_u0_deviation_box_fraction_tight: 0.0,
+        max_kkt_residual: 0.0,
+        verdict_disagreements: 0,
+    };
+    for p in problems {
+        let a = asq.solve(&p.x0, &p.refs, &p.uff, &p.dist);
+        let b = cl.solve(&p.x0, &p.refs, &p.uff, &p.dist);
+        let c = tight.solve(&p.x0, &p.refs, &p.uff, &p.dist);
+        if let Some(k) = asq.certificate() {
+            out.max_kkt_residual = out.max_kkt_residual.max(k.max());
+        }
+        match (&a, &b, &c) {
+            (Ok(a), Ok(b), Ok(c)) => {
+                out.max_u0_deviation_box_fraction =
+                    out.max_u0_deviation_box_fraction.max(dev(&a.u0, &b.u0));
+                out.max_u0_deviation_box_fraction_tight = out
+                    .max_u0_deviation_box_fraction_tight
+                    .max(dev(&a.u0, &c.u0));
+            }
+            (Err(_), Err(_), Err(_)) => {}
+            _ => out.verdict_disagreements += 1,
+        }
+    }
+    Ok(out)
+}
+
+/// Run the benchmark for (at least) `steps` MPC steps per solver and scenario with the
+/// default MPC configuration.
 pub fn bench_mpc(steps: usize, seed: u64) -> Result<MpcBenchReport, QuadError> {
     bench_mpc_with(&MpcConfig::default(), steps, seed)
 }
 
-/// As [`bench_mpc`] with a given MPC configuration.
+/// Both solvers and the replay on one scenario.
+pub fn bench_scenario(
+    cfg: &MpcConfig,
+    scenario: Scenario,
+    steps: usize,
+    seed: u64,
+) -> Result<ScenarioFigures, QuadError> {
+    let as_cfg = MpcConfig {
+        solver: QpSolver::ActiveSet,
+        ..cfg.clone()
+    };
+    let cl_cfg = MpcConfig {
+        solver: QpSolver::Clarabel,
+        ..cfg.clone()
+    };
+    let mut as_runs = vec![episode(&as_cfg, scenario, steps, seed, true)?];
+    for _ in 1..RUNS {
+        as_runs.push(episode(&as_cfg, scenario, steps, seed, false)?);
+    }
+    let mut cl_runs = Vec::new();
+    for _ in 0..RUNS {
+        cl_runs.push(episode(&cl_cfg, scenario, steps, seed, false)?);
+    }
+    Ok(ScenarioFigures {
+        scenario,
+        replay: replay(cfg, &as_runs[0].problems)?,
+        active_set: figures(QpSolver::ActiveSet, &as_runs),
+        clarabel: figures(QpSolver::Clarabel, &cl_runs),
+    })
+}
+
+/// As [`bench_mpc`] with a given MPC configuration (its `solver` is overridden: both run).
 pub fn bench_mpc_with(
     cfg: &MpcConfig,
     steps: usize,
     seed: u64,
 ) -> Result<MpcBenchReport, QuadError> {
-    let af = Airframe::new(&AirframeConfig::default())?;
+    let af = Airframe::new(&bench_flight_config(cfg, Scenario::Survey).airframe)?;
     let t0 = Instant::now();
-    let mut mpc = Mpc::new(&af, cfg, 0.0)?;
+    let probe = Mpc::new(
+        &af,
+        &MpcConfig {
+            solver: QpSolver::ActiveSet,
+            ..cfg.clone()
+        },
+        0.0,
+    )?;
     let setup_us = t0.elapsed().as_secs_f64() * 1e6;
-    let n = mpc.horizon();
-    let dt = cfg.dt_s;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let noise = Normal::new(0.0, 1.0).map_err(|_| QuadError::MpcSetup("normal".into()))?;
-    let (rad, speed) = (6.0, 3.0);
-    let w = speed / rad;
-    let circle = |t: f64| {
-        let mut r = State12::zeros();
-        let (s, c) = (w * t).sin_cos();
-        r[idx::X] = rad * c;
-        r[idx::Y] = rad * s;
-        r[idx::Z] = 1.5;
-        r[idx::VX] = -speed * s;
-        r[idx::VY] = speed * c;
-        let (ax, ay) = (-speed * w * c, -speed * w * s);
-        r[idx::THETA] = ax / G;
-        r[idx::PHI] = -ay / G;
-        r
+    let scenarios = vec![
+        bench_scenario(cfg, Scenario::Survey, steps, seed)?,
+        bench_scenario(cfg, Scenario::Aggressive, steps, seed)?,
+    ];
+    let worst = |f: fn(&SolverFigures) -> f64| {
+        scenarios
+            .iter()
+            .map(|s| f(&s.active_set))
+            .fold(f64::NAN, f64::max)
     };
-    let mut x = circle(0.0);
-    x[idx::X] += 1.0; // start off the reference: early steps saturate
-    let mut times = Vec::with_capacity(steps);
-    let (mut iters, mut fails, mut active, mut screened) = (0u64, 0usize, 0usize, 0usize);
-    let (lo, hi) = mpc.input_box();
-    let mut refs = vec![State12::zeros(); n];
-    let uff = vec![Vector4::zeros(); n];
-    let mut cpu_start = None;
-    for k in 0..steps + 50 {
-        if k == 50 {
-            cpu_start = thread_cpu_ns();
-        }
-        let t = k as f64 * dt;
-        for (i, r) in refs.iter_mut().enumerate() {
-            *r = circle(t + (i + 1) as f64 * dt);
-        }
-        let start = Instant::now();
-        let res = mpc.solve(&x, &refs, &uff, &Vector3::zeros());
-        let el = start.elapsed().as_secs_f64() * 1e6;
-        let u = match res {
-            Ok(s) => {
-                if k >= 50 {
-                    iters += u64::from(s.iterations);
-                    screened += usize::from(s.screened);
-                }
-                Vector4::from_row_slice(&s.u0)
-            }
-            Err(_) => {
-                if k >= 50 {
-                    fails += 1;
-                }
-                Vector4::zeros()
-            }
-        };
-        if k >= 50 {
-            times.push(el);
-            if (0..4).any(|j| {
-                u[j] >= hi[j] - 1e-4 * (hi[j] - lo[j]) || u[j] <= lo[j] + 1e-4 * (hi[j] - lo[j])
-            }) {
-                active += 1;
-            }
-        }
-        // plant: the linear model plus seeded noise on velocity and rates
-        x = mpc.model.a * x + mpc.model.b * u;
-        // every 3 s a kick (a 1.5 m jump and a 2 m/s velocity error, as after a strong gust),
-        // so that the timed steps include QPs with active input and state bounds
-        if k % 150 == 149 {
-            x[idx::X] += 1.5;
-            x[idx::Z] -= 0.8;
-            x[idx::VY] += 2.0;
-        }
-        for j in [idx::VX, idx::VY, idx::VZ] {
-            x[j] += 0.02 * noise.sample(&mut rng);
-        }
-        for j in [idx::P, idx::Q, idx::R] {
-            x[j] += 0.02 * noise.sample(&mut rng);
-        }
-    }
-    let cpu_mean_us = match (cpu_start, thread_cpu_ns()) {
-        (Some(a), Some(b)) if steps > 0 => Some(b.saturating_sub(a) as f64 / 1e3 / steps as f64),
-        _ => None,
-    };
-    let mut sorted = times.clone();
-    sorted.sort_by(|a, b| a.total_cmp(b));
-    let (vars, rows) = mpc.qp_size();
+    let steps_total: usize = scenarios.iter().map(|s| s.active_set.steps).sum();
+    let fallbacks: u64 = scenarios.iter().map(|s| s.active_set.fallbacks).sum();
+    let (vars, rows) = probe.condensed_size();
     Ok(MpcBenchReport {
         name: "mpc",
+        scenario: "synthetic 4-row block (30 m rows, 12 % slope) at 4.5 + 3.0 kg on the nonlinear \
+                   plant with sensor noise and gusty wind (Dryden turbulence + discrete gusts), \
+                   missions back to back: the survey (3 m/s, 3 m/s wind) and the same block \
+                   flown hard (6 m/s, 4 m/s wind)",
         formulation: cfg.formulation,
         states: 12,
         inputs: 4,
-        horizon: n,
+        horizon: probe.horizon(),
         qp_variables: vars,
-        qp_constraints: rows,
-        steps,
-        p50_us: percentile(&sorted, 0.5),
-        p99_us: percentile(&sorted, 0.99),
-        max_us: sorted.last().copied().unwrap_or(f64::NAN),
-        mean_us: times.iter().sum::<f64>() / times.len().max(1) as f64,
+        qp_general_rows: rows,
+        clarabel_qp_size: probe.qp_size(),
+        steps: steps_total,
+        p50_us: worst(|f| f.step_p50_us),
+        p99_us: worst(|f| f.step_p99_us),
+        max_us: worst(|f| f.step_max_us),
+        min_of_runs_p50_us: worst(|f| f.step_min_of_runs_p50_us),
+        min_of_runs_p99_us: worst(|f| f.step_min_of_runs_p99_us),
+        fallbacks,
+        fallback_fraction: fallbacks as f64 / steps_total.max(1) as f64,
         setup_us,
-        mean_iterations: iters as f64 / steps.max(1) as f64,
-        failures: fails,
-        steps_with_active_input_bound: active,
-        steps_screened: screened,
-        target_p99_us: 500.0,
-        cpu_mean_us,
+        scenarios,
+        target_p50_us: 30.0,
+        target_p99_us: 150.0,
+        target_fallback_fraction: 0.001,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mpc::Formulation;
 
     #[test]
-    fn bench_runs_the_named_problem() {
-        // sizes and solve health only; no timing assertions
-        let r = bench_mpc(200, 1).expect("bench");
+    fn bench_runs_both_solvers_on_the_closed_loop() {
+        // sizes, solve health and the replay's agreement; no timing assertions
+        let r = bench_mpc(300, 1).expect("bench");
         assert_eq!((r.states, r.inputs, r.horizon), (12, 4, 20));
-        assert_eq!(r.formulation, Formulation::Sparse);
-        // 20 × (4 + 12) variables; 240 dynamics rows + 160 input-box rows + 320 state-box rows
-        assert_eq!((r.qp_variables, r.qp_constraints), (320, 720));
-        assert_eq!(r.failures, 0);
-        assert!(
-            r.steps_with_active_input_bound > 0,
-            "the kicks must activate bounds"
-        );
-        assert!(r.p50_us <= r.p99_us && r.p99_us <= r.max_us);
-        assert!(r.mean_iterations > 1.0 && r.mean_iterations < 20.0);
-        let c = bench_mpc_with(
-            &MpcConfig {
-                formulation: Formulation::Condensed,
-                ..MpcConfig::default()
-            },
-            50,
-            1,
-        )
-        .expect("condensed");
-        assert_eq!((c.qp_variables, c.qp_constraints), (80, 480));
-        assert_eq!(c.failures, 0);
+        assert_eq!((r.qp_variables, r.qp_general_rows), (80, 160));
+        assert_eq!(r.clarabel_qp_size, (320, 720));
+        assert_eq!(r.scenarios.len(), 2);
+        for s in &r.scenarios {
+            for f in [&s.active_set, &s.clarabel] {
+                assert!(f.steps >= 300 && f.missions >= 1);
+                assert_eq!(f.mpc_failures, 0, "{f:?}");
+                assert!(f.step_p50_us <= f.step_p99_us && f.step_p99_us <= f.step_max_us);
+                assert!(f.all_landed, "{f:?}");
+            }
+            assert_eq!(s.clarabel.solver, QpSolver::Clarabel);
+            assert_eq!(s.clarabel.fallbacks, 0);
+            assert_eq!(s.replay.steps, s.active_set.steps);
+            assert_eq!(s.replay.verdict_disagreements, 0);
+            assert!(s.replay.max_kkt_residual <= 1e-9, "{:?}", s.replay);
+            assert!(
+                s.replay.max_u0_deviation_box_fraction_tight <= 1e-4,
+                "{:?}",
+                s.replay
+            );
+        }
+        // the survey is flown end to end by both; the hard flight really activates constraints
+        let survey = &r.scenarios[0].active_set;
+        assert!(survey.passes_done == survey.passes_total, "{survey:?}");
+        let hard = &r.scenarios[1];
+        assert!(hard.active_set.steps_with_active_constraint > 0, "{hard:?}");
+        assert!(hard.clarabel.steps_with_active_constraint > 0, "{hard:?}");
     }
 }

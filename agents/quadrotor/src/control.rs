@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{MpcFailure, QuadError};
 use crate::model::{Airframe, Command, G, State12, idx};
-use crate::mpc::{Mpc, MpcConfig};
+use crate::mpc::{Mpc, MpcConfig, MpcSolution};
 use crate::reference::{Phase, RefPoint, Reference};
 
 /// The plant the controller drives: a simulation or, later, a real autopilot bridge.
@@ -83,8 +83,11 @@ pub struct ControlOutput {
     pub reference: RefPoint,
     /// Mode after this step.
     pub mode: ControlMode,
-    /// clarabel iterations (0 when the QP was not solved this step).
+    /// QP solver iterations (0 when the QP was not solved this step; the warm-started
+    /// active-set solver may also need 0).
     pub iterations: u32,
+    /// The MPC solution of this step (None when the QP was not solved).
+    pub mpc: Option<MpcSolution>,
     /// The MPC failure of this step, if any.
     pub failure: Option<MpcFailure>,
     /// Current disturbance estimate, m/s².
@@ -98,6 +101,18 @@ struct FallbackState {
     hold: [f64; 3],
     ground: f64,
 }
+
+/// How the controller solves its MPC step: `(mpc, x0, refs, u_ff, dist)` to the solution.
+/// [`QuadController::step`] calls [`Mpc::solve`]; the benchmark passes a closure that times
+/// that same call inside the real control loop.
+pub type MpcSolveFn<'a> = dyn FnMut(
+        &mut Mpc,
+        &State12,
+        &[State12],
+        &[Vector4<f64>],
+        &Vector3<f64>,
+    ) -> Result<MpcSolution, MpcFailure>
+    + 'a;
 
 /// Reference + MPC controller.
 #[derive(Debug)]
@@ -256,6 +271,14 @@ impl QuadController {
     /// One control step at time `t` with the measured state `x`. Never panics: bad input or a
     /// failed QP gives the fallback command and a mode that says so.
     pub fn step(&mut self, t: f64, x: &State12) -> ControlOutput {
+        self.step_with(t, x, &mut |mpc, x0, refs, uff, dist| {
+            mpc.solve(x0, refs, uff, dist)
+        })
+    }
+
+    /// [`Self::step`] with the MPC solve done by `solve` (which must call [`Mpc::solve`] on
+    /// the arguments it is given; the benchmark wraps it in a timer).
+    pub fn step_with(&mut self, t: f64, x: &State12, solve: &mut MpcSolveFn<'_>) -> ControlOutput {
         let hover = self.af.hover_thrust_n();
         let dt = self.dt_s();
         let finite = t.is_finite() && x.iter().all(|v| v.is_finite());
@@ -293,6 +316,7 @@ impl QuadController {
                 reference: r_now,
                 mode: ControlMode::Landed,
                 iterations: 0,
+                mpc: None,
                 failure: None,
                 disturbance_mps2: [self.dist[0], self.dist[1], self.dist[2]],
             };
@@ -319,6 +343,7 @@ impl QuadController {
                 reference: r_now,
                 mode: self.mode(),
                 iterations: 0,
+                mpc: None,
                 failure: Some(failure),
                 disturbance_mps2: [self.dist[0], self.dist[1], self.dist[2]],
             };
@@ -361,10 +386,12 @@ impl QuadController {
             let ra = sample(self, t + i as f64 * dt);
             self.uff[i] = Vector4::new(m * ra.a[2], 0.0, 0.0, 0.0);
         }
-        match self.mpc.solve(x, &self.refs, &self.uff, &self.dist) {
+        let mut solution = None;
+        match solve(&mut self.mpc, x, &self.refs, &self.uff, &self.dist) {
             Ok(sol) => {
                 iterations = sol.iterations;
                 u_dev = Vector4::from_row_slice(&sol.u0);
+                solution = Some(sol);
             }
             Err(e) => {
                 // this step: the saturated LQR law towards a hover at the current position;
@@ -408,6 +435,7 @@ impl QuadController {
             reference,
             mode: self.mode(),
             iterations,
+            mpc: solution,
             failure,
             disturbance_mps2: [self.dist[0], self.dist[1], self.dist[2]],
         }

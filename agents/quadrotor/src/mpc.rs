@@ -19,6 +19,17 @@
 //! structural zeros dropped and handed to one clarabel solver with presolve and zero dropping
 //! disabled; each step only `q` and `b` change, through `update_q`/`update_b`.
 //!
+//! Solver ([`MpcConfig::solver`]): by default the condensed QP (the 4N inputs as variables,
+//! the input boxes as simple bounds and the state boxes as general rows `Γ_j U`, whose bounds
+//! move with the free response `Φx0 + Λc`) is solved by the dual active-set method of
+//! [`vigna_qp::DenseQp`]: the Hessian `2(ΓᵀQ̄Γ + R̄)` is constant, so its Cholesky factor and
+//! `M = C L⁻ᵀ` are computed once, and each step forms only the linear term and the row bounds
+//! and starts from the previous step's active set. When it stops on its iteration cap
+//! ([`MpcConfig::qp_max_iter`]) or on numerical trouble, the step is solved by clarabel (the
+//! formulation below) and counted ([`Mpc::fallbacks`], [`MpcSolution::fallback`]); dual
+//! unboundedness is reported as infeasible, like clarabel's verdict. With
+//! `solver = "clarabel"` clarabel alone solves every step (the reference).
+//!
 //! Screening (sparse formulation with state boxes): a second solver holds the same problem
 //! without the state boxes, a relaxation with the same cost. It is solved first, and when its
 //! predicted states are inside every box its optimum is the full problem's too; otherwise (and
@@ -32,6 +43,8 @@ use clarabel::solver::{
 };
 use nalgebra::{DMatrix, DVector, SMatrix, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
+
+use vigna_qp::{ActiveSet, DenseQp, KktResiduals, QpError, QpSettings, QpSolver, kkt_residuals};
 
 use crate::error::{MpcFailure, QuadError};
 use crate::model::{Airframe, G, State12, idx};
@@ -69,6 +82,12 @@ pub struct MpcConfig {
     /// clarabel's iterative refinement of the KKT solves. Off by default: it doubled the step
     /// time on this problem without changing the iteration count.
     pub iterative_refinement: bool,
+    /// The QP solver: the warm-started dual active-set method on the condensed problem
+    /// (default, clarabel as its fallback) or clarabel alone.
+    pub solver: QpSolver,
+    /// Iteration cap of the active-set solver (additions plus removals of rows); past it the
+    /// step falls back to clarabel.
+    pub qp_max_iter: usize,
 }
 
 /// How the MPC's QP is written for clarabel.
@@ -105,6 +124,8 @@ impl Default for MpcConfig {
             formulation: Formulation::Sparse,
             equilibrate: false,
             iterative_refinement: false,
+            solver: QpSolver::ActiveSet,
+            qp_max_iter: 100,
         }
     }
 }
@@ -225,6 +246,18 @@ pub struct MpcSolution {
     /// True when the problem without the state boxes gave it, its prediction being inside them
     /// (so it is the full problem's optimum too).
     pub screened: bool,
+    /// The solver that produced this solution.
+    pub solver: QpSolver,
+    /// True when the active-set solver gave up (iteration cap, numerical trouble) and clarabel
+    /// solved the step instead.
+    pub fallback: bool,
+    /// Rows active at the solution (active-set solver; 0 from clarabel, see
+    /// [`Mpc::active_rows`]).
+    pub active_constraints: usize,
+    /// The QP's objective at the solution, without the constant terms: `½UᵀHU + fᵀU` of the
+    /// condensed QP (active-set solver, or clarabel on the condensed formulation); clarabel on
+    /// the sparse formulation reports its own QP's value, which differs by a constant.
+    pub objective: f64,
 }
 
 /// Row-sparse dense matrix (list of `(col, value)` per row), for `2ΓᵀQ̄`.
@@ -274,7 +307,30 @@ fn csc_from_dense(m: &DMatrix<f64>, upper_only: bool) -> CscMatrix<f64> {
     CscMatrix::new(nr, nc, colptr, rowval, nzval)
 }
 
-/// The condensed linear MPC with one persistent clarabel solver.
+/// The condensed QP of the active-set path: the solver, the data it was set up with (for the
+/// KKT certificate) and the per-step vectors.
+#[derive(Debug, Clone)]
+struct CondensedQp {
+    qp: DenseQp,
+    hess: DMatrix<f64>,
+    rows: DMatrix<f64>,
+    f: Vec<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    warm: ActiveSet,
+}
+
+/// Which solver produced the last solution (for [`Mpc::active_rows`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LastAnswer {
+    None,
+    ActiveSet,
+    Clarabel,
+    Relaxed,
+}
+
+/// The linear MPC: the condensed QP on the active-set solver, and one persistent clarabel
+/// solver (the reference and fallback).
 pub struct Mpc {
     cfg: MpcConfig,
     /// The discrete model it predicts with.
@@ -304,6 +360,15 @@ pub struct Mpc {
     relaxed: Option<Box<Mpc>>,
     /// A state box was binding (or nearly) in the last full solution.
     boxes_binding: bool,
+    /// The active-set path (None with `solver = "clarabel"`).
+    cond: Option<Box<CondensedQp>>,
+    /// Γ restricted to the state-box rows (for [`Mpc::active_rows`]).
+    box_rows: DMatrix<f64>,
+    /// Free response `Φx0 + Λc` of the last step.
+    free: Vec<f64>,
+    /// Steps the active-set solver handed to clarabel.
+    fallbacks: u64,
+    last: LastAnswer,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -434,6 +499,7 @@ impl Mpc {
         let relaxed = if cfg.formulation == Formulation::Sparse && !cfg.state_box.is_empty() {
             let without_boxes = MpcConfig {
                 state_box: Vec::new(),
+                solver: QpSolver::Clarabel,
                 ..cfg.clone()
             };
             Some(Box::new(Mpc::new(af, &without_boxes, psi0)?))
@@ -554,6 +620,49 @@ impl Mpc {
         if !solver.is_data_update_allowed() {
             return Err(QuadError::MpcSetup("clarabel refuses data updates".into()));
         }
+        // the condensed QP for the active-set solver: inputs as variables, the input box as
+        // simple bounds, the state boxes as the rows Γ_j of the prediction
+        let nu_vars = nu * n;
+        let mut box_rows = DMatrix::<f64>::zeros(xrows.len(), nu_vars);
+        for (k, &(row, _, _)) in xrows.iter().enumerate() {
+            for v in 0..nu_vars {
+                box_rows[(k, v)] = gamma[(row, v)];
+            }
+        }
+        let cond = match cfg.solver {
+            QpSolver::Clarabel => None,
+            QpSolver::ActiveSet => {
+                if cfg.qp_max_iter == 0 {
+                    return Err(QuadError::InvalidParameter {
+                        name: "mpc.qp_max_iter",
+                        value: 0.0,
+                        why: "must be > 0",
+                    });
+                }
+                let settings = QpSettings {
+                    max_iter: cfg.qp_max_iter,
+                    ..QpSettings::default()
+                };
+                let qp = DenseQp::new(&hess, &box_rows, settings)
+                    .map_err(|e| QuadError::MpcSetup(format!("active-set QP: {e}")))?;
+                let nr = nu_vars + xrows.len();
+                let mut lower = vec![f64::NEG_INFINITY; nr];
+                let mut upper = vec![f64::INFINITY; nr];
+                for v in 0..nu_vars {
+                    lower[v] = u_lo[v % nu];
+                    upper[v] = u_hi[v % nu];
+                }
+                Some(Box::new(CondensedQp {
+                    qp,
+                    hess: hess.clone(),
+                    rows: box_rows.clone(),
+                    f: vec![0.0; nu_vars],
+                    lower,
+                    upper,
+                    warm: ActiveSet::with_capacity(nu_vars + 1),
+                }))
+            }
+        };
         Ok(Self {
             cfg: cfg.clone(),
             model,
@@ -576,7 +685,102 @@ impl Mpc {
             q_w: q,
             relaxed,
             boxes_binding: false,
+            cond,
+            box_rows,
+            free: vec![0.0; nx * n],
+            fallbacks: 0,
+            last: LastAnswer::None,
         })
+    }
+
+    /// Steps the active-set solver handed to clarabel so far (iteration cap or numerical
+    /// trouble).
+    pub fn fallbacks(&self) -> u64 {
+        self.fallbacks
+    }
+
+    /// Size of the condensed QP the active-set solver works on: `(variables, general rows)`.
+    pub fn condensed_size(&self) -> (usize, usize) {
+        (self.box_rows.ncols(), self.box_rows.nrows())
+    }
+
+    /// The KKT certificate of the last active-set solution (None when the last step was not
+    /// solved by the active-set solver).
+    pub fn certificate(&self) -> Option<KktResiduals> {
+        let c = self.cond.as_ref()?;
+        if self.last != LastAnswer::ActiveSet {
+            return None;
+        }
+        Some(kkt_residuals(
+            &c.hess,
+            &c.f,
+            &c.rows,
+            &c.lower,
+            &c.upper,
+            c.qp.x(),
+            c.qp.multipliers(),
+        ))
+    }
+
+    /// The last solution's optimal input sequence `[u_0 … u_{N−1}]` (4N values, deviations
+    /// from hover), from whichever solver produced it.
+    pub fn input_sequence(&self, out: &mut Vec<f64>) {
+        out.clear();
+        let (n, nu, nx) = (self.n, 4, 12);
+        match self.last {
+            LastAnswer::None => {}
+            LastAnswer::ActiveSet => {
+                if let Some(c) = &self.cond {
+                    out.extend_from_slice(c.qp.x());
+                }
+            }
+            LastAnswer::Relaxed | LastAnswer::Clarabel => {
+                let src = match (self.last, &self.relaxed) {
+                    (LastAnswer::Relaxed, Some(r)) => &r.solver.solution.x,
+                    _ => &self.solver.solution.x,
+                };
+                let blk = match self.cfg.formulation {
+                    Formulation::Sparse => nu + nx,
+                    Formulation::Condensed => nu,
+                };
+                for i in 0..n {
+                    for k in 0..nu {
+                        out.push(src.get(i * blk + k).copied().unwrap_or(f64::NAN));
+                    }
+                }
+            }
+        }
+    }
+
+    /// Constraint rows (input bounds and state-box rows over the horizon) that the last
+    /// solution holds within `rel_tol` of their width from a bound. Works for either solver
+    /// (clarabel's interior-point solutions sit a little inside the bounds, hence the
+    /// tolerance). Allocates; not for the control loop.
+    pub fn active_rows(&self, rel_tol: f64) -> usize {
+        let mut u = Vec::new();
+        self.input_sequence(&mut u);
+        if u.len() != self.box_rows.ncols() {
+            return 0;
+        }
+        let near = |v: f64, lo: f64, hi: f64| {
+            let tol = rel_tol * (hi - lo);
+            v >= hi - tol || v <= lo + tol
+        };
+        let inputs = u
+            .iter()
+            .enumerate()
+            .filter(|&(v, &x)| near(x, self.u_lo[v % 4], self.u_hi[v % 4]))
+            .count();
+        let states = self
+            .xrows
+            .iter()
+            .enumerate()
+            .filter(|&(k, &(row, lo, hi))| {
+                let gu: f64 = (0..u.len()).map(|v| self.box_rows[(k, v)] * u[v]).sum();
+                near(self.free[row] + gu, lo, hi)
+            })
+            .count();
+        inputs + states
     }
 
     /// The configuration.
@@ -598,8 +802,8 @@ impl Mpc {
 
     /// Solve one step. `x0`: measured state; `refs[i]`: reference state at step `i+1`
     /// (`i = 0..N`); `u_ff[i]`: input reference (deviation from hover) at step `i`;
-    /// `dist`: estimated acceleration disturbance (m/s²). Never panics; a QP that clarabel
-    /// cannot solve is an [`MpcFailure`].
+    /// `dist`: estimated acceleration disturbance (m/s²). Never panics; a QP that neither
+    /// solver can solve is an [`MpcFailure`].
     pub fn solve(
         &mut self,
         x0: &State12,
@@ -607,6 +811,111 @@ impl Mpc {
         u_ff: &[Vector4<f64>],
         dist: &Vector3<f64>,
     ) -> Result<MpcSolution, MpcFailure> {
+        self.check_inputs(x0, refs, u_ff, dist)?;
+        if self.cond.is_none() {
+            return self.solve_clarabel(x0, refs, u_ff, dist);
+        }
+        let c = self.model.e * dist;
+        self.free_response(x0, &c);
+        let (n, nx, nu) = (self.n, 12, 4);
+        let Some(cq) = self.cond.as_mut() else {
+            return Err(MpcFailure::NotSolved("no active-set QP".into()));
+        };
+        // linear term 2ΓᵀQ̄(Φx0 + Λc − r̄) − 2R̄ū, and the state rows' bounds
+        for i in 0..n {
+            for j in 0..nx {
+                self.e_buf[i * nx + j] = self.free[i * nx + j] - refs[i][j];
+            }
+        }
+        self.hq.mul_into(&self.e_buf, &mut cq.f);
+        for i in 0..n {
+            for k in 0..nu {
+                cq.f[i * nu + k] -= 2.0 * self.r_diag[k] * u_ff[i][k];
+            }
+        }
+        let base = nu * n;
+        for (k, &(row, lo, hi)) in self.xrows.iter().enumerate() {
+            cq.lower[base + k] = lo - self.free[row];
+            cq.upper[base + k] = hi - self.free[row];
+        }
+        match cq.qp.solve(&cq.f, &cq.lower, &cq.upper, &cq.warm) {
+            Ok(info) => {
+                cq.warm.copy_from(cq.qp.active_set());
+                let x = cq.qp.x();
+                self.last = LastAnswer::ActiveSet;
+                Ok(MpcSolution {
+                    u0: [x[0], x[1], x[2], x[3]],
+                    iterations: u32::try_from(info.iterations).unwrap_or(u32::MAX),
+                    almost: false,
+                    screened: false,
+                    solver: QpSolver::ActiveSet,
+                    fallback: false,
+                    active_constraints: info.active,
+                    objective: info.objective,
+                })
+            }
+            Err(QpError::Infeasible) => {
+                cq.warm.clear();
+                self.last = LastAnswer::None;
+                Err(MpcFailure::Infeasible(
+                    "dual unbounded (active-set solver)".into(),
+                ))
+            }
+            Err(_) => {
+                // iteration cap or numerical trouble: this step goes to clarabel, counted
+                cq.warm.clear();
+                self.fallbacks += 1;
+                let sol = self.solve_clarabel(x0, refs, u_ff, dist)?;
+                Ok(MpcSolution {
+                    fallback: true,
+                    ..sol
+                })
+            }
+        }
+    }
+
+    fn check_inputs(
+        &self,
+        x0: &State12,
+        refs: &[State12],
+        u_ff: &[Vector4<f64>],
+        dist: &Vector3<f64>,
+    ) -> Result<(), MpcFailure> {
+        let n = self.n;
+        if refs.len() < n || u_ff.len() < n {
+            return Err(MpcFailure::NonFiniteInput);
+        }
+        if !x0.iter().all(|v| v.is_finite())
+            || !dist.iter().all(|v| v.is_finite())
+            || refs[..n].iter().any(|r| !r.iter().all(|v| v.is_finite()))
+            || u_ff[..n].iter().any(|u| !u.iter().all(|v| v.is_finite()))
+        {
+            return Err(MpcFailure::NonFiniteInput);
+        }
+        Ok(())
+    }
+
+    /// `free = Φ x0 + Λ c` without allocating.
+    fn free_response(&mut self, x0: &State12, c: &SMatrix<f64, 12, 1>) {
+        for (r, out) in self.free.iter_mut().enumerate() {
+            let mut s = 0.0;
+            for k in 0..12 {
+                s += self.phi[(r, k)] * x0[k] + self.lam[(r, k)] * c[k];
+            }
+            *out = s;
+        }
+    }
+
+    /// The clarabel path (the reference, and the active-set solver's fallback).
+    fn solve_clarabel(
+        &mut self,
+        x0: &State12,
+        refs: &[State12],
+        u_ff: &[Vector4<f64>],
+        dist: &Vector3<f64>,
+    ) -> Result<MpcSolution, MpcFailure> {
+        let c = self.model.e * dist;
+        self.free_response(x0, &c);
         // Screening: the problem without the state boxes is a relaxation with the same cost; when
         // its optimum keeps every predicted state inside the boxes it is the full problem's
         // optimum as well, found on a smaller KKT system (400 rows instead of 720 here) and
@@ -618,12 +927,18 @@ impl Mpc {
             && let Ok(sol) = relaxed.solve(x0, refs, u_ff, dist)
             && relaxed.prediction_within(&self.xrows)
         {
+            self.last = LastAnswer::Relaxed;
             return Ok(MpcSolution {
                 screened: true,
                 ..sol
             });
         }
         let out = self.solve_with_every_row(x0, refs, u_ff, dist);
+        self.last = if out.is_ok() {
+            LastAnswer::Clarabel
+        } else {
+            LastAnswer::None
+        };
         self.boxes_binding = self.relaxed.is_some()
             && out.is_ok()
             && !self.prediction_within_margin(&self.xrows, 1e-3);
@@ -733,6 +1048,10 @@ impl Mpc {
                     iterations: sol.iterations,
                     almost: status == SolverStatus::AlmostSolved,
                     screened: false,
+                    solver: QpSolver::Clarabel,
+                    fallback: false,
+                    active_constraints: 0,
+                    objective: sol.obj_val,
                 })
             }
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
@@ -849,9 +1168,13 @@ mod tests {
     fn sparse_and_condensed_formulations_agree() {
         // the same QP written two ways: the first move must match, also with active bounds
         let a = af();
-        let sp = MpcConfig::default();
+        let sp = MpcConfig {
+            solver: QpSolver::Clarabel,
+            ..MpcConfig::default()
+        };
         let co = MpcConfig {
             formulation: Formulation::Condensed,
+            solver: QpSolver::Clarabel,
             ..MpcConfig::default()
         };
         let mut m1 = Mpc::new(&a, &sp, 0.0).expect("sparse");
@@ -887,7 +1210,10 @@ mod tests {
     #[test]
     fn screening_keeps_the_full_problem_s_optimum() {
         let a = af();
-        let cfg = MpcConfig::default();
+        let cfg = MpcConfig {
+            solver: QpSolver::Clarabel,
+            ..MpcConfig::default()
+        };
         let mut screened = Mpc::new(&a, &cfg, 0.0).expect("mpc");
         let mut full = Mpc::new(&a, &cfg, 0.0).expect("mpc");
         let (lo, hi) = screened.input_box();
@@ -955,6 +1281,172 @@ mod tests {
             "thrust {}",
             sol.u0[0]
         );
+    }
+
+    /// A random MPC problem: state, a reference running off at a random velocity, feed-forward
+    /// and disturbance (seeded).
+    fn random_problem(
+        rng: &mut rand_chacha::ChaCha8Rng,
+        n: usize,
+        dt: f64,
+    ) -> (State12, Vec<State12>, Vec<Vector4<f64>>, Vector3<f64>) {
+        use rand::Rng;
+        let mut x0 = State12::zeros();
+        // from gentle to violent: a random scale of the widest errors
+        let scale: f64 = rng.random_range(0.02..1.0f64).powi(2);
+        let lim = [3.0, 3.0, 2.0, 7.0, 7.0, 3.5, 0.5, 0.5, 1.0, 3.0, 3.0, 1.5];
+        for (i, l) in lim.iter().enumerate() {
+            let l = l * scale;
+            x0[i] = rng.random_range(-l..l);
+        }
+        let v = Vector3::new(
+            rng.random_range(-10.0..10.0) * scale,
+            rng.random_range(-10.0..10.0) * scale,
+            rng.random_range(-3.0..3.0) * scale,
+        );
+        let refs = (0..n)
+            .map(|i| {
+                let mut r = State12::zeros();
+                for k in 0..3 {
+                    r[k] = v[k] * dt * (i + 1) as f64;
+                    r[3 + k] = v[k];
+                }
+                r
+            })
+            .collect();
+        let uff = vec![Vector4::new(rng.random_range(-5.0..5.0), 0.0, 0.0, 0.0); n];
+        let d = Vector3::new(
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(-1.0..1.0),
+        );
+        (x0, refs, uff, d)
+    }
+
+    #[test]
+    fn active_set_matches_clarabel_at_tight_tolerance() {
+        // random states from gentle to saturating: the same verdict, the same optimum (objective
+        // within 1e-7 relative, first input within 1e-4 of its box width) as clarabel on the
+        // same condensed QP at 1e-10, and a KKT certificate ≤ 1e-9 on every active-set solve
+        use rand::SeedableRng;
+        let a = af();
+        let cfg = MpcConfig::default();
+        let mut fast = Mpc::new(&a, &cfg, 0.0).expect("active set");
+        let mut reference = Mpc::new(
+            &a,
+            &MpcConfig {
+                solver: QpSolver::Clarabel,
+                formulation: Formulation::Condensed,
+                tolerance: 1e-10,
+                max_iter: 400,
+                ..cfg.clone()
+            },
+            0.0,
+        )
+        .expect("clarabel");
+        let (lo, hi) = fast.input_box();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
+        let (mut solved, mut active, mut infeasible, mut fallbacks, mut max_it) = (0, 0, 0, 0, 0);
+        for case in 0..300 {
+            let (x0, refs, uff, d) = random_problem(&mut rng, cfg.horizon, cfg.dt_s);
+            let s = fast.solve(&x0, &refs, &uff, &d);
+            let r = reference.solve(&x0, &refs, &uff, &d);
+            match (s, r) {
+                (Ok(s), Ok(r)) => {
+                    if s.fallback {
+                        // past the iteration cap: clarabel (sparse form) answered this step
+                        fallbacks += 1;
+                        continue;
+                    }
+                    let k = fast.certificate().expect("certificate");
+                    assert!(k.max() <= 1e-9, "case {case}: {k:?}");
+                    max_it = max_it.max(s.iterations);
+                    let tol = 1e-7;
+                    assert!(
+                        (s.objective - r.objective).abs() <= tol * r.objective.abs().max(1.0),
+                        "case {case}: objective {} vs {}",
+                        s.objective,
+                        r.objective
+                    );
+                    let tol = 1e-4;
+                    for j in 0..4 {
+                        assert!(
+                            (s.u0[j] - r.u0[j]).abs() <= tol * (hi[j] - lo[j]),
+                            "case {case} input {j}: {} vs {}",
+                            s.u0[j],
+                            r.u0[j]
+                        );
+                    }
+                    solved += 1;
+                    active += usize::from(s.active_constraints > 0);
+                }
+                (Err(MpcFailure::Infeasible(_)), Err(MpcFailure::Infeasible(_))) => infeasible += 1,
+                (s, r) => panic!("case {case}: active set {s:?}, clarabel {r:?}"),
+            }
+        }
+        // the sample covers inactive and active problems (and some infeasible ones); these
+        // unrelated problems in a row are a poor warm start, yet few reach the iteration cap
+        println!(
+            "solved {solved} active {active} infeasible {infeasible} fallbacks {fallbacks} \
+             max iterations {max_it}"
+        );
+        assert!(
+            solved > 200 && active > 50 && active < solved,
+            "{solved} {active} {infeasible}"
+        );
+        assert!(
+            fallbacks * 50 <= solved,
+            "{fallbacks} fallbacks in {solved}"
+        );
+    }
+
+    #[test]
+    fn warm_start_is_used_and_changes_nothing() {
+        // the same problem twice: the second solve starts from the first's active set and needs
+        // no iteration; a cold solver gives the same answer
+        let a = af();
+        let cfg = MpcConfig::default();
+        let mut warm = Mpc::new(&a, &cfg, 0.0).expect("mpc");
+        let mut x0 = State12::zeros();
+        x0[idx::X] = 20.0;
+        x0[idx::VY] = 5.0;
+        let refs = vec![State12::zeros(); cfg.horizon];
+        let uff = vec![Vector4::zeros(); cfg.horizon];
+        let d = Vector3::zeros();
+        let first = warm.solve(&x0, &refs, &uff, &d).expect("first");
+        assert!(first.active_constraints > 0 && first.iterations > 0);
+        let second = warm.solve(&x0, &refs, &uff, &d).expect("second");
+        assert_eq!(second.iterations, 0);
+        for k in 0..4 {
+            assert!((first.u0[k] - second.u0[k]).abs() < 1e-12);
+        }
+        assert_eq!(warm.fallbacks(), 0);
+    }
+
+    #[test]
+    fn iteration_cap_falls_back_to_clarabel_and_counts() {
+        let a = af();
+        let cfg = MpcConfig {
+            qp_max_iter: 1,
+            ..MpcConfig::default()
+        };
+        let mut mpc = Mpc::new(&a, &cfg, 0.0).expect("mpc");
+        let mut x0 = State12::zeros();
+        x0[idx::X] = 20.0;
+        x0[idx::Z] = -10.0;
+        let refs = vec![State12::zeros(); cfg.horizon];
+        let uff = vec![Vector4::zeros(); cfg.horizon];
+        let s = mpc
+            .solve(&x0, &refs, &uff, &Vector3::zeros())
+            .expect("solve");
+        assert!(s.fallback && s.solver == QpSolver::Clarabel, "{s:?}");
+        assert_eq!(mpc.fallbacks(), 1);
+        assert!(mpc.certificate().is_none());
+        // clarabel's answer respects the input box
+        let (lo, hi) = mpc.input_box();
+        for k in 0..4 {
+            assert!(s.u0[k] <= hi[k] + 1e-4 && s.u0[k] >= lo[k] - 1e-4);
+        }
     }
 
     #[test]

@@ -8,7 +8,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::control::{ControlMode, ControlOutput, ControllerConfig, Plant, QuadController};
+use crate::control::{
+    ControlMode, ControlOutput, ControllerConfig, MpcSolveFn, Plant, QuadController,
+};
 use crate::error::QuadError;
 use crate::model::{
     Airframe, AirframeConfig, Command, InputLimits, PlantState, QuadModel, State12, idx,
@@ -281,8 +283,10 @@ pub struct QuadMetrics {
     pub mpc_failures: u64,
     /// Control steps solved by the MPC.
     pub mpc_steps: u64,
-    /// Mean clarabel iterations per MPC step.
+    /// Mean QP solver iterations per MPC step.
     pub mpc_mean_iterations: f64,
+    /// MPC steps the active-set solver handed to clarabel (iteration cap, numerical trouble).
+    pub mpc_solver_fallbacks: u64,
     /// Plant steps with a rotor command saturated.
     pub rotor_saturation_steps: u64,
     /// Maximum tilt angle, deg.
@@ -391,6 +395,7 @@ pub struct Flight<'a> {
     mpc_fail: u64,
     mpc_steps: u64,
     iters: u64,
+    solver_fallbacks: u64,
     pass_ok: Vec<bool>,
     lift_off: Option<f64>,
     touchdown: Option<f64>,
@@ -480,6 +485,7 @@ impl<'a> Flight<'a> {
             mpc_fail: 0,
             mpc_steps: 0,
             iters: 0,
+            solver_fallbacks: 0,
             pass_ok: vec![true; n_pass],
             lift_off: None,
             touchdown: None,
@@ -514,8 +520,14 @@ impl<'a> Flight<'a> {
 
     /// Advance one control period: measure, control, apply, account.
     pub fn step(&mut self) -> Result<StepReport, QuadError> {
+        self.step_with(&mut |mpc, x0, refs, uff, dist| mpc.solve(x0, refs, uff, dist))
+    }
+
+    /// [`Self::step`] with the controller's MPC solve done by `solve` (see
+    /// [`QuadController::step_with`]): the benchmark times the solve in this loop.
+    pub fn step_with(&mut self, solve: &mut MpcSolveFn<'_>) -> Result<StepReport, QuadError> {
         let x_meas = self.plant.measure()?;
-        let out = self.ctrl.step(self.t, &x_meas);
+        let out = self.ctrl.step_with(self.t, &x_meas, solve);
         let dt = self.ctrl.dt_s();
         if !self.limits.thrust_ok(&out.raw_cmd, 1e-4) {
             self.thrust_viol += 1;
@@ -523,9 +535,10 @@ impl<'a> Flight<'a> {
         if !self.limits.torque_ok(&out.raw_cmd, 1e-4) {
             self.torque_viol += 1;
         }
-        if out.iterations > 0 {
+        if let Some(sol) = &out.mpc {
             self.mpc_steps += 1;
-            self.iters += u64::from(out.iterations);
+            self.iters += u64::from(sol.iterations);
+            self.solver_fallbacks += u64::from(sol.fallback);
         }
         if let Some(f) = &out.failure {
             self.mpc_fail += 1;
@@ -661,6 +674,7 @@ impl<'a> Flight<'a> {
             } else {
                 0.0
             },
+            mpc_solver_fallbacks: self.solver_fallbacks,
             rotor_saturation_steps: self.plant.rotor_saturation_steps,
             max_tilt_deg: self.max_tilt,
         };
