@@ -804,6 +804,7 @@ impl Mpc {
     /// (`i = 0..N`); `u_ff[i]`: input reference (deviation from hover) at step `i`;
     /// `dist`: estimated acceleration disturbance (m/s²). Never panics; a QP that neither
     /// solver can solve is an [`MpcFailure`].
+    #[allow(clippy::needless_range_loop)] // index-heavy stacking of the QP vectors
     pub fn solve(
         &mut self,
         x0: &State12,
