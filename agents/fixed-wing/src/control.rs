@@ -23,7 +23,7 @@ use crate::tube_mpc::{
     NominalMpc, SolveOutcome, TRACKED, Targets, TubeDesign, TubeFigures, TubeMpcConfig,
 };
 use crate::wind::{Wind, WindConfig, disturbance_box};
-use crate::{ControlError, PlantError};
+use crate::{ControlError, MpcError, PlantError};
 
 /// Controller configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -75,8 +75,15 @@ pub struct StepInfo {
     pub feasible: bool,
     /// the nominal state was reset to the measurement this step
     pub reset: bool,
-    /// clarabel iterations (0 on fallback)
+    /// QP solver iterations (0 on fallback; the warm-started active-set solver may also
+    /// need 0)
     pub iterations: u32,
+    /// the active-set solver handed this step to clarabel
+    #[serde(default)]
+    pub solver_fallback: bool,
+    /// rows active at the nominal solution (active-set solver)
+    #[serde(default)]
+    pub active_constraints: usize,
     /// commands the control law demanded, before the clamp at the actuator band
     pub demanded: Commands,
     /// commands sent (clamped at the band and the physical travel)
@@ -94,9 +101,21 @@ pub struct ControllerStats {
     pub tube_resets: u64,
     /// non-finite measurements ignored (commands held)
     pub rejected_measurements: u64,
-    /// total clarabel iterations
+    /// total QP solver iterations
     pub solver_iterations: u64,
+    /// steps the active-set solver handed to clarabel (iteration cap, numerical trouble)
+    #[serde(default)]
+    pub solver_fallbacks: u64,
+    /// steps whose nominal solution held a constraint row at a bound (active-set solver)
+    #[serde(default)]
+    pub steps_with_active_constraint: u64,
 }
+
+/// How the controller solves its nominal MPC: `(mpc, z0, targets)` to the outcome.
+/// [`FlightController::step`] calls [`NominalMpc::solve`]; the benchmark passes a closure that
+/// times that same call inside the real control loop.
+pub type NominalSolveFn<'a> =
+    dyn FnMut(&mut NominalMpc, &[f64; NX], &Targets) -> Result<SolveOutcome, MpcError> + 'a;
 
 /// Guidance + tube MPC: measured state and time in, actuator commands out.
 #[derive(Debug)]
@@ -281,6 +300,17 @@ impl FlightController {
     /// control period. Never panics: a non-finite measurement holds the previous commands, an
     /// infeasible nominal problem falls back to the LQR law saturated at the actuator band.
     pub fn step(&mut self, now_s: f64, measured: &AircraftState) -> Commands {
+        self.step_with(now_s, measured, &mut |mpc, z0, t| mpc.solve(z0, t))
+    }
+
+    /// [`Self::step`] with the nominal solve done by `solve` (which must call
+    /// [`NominalMpc::solve`] on the arguments it is given; the benchmark wraps it in a timer).
+    pub fn step_with(
+        &mut self,
+        now_s: f64,
+        measured: &AircraftState,
+        solve: &mut NominalSolveFn<'_>,
+    ) -> Commands {
         if !measured.is_finite() || !now_s.is_finite() {
             self.stats.rejected_measurements += 1;
             return self.last_cmd;
@@ -351,10 +381,20 @@ impl FlightController {
         }
         let targets = self.targets(&r);
         self.stats.steps += 1;
-        let outcome = self.mpc.solve(&z, &targets);
+        let outcome = solve(&mut self.mpc, &z, &targets);
         let mut u_lin = [0.0; NU];
+        let (mut solver_fallback, mut active_constraints) = (false, 0);
         let (feasible, iterations) = match outcome {
-            Ok(SolveOutcome::Solved { v0, iterations }) => {
+            Ok(SolveOutcome::Solved {
+                v0,
+                iterations,
+                fallback,
+                active,
+            }) => {
+                solver_fallback = fallback;
+                active_constraints = active;
+                self.stats.solver_fallbacks += u64::from(fallback);
+                self.stats.steps_with_active_constraint += u64::from(active > 0);
                 // u = v* + K (x − z)   (eq. 12)
                 let mut e = [0.0; NX];
                 for i in 0..NX {
@@ -417,6 +457,8 @@ impl FlightController {
             feasible,
             reset,
             iterations,
+            solver_fallback,
+            active_constraints,
             demanded,
             commands,
         });

@@ -6,17 +6,20 @@
 //! - [`model`]: flying-wing point-mass model with bank-to-turn, short-period and roll
 //!   dynamics, first-order actuators, trim and linearisation/ZOH discretisation (the plant of
 //!   eq. 8; the paper gives no aerodynamic data, the coefficients are ours and documented);
-//! - [`wind`]: mean wind plus fixed-direction Dryden-like turbulence, and the disturbance box W
-//!   of eq. 8;
+//! - [`wind`]: mean wind plus fixed-direction Dryden-like turbulence (and optional discrete
+//!   gusts), and the disturbance box W of eq. 8;
 //! - [`guidance`]: waypoint approach, turn, straight flight with cross-track correction
 //!   (eqs. 1–5) and the altitude ramp (eqs. 6–7);
 //! - [`tube_mpc`]: LQR gain K and terminal cost P, the Raković outer approximation of the mRPI
 //!   set (eq. 14) through its support function, the tightened sets (eqs. 15–18) and the nominal
-//!   MPC (eqs. 19–20) solved with clarabel; u = v* + K(x − z) (eq. 12);
+//!   MPC (eqs. 19–20), condensed and solved by the warm-started dual active-set solver of
+//!   `vigna-qp` (clarabel on the sparse form as reference and fallback); u = v* + K(x − z)
+//!   (eq. 12);
 //! - [`control`]: the controller (guidance + tube MPC) behind a small boundary from the plant
 //!   ([`control::Plant`], [`control::SimPlant`]);
 //! - [`sim`]: closed-loop survey flight with camera triggers and footprints, log and metrics;
-//! - [`bench`]: tube-MPC step time and offline tube computation time.
+//! - [`bench`]: tube-MPC step time in the closed loop (both solvers, with a replay through
+//!   clarabel) and offline tube computation time.
 //!
 //! Using it from an agent runtime: build a [`FlightController`] once per mission
 //! (`FlightController::new(&waypoints, &ControllerConfig::default())`, which does the offline

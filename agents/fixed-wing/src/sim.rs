@@ -153,6 +153,9 @@ pub struct FlightMetrics {
     pub infeasible_steps: u64,
     pub tube_resets: u64,
     pub mean_solver_iterations: f64,
+    /// MPC steps the active-set solver handed to clarabel (iteration cap, numerical trouble)
+    #[serde(default)]
+    pub solver_fallbacks: u64,
     pub completed: bool,
     pub flight_time_s: f64,
     /// cross-track error ε_r during straight flight (eq. 1): largest and mean, m
@@ -294,6 +297,21 @@ pub fn fly_mission_paced(
     seed: u64,
     on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
 ) -> Result<FlightLog, FlightError> {
+    fly_mission_with(waypoints, cfg, terrain, seed, on_step, &mut |mpc, z0, t| {
+        mpc.solve(z0, t)
+    })
+}
+
+/// [`fly_mission_paced`] with the controller's nominal solve done by `solve` (see
+/// [`FlightController::step_with`]): the benchmark times the solve in this loop.
+pub fn fly_mission_with(
+    waypoints: &[Waypoint],
+    cfg: &FlightConfig,
+    terrain: &dyn Fn(f64, f64) -> f64,
+    seed: u64,
+    on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
+    solve: &mut crate::control::NominalSolveFn<'_>,
+) -> Result<FlightLog, FlightError> {
     if cfg.log_every == 0 {
         return Err(FlightError::BadConfig("log_every must be at least 1"));
     }
@@ -351,7 +369,7 @@ pub fn fly_mission_paced(
             break;
         }
         let meas = plant.measure();
-        let cmd = ctl.step(now, &meas);
+        let cmd = ctl.step_with(now, &meas, solve);
         let Some(info) = ctl.last_step().copied() else {
             return Err(FlightError::BadConfig("controller produced no step"));
         };
@@ -509,6 +527,7 @@ pub fn fly_mission_paced(
         mpc_steps: stats.steps,
         infeasible_steps: stats.infeasible_steps,
         tube_resets: stats.tube_resets,
+        solver_fallbacks: stats.solver_fallbacks,
         mean_solver_iterations: if stats.steps > stats.infeasible_steps {
             stats.solver_iterations as f64 / (stats.steps - stats.infeasible_steps) as f64
         } else {

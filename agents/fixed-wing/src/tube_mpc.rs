@@ -23,8 +23,17 @@
 //!   set, so recursive feasibility is not guaranteed. Adding K(z_N − x^t_N) + u^t_N ∈ V made
 //!   the problem infeasible at most turn entries, so we dropped it. Infeasible steps use a
 //!   fallback law (LQR on the error to the target, clamped at the band) and are counted.
-//! - Solver: clarabel on the sparse form (states and inputs as variables, the dynamics as
-//!   equality rows). The matrices are built once; each step only `q` and `b` change, passed
+//! - Solver (default, [`TubeMpcConfig::solver`]): the dual active-set method of
+//!   [`vigna_qp::DenseQp`] on the condensed form. The nominal dynamics are eliminated,
+//!   `z_i = A^i z_0 + Σ_{j<i} A^{i−1−j} B v_j`, so the QP has the N·NU inputs as variables,
+//!   the input band as simple bounds and the tightened tracked-state rows (i = 1..N) as general
+//!   rows `Γ_j v` whose bounds move with the references and the free response `A^i z_0`. Its
+//!   Hessian `ΓᵀQ̄Γ + R̄` (Q̄ = blkdiag(Q, …, Q, P)) is constant: factored once; each step forms
+//!   the linear term `ΓᵀQ̄(Φz_0 − x̄^t) − R̄ū^t` and the row bounds and starts from the last
+//!   step's active set. On the iteration cap or numerical trouble the step is solved by clarabel
+//!   (below) and counted as a fallback; dual unboundedness is an infeasible step, as before.
+//! - Reference and fallback solver: clarabel on the sparse form (states and inputs as
+//!   variables, the dynamics as equality rows). The matrices are built once; each step only `q` and `b` change, passed
 //!   with `update_q`/`update_b` (presolve off, structural zeros kept, iterative refinement
 //!   off: it tripled the solve time without changing v* beyond 1e-8 on our problem;
 //!   equilibration off: it cost iterations, see [`TubeMpcConfig::equilibrate`]).
@@ -38,6 +47,8 @@ use clarabel::solver::{
 };
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+
+use vigna_qp::{ActiveSet, DenseQp, KktResiduals, QpError, QpSettings, QpSolver, kkt_residuals};
 
 use crate::MpcError;
 use crate::model::{LinIdx, LinearModel, NU, NX};
@@ -98,6 +109,11 @@ pub struct TubeMpcConfig {
     /// unequilibrated, clarabel's residual test is on the raw data, so `tol_feas` went from
     /// 1e-6 to 1e-7 to keep the solutions at least as feasible as before).
     pub equilibrate: bool,
+    /// The QP solver: the warm-started active-set method on the condensed problem (default,
+    /// clarabel as its fallback) or clarabel alone.
+    pub solver: QpSolver,
+    /// Iteration cap of the active-set solver; past it the step falls back to clarabel.
+    pub qp_max_iter: usize,
 }
 
 impl Default for TubeMpcConfig {
@@ -137,6 +153,8 @@ impl Default for TubeMpcConfig {
             max_iter: 60,
             refinement_max_iter: 0,
             equilibrate: false,
+            solver: QpSolver::ActiveSet,
+            qp_max_iter: 100,
         }
     }
 }
@@ -178,6 +196,9 @@ impl TubeMpcConfig {
         }
         if !(self.w_model_margin.is_finite() && self.w_model_margin >= 0.0) {
             return Err(MpcError::BadConfig("w_model_margin"));
+        }
+        if self.qp_max_iter == 0 {
+            return Err(MpcError::BadConfig("qp_max_iter must be positive"));
         }
         Ok(())
     }
@@ -437,8 +458,15 @@ pub struct Targets {
 /// Outcome of one nominal solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SolveOutcome {
-    /// the optimal first input v*_0
-    Solved { v0: [f64; NU], iterations: u32 },
+    /// the optimal first input v*_0, the solver's iterations, whether the active-set solver
+    /// handed this step to clarabel, and the rows active at the solution (active-set solver;
+    /// 0 from clarabel, see [`NominalMpc::active_rows`])
+    Solved {
+        v0: [f64; NU],
+        iterations: u32,
+        fallback: bool,
+        active: usize,
+    },
     /// no solution (infeasible, iteration limit or numerical failure)
     Failed(SolverStatus),
 }
@@ -450,6 +478,11 @@ pub enum SolveOutcome {
 /// j (i = 1..=N, so the terminal set is Z_N = Z) and ±v_i ≤ vb. Only `q` (the targets) and `b`
 /// (z_0 and the references) change from step to step.
 pub struct NominalMpc {
+    cond: Option<Box<CondensedTube>>,
+    /// Steps the active-set solver handed to clarabel.
+    fallbacks: u64,
+    /// The last solution came from the active-set solver.
+    last_active_set: bool,
     n: usize,
     a: DMatrix<f64>,
     q_diag: [f64; NX],
@@ -471,6 +504,104 @@ impl std::fmt::Debug for NominalMpc {
             .field("n_vars", &self.n_vars)
             .field("n_rows", &self.n_rows)
             .finish()
+    }
+}
+
+/// The condensed nominal problem of the active-set path.
+#[derive(Debug, Clone)]
+struct CondensedTube {
+    qp: DenseQp,
+    hess: DMatrix<f64>,
+    rows: DMatrix<f64>,
+    /// Φ: stacked A^i (i = 1..N), (N·NX) × NX
+    phi: DMatrix<f64>,
+    /// ΓᵀQ̄, (N·NU) × (N·NX)
+    gtq: DMatrix<f64>,
+    free: Vec<f64>,
+    err: Vec<f64>,
+    f: Vec<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    warm: ActiveSet,
+}
+
+impl CondensedTube {
+    fn new(design: &TubeDesign, cfg: &TubeMpcConfig) -> Result<Self, MpcError> {
+        let n = cfg.horizon;
+        let a = &design.model.a;
+        let b = &design.model.b;
+        let (nv, nz) = (NU * n, NX * n);
+        let mut apow = vec![DMatrix::<f64>::identity(NX, NX)];
+        for k in 1..=n {
+            apow.push(a * &apow[k - 1]);
+        }
+        let mut phi = DMatrix::<f64>::zeros(nz, NX);
+        let mut gamma = DMatrix::<f64>::zeros(nz, nv);
+        for i in 1..=n {
+            phi.view_mut(((i - 1) * NX, 0), (NX, NX))
+                .copy_from(&apow[i]);
+            for j in 0..i {
+                let blk = &apow[i - 1 - j] * b;
+                gamma
+                    .view_mut(((i - 1) * NX, j * NU), (NX, NU))
+                    .copy_from(&blk);
+            }
+        }
+        let mut qbar = DMatrix::<f64>::zeros(nz, nz);
+        for i in 0..n {
+            if i + 1 == n {
+                let p = 0.5 * (&design.p + design.p.transpose());
+                qbar.view_mut((i * NX, i * NX), (NX, NX)).copy_from(&p);
+            } else {
+                for s in 0..NX {
+                    qbar[(i * NX + s, i * NX + s)] = cfg.q_diag[s];
+                }
+            }
+        }
+        let gtq = gamma.transpose() * &qbar;
+        let mut hess = &gtq * &gamma;
+        for i in 0..n {
+            for m in 0..NU {
+                hess[(i * NU + m, i * NU + m)] += cfg.r_diag[m];
+            }
+        }
+        let hess = 0.5 * (&hess + hess.transpose());
+        let mut rows = DMatrix::<f64>::zeros(3 * n, nv);
+        for i in 1..=n {
+            for (j, &idx) in TRACKED.iter().enumerate() {
+                let r = 3 * (i - 1) + j;
+                for c in 0..nv {
+                    rows[(r, c)] = gamma[((i - 1) * NX + idx, c)];
+                }
+            }
+        }
+        let settings = QpSettings {
+            max_iter: cfg.qp_max_iter,
+            ..QpSettings::default()
+        };
+        let qp = DenseQp::new(&hess, &rows, settings)
+            .map_err(|e| MpcError::Solver(format!("active-set QP: {e}")))?;
+        let vb = design.figures.input_bands_tightened;
+        let nr = nv + 3 * n;
+        let mut lower = vec![f64::NEG_INFINITY; nr];
+        let mut upper = vec![f64::INFINITY; nr];
+        for c in 0..nv {
+            lower[c] = -vb[c % NU];
+            upper[c] = vb[c % NU];
+        }
+        Ok(Self {
+            qp,
+            hess,
+            rows,
+            phi,
+            gtq,
+            free: vec![0.0; nz],
+            err: vec![0.0; nz],
+            f: vec![0.0; nv],
+            lower,
+            upper,
+            warm: ActiveSet::with_capacity(nv + 1),
+        })
     }
 }
 
@@ -595,7 +726,14 @@ impl NominalMpc {
         ];
         let solver = DefaultSolver::new(&p_csc, &q0, &a_csc, &b0, &cones, settings)
             .map_err(|e| MpcError::Solver(e.to_string()))?;
+        let cond = match cfg.solver {
+            QpSolver::ActiveSet => Some(Box::new(CondensedTube::new(design, cfg)?)),
+            QpSolver::Clarabel => None,
+        };
         Ok(Self {
+            cond,
+            fallbacks: 0,
+            last_active_set: false,
             n,
             a: a.clone(),
             q_diag: cfg.q_diag,
@@ -615,8 +753,157 @@ impl NominalMpc {
         self.n
     }
 
-    /// Solve from nominal state `z0` for the given targets (update `q` and `b` only).
+    /// Steps the active-set solver handed to clarabel so far.
+    pub fn fallbacks(&self) -> u64 {
+        self.fallbacks
+    }
+
+    /// Size of the condensed QP of the active-set solver: (variables, general rows).
+    pub fn condensed_size(&self) -> (usize, usize) {
+        (NU * self.n, 3 * self.n)
+    }
+
+    /// The KKT certificate of the last active-set solution (None when the last step was not
+    /// solved by the active-set solver).
+    pub fn certificate(&self) -> Option<KktResiduals> {
+        let c = self.cond.as_ref()?;
+        if !self.last_active_set {
+            return None;
+        }
+        Some(kkt_residuals(
+            &c.hess,
+            &c.f,
+            &c.rows,
+            &c.lower,
+            &c.upper,
+            c.qp.x(),
+            c.qp.multipliers(),
+        ))
+    }
+
+    /// Rows (input band and tightened tracked-state rows over the horizon) that the last
+    /// clarabel solution holds within `rel_tol` of their width from a bound, read from its
+    /// sparse solution (inputs and predicted states). Not for the control loop.
+    pub fn active_rows(&self, t: &Targets, rel_tol: f64) -> usize {
+        let n = self.n;
+        let nv = NU * n;
+        let x = &self.solver.solution.x;
+        if x.len() < nv + NX * n || t.r.len() != n + 1 {
+            return 0;
+        }
+        let vb: Vec<f64> = (0..NU)
+            .map(|m| self.b_buf[NX * n + 6 * n + 2 * m])
+            .collect();
+        let mut count = 0;
+        for c in 0..nv {
+            let b = vb[c % NU];
+            if (x[c].abs() - b).abs() <= rel_tol * 2.0 * b || x[c].abs() > b {
+                count += 1;
+            }
+        }
+        for i in 1..=n {
+            for (j, &idx) in TRACKED.iter().enumerate() {
+                let z = x[nv + (i - 1) * NX + idx] - t.r[i][j];
+                let b = self.zb[j];
+                if z.abs() >= b - rel_tol * 2.0 * b {
+                    count += 1;
+                }
+            }
+        }
+        count
+    }
+
+    /// Solve from nominal state `z0` for the given targets. Never panics.
     pub fn solve(&mut self, z0: &[f64; NX], t: &Targets) -> Result<SolveOutcome, MpcError> {
+        self.check(z0, t)?;
+        self.last_active_set = false;
+        let Some(c) = self.cond.as_mut() else {
+            return self.solve_clarabel(z0, t);
+        };
+        let n = self.n;
+        let nv = NU * n;
+        // free response Φ z0 and its error to the targets
+        for r in 0..NX * n {
+            let mut s = 0.0;
+            for k in 0..NX {
+                s += c.phi[(r, k)] * z0[k];
+            }
+            c.free[r] = s;
+            c.err[r] = s - t.x[r / NX + 1][r % NX];
+        }
+        for v in 0..nv {
+            let mut s = 0.0;
+            for r in 0..NX * n {
+                s += c.gtq[(v, r)] * c.err[r];
+            }
+            c.f[v] = s - self.r_diag[v % NU] * t.u[v / NU][v % NU];
+        }
+        for i in 1..=n {
+            for (j, &idx) in TRACKED.iter().enumerate() {
+                let row = nv + 3 * (i - 1) + j;
+                let fr = c.free[(i - 1) * NX + idx];
+                c.lower[row] = t.r[i][j] - self.zb[j] - fr;
+                c.upper[row] = t.r[i][j] + self.zb[j] - fr;
+            }
+        }
+        match c.qp.solve(&c.f, &c.lower, &c.upper, &c.warm) {
+            Ok(info) => {
+                c.warm.copy_from(c.qp.active_set());
+                let x = c.qp.x();
+                self.last_active_set = true;
+                Ok(SolveOutcome::Solved {
+                    v0: [x[0], x[1], x[2]],
+                    iterations: u32::try_from(info.iterations).unwrap_or(u32::MAX),
+                    fallback: false,
+                    active: info.active,
+                })
+            }
+            Err(QpError::Infeasible) => {
+                c.warm.clear();
+                Ok(SolveOutcome::Failed(SolverStatus::PrimalInfeasible))
+            }
+            Err(_) => {
+                c.warm.clear();
+                self.fallbacks += 1;
+                Ok(match self.solve_clarabel(z0, t)? {
+                    SolveOutcome::Solved {
+                        v0,
+                        iterations,
+                        active,
+                        ..
+                    } => SolveOutcome::Solved {
+                        v0,
+                        iterations,
+                        fallback: true,
+                        active,
+                    },
+                    failed => failed,
+                })
+            }
+        }
+    }
+
+    fn check(&self, z0: &[f64; NX], t: &Targets) -> Result<(), MpcError> {
+        let n = self.n;
+        if t.x.len() != n + 1 || t.u.len() != n + 1 || t.r.len() != n + 1 {
+            return Err(MpcError::BadTargets);
+        }
+        if z0.iter().any(|v| !v.is_finite())
+            || t.x
+                .iter()
+                .flatten()
+                .chain(t.u.iter().flatten())
+                .chain(t.r.iter().flatten())
+                .any(|v| !v.is_finite())
+        {
+            return Err(MpcError::NonFinite);
+        }
+        Ok(())
+    }
+
+    /// The clarabel path (reference, and the active-set solver's fallback): update `q` and `b`
+    /// only.
+    fn solve_clarabel(&mut self, z0: &[f64; NX], t: &Targets) -> Result<SolveOutcome, MpcError> {
         let n = self.n;
         if t.x.len() != n + 1 || t.u.len() != n + 1 || t.r.len() != n + 1 {
             return Err(MpcError::BadTargets);
@@ -676,6 +963,8 @@ impl NominalMpc {
                 Ok(SolveOutcome::Solved {
                     v0,
                     iterations: sol.iterations,
+                    fallback: false,
+                    active: 0,
                 })
             }
             s => Ok(SolveOutcome::Failed(s)),
@@ -821,6 +1110,108 @@ mod tests {
         let mut zz = z;
         zz[0] = f64::NAN;
         assert!(mpc.solve(&zz, &targets).is_err());
+    }
+
+    #[test]
+    fn active_set_matches_clarabel_on_random_nominal_problems() {
+        // random nominal states and targets, from gentle to saturating: the same verdict and
+        // the same optimum as clarabel at 1e-10 (objective of the condensed QP within 1e-7
+        // relative, first input within 1e-4 of its band's width), and a KKT certificate
+        // ≤ 1e-9 on every active-set solve
+        use rand::{Rng, SeedableRng};
+        let d = design();
+        let cfg = TubeMpcConfig::default();
+        let mut fast = NominalMpc::new(&d, &cfg).expect("active set");
+        let mut reference = NominalMpc::new(
+            &d,
+            &TubeMpcConfig {
+                solver: QpSolver::Clarabel,
+                tol_gap: 1e-10,
+                tol_feas: 1e-10,
+                max_iter: 400,
+                ..cfg.clone()
+            },
+        )
+        .expect("clarabel");
+        let n = fast.horizon();
+        let vb = d.figures.input_bands_tightened;
+        let zb = d.figures.state_bounds_tightened;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut solved, mut active, mut infeasible) = (0, 0, 0);
+        for case in 0..300 {
+            let scale: f64 = rng.random_range(0.05..1.5);
+            let mut z = [0.0; NX];
+            z[LinIdx::V] = scale * rng.random_range(-1.0..1.0) * zb[0];
+            z[LinIdx::H] = scale * rng.random_range(-1.0..1.0) * zb[1];
+            z[LinIdx::PSI] = scale * rng.random_range(-1.0..1.0) * zb[2];
+            z[LinIdx::GAMMA] = scale * rng.random_range(-0.05..0.05);
+            z[LinIdx::PHI] = scale * rng.random_range(-0.3..0.3);
+            z[LinIdx::Q] = scale * rng.random_range(-0.2..0.2);
+            let rate = rng.random_range(-0.2..0.2);
+            let climb = rng.random_range(-1.0..1.0);
+            let mut t = Targets {
+                x: vec![[0.0; NX]; n + 1],
+                u: vec![[0.0; NU]; n + 1],
+                r: vec![[0.0; 3]; n + 1],
+            };
+            for i in 0..=n {
+                let ti = i as f64 * 0.1;
+                t.x[i][LinIdx::PSI] = rate * ti;
+                t.x[i][LinIdx::H] = climb * ti;
+                t.r[i] = [0.0, climb * ti, rate * ti];
+                for j in 0..NU {
+                    t.u[i][j] = 0.5 * vb[j] * (rate / 0.2);
+                }
+            }
+            let a = fast.solve(&z, &t).expect("solve");
+            let b = reference.solve(&z, &t).expect("solve");
+            match (a, b) {
+                (
+                    SolveOutcome::Solved {
+                        v0,
+                        fallback,
+                        active: na,
+                        ..
+                    },
+                    SolveOutcome::Solved { v0: w0, .. },
+                ) => {
+                    assert!(!fallback, "case {case}");
+                    let c = fast.cond.as_ref().expect("condensed");
+                    let k = fast.certificate().expect("certificate");
+                    assert!(k.max() <= 1e-9, "case {case}: {k:?}");
+                    // the condensed objective at clarabel's inputs
+                    let x = &reference.solver.solution.x;
+                    let obj = |v: &[f64]| -> f64 {
+                        let hv = &c.hess * DVector::from_row_slice(v);
+                        (0..v.len())
+                            .map(|i| 0.5 * v[i] * hv[i] + c.f[i] * v[i])
+                            .sum()
+                    };
+                    let (oa, ob) = (obj(c.qp.x()), obj(&x[..NU * n]));
+                    assert!(
+                        (oa - ob).abs() <= 1e-7 * oa.abs().max(1.0),
+                        "case {case}: objective {oa} vs {ob}"
+                    );
+                    for j in 0..NU {
+                        assert!(
+                            (v0[j] - w0[j]).abs() <= 1e-4 * 2.0 * vb[j],
+                            "case {case} input {j}: {} vs {}",
+                            v0[j],
+                            w0[j]
+                        );
+                    }
+                    solved += 1;
+                    active += usize::from(na > 0);
+                }
+                (SolveOutcome::Failed(_), SolveOutcome::Failed(_)) => infeasible += 1,
+                (a, b) => panic!("case {case}: active set {a:?}, clarabel {b:?}"),
+            }
+        }
+        println!("solved {solved} active {active} infeasible {infeasible}");
+        assert!(
+            solved > 150 && active > 30 && active < solved && infeasible > 0,
+            "{solved} {active} {infeasible}"
+        );
     }
 
     #[test]

@@ -8,6 +8,11 @@
 //! so `s` is stationary with standard deviation σ and correlation time L/V. The default length
 //! scale follows MIL-F-8785C low-altitude Dryden, L = h / (0.177 + 0.000823 h)^1.2 (h in ft), at
 //! 150 m: about 290 m. The process starts at a draw from its stationary law.
+//!
+//! Optional discrete gusts (off by default): Poisson onsets at `gust_rate_hz`, each a
+//! "1 − cos" pulse `w = A/2 (1 − cos(2π τ/T))` of peak `gust_amplitude_mps` and a duration T
+//! drawn uniformly in `gust_duration_s`, along a random horizontal direction. They draw from
+//! their own random stream, so enabling them leaves the turbulence sequence unchanged.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -29,6 +34,12 @@ pub struct WindConfig {
     pub turbulence_direction_enu: [f64; 3],
     /// Dryden length scale, m
     pub length_scale_m: f64,
+    /// peak amplitude of the discrete gusts, m/s (0: no gusts)
+    pub gust_amplitude_mps: f64,
+    /// mean rate of gust onsets, 1/s
+    pub gust_rate_hz: f64,
+    /// gust duration range `[min, max]`, s
+    pub gust_duration_s: [f64; 2],
 }
 
 impl Default for WindConfig {
@@ -38,6 +49,9 @@ impl Default for WindConfig {
             turbulence_sigma_mps: 1.0,
             turbulence_direction_enu: [0.7, 0.7, 0.14],
             length_scale_m: dryden_length_scale_m(150.0),
+            gust_amplitude_mps: 0.0,
+            gust_rate_hz: 0.0,
+            gust_duration_s: [2.0, 6.0],
         }
     }
 }
@@ -79,6 +93,16 @@ impl WindConfig {
         if !(self.length_scale_m.is_finite() && self.length_scale_m > 0.0) {
             return Err(crate::WindError::BadValue("length_scale_m"));
         }
+        if !(self.gust_amplitude_mps.is_finite() && self.gust_amplitude_mps >= 0.0) {
+            return Err(crate::WindError::BadValue("gust_amplitude_mps"));
+        }
+        if !(self.gust_rate_hz.is_finite() && self.gust_rate_hz >= 0.0) {
+            return Err(crate::WindError::BadValue("gust_rate_hz"));
+        }
+        let [d0, d1] = self.gust_duration_s;
+        if !(d0.is_finite() && d1.is_finite() && d0 > 0.0 && d1 >= d0) {
+            return Err(crate::WindError::BadValue("gust_duration_s"));
+        }
         self.direction()?;
         Ok(())
     }
@@ -97,6 +121,10 @@ pub struct Wind {
     dir: [f64; 3],
     state: f64,
     rng: ChaCha8Rng,
+    gust_rng: ChaCha8Rng,
+    t: f64,
+    /// the gust under way: start, duration, horizontal unit direction
+    gust: Option<(f64, f64, [f64; 2])>,
 }
 
 impl Wind {
@@ -107,22 +135,41 @@ impl Wind {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(1);
         let xi: f64 = StandardNormal.sample(&mut rng);
+        let mut gust_rng = ChaCha8Rng::seed_from_u64(seed);
+        gust_rng.set_stream(3);
         Ok(Self {
             cfg: cfg.clone(),
             dir,
             state: cfg.turbulence_sigma_mps * xi,
             rng,
+            gust_rng,
+            t: 0.0,
+            gust: None,
         })
     }
 
     /// Current wind vector, ENU m/s.
     pub fn current(&self) -> [f64; 3] {
         let m = self.cfg.mean_enu_mps;
+        let g = self.gust_now();
         [
-            m[0] + self.dir[0] * self.state,
-            m[1] + self.dir[1] * self.state,
+            m[0] + self.dir[0] * self.state + g[0],
+            m[1] + self.dir[1] * self.state + g[1],
             m[2] + self.dir[2] * self.state,
         ]
+    }
+
+    /// The discrete gust's horizontal wind now, ENU m/s.
+    pub fn gust_now(&self) -> [f64; 2] {
+        match self.gust {
+            Some((t0, dur, d)) => {
+                let tau = ((self.t - t0) / dur).clamp(0.0, 1.0);
+                let w =
+                    0.5 * self.cfg.gust_amplitude_mps * (1.0 - (std::f64::consts::TAU * tau).cos());
+                [w * d[0], w * d[1]]
+            }
+            None => [0.0, 0.0],
+        }
     }
 
     /// Current turbulence magnitude along the fixed direction, m/s.
@@ -137,6 +184,27 @@ impl Wind {
             let a = (-airspeed.abs().max(1.0) * dt_s / self.cfg.length_scale_m).exp();
             let xi: f64 = StandardNormal.sample(&mut self.rng);
             self.state = a * self.state + sigma * (1.0 - a * a).sqrt() * xi;
+        }
+        if dt_s > 0.0 && dt_s.is_finite() {
+            self.t += dt_s;
+            let c = &self.cfg;
+            if self.gust.is_some_and(|(t0, dur, _)| self.t > t0 + dur) {
+                self.gust = None;
+            }
+            if self.gust.is_none() && c.gust_amplitude_mps > 0.0 && c.gust_rate_hz > 0.0 {
+                use rand::Rng;
+                let p = 1.0 - (-c.gust_rate_hz * dt_s).exp();
+                if self.gust_rng.random_bool(p.clamp(0.0, 1.0)) {
+                    let [d0, d1] = c.gust_duration_s;
+                    let dur = if d1 > d0 {
+                        self.gust_rng.random_range(d0..=d1)
+                    } else {
+                        d0
+                    };
+                    let ang: f64 = self.gust_rng.random_range(0.0..std::f64::consts::TAU);
+                    self.gust = Some((self.t, dur, [ang.cos(), ang.sin()]));
+                }
+            }
         }
         self.current()
     }
