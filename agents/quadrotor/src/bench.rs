@@ -1,9 +1,10 @@
 //! The MPC step-time benchmark (`vigna bench mpc --json`): 12 states, 4 inputs, horizon 20,
 //! box limits on the inputs and on eight states, in the loop the controller really runs in.
 //!
-//! Scenario: [`crate::sim::Flight`] (the runtime's loop: measure, [`crate::control::QuadController::step`],
-//! apply) flies the synthetic 4-row block (30 m rows, 2.8 m apart, 12 % slope) at full
-//! take-off mass on the nonlinear plant ([`crate::sim::SimPlant`]: rigid body, rotor lags,
+//! Scenarios ([`Scenario`]): [`crate::sim::Flight`] (the runtime's loop: measure,
+//! [`crate::control::QuadController::step`], apply) flies the synthetic 4-row block (30 m rows,
+//! 2.8 m apart, 12 % slope; and a 10 m-row block flown hard) at full take-off mass on the
+//! nonlinear plant ([`crate::sim::SimPlant`]: rigid body, rotor lags,
 //! sensor noise) in a gusty 3 m/s wind ([`crate::wind`]: Dryden turbulence plus discrete
 //! gusts). Missions are flown back to back (seeds `seed`, `seed + 1`, …) until `steps` MPC
 //! steps have been solved. The MPC solve ([`crate::mpc::Mpc::solve`]: vector update and QP
@@ -189,8 +190,9 @@ pub enum Scenario {
     /// The survey as flown: 3 m/s in the rows, full take-off mass, gusty 3 m/s wind. The
     /// constraints are rarely active.
     Survey,
-    /// The same block flown hard: 6 m/s in the rows and on the overflight, 5 m/s² lateral and
-    /// longitudinal acceleration on the reference, gusty 4 m/s wind, full take-off mass: the
+    /// A short block (10 m rows, so most of the flight is braking, turning and accelerating)
+    /// flown hard: 7 m/s in the rows and on the overflight, 6 m/s² lateral and 5 m/s²
+    /// longitudinal acceleration on the reference, gusty 5 m/s wind, full take-off mass: the
     /// tilt, rate and thrust limits become active in the accelerations and turns.
     Aggressive,
 }
@@ -207,11 +209,11 @@ pub fn bench_flight_config(mpc: &MpcConfig, scenario: Scenario) -> QuadConfig {
         ..Default::default()
     };
     if scenario == Scenario::Aggressive {
-        cfg.wind = WindConfig::gusty(4.0, 2.0);
+        cfg.wind = WindConfig::gusty(5.0, 2.0);
         let r = &mut cfg.reference;
-        r.cruise_speed_mps = 6.0;
-        r.overflight_speed_mps = 6.0;
-        r.lateral_acc_mps2 = 5.0;
+        r.cruise_speed_mps = 7.0;
+        r.overflight_speed_mps = 7.0;
+        r.lateral_acc_mps2 = 6.0;
         r.longitudinal_acc_mps2 = 5.0;
         r.vertical_acc_mps2 = 3.0;
         r.climb_rate_mps = 2.0;
@@ -228,7 +230,11 @@ fn episode(
     seed: u64,
     record: bool,
 ) -> Result<Episode, QuadError> {
-    let block = synthetic_block(30.0, 2.8, 0.4);
+    let block = match scenario {
+        Scenario::Survey => synthetic_block(30.0, 2.8, 0.4),
+        // short rows: most of the flight is spent braking, turning and accelerating
+        Scenario::Aggressive => synthetic_block(10.0, 2.8, 0.4),
+    };
     let cfg = bench_flight_config(mpc, scenario);
     let mut ep = Episode {
         times: Vec::with_capacity(steps + 4000),
@@ -481,8 +487,8 @@ pub fn bench_mpc_with(
         name: "mpc",
         scenario: "synthetic 4-row block (30 m rows, 12 % slope) at 4.5 + 3.0 kg on the nonlinear \
                    plant with sensor noise and gusty wind (Dryden turbulence + discrete gusts), \
-                   missions back to back: the survey (3 m/s, 3 m/s wind) and the same block \
-                   flown hard (6 m/s, 4 m/s wind)",
+                   missions back to back: the survey (3 m/s, 3 m/s wind) and a 10 m-row block \
+                   flown hard (7 m/s, 6 m/s² turns, 5 m/s wind)",
         formulation: cfg.formulation,
         states: 12,
         inputs: 4,
