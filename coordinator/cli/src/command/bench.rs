@@ -53,7 +53,8 @@ pub enum BenchCommand {
         seconds: f64,
     },
     /// Tube-MPC step time (p50/p99) and the offline tube computation, on the fixed-wing's
-    /// synthetic survey under 1 m/s turbulence.
+    /// synthetic survey under 1 m/s turbulence, a 2 m/s mean wind and 1.5 m/s gusts: the
+    /// active-set solver and clarabel side by side.
     Survey {
         #[arg(long)]
         json: bool,
@@ -64,30 +65,52 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 3)]
         runs: usize,
     },
-    /// RRT* on the vineyard U-turn problem (geometric and kinematic), the DWA step and the
-    /// wheel-speed QP. About a minute with the defaults.
+    /// RRT* on the vineyard U-turn problem: the kinematic planner with exact Dubins and
+    /// Reeds–Shepp steering (with and without the quartile heuristic), the geometric mode, the
+    /// DWA step and the wheel-speed QP; every run read at 10, 100 and 1000 ms. A few minutes
+    /// with the defaults.
     Planner {
         #[arg(long)]
         json: bool,
-        /// Seeded runs per mode.
+        /// Seeded runs per variant.
         #[arg(long, default_value_t = 20)]
         runs: usize,
         /// Time limit of each run (ms).
         #[arg(long, default_value_t = 1000)]
         time_limit_ms: u64,
+        /// OMPL's planners on the same problem in the same run: the path of the anchor binary
+        /// built from shared/anchors/vineyard_ompl_kin.cpp (Debian's libompl-dev).
+        #[arg(long, value_name = "PATH")]
+        ompl: Option<std::path::PathBuf>,
+        /// Skip the runs without the quartile heuristic.
+        #[arg(long)]
+        no_ablation: bool,
     },
-    /// Quadrotor MPC step time, 12 states, 4 inputs, horizon 20, box limits.
+    /// Quadrotor MPC step time, 12 states, 4 inputs, horizon 20, box limits: the controller in
+    /// closed loop on the nonlinear plant in gusty wind, the active-set solver and clarabel side
+    /// by side, every step replayed through clarabel.
     Mpc {
         #[arg(long)]
         json: bool,
+        /// At least this many steps per solver and scenario (whole missions are flown).
         #[arg(long, default_value_t = 3000)]
         steps: usize,
     },
     /// Task allocation: 17 passes / 4 vehicles against the exact optimum, 2000 tasks / 100
-    /// vehicles with the gap to a lower bound.
+    /// vehicles with the gap to a lower bound, a repair after losing vehicles.
     Alloc {
         #[arg(long)]
         json: bool,
+        /// Write the large instance as JSON (tasks, vehicles, travel costs) for other solvers.
+        #[arg(long, value_name = "FILE")]
+        export: Option<std::path::PathBuf>,
+        /// Also solve the large instance with Google OR-Tools' routing solver (python3 with
+        /// the `ortools` package) and put its makespans beside ours.
+        #[arg(long)]
+        ortools: bool,
+        /// OR-Tools' time limits, s.
+        #[arg(long, value_delimiter = ',', default_values_t = [1.0, 10.0])]
+        ortools_limits: Vec<f64>,
     },
     /// The map-build pipeline on a simulated Barolo cloud: points per second and peak memory.
     Map {
@@ -157,10 +180,14 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<()> {
             json: _,
             runs,
             time_limit_ms,
+            ompl,
+            no_ablation,
         } => {
             let cfg = vigna_ugv::bench::BenchConfig {
                 runs,
                 time_limit: Duration::from_millis(time_limit_ms),
+                ompl_anchor: ompl,
+                quartile_ablation: !no_ablation,
                 ..Default::default()
             };
             print(&vigna_ugv::bench::bench_planner(&cfg))
@@ -168,8 +195,26 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Mpc { json: _, steps } => {
             print(&vigna_quadrotor::bench::bench_mpc(steps, 1).map_err(|e| anyhow::anyhow!("{e}"))?)
         }
-        BenchCommand::Alloc { json: _ } => {
-            print(&vigna_alloc::bench::run().map_err(|e| anyhow::anyhow!("{e}"))?)
+        BenchCommand::Alloc {
+            json: _,
+            export,
+            ortools,
+            ortools_limits,
+        } => {
+            if ortools_limits
+                .iter()
+                .any(|t| !(t.is_finite() && *t > 0.0 && *t <= 3600.0))
+            {
+                anyhow::bail!(
+                    "--ortools-limits takes seconds in (0, 3600], got {ortools_limits:?}"
+                );
+            }
+            let opts = vigna_alloc::bench::BenchOptions {
+                export,
+                ortools,
+                ortools_limits_s: ortools_limits,
+            };
+            print(&vigna_alloc::bench::run_with(&opts).map_err(|e| anyhow::anyhow!("{e}"))?)
         }
         BenchCommand::Map { json: _, density } => print(
             &vigna_mapping::bench::run_map_bench(density, 1).map_err(|e| anyhow::anyhow!("{e}"))?,

@@ -124,7 +124,8 @@ fn simple_item(v: &Value, path: &str) -> Result<MissionItem, MissionError> {
     let command = int_field(o, "command", path, u64::from(u16::MAX))? as u16;
     let frame = int_field(o, "frame", path, u64::from(u8::MAX))? as u8;
     let autocontinue = match o.get("autoContinue") {
-        None => true,
+        // QGroundControl's `MissionItem::load` requires it
+        None => return Err(plan_err(format!("{path}.autoContinue"), "missing")),
         Some(Value::Bool(b)) => *b,
         Some(other) => {
             return Err(plan_err(
@@ -207,7 +208,93 @@ fn collect_items(
     Ok(())
 }
 
-/// Reads a QGC `.plan` (current and older `coordinate` item layouts).
+/// The `.plan` version QGroundControl writes and reads (`PlanMasterController`: min = max = 1).
+pub const PLAN_FILE_VERSION: u64 = 1;
+/// The mission object's version QGroundControl writes (`MissionController::_missionFileVersion`).
+pub const PLAN_MISSION_VERSION: u64 = 2;
+
+/// An integer field of `o` that must equal `want`.
+fn version_field(o: &Value, key: &str, path: &str, want: u64) -> Result<(), MissionError> {
+    match o.get(key) {
+        None => Err(plan_err(
+            path,
+            format!("missing (QGroundControl writes {want})"),
+        )),
+        Some(v) => match v.as_f64() {
+            Some(x) if x == want as f64 => Ok(()),
+            Some(x) => Err(plan_err(
+                path,
+                format!("version {x} is not supported (expected {want}, as QGroundControl writes)"),
+            )),
+            None => Err(plan_err(path, format!("expected a number, found {v}"))),
+        },
+    }
+}
+
+/// The plan's own keys, as QGroundControl checks them when it opens a file
+/// (`JsonHelper::validateExternalQGCJsonFile` and `PlanMasterController::loadFromFile`):
+/// `fileType` "Plan", `groundStation` a string, `version` 1, and `mission`, `geoFence` and
+/// `rallyPoints` objects.
+fn check_plan_header(doc: &Value) -> Result<(), MissionError> {
+    if !doc.is_object() {
+        return Err(plan_err("(top level)", "expected a JSON object"));
+    }
+    match doc.get("fileType").and_then(Value::as_str) {
+        Some("Plan") => {}
+        other => {
+            return Err(plan_err(
+                "fileType",
+                format!("expected \"Plan\", found {other:?}"),
+            ));
+        }
+    }
+    if !doc.get("groundStation").is_some_and(Value::is_string) {
+        return Err(plan_err("groundStation", "missing or not a string"));
+    }
+    version_field(doc, "version", "version", PLAN_FILE_VERSION)?;
+    for key in ["mission", "geoFence", "rallyPoints"] {
+        if !doc.get(key).is_some_and(Value::is_object) {
+            return Err(plan_err(key, "missing or not an object"));
+        }
+    }
+    Ok(())
+}
+
+/// The mission object's keys (`MissionController::_loadJsonMissionFileV2`): `version` 2,
+/// `plannedHomePosition` an array, `items` an array, `firmwareType` a number; `vehicleType`,
+/// `cruiseSpeed`, `hoverSpeed` and `globalPlanAltitudeMode` numbers when present.
+fn check_mission_header(mission: &Value) -> Result<(), MissionError> {
+    version_field(mission, "version", "mission.version", PLAN_MISSION_VERSION)?;
+    if !mission
+        .get("plannedHomePosition")
+        .is_some_and(Value::is_array)
+    {
+        return Err(plan_err(
+            "mission.plannedHomePosition",
+            "missing or not an array [lat, lon, alt]",
+        ));
+    }
+    if !mission.get("firmwareType").is_some_and(Value::is_number) {
+        return Err(plan_err(
+            "mission.firmwareType",
+            "missing or not a number (MAV_AUTOPILOT: 3 ArduPilot, 12 PX4)",
+        ));
+    }
+    for key in [
+        "vehicleType",
+        "cruiseSpeed",
+        "hoverSpeed",
+        "globalPlanAltitudeMode",
+    ] {
+        if mission.get(key).is_some_and(|v| !v.is_number()) {
+            return Err(plan_err(format!("mission.{key}"), "not a number"));
+        }
+    }
+    Ok(())
+}
+
+/// Reads a QGC `.plan` (current and older `coordinate` item layouts), refusing with the field
+/// named what QGroundControl would refuse.
 pub fn parse_qgc_plan(text: &str) -> Result<Mission, MissionError> {
     check_size(text)?;
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
@@ -219,19 +306,12 @@ pub fn parse_qgc_plan(text: &str) -> Result<Mission, MissionError> {
         column: e.column(),
         message: e.to_string(),
     })?;
-    match doc.get("fileType").and_then(Value::as_str) {
-        Some("Plan") => {}
-        other => {
-            return Err(plan_err(
-                "fileType",
-                format!("expected \"Plan\", found {other:?}"),
-            ));
-        }
-    }
+    check_plan_header(&doc)?;
     let mission = doc
         .get("mission")
         .filter(|m| m.is_object())
-        .ok_or_else(|| plan_err("mission", "missing"))?;
+        .ok_or_else(|| plan_err("mission", "missing or not an object"))?;
+    check_mission_header(mission)?;
     let list = mission
         .get("items")
         .and_then(Value::as_array)

@@ -318,30 +318,89 @@ fn malformed_plan_is_named() {
     assert!(e.to_string().starts_with("line 4"), "{e}");
     let e = parse_qgc_plan("{\"fileType\": \"Mission\"}").expect_err("type");
     assert!(e.to_string().contains("fileType"), "{e}");
-    let e = parse_qgc_plan("{\"fileType\": \"Plan\", \"mission\": {\"items\": [{\"type\": \"SimpleItem\", \"command\": 16, \"frame\": 3, \"params\": [0, 0, 0]}]}}")
+    let e = parse_qgc_plan("{\"fileType\": \"Plan\", \"groundStation\": \"t\", \"version\": 1, \"geoFence\": {}, \"rallyPoints\": {}, \"mission\": {\"version\": 2, \"firmwareType\": 3, \"plannedHomePosition\": [1, 2, 3], \"items\": [{\"type\": \"SimpleItem\", \"command\": 16, \"frame\": 3, \"autoContinue\": true, \"params\": [0, 0, 0]}]}}")
         .expect_err("params");
     assert!(e.to_string().contains("mission.items[0].params"), "{e}");
-    let e = parse_qgc_plan("{\"fileType\": \"Plan\", \"mission\": {\"items\": [{\"type\": \"SimpleItem\", \"frame\": 3, \"params\": []}]}}")
+    let e = parse_qgc_plan("{\"fileType\": \"Plan\", \"groundStation\": \"t\", \"version\": 1, \"geoFence\": {}, \"rallyPoints\": {}, \"mission\": {\"version\": 2, \"firmwareType\": 3, \"plannedHomePosition\": [1, 2, 3], \"items\": [{\"type\": \"SimpleItem\", \"frame\": 3, \"params\": []}]}}")
         .expect_err("command");
     assert!(
         e.to_string().contains("mission.items[0].command: missing"),
         "{e}"
     );
-    let e = parse_qgc_plan("{\"fileType\": \"Plan\", \"mission\": {\"items\": [{\"type\": \"ComplexItem\", \"complexItemType\": \"StructureScan\"}]}}")
+    let e = parse_qgc_plan("{\"fileType\": \"Plan\", \"groundStation\": \"t\", \"version\": 1, \"geoFence\": {}, \"rallyPoints\": {}, \"mission\": {\"version\": 2, \"firmwareType\": 3, \"plannedHomePosition\": [1, 2, 3], \"items\": [{\"type\": \"ComplexItem\", \"complexItemType\": \"StructureScan\"}]}}")
         .expect_err("complex");
     assert!(e.to_string().contains("StructureScan"), "{e}");
     assert_eq!(parse_qgc_plan("  "), Err(MissionError::Empty));
 }
 
+/// What QGroundControl refuses when it opens a `.plan` (`JsonHelper::validateExternalQGCJsonFile`,
+/// `PlanMasterController::loadFromFile`, `MissionController::_loadJsonMissionFileV2`,
+/// `MissionItem::load`) is refused here too, with the field named; one field at a time is
+/// broken in a real QGroundControl file.
+#[test]
+fn a_plan_qgroundcontrol_would_refuse_is_refused_with_its_field() {
+    let good: Value = serde_json::from_str(TERRAIN_PLAN).expect("json");
+    assert!(parse_qgc_plan(TERRAIN_PLAN).is_ok());
+    let broken = |edit: &dyn Fn(&mut Value)| {
+        let mut v = good.clone();
+        edit(&mut v);
+        parse_qgc_plan(&v.to_string())
+            .expect_err("refused")
+            .to_string()
+    };
+    let cases: [(&str, &dyn Fn(&mut Value)); 12] = [
+        ("fileType", &|v| v["fileType"] = "Mission".into()),
+        ("groundStation", &|v| {
+            v.as_object_mut().map(|o| o.remove("groundStation"));
+        }),
+        ("version", &|v| v["version"] = 2.into()),
+        ("version", &|v| v["version"] = "1".into()),
+        ("mission.version", &|v| v["mission"]["version"] = 1.into()),
+        ("mission.version", &|v| {
+            v["mission"].as_object_mut().map(|o| o.remove("version"));
+        }),
+        ("geoFence", &|v| {
+            v.as_object_mut().map(|o| o.remove("geoFence"));
+        }),
+        ("rallyPoints", &|v| v["rallyPoints"] = Value::Null),
+        ("mission.firmwareType", &|v| {
+            v["mission"]
+                .as_object_mut()
+                .map(|o| o.remove("firmwareType"));
+        }),
+        ("mission.plannedHomePosition", &|v| {
+            v["mission"]
+                .as_object_mut()
+                .map(|o| o.remove("plannedHomePosition"));
+        }),
+        ("mission.cruiseSpeed", &|v| {
+            v["mission"]["cruiseSpeed"] = "fast".into()
+        }),
+        ("mission.items[0].autoContinue", &|v| {
+            v["mission"]["items"][0]
+                .as_object_mut()
+                .map(|o| o.remove("autoContinue"));
+        }),
+    ];
+    for (field, edit) in cases {
+        let e = broken(edit);
+        assert!(e.contains(field), "{field}: {e}");
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+}
+
 #[test]
 fn complex_survey_items_are_flattened() {
-    let text = r#"{"fileType": "Plan", "mission": {"plannedHomePosition": [1, 2, 3], "items": [
+    let text = r#"{"fileType": "Plan", "groundStation": "t", "version": 1, "geoFence": {}, "rallyPoints": {},
+      "mission": {"version": 2, "firmwareType": 3, "plannedHomePosition": [1, 2, 3], "items": [
         {"type": "ComplexItem", "complexItemType": "survey", "version": 5,
          "TransectStyleComplexItem": {"Items": [
             {"type": "SimpleItem", "command": 16, "frame": 3, "autoContinue": true,
              "params": [0, 0, 0, null, 10.5, 20.5, 50]},
-            {"type": "SimpleItem", "command": 206, "frame": 2, "params": [25, 0, 1, 0, 0, 0, 0]}]}},
-        {"type": "SimpleItem", "command": 20, "frame": 2, "params": [0, 0, 0, 0, 0, 0, 0]}]}}"#;
+            {"type": "SimpleItem", "command": 206, "frame": 2, "autoContinue": true,
+             "params": [25, 0, 1, 0, 0, 0, 0]}]}},
+        {"type": "SimpleItem", "command": 20, "frame": 2, "autoContinue": true,
+         "params": [0, 0, 0, 0, 0, 0, 0]}]}}"#;
     let m = parse_mission(text).expect("parse");
     let cmds: Vec<u16> = m.items.iter().map(|i| i.command).collect();
     assert_eq!(cmds, vec![16, 206, 20]);
@@ -385,16 +444,17 @@ fn conversion_rejects_bad_geodesy_and_options() {
     assert!(to_wpl(&plan_no_home).is_err());
 }
 
-/// Reads a WPL file with pymavlink's `mavwp.MAVWPLoader`: one row of 12 numbers per item, or
-/// `None` when pymavlink is not installed.
-fn pymavlink_rows(path: &std::path::Path) -> Option<Vec<Vec<f64>>> {
+/// Reads a WPL file with pymavlink's `mavwp.MAVWPLoader`: one row of 12 numbers per item.
+/// pymavlink is part of what the tests need (`tests/run.sh` installs it): without it this fails.
+fn pymavlink_rows(path: &std::path::Path) -> Vec<Vec<f64>> {
     let probe = std::process::Command::new("python3")
         .args(["-c", "import pymavlink"])
         .output();
-    if !probe.is_ok_and(|o| o.status.success()) {
-        println!("SKIPPED: pymavlink is not installed (pip install pymavlink)");
-        return None;
-    }
+    assert!(
+        probe.is_ok_and(|o| o.status.success()),
+        "pymavlink is not installed: run the tests with tests/run.sh, which installs it \
+         (or: python3 -m pip install pymavlink)"
+    );
     let script = "import sys\nfrom pymavlink import mavwp\nw = mavwp.MAVWPLoader()\nn = w.load(sys.argv[1])\nprint(n)\nfor i in range(w.count()):\n    p = w.wp(i)\n    print(p.seq, p.current, p.frame, p.command, repr(p.param1), repr(p.param2), repr(p.param3), repr(p.param4), repr(p.x), repr(p.y), repr(p.z), p.autocontinue)\n";
     let out = std::process::Command::new("python3")
         .args(["-c", script, path.to_str().unwrap_or_default()])
@@ -419,7 +479,7 @@ fn pymavlink_rows(path: &std::path::Path) -> Option<Vec<Vec<f64>>> {
         })
         .collect();
     assert_eq!(rows.len(), n);
-    Some(rows)
+    rows
 }
 
 fn assert_rows_match(rows: &[Vec<f64>], items: &[MissionItem]) {
@@ -444,8 +504,7 @@ fn assert_rows_match(rows: &[Vec<f64>], items: &[MissionItem]) {
 }
 
 /// An independent reader: pymavlink's `mavwp.MAVWPLoader` re-reads the file we write and agrees
-/// with our reader on the real Mission Planner file. Skipped (with a note) when pymavlink is not
-/// installed.
+/// with our reader on the real Mission Planner file.
 #[test]
 fn pymavlink_reads_our_wpl() {
     let m = barolo_mission(
@@ -462,13 +521,12 @@ fn pymavlink_reads_our_wpl() {
     std::fs::write(&path, to_wpl(&m).expect("wpl")).expect("write temp file");
     let rows = pymavlink_rows(&path);
     let _ = std::fs::remove_file(&path);
-    let Some(rows) = rows else { return };
     assert_rows_match(&rows, &m.items);
     println!("pymavlink re-read our {} items", rows.len());
 
     let real = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("data/missions/qgc_MissionPlanner.waypoints.txt");
-    let rows = pymavlink_rows(&real).expect("pymavlink present");
+    let rows = pymavlink_rows(&real);
     let ours = parse_wpl(MP_WPL).expect("parse");
     assert_rows_match(&rows, &ours.items);
     println!(
