@@ -211,10 +211,49 @@ impl Agent {
                     tasks = r.sortie.tasks.len(),
                     "route changed: stopping the sortie"
                 );
+                let tasks = r.sortie.tasks.clone();
+                // what the stopped sortie did still counts: its thread ends with its figures,
+                // while its task reports go with it (its tasks are no longer this vehicle's)
+                let Running {
+                    sortie,
+                    mut reports,
+                    ..
+                } = r;
+                drop(sortie);
+                while let Ok(report) = reports.try_recv() {
+                    if let SortieReport::Figures { figures, .. } = report {
+                        let body = self.sortie_ended_of(tasks.clone(), figures, true);
+                        self.event(body);
+                    }
+                }
             }
             self.end_sortie(state);
         }
         self.start_sortie();
+    }
+
+    /// The `SortieEnded` event of the running sortie.
+    fn sortie_ended(&self, figures: BTreeMap<String, f64>, interrupted: bool) -> EventBody {
+        let tasks = self
+            .running
+            .as_ref()
+            .map(|r| r.sortie.tasks.clone())
+            .unwrap_or_default();
+        self.sortie_ended_of(tasks, figures, interrupted)
+    }
+
+    fn sortie_ended_of(
+        &self,
+        tasks: Vec<TaskId>,
+        figures: BTreeMap<String, f64>,
+        interrupted: bool,
+    ) -> EventBody {
+        EventBody::SortieEnded {
+            sortie: self.sorties.min(u64::from(u32::MAX)) as u32,
+            tasks,
+            interrupted,
+            figures,
+        }
     }
 
     /// Hands the vehicle back to the parked plant in `state` (the sortie is gone).
@@ -331,6 +370,10 @@ impl Agent {
                 }
             }
             SortieReport::Capture(c) => Some(EventBody::SurveyCapture(c)),
+            SortieReport::Figures {
+                figures,
+                interrupted,
+            } => Some(self.sortie_ended(figures, interrupted)),
             SortieReport::Done { task, figures } => {
                 info!(%task, "task done");
                 self.finished.insert(task.clone(), true);

@@ -39,8 +39,15 @@ pub enum SortieReport {
         reason: String,
     },
     Capture(Capture),
-    /// The sortie is over; `figures` are its closed-loop figures (also attached to the last
-    /// task's `Done`).
+    /// The sortie's closed-loop figures, sent as its loop ends (completed, failed or stopped),
+    /// before the reports of its last tasks: a task's end never reaches the coordinator before
+    /// the figures of the sortie that did it.
+    Figures {
+        figures: BTreeMap<String, f64>,
+        /// The loop stopped before every task was done.
+        interrupted: bool,
+    },
+    /// The sortie is over; `figures` are its closed-loop figures (as in [`SortieReport::Figures`]).
     Ended {
         state: PlantState,
         figures: BTreeMap<String, f64>,
@@ -189,6 +196,10 @@ fn run(plan: SortiePlan, pace: &Pace, sink: &ReportSink) {
     if let Some(why) = &out.failure {
         tracing::warn!("sortie of {} tasks ended early: {why}", plan.tasks.len());
     }
+    let _ = sink.send(SortieReport::Figures {
+        figures: out.figures.clone(),
+        interrupted: out.failure.is_some() || out.completed < plan.tasks.len(),
+    });
     tracker.finish(&out);
     let _ = sink.send(SortieReport::Ended {
         state: out.state,
@@ -257,7 +268,7 @@ impl Tracker<'_> {
                 self.start_up_to(self.done);
                 let _ = self.sink.send(SortieReport::Done {
                     task,
-                    figures: out.figures.clone(),
+                    figures: BTreeMap::new(),
                 });
             } else {
                 let why = out

@@ -303,6 +303,7 @@ fn phase(phase: Phase, state: PhaseState, progress: f32) -> PhaseReport {
         state,
         progress,
         figures: BTreeMap::new(),
+        notes: Default::default(),
     }
 }
 

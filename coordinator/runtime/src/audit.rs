@@ -1,7 +1,13 @@
 //! The ledger audit: a mission journal replayed through the task ledger, offline, into what an
 //! operator (`vigna ledger show`) and the demo's end-of-mission check need: each task's state,
-//! who did it, how often it changed hands, and how many completions were credited. Pure: it
-//! takes the records, not the file.
+//! who did it, how often it changed hands, how many completions were credited, and every
+//! completion report received (credited or refused, with sender and epoch). Pure: it takes the
+//! records, not the file.
+//!
+//! The exactly-once check counts the work *reported done*, not only what the ledger credited:
+//! the ledger credits a task once by construction (it refuses a second completion), so a check
+//! on credits alone could never see a pass worked by two vehicles. A pass reported done by two
+//! vehicles (the second report refused) was worked twice, and the check says so.
 
 use std::collections::BTreeMap;
 
@@ -25,6 +31,16 @@ pub struct TaskAudit {
     pub note: Option<String>,
     /// Completions credited to the task by the ledger.
     pub credited: u32,
+    /// Every completion report of the task, in the order received.
+    pub reported_done: Vec<CompletionReport>,
+}
+
+/// One completion report of a task, as the journal holds it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct CompletionReport {
+    pub agent: AgentId,
+    pub epoch: u64,
+    pub credited: bool,
 }
 
 /// What a journal holds, replayed.
@@ -40,12 +56,15 @@ pub struct LedgerAudit {
     pub tasks: Vec<TaskAudit>,
 }
 
-/// The end-of-mission check: every pass done, each credited exactly once.
+/// The end-of-mission check: every pass done, each credited exactly once and reported done by
+/// exactly one vehicle.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ExactlyOnce {
     pub passes: usize,
     pub done: usize,
     pub credited_once: usize,
+    /// Passes reported done by exactly one vehicle.
+    pub worked_once: usize,
     /// What is wrong, one line each (empty when the check holds).
     pub violations: Vec<String>,
 }
@@ -114,6 +133,15 @@ pub fn audit(records: &[Record]) -> LedgerAudit {
             }),
             note: e.note.clone(),
             credited: credited.get(&e.task).copied().unwrap_or(0),
+            reported_done: ledger
+                .completions(&e.task)
+                .iter()
+                .map(|c| CompletionReport {
+                    agent: c.agent.clone(),
+                    epoch: c.epoch,
+                    credited: c.credited,
+                })
+                .collect(),
         })
         .collect();
     LedgerAudit {
@@ -129,7 +157,8 @@ pub fn audit(records: &[Record]) -> LedgerAudit {
 }
 
 impl LedgerAudit {
-    /// Every inter-row pass done, each credited exactly once, and no task credited twice.
+    /// Every inter-row pass done, each credited exactly once, no task credited twice, and no
+    /// task reported done by more than one vehicle.
     pub fn exactly_once(&self) -> ExactlyOnce {
         let passes: Vec<&TaskAudit> = self
             .tasks
@@ -151,12 +180,130 @@ impl LedgerAudit {
             } else if t.state == TaskState::Done && t.credited == 0 {
                 violations.push(format!("{} done but never credited", t.task));
             }
+            let by = workers(t);
+            if by.len() > 1 {
+                violations.push(format!(
+                    "{} worked twice: reported done by {}",
+                    t.task,
+                    by.iter().map(|a| a.as_str()).collect::<Vec<_>>().join(" and ")
+                ));
+            }
         }
         ExactlyOnce {
             passes: passes.len(),
             done: passes.iter().filter(|t| t.state == TaskState::Done).count(),
             credited_once: passes.iter().filter(|t| t.credited == 1).count(),
+            worked_once: passes.iter().filter(|t| workers(t).len() == 1).count(),
             violations,
         }
+    }
+}
+
+/// The vehicles that reported `t` done, each once.
+fn workers(t: &TaskAudit) -> Vec<&AgentId> {
+    let mut by: Vec<&AgentId> = t.reported_done.iter().map(|c| &c.agent).collect();
+    by.sort();
+    by.dedup();
+    by
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use vigna_domain::task::{Direction, Requirement, WorkKind};
+    use vigna_domain::{Task, TaskKind};
+    use vigna_wire::messages::{AgentEvent, EventBody};
+
+    use super::*;
+
+    fn id(s: &str) -> AgentId {
+        AgentId::new(s).unwrap()
+    }
+
+    fn pass(n: u32) -> Task {
+        Task {
+            id: TaskId::new(&format!("pass-{n:02}")).unwrap(),
+            kind: TaskKind::Pass {
+                inter_row: n,
+                direction: Direction::Forward,
+                work: WorkKind::Scouting,
+                segment: None,
+            },
+            requirement: Requirement::Either,
+        }
+    }
+
+    fn done(agent: &str, seq: u64, task: &TaskId, epoch: u64) -> Record {
+        Record::Event(AgentEvent {
+            agent: id(agent),
+            incarnation: 1,
+            seq,
+            sim_time_s: 0.0,
+            body: EventBody::TaskDone {
+                task: task.clone(),
+                epoch,
+                figures: BTreeMap::new(),
+            },
+        })
+    }
+
+    /// Two passes: pass-00 done by ugv-1; pass-01 given to ugv-1, handed to quad-1 (ugv-1 was
+    /// lost), done by quad-1 — and, with `doubled`, also reported done by ugv-1 under its old
+    /// route, as a vehicle that went on working after its work was handed on would.
+    fn journal(doubled: bool) -> Vec<Record> {
+        let (p0, p1) = (pass(0), pass(1));
+        let mut r = vec![
+            Record::Started { at_ms: 0 },
+            Record::TaskAdded {
+                task: p0.clone(),
+                label: "inter-row 0 forward (scouting)".into(),
+            },
+            Record::TaskAdded {
+                task: p1.clone(),
+                label: "inter-row 1 forward (scouting)".into(),
+            },
+            Record::Assigned {
+                agent: id("ugv-1"),
+                epoch: 10,
+                tasks: vec![p0.id.clone(), p1.id.clone()],
+            },
+            done("ugv-1", 1, &p0.id, 10),
+            Record::Assigned {
+                agent: id("quad-1"),
+                epoch: 11,
+                tasks: vec![p1.id.clone()],
+            },
+            done("quad-1", 1, &p1.id, 11),
+        ];
+        if doubled {
+            r.push(done("ugv-1", 2, &p1.id, 10));
+        }
+        r
+    }
+
+    #[test]
+    fn a_pass_worked_by_two_vehicles_fails_the_check_that_credits_alone_would_pass() {
+        let clean = audit(&journal(false)).exactly_once();
+        assert!(clean.holds(), "{clean:?}");
+        assert_eq!((clean.passes, clean.done, clean.worked_once), (2, 2, 2));
+
+        let a = audit(&journal(true));
+        // the ledger credits pass-01 once either way: the old check would pass
+        assert!(a.tasks.iter().all(|t| t.credited == 1), "{:?}", a.tasks);
+        assert_eq!(a.reports_refused, 1);
+        let check = a.exactly_once();
+        assert!(!check.holds());
+        assert_eq!(check.credited_once, 2);
+        assert_eq!(check.worked_once, 1);
+        assert!(
+            check.violations[0].contains("pass-01 worked twice: reported done by quad-1 and ugv-1"),
+            "{:?}",
+            check.violations
+        );
+        let p1 = &a.tasks[1];
+        assert_eq!(p1.reported_done.len(), 2);
+        assert!(p1.reported_done[0].credited && !p1.reported_done[1].credited);
+        assert_eq!(p1.reported_done[1].epoch, 10);
     }
 }

@@ -45,6 +45,20 @@ pub struct Ledger {
     resumed: Vec<Resumed>,
     /// The vehicles each task failed on (a failed task is offered to another vehicle).
     failed_on: BTreeMap<TaskId, std::collections::BTreeSet<AgentId>>,
+    /// Every completion report received for each task, credited or refused, in order.
+    completions: BTreeMap<TaskId, Vec<Completion>>,
+}
+
+/// A completion report (`TaskDone`) as the ledger received it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Completion {
+    /// Who reported the task done.
+    pub agent: AgentId,
+    /// The epoch of the assignment the report was made under.
+    pub epoch: u64,
+    /// Whether the ledger credited it (the first report of the task's holder under its
+    /// current assignment); a refused report is work done by a vehicle that did not hold it.
+    pub credited: bool,
 }
 
 /// The length of each inter-row's forward line in `map` (m), by inter-row.
@@ -81,7 +95,13 @@ impl Ledger {
             pass_lengths: BTreeMap::new(),
             resumed: Vec::new(),
             failed_on: BTreeMap::new(),
+            completions: BTreeMap::new(),
         }
+    }
+
+    /// Every completion report received for `id`, credited or refused, in order.
+    pub fn completions(&self, id: &TaskId) -> &[Completion] {
+        self.completions.get(id).map_or(&[], Vec::as_slice)
     }
 
     /// The tasks that failed and have not been offered again, with the vehicles they failed on
@@ -379,20 +399,35 @@ impl Ledger {
                     reason: reason.clone(),
                 },
             ),
-            EventBody::SurveyCapture(_) => return None,
+            EventBody::SurveyCapture(_) | EventBody::SortieEnded { .. } => return None,
         };
         // from an agent that held the task before it was taken away and given back, about
         // work under the old assignment: refused
         let stale_epoch = self.given_at.get(id).is_some_and(|&given| epoch < given);
+        let refused = match self.entry_mut(id) {
+            None => true,
+            Some(e) => {
+                stale_epoch
+                    || e.agent.as_ref() != Some(agent)
+                    || matches!(e.state, TaskState::Done | TaskState::Failed)
+            }
+        };
+        if matches!(body, EventBody::TaskDone { .. }) {
+            self.completions
+                .entry(id.clone())
+                .or_default()
+                .push(Completion {
+                    agent: agent.clone(),
+                    epoch,
+                    credited: !refused,
+                });
+        }
+        if refused {
+            return Some(LedgerChange::Stale(id.clone()));
+        }
         let Some(e) = self.entry_mut(id) else {
             return Some(LedgerChange::Stale(id.clone()));
         };
-        if stale_epoch
-            || e.agent.as_ref() != Some(agent)
-            || matches!(e.state, TaskState::Done | TaskState::Failed)
-        {
-            return Some(LedgerChange::Stale(id.clone()));
-        }
         match body {
             EventBody::TaskAccepted { .. } => e.state = TaskState::Running,
             EventBody::TaskProgress { progress, .. } => {
@@ -407,7 +442,7 @@ impl Ledger {
                 e.state = TaskState::Failed;
                 e.note = Some(reason.clone());
             }
-            EventBody::SurveyCapture(_) => {}
+            EventBody::SurveyCapture(_) | EventBody::SortieEnded { .. } => {}
         }
         Some(change)
     }

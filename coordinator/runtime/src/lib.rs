@@ -9,7 +9,7 @@
 //! ([`ledger`]), exactly-once delivery of the agents' events ([`inbox`]), the survey task and
 //! its overlaps ([`survey_task`]), the passes and their allocation ([`passes`]), the map build
 //! ([`map_phase`]), the prior map ([`prior_map`]), handing work over when vehicles are lost or
-//! come back ([`handover`]).
+//! come back ([`handover`]), a vehicle's figures merged over its sorties ([`sortie_figures`]).
 //! The service: the coordinator loop over zenoh ([`runtime`]) and the mission journal on disk
 //! ([`journal`]), replayed offline by the ledger audit ([`audit`]).
 
@@ -26,4 +26,5 @@ pub mod mission_record;
 pub mod passes;
 pub mod prior_map;
 pub mod runtime;
+pub mod sortie_figures;
 pub mod survey_task;

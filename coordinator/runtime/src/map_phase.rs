@@ -35,7 +35,14 @@ pub struct BuiltMap {
     /// The paper's Figs. 14–15 as SVG files by name, when asked for: the rows' meshes over a
     /// sample of the cloud, and the occupancy grid with its virtual obstacles and turning areas.
     pub plots: Vec<(&'static str, String)>,
+    /// Where the cloud came from, in words (`report.json` → `map.cloud_source`): the field's
+    /// file, the survey's image footprints, or the whole parcel when no survey gave any.
+    pub cloud_source: String,
 }
+
+/// The cloud source when the simulated cloud covers the whole parcel because no survey was
+/// flown.
+pub const WHOLE_PARCEL_NO_SURVEY: &str = "whole parcel (no survey)";
 
 /// The map plots' file names.
 pub const MAP_ROWS_SVG: &str = "map-rows.svg";
@@ -66,6 +73,7 @@ pub fn build_map_phase(
 ) -> Result<BuiltMap, String> {
     let mut figures = BTreeMap::new();
     let mut warnings = Vec::new();
+    let cloud_source: String;
     let cloud = match source {
         CloudSource::Simulated {
             density_per_m2,
@@ -80,9 +88,29 @@ pub fn build_map_phase(
             let used: Vec<[[f64; 2]; 4]> = footprints.iter().copied().filter(usable).collect();
             figures.insert("density_per_m2".into(), *density_per_m2);
             figures.insert("cloud_footprints".into(), used.len() as f64);
+            // a cloud over the whole parcel is said so, never passed off as the survey's
+            cloud_source = if used.is_empty() && footprints.is_empty() {
+                warnings.push(
+                    "no survey images to sample in (the survey was not flown, failed or took \
+                     none): the simulated cloud covers the whole parcel, as if it had been \
+                     photographed everywhere"
+                        .into(),
+                );
+                WHOLE_PARCEL_NO_SURVEY.to_string()
+            } else if used.is_empty() {
+                warnings.push(format!(
+                    "none of the survey's {} image footprints is usable (their corners miss the \
+                     ground): the simulated cloud covers the whole parcel",
+                    footprints.len()
+                ));
+                "whole parcel (no usable survey footprint)".to_string()
+            } else {
+                format!("simulated inside the survey's {} image footprints", used.len())
+            };
             simulate_cloud(scenario, &used, &sim).map_err(|e| format!("simulated cloud: {e}"))?
         }
         CloudSource::File(path) => {
+            cloud_source = format!("the field's own cloud {}", path.display());
             let read = read_cloud(path).map_err(|e| e.to_string())?;
             warnings.extend(
                 read.warnings
@@ -135,6 +163,7 @@ pub fn build_map_phase(
         figures,
         warnings,
         plots,
+        cloud_source,
     })
 }
 

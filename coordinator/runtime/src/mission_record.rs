@@ -24,6 +24,7 @@ impl Mission {
                 state: PhaseState::Pending,
                 progress: 0.0,
                 figures: Default::default(),
+                notes: Default::default(),
             })
             .collect();
         Self {
@@ -138,6 +139,12 @@ impl Mission {
     /// Attaches result figures to a phase.
     pub fn set_figures(&mut self, phase: Phase, figures: std::collections::BTreeMap<String, f64>) {
         self.report(phase).figures = figures;
+        self.revision += 1;
+    }
+
+    /// Sets a phase's notes (what it worked from, in words).
+    pub fn set_notes(&mut self, phase: Phase, notes: std::collections::BTreeMap<String, String>) {
+        self.report(phase).notes = notes;
         self.revision += 1;
     }
 

@@ -7,7 +7,7 @@
 use serde::{Serialize, de::DeserializeOwned};
 
 /// The format version written in front of every payload.
-pub const WIRE_VERSION: u8 = 2;
+pub const WIRE_VERSION: u8 = 3;
 
 /// A type that travels on the wire.
 pub trait WireMessage: Serialize + DeserializeOwned {

@@ -111,6 +111,18 @@ pub mod agent_to_coordinator {
             reason: String,
         },
         SurveyCapture(Capture),
+        /// A sortie ended (completed, failed, or stopped because the route changed): the
+        /// closed-loop figures of everything the vehicle did in it. Sent before the `TaskDone`
+        /// of its last task, so that a task's end never arrives before its figures.
+        SortieEnded {
+            /// The agent's sortie number, from 1.
+            sortie: u32,
+            /// The sortie's tasks, in order.
+            tasks: Vec<TaskId>,
+            /// Stopped before its tasks were done (a new route, a failure, a shutdown).
+            interrupted: bool,
+            figures: BTreeMap<String, f64>,
+        },
     }
 
     /// One event. `seq` is per agent and strictly increasing, so the coordinator applies each
@@ -197,6 +209,9 @@ pub mod coordinator_to_agent {
         pub progress: f32,
         /// The phase's result figures by name (for the map build: rows found, errors, sizes).
         pub figures: BTreeMap<String, f64>,
+        /// What the phase worked from and how, in words, by name (the map build's
+        /// `cloud_source`).
+        pub notes: BTreeMap<String, String>,
     }
 
     #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]

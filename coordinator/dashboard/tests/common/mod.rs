@@ -190,6 +190,7 @@ fn phase(phase: Phase, state: PhaseState, progress: f32) -> PhaseReport {
         state,
         progress,
         figures: BTreeMap::new(),
+        notes: Default::default(),
     }
 }
 

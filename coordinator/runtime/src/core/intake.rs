@@ -89,21 +89,37 @@ impl Coordinator {
     pub(super) fn apply_event(&mut self, event: AgentEvent, now_ms: u64) {
         let agent = event.agent.clone();
         self.journal.push(Record::Event(event.clone()));
-        if let EventBody::SurveyCapture(c) = &event.body {
-            if self.survey.as_ref().is_some_and(|s| s.agent == agent) {
-                self.captures.push(c.clone());
+        match &event.body {
+            EventBody::SurveyCapture(c) => {
+                if self.survey.as_ref().is_some_and(|s| s.agent == agent) {
+                    self.captures.push(c.clone());
+                }
+                return;
             }
-            return;
+            // what the vehicle did, whatever became of its tasks: a sortie whose reports were
+            // refused still counts its collisions
+            EventBody::SortieEnded {
+                sortie,
+                interrupted,
+                figures,
+                ..
+            } => {
+                debug!(%agent, sortie, interrupted, "sortie figures");
+                let all = self.sortie_figures.entry(agent.clone()).or_default();
+                all.push(figures.clone());
+                let merged = crate::sortie_figures::merge_sorties(all);
+                self.vehicle_figures.insert(agent.clone(), merged);
+                if self.mission.phase_state(Phase::InField) == &PhaseState::Running {
+                    let figures = self.in_field_figures();
+                    self.mission.set_figures(Phase::InField, figures);
+                }
+                return;
+            }
+            _ => {}
         }
         match self.ledger.apply(&agent, &event.body) {
-            Some(LedgerChange::Done { task, figures }) => {
+            Some(LedgerChange::Done { task, .. }) => {
                 info!(%agent, %task, "task done");
-                if !figures.is_empty() {
-                    self.vehicle_figures
-                        .entry(agent.clone())
-                        .or_default()
-                        .extend(figures);
-                }
                 // the in-field figures so far, for the status and the dashboard
                 if self.mission.phase_state(Phase::InField) == &PhaseState::Running {
                     let figures = self.in_field_figures();

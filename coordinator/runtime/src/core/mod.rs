@@ -132,8 +132,11 @@ pub struct Coordinator {
     survey: Option<SurveyRun>,
     captures: Vec<Capture>,
     field_tasks: Vec<TaskId>,
-    /// Closed-loop figures per vehicle, from the `TaskDone` that ends each sortie.
+    /// Closed-loop figures per vehicle over the whole mission: its sorties' figures merged
+    /// (`crate::sortie_figures`).
     vehicle_figures: BTreeMap<AgentId, BTreeMap<String, f64>>,
+    /// Each vehicle's figures sortie by sortie, in the order they ended.
+    sortie_figures: BTreeMap<AgentId, Vec<BTreeMap<String, f64>>>,
     alerts: VecDeque<Alert>,
     reassigned: u64,
     faults: Faults,
@@ -234,6 +237,7 @@ impl Coordinator {
             captures: vec![],
             field_tasks: vec![],
             vehicle_figures: BTreeMap::new(),
+            sortie_figures: BTreeMap::new(),
             alerts: VecDeque::new(),
             reassigned: 0,
             faults: Faults::default(),

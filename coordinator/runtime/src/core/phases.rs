@@ -218,6 +218,12 @@ impl Coordinator {
                     self.alert(now_ms, AlertLevel::Warning, None, format!("map build: {w}"));
                 }
                 self.publish_map(map);
+                self.mission.set_notes(
+                    Phase::MapBuild,
+                    [("cloud_source".to_string(), built.cloud_source)]
+                        .into_iter()
+                        .collect(),
+                );
                 self.mission.set_figures(Phase::MapBuild, built.figures);
                 self.mission
                     .set_phase(Phase::MapBuild, PhaseState::Done, 1.0);

@@ -256,6 +256,20 @@ fn the_phases_run_in_order_and_the_mission_finishes() {
     let order: Vec<Phase> = d.phases.iter().flatten().copied().collect();
     assert_eq!(order, [Phase::Survey, Phase::MapBuild, Phase::InField]);
     assert_eq!(d.phase_state(Phase::Allocation), PhaseState::Done);
+    // the survey sent no images: the map build says it sampled the whole parcel, and warns
+    let map = &d.core.mission_status().phases[1];
+    assert_eq!(
+        map.notes["cloud_source"],
+        crate::map_phase::WHOLE_PARCEL_NO_SURVEY
+    );
+    assert!(
+        d.core
+            .alerts
+            .iter()
+            .any(|a| a.text.contains("no survey images")),
+        "{:?}",
+        d.core.alerts
+    );
     let passes = d.core.field_tasks.len();
     assert!(passes >= 15, "{passes} passes");
     let c = d.core.ledger.counts();

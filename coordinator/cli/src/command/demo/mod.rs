@@ -642,7 +642,8 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     };
     match &check {
         Ok(c) if c.holds() => println!(
-            "{} ledger check: {} of {} passes done, each credited exactly once",
+            "{} ledger check: {} of {} passes done, each credited exactly once and worked by one \
+             vehicle",
             elapsed(t0),
             c.done,
             c.passes
@@ -730,6 +731,7 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
                     "passes": c.passes,
                     "done": c.done,
                     "credited_once": c.credited_once,
+                    "worked_once": c.worked_once,
                     "holds": c.holds(),
                     "violations": c.violations,
                 }),
@@ -739,6 +741,7 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     }
     report.extend(faults);
     report.extend(report::vehicle_sections(&status, &sections));
+    report::drop_sortie_figures(&mut sections);
     report.extend(sections);
     let report_path = args.out.join("report.json");
     std::fs::write(

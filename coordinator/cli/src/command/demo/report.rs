@@ -22,10 +22,11 @@ pub fn phase_sections(status: &FleetStatus) -> serde_json::Map<String, serde_jso
             PhaseState::Pending => json!({ "state": "pending" }),
         };
         let mut v = v;
-        if !r.figures.is_empty()
-            && let Some(obj) = v.as_object_mut()
-        {
+        if let Some(obj) = v.as_object_mut() {
             for (k, x) in &r.figures {
+                obj.insert(k.clone(), json!(x));
+            }
+            for (k, x) in &r.notes {
                 obj.insert(k.clone(), json!(x));
             }
         }
@@ -34,8 +35,9 @@ pub fn phase_sections(status: &FleetStatus) -> serde_json::Map<String, serde_jso
     out
 }
 
-/// The `ugv` and `quadrotor` sections of `report.json`: each vehicle's closed-loop figures,
-/// taken from the in-field phase's `ID.figure` entries.
+/// The `ugv` and `quadrotor` sections of `report.json`: each vehicle's closed-loop figures over
+/// the whole mission, taken from the in-field phase's `ID.figure` entries, and sortie by sortie
+/// (`ID.sortie-N.figure`) in its `sorties` list.
 pub fn vehicle_sections(
     status: &FleetStatus,
     sections: &serde_json::Map<String, serde_json::Value>,
@@ -60,10 +62,33 @@ pub fn vehicle_sections(
                 Some(vigna_domain::VehicleKind::Quadrotor) => &mut quad,
                 _ => continue,
             };
-            if let serde_json::Value::Object(o) =
-                section.entry(id.to_owned()).or_insert_with(|| json!({}))
-            {
-                o.insert(name.to_owned(), v.clone());
+            let Some(o) = section
+                .entry(id.to_owned())
+                .or_insert_with(|| json!({}))
+                .as_object_mut()
+            else {
+                continue;
+            };
+            // `sortie-N.figure`: the figures of the vehicle's N-th sortie, in `sorties[N-1]`
+            let per_sortie = name
+                .strip_prefix("sortie-")
+                .and_then(|r| r.split_once('.'))
+                .and_then(|(n, fig)| Some((n.parse::<usize>().ok()?.checked_sub(1)?, fig)));
+            match per_sortie {
+                Some((n, fig)) => {
+                    let list = o.entry("sorties").or_insert_with(|| json!([]));
+                    if let Some(list) = list.as_array_mut() {
+                        while list.len() <= n {
+                            list.push(json!({}));
+                        }
+                        if let Some(e) = list[n].as_object_mut() {
+                            e.insert(fig.to_owned(), v.clone());
+                        }
+                    }
+                }
+                None => {
+                    o.insert(name.to_owned(), v.clone());
+                }
             }
         }
     }
@@ -95,4 +120,12 @@ pub fn faults_section(
     let mut out = serde_json::Map::new();
     out.insert("faults".into(), serde_json::Value::Object(faults));
     out
+}
+
+/// Drops the sortie-by-sortie figures (`ID.sortie-N.figure`) from the `in_field` section: they
+/// are in the vehicle sections' `sorties` lists.
+pub fn drop_sortie_figures(sections: &mut serde_json::Map<String, serde_json::Value>) {
+    if let Some(serde_json::Value::Object(f)) = sections.get_mut("in_field") {
+        f.retain(|k, _| !k.split_once('.').is_some_and(|(_, n)| n.starts_with("sortie-")));
+    }
 }
