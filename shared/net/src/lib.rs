@@ -10,11 +10,15 @@ use std::time::Duration;
 use vigna_wire::{WireMessage, wants_json};
 use zenoh::query::Query;
 
+pub mod map_fetch;
+pub use map_fetch::fetch_map;
+
 /// The zenoh configs in `deploy/zenoh/`, built into the binaries so they run from anywhere.
 pub mod profiles {
     pub const COORDINATOR: &str = include_str!("../../../deploy/zenoh/coordinator.json5");
     pub const AGENT: &str = include_str!("../../../deploy/zenoh/agent.json5");
     pub const CLIENT: &str = include_str!("../../../deploy/zenoh/client.json5");
+    pub const ROUTER: &str = include_str!("../../../deploy/zenoh/router.json5");
 }
 
 /// Why a zenoh config could not be built.
@@ -162,6 +166,71 @@ pub async fn reply<T: WireMessage>(query: &Query, key: &str, msg: &T) {
     }
 }
 
+/// Encoded replies kept by the identity of what they encode (a map's version and hash), so
+/// that a large immutable resource asked for by many agents at once is encoded once, not once
+/// per query: each reply then hands zenoh the same reference-counted buffer.
+#[derive(Debug)]
+pub struct ReplyCache {
+    entries: std::collections::VecDeque<(String, bool, zenoh::bytes::ZBytes)>,
+    capacity: usize,
+}
+
+impl ReplyCache {
+    /// A cache of the `capacity` most recently encoded replies.
+    pub fn new(capacity: usize) -> Self {
+        ReplyCache {
+            entries: std::collections::VecDeque::new(),
+            capacity: capacity.max(1),
+        }
+    }
+
+    /// The encoded `msg` (JSON when `json`), encoded now only if `id` was not seen. `id` must
+    /// name the content: the same id must never stand for two different messages.
+    pub fn bytes<T: WireMessage>(
+        &mut self,
+        id: &str,
+        json: bool,
+        msg: &T,
+    ) -> Result<zenoh::bytes::ZBytes, vigna_wire::CodecError> {
+        if let Some((_, _, b)) = self.entries.iter().find(|(i, j, _)| i == id && *j == json) {
+            return Ok(b.clone());
+        }
+        let bytes = zenoh::bytes::ZBytes::from(if json {
+            vigna_wire::to_json(msg)?
+        } else {
+            vigna_wire::encode(msg)?
+        });
+        if self.entries.len() == self.capacity {
+            self.entries.pop_front();
+        }
+        self.entries.push_back((id.to_owned(), json, bytes.clone()));
+        Ok(bytes)
+    }
+
+    /// Answers `query` with `msg` from the cache (see [`ReplyCache::bytes`]), the reply sent from
+    /// a task of its own so that the caller's loop does not wait while zenoh pushes a large
+    /// payload into the link. Errors are logged: a query that cannot be answered times out.
+    pub fn reply_in_background<T: WireMessage>(
+        &mut self,
+        query: Query,
+        key: String,
+        id: &str,
+        msg: &T,
+    ) {
+        let json = wants_json(query.parameters().as_str());
+        match self.bytes(id, json, msg) {
+            Ok(bytes) => {
+                tokio::spawn(async move {
+                    if let Err(e) = query.reply(&key, bytes).await {
+                        tracing::warn!(key, "cannot reply: {e}");
+                    }
+                });
+            }
+            Err(e) => tracing::error!(key, "cannot encode reply: {e}"),
+        }
+    }
+}
+
 /// Gets one value and decodes it; `Ok(None)` when nobody answered within `timeout`.
 pub async fn get_one<T: WireMessage>(
     session: &zenoh::Session,
@@ -194,7 +263,12 @@ mod tests {
 
     #[test]
     fn embedded_profiles_parse_and_patch() {
-        for p in [profiles::COORDINATOR, profiles::AGENT, profiles::CLIENT] {
+        for p in [
+            profiles::COORDINATOR,
+            profiles::AGENT,
+            profiles::CLIENT,
+            profiles::ROUTER,
+        ] {
             build_config(p, &SessionSpec::default()).unwrap();
         }
         let spec = SessionSpec {

@@ -14,6 +14,7 @@ pub mod demo;
 pub mod ledger;
 pub mod map;
 pub mod mission;
+pub mod router;
 pub mod scenario;
 pub mod status;
 pub mod survey;
@@ -33,6 +34,10 @@ pub enum Command {
     /// Run one vehicle's agent: it plans and controls on board, reports its status and keeps a
     /// cached copy of the map (`vigna-agent` is the same program under its own name).
     Agent(agent::AgentArgs),
+    /// Run a stand-alone zenoh router (zenoh's own router runtime, deploy/zenoh/router.json5
+    /// built in): for a field gateway, a ground station, or a router that outlives the
+    /// coordinator.
+    Router(router::RouterArgs),
     /// Show the mission and every agent, from a running coordinator.
     Status(status::StatusArgs),
     /// Start a coordinator and the default fleet as separate processes, run the mission, write
@@ -74,7 +79,7 @@ impl Command {
     pub fn is_service(&self) -> bool {
         matches!(
             self,
-            Command::Coordinator(_) | Command::Agent(_) | Command::Demo(_)
+            Command::Coordinator(_) | Command::Agent(_) | Command::Router(_) | Command::Demo(_)
         )
     }
 }
@@ -84,6 +89,7 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Coordinator(args) => coordinator::run(args).await,
         Command::Agent(args) => agent::run(args).await,
+        Command::Router(args) => router::run(args).await,
         Command::Status(args) => status::run(args).await,
         Command::Demo(args) => demo::run(args).await,
         Command::Scenario(args) => scenario::run(args),
