@@ -651,12 +651,8 @@ pub async fn run(
             agent.fetching = true;
             let (session, key, tx) = (session.clone(), keys.map(v), fetched_tx.clone());
             tokio::spawn(async move {
-                let r = match get_one::<MapResource>(&session, &key, Duration::from_secs(10)).await
-                {
-                    Ok(Some(m)) => Ok(m),
-                    Ok(None) => Err(format!("nobody answered {key}")),
-                    Err(e) => Err(e),
-                };
+                // get, decode, and check the hash over the received bytes (vigna_net::map_fetch)
+                let r = vigna_net::fetch_map(&session, &key, Duration::from_secs(10)).await;
                 let _ = tx.send(r).await;
             });
         }

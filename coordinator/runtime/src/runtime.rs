@@ -137,6 +137,7 @@ pub async fn run(
         "coordinator ready"
     );
 
+    let mut map_replies = vigna_net::ReplyCache::new(4);
     let mut ticker = tokio::time::interval(Duration::from_millis(100));
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     tokio::pin!(shutdown);
@@ -167,7 +168,12 @@ pub async fn run(
                 let key = q.key_expr().as_str().to_owned();
                 match keys.parse_map_key(&key).and_then(|sel| core.map(sel)) {
                     // Reply on the key asked for: `map/latest` is answered on `map/latest`.
-                    Some(map) => reply(&q, &key, map).await,
+                    // Versions are immutable: each is encoded once, and the replies go out
+                    // from their own tasks while the loop goes on.
+                    Some(map) => {
+                        let id = format!("{}:{}", map.map.version, map.hash);
+                        map_replies.reply_in_background(q, key, &id, map);
+                    }
                     None => debug!(key, "no such map"),
                 }
                 continue;
