@@ -77,7 +77,44 @@ pub struct OccupancyGrid {
     pub resolution_m: f64,
     pub cols: u32,
     pub rows: u32,
+    /// Serialised as bytes: the same postcard encoding as a sequence of `u8` (a varint length,
+    /// then the bytes) and the same JSON (an array of numbers), copied in one go instead of one
+    /// element at a time (most of the map's bytes: `vigna bench map-fetch`'s `breakdown`).
+    #[serde(with = "cell_bytes")]
     pub cells: Vec<u8>,
+}
+
+/// `Vec<u8>` through `serialize_bytes` / `deserialize_bytes` (a sequence is accepted too).
+mod cell_bytes {
+    use serde::{Deserializer, Serializer, de};
+
+    pub fn serialize<S: Serializer>(v: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(v)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        struct Bytes;
+        impl<'de> de::Visitor<'de> for Bytes {
+            type Value = Vec<u8>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("the grid's cells as bytes")
+            }
+            fn visit_bytes<E: de::Error>(self, v: &[u8]) -> Result<Vec<u8>, E> {
+                Ok(v.to_vec())
+            }
+            fn visit_byte_buf<E: de::Error>(self, v: Vec<u8>) -> Result<Vec<u8>, E> {
+                Ok(v)
+            }
+            fn visit_seq<A: de::SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<u8>, A::Error> {
+                let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 20));
+                while let Some(b) = seq.next_element::<u8>()? {
+                    out.push(b);
+                }
+                Ok(out)
+            }
+        }
+        d.deserialize_bytes(Bytes)
+    }
 }
 
 impl OccupancyGrid {

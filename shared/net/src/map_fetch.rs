@@ -77,8 +77,8 @@ pub async fn fetch_map(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use vigna_domain::map::{MapSource, MappedRow, Mesh, OccupancyGrid, TerrainGrid, VineyardMap};
     use vigna_domain::GeoPoint;
+    use vigna_domain::map::{MapSource, MappedRow, Mesh, OccupancyGrid, TerrainGrid, VineyardMap};
 
     fn map(version: u64, n: usize) -> VineyardMap {
         VineyardMap {
@@ -133,6 +133,38 @@ mod tests {
         }
     }
 
+    /// The grid's cells go through `serialize_bytes`: the same bytes as a plain `Vec<u8>` in
+    /// postcard, and the same JSON, so the wire format and every map's hash are unchanged.
+    #[test]
+    fn grid_cells_as_bytes_keep_the_encoding() {
+        #[derive(serde::Serialize, serde::Deserialize)]
+        struct Plain {
+            origin: [f64; 2],
+            resolution_m: f64,
+            cols: u32,
+            rows: u32,
+            cells: Vec<u8>,
+        }
+        let g = map(1, 300).grid.unwrap();
+        let plain = Plain {
+            origin: g.origin,
+            resolution_m: g.resolution_m,
+            cols: g.cols,
+            rows: g.rows,
+            cells: (0..g.cells.len()).map(|i| (i % 251) as u8).collect(),
+        };
+        let g = OccupancyGrid {
+            cells: plain.cells.clone(),
+            ..g
+        };
+        let bytes = postcard::to_stdvec(&g).unwrap();
+        assert_eq!(bytes, postcard::to_stdvec(&plain).unwrap());
+        assert_eq!(postcard::from_bytes::<OccupancyGrid>(&bytes).unwrap(), g);
+        let json = serde_json::to_string(&g).unwrap();
+        assert_eq!(json, serde_json::to_string(&plain).unwrap());
+        assert_eq!(serde_json::from_str::<OccupancyGrid>(&json).unwrap(), g);
+    }
+
     #[test]
     fn damaged_or_lying_payloads_are_refused_in_one_line() {
         let m = map(2, 100);
@@ -161,7 +193,11 @@ mod tests {
         };
         assert!(decode_verified(&vigna_wire::encode(&short).unwrap()).is_err());
         // truncated, empty, garbage
-        for bad in [&bytes[..bytes.len() / 2], &[][..], &[2, 0xff, 0xff, 0xff][..]] {
+        for bad in [
+            &bytes[..bytes.len() / 2],
+            &[][..],
+            &[2, 0xff, 0xff, 0xff][..],
+        ] {
             let e = decode_verified(bad).unwrap_err();
             assert!(!e.contains('\n'), "{e}");
         }
