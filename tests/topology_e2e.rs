@@ -42,9 +42,18 @@ fn all_online(s: &Value, fleet: &[(&str, &str)]) -> bool {
 }
 
 /// The fleet file and the coordinator's arguments: a client of `connect`, no dashboard.
-fn coordinator_args(t: &Topology, fleet: &str, vehicles: &[(&str, &str)], connect: &str) -> Vec<String> {
+fn coordinator_args(
+    t: &Topology,
+    fleet: &str,
+    vehicles: &[(&str, &str)],
+    connect: &str,
+) -> Vec<String> {
     let file = t.path(&format!("fleet-{fleet}.toml"));
-    std::fs::write(&file, fleet_toml_with_map(fleet, vehicles, LEASE_MS, DENSITY)).unwrap();
+    std::fs::write(
+        &file,
+        fleet_toml_with_map(fleet, vehicles, LEASE_MS, DENSITY),
+    )
+    .unwrap();
     [
         "coordinator",
         "--mode",
@@ -65,7 +74,14 @@ fn coordinator_args(t: &Topology, fleet: &str, vehicles: &[(&str, &str)], connec
     .collect()
 }
 
-fn agent_args(t: &Topology, fleet: &str, id: &str, kind: &str, slot: usize, connect: &str) -> Vec<String> {
+fn agent_args(
+    t: &Topology,
+    fleet: &str,
+    id: &str,
+    kind: &str,
+    slot: usize,
+    connect: &str,
+) -> Vec<String> {
     [
         "agent",
         "--kind",
@@ -113,17 +129,19 @@ fn mission_completes_exactly_once(
     fleet: &str,
     limit: Duration,
 ) -> Value {
-    let (s, took) = t.wait_status(
-        "the mission ends",
-        (via.0, via.1, fleet, &[]),
-        limit,
-        |s| s["mission"]["finished"] == true,
-    );
+    let (s, took) = t.wait_status("the mission ends", (via.0, via.1, fleet, &[]), limit, |s| {
+        s["mission"]["finished"] == true
+    });
     eprintln!("mission of fleet {fleet} finished {took:?} after the last check");
     for a in s["alerts"].as_array().into_iter().flatten() {
         eprintln!("alert: {} {}", a["level"], a["text"]);
     }
-    assert_eq!(figure(&s, "passes_done"), figure(&s, "passes"), "{:#}", s["tasks"]);
+    assert_eq!(
+        figure(&s, "passes_done"),
+        figure(&s, "passes"),
+        "{:#}",
+        s["tasks"]
+    );
     stop(t, &format!("coordinator-{fleet}"));
     let out = run_with_timeout(
         Command::new(VIGNA).args([
@@ -134,13 +152,21 @@ fn mission_completes_exactly_once(
         ]),
         Duration::from_secs(30),
     );
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let ledger: Value = serde_json::from_slice(&out.stdout).unwrap();
     let passes: Vec<&Value> = ledger["tasks"]
         .as_array()
         .unwrap()
         .iter()
-        .filter(|t| t["label"].as_str().is_some_and(|l| l.starts_with("inter-row")))
+        .filter(|t| {
+            t["label"]
+                .as_str()
+                .is_some_and(|l| l.starts_with("inter-row"))
+        })
         .collect();
     assert_eq!(passes.len() as f64, figure(&s, "passes"), "{ledger:#}");
     for p in &passes {
@@ -191,12 +217,18 @@ fn a_coordinator_behind_a_stand_alone_router_runs_the_mission() {
         |s| {
             s["mission"]["phase"] == "in-field"
                 && FLEET.iter().all(|(id, _)| {
-                    agent(s, id).is_some_and(|a| a["last_status"]["map_version"].as_u64() >= Some(2))
+                    agent(s, id)
+                        .is_some_and(|a| a["last_status"]["map_version"].as_u64() >= Some(2))
                 })
         },
     );
     agents_hold_the_map(&s, &FLEET);
-    mission_completes_exactly_once(&mut t, (Machine::Ground, &via), "one", Duration::from_secs(400));
+    mission_completes_exactly_once(
+        &mut t,
+        (Machine::Ground, &via),
+        "one",
+        Duration::from_secs(400),
+    );
 }
 
 /// Starts (2)'s deployment: the ground station's router and the coordinator on the ground, the
@@ -205,12 +237,18 @@ fn a_coordinator_behind_a_stand_alone_router_runs_the_mission() {
 fn chained(t: &mut Topology) -> (String, u16) {
     let (ground_port, gw_port) = (t.port(), t.port());
     t.router("ground-router", Machine::Ground, ground_port, &[], &[]);
-    let ground = format!("tcp/{}:{ground_port}", t.addr(Machine::Ground, Machine::Gateway));
+    let ground = format!(
+        "tcp/{}:{ground_port}",
+        t.addr(Machine::Ground, Machine::Gateway)
+    );
     t.router("gateway-router", Machine::Gateway, gw_port, &[ground], &[]);
     let local = format!("tcp/127.0.0.1:{ground_port}");
     let args = coordinator_args(t, "two", &FLEET, &local);
     t.spawn("coordinator-two", Machine::Ground, &args);
-    let gw = format!("tcp/{}:{gw_port}", t.addr(Machine::Gateway, Machine::Vehicles));
+    let gw = format!(
+        "tcp/{}:{gw_port}",
+        t.addr(Machine::Gateway, Machine::Vehicles)
+    );
     for (slot, (id, kind)) in FLEET.iter().enumerate() {
         let args = agent_args(t, "two", id, kind, slot, &gw);
         t.spawn(id, Machine::Vehicles, &args);
@@ -237,12 +275,18 @@ fn two_chained_routers_carry_the_mission_from_the_field_to_the_ground() {
         |s| {
             s["mission"]["phase"] == "in-field"
                 && FLEET.iter().all(|(id, _)| {
-                    agent(s, id).is_some_and(|a| a["last_status"]["map_version"].as_u64() >= Some(2))
+                    agent(s, id)
+                        .is_some_and(|a| a["last_status"]["map_version"].as_u64() >= Some(2))
                 })
         },
     );
     agents_hold_the_map(&s, &FLEET);
-    mission_completes_exactly_once(&mut t, (Machine::Ground, &ground), "two", Duration::from_secs(400));
+    mission_completes_exactly_once(
+        &mut t,
+        (Machine::Ground, &ground),
+        "two",
+        Duration::from_secs(400),
+    );
 }
 
 /// (3) The gateway router killed during the in-field work: the coordinator sees both agents
@@ -254,10 +298,15 @@ fn the_gateway_router_killed_in_field_and_restarted_loses_nothing() {
     let mut t = Topology::new("gwkill");
     let (ground, gw_port) = chained(&mut t);
     let via = (Machine::Ground, ground.as_str(), "two", &[][..]);
-    t.wait_status("ugv-1 works on a pass", via, Duration::from_secs(180), |s| {
-        s["mission"]["phase"] == "in-field"
-            && agent(s, "ugv-1").is_some_and(|a| a["last_status"]["state"] == "working")
-    });
+    t.wait_status(
+        "ugv-1 works on a pass",
+        via,
+        Duration::from_secs(180),
+        |s| {
+            s["mission"]["phase"] == "in-field"
+                && agent(s, "ugv-1").is_some_and(|a| a["last_status"]["state"] == "working")
+        },
+    );
     let killed = Instant::now();
     t.group
         .get_mut("gateway-router")
@@ -268,7 +317,11 @@ fn the_gateway_router_killed_in_field_and_restarted_loses_nothing() {
         "the coordinator sees both agents offline",
         via,
         Duration::from_millis(3 * LEASE_MS),
-        |s| FLEET.iter().all(|(id, _)| agent(s, id).is_some_and(|a| a["online"] == false)),
+        |s| {
+            FLEET
+                .iter()
+                .all(|(id, _)| agent(s, id).is_some_and(|a| a["online"] == false))
+        },
     );
     let seen = killed.elapsed();
     eprintln!("gateway killed: both agents seen offline after {seen:?} (lease {LEASE_MS} ms)");
@@ -277,21 +330,55 @@ fn the_gateway_router_killed_in_field_and_restarted_loses_nothing() {
     let done_at_cut = s["mission"]["tasks"]["done"].as_u64().unwrap();
     std::thread::sleep(Duration::from_secs(6));
     let s = t.status(Machine::Ground, &ground, "two", &[]).unwrap();
-    assert_eq!(s["mission"]["tasks"]["done"].as_u64().unwrap(), done_at_cut, "{:#}", s["tasks"]);
+    assert_eq!(
+        s["mission"]["tasks"]["done"].as_u64().unwrap(),
+        done_at_cut,
+        "{:#}",
+        s["tasks"]
+    );
     assert!(!s["mission"]["finished"].as_bool().unwrap());
     // the gateway again, as it was
-    let ground_ep = format!("tcp/{}:{}", t.addr(Machine::Ground, Machine::Gateway), ground.rsplit(':').next().unwrap());
+    let ground_ep = format!(
+        "tcp/{}:{}",
+        t.addr(Machine::Ground, Machine::Gateway),
+        ground.rsplit(':').next().unwrap()
+    );
     let logs = t.logs();
-    let _ = std::fs::rename(logs.join("gateway-router.log"), logs.join("gateway-router-1.log"));
-    t.router("gateway-router", Machine::Gateway, gw_port, &[ground_ep], &[]);
+    let _ = std::fs::rename(
+        logs.join("gateway-router.log"),
+        logs.join("gateway-router-1.log"),
+    );
+    t.router(
+        "gateway-router",
+        Machine::Gateway,
+        gw_port,
+        &[ground_ep],
+        &[],
+    );
     let restarted = Instant::now();
     let (_, took) = t.wait_status("both agents back", via, Duration::from_secs(30), |s| {
         all_online(s, &FLEET)
     });
-    eprintln!("gateway restarted: both agents back after {took:?} ({:?} since the restart)", restarted.elapsed());
-    let s = mission_completes_exactly_once(&mut t, (Machine::Ground, &ground), "two", Duration::from_secs(400));
-    assert!(figure(&s, "faults.vehicles_lost") >= 2.0, "{:#}", s["mission"]);
-    assert!(figure(&s, "faults.vehicles_rejoined") >= 2.0, "{:#}", s["mission"]);
+    eprintln!(
+        "gateway restarted: both agents back after {took:?} ({:?} since the restart)",
+        restarted.elapsed()
+    );
+    let s = mission_completes_exactly_once(
+        &mut t,
+        (Machine::Ground, &ground),
+        "two",
+        Duration::from_secs(400),
+    );
+    assert!(
+        figure(&s, "faults.vehicles_lost") >= 2.0,
+        "{:#}",
+        s["mission"]
+    );
+    assert!(
+        figure(&s, "faults.vehicles_rejoined") >= 2.0,
+        "{:#}",
+        s["mission"]
+    );
     // an agent that held events across the outage said so when the coordinator came back
     let held: Vec<String> = FLEET
         .iter()
@@ -310,7 +397,11 @@ fn the_gateway_router_killed_in_field_and_restarted_loses_nothing() {
 fn http_get(port: u16, path: &str) -> String {
     let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
-    write!(s, "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n").unwrap();
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
     let mut out = String::new();
     let _ = s.read_to_string(&mut out);
     out
@@ -318,7 +409,8 @@ fn http_get(port: u16, path: &str) -> String {
 
 async fn session_with(config: &std::path::Path, endpoint: &str) -> zenoh::Session {
     let mut c = zenoh::Config::from_file(config).unwrap();
-    c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+    c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
     zenoh::open(c).await.unwrap()
 }
 
@@ -344,21 +436,37 @@ async fn two_fleets_on_one_router_keep_to_their_own_keys() {
         ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let cfg = |name: &str| secure.join(format!("{name}.json5"));
-    t.router("router", Machine::Gateway, port, &[], &["--config", &arg(&cfg("router"))]);
+    t.router(
+        "router",
+        Machine::Gateway,
+        port,
+        &[],
+        &["--config", &arg(&cfg("router"))],
+    );
     let one: [(&str, &str); 1] = [("ugv-1", "ugv4ws")];
     let http = vigna_cli::supervisor::free_port().unwrap();
     for fleet in ["north", "south"] {
         let mut args = coordinator_args(&t, fleet, &one, &ep);
-        args.extend(["--zenoh-config".into(), arg(&cfg(&format!("coordinator-{fleet}")))]);
+        args.extend([
+            "--zenoh-config".into(),
+            arg(&cfg(&format!("coordinator-{fleet}"))),
+        ]);
         if fleet == "north" {
             let i = args.iter().position(|a| a == "--http").unwrap();
             args[i + 1] = format!("127.0.0.1:{http}");
         }
         t.spawn(&format!("coordinator-{fleet}"), Machine::Ground, &args);
         let mut args = agent_args(&t, fleet, "ugv-1", "ugv4ws", 0, &ep);
-        args.extend(["--zenoh-config".into(), arg(&cfg(&format!("agent-{fleet}-ugv-1")))]);
+        args.extend([
+            "--zenoh-config".into(),
+            arg(&cfg(&format!("agent-{fleet}-ugv-1"))),
+        ]);
         t.spawn(&format!("ugv-1-{fleet}"), Machine::Vehicles, &args);
     }
     let observer = |fleet: &str| cfg(&format!("observer-{fleet}"));
@@ -371,26 +479,55 @@ async fn two_fleets_on_one_router_keep_to_their_own_keys() {
             |s| all_online(s, &one),
         );
         assert_eq!(s["mission"]["fleet"], fleet);
-        assert_eq!(s["agents"].as_array().unwrap().len(), 1, "{:#}", s["agents"]);
+        assert_eq!(
+            s["agents"].as_array().unwrap().len(),
+            1,
+            "{:#}",
+            s["agents"]
+        );
     }
     // the dashboard of a coordinator is its own fleet's
     let api = http_get(http, "/api/status");
-    assert!(api.contains("\"fleet\":\"north\"") || api.contains("\"fleet\": \"north\""), "{api}");
+    assert!(
+        api.contains("\"fleet\":\"north\"") || api.contains("\"fleet\": \"north\""),
+        "{api}"
+    );
     // north's observer gets nothing of south, and nobody without a password gets anything
-    assert!(t.status(Machine::Ground, &ep, "south", &["--zenoh-config", &north_obs]).is_none());
+    assert!(
+        t.status(
+            Machine::Ground,
+            &ep,
+            "south",
+            &["--zenoh-config", &north_obs]
+        )
+        .is_none()
+    );
     assert!(t.status(Machine::Ground, &ep, "north", &[]).is_none());
 
     // the witnesses hold each coordinator's user: they may read all of their fleet
     let south_witness = session_with(&cfg("coordinator-south"), &ep).await;
     let north_witness = session_with(&cfg("coordinator-north"), &ep).await;
-    let south_seen = south_witness.declare_subscriber("vigna/south/**").await.unwrap();
+    let south_seen = south_witness
+        .declare_subscriber("vigna/south/**")
+        .await
+        .unwrap();
     let south_tokens = south_witness
         .liveliness()
         .declare_subscriber("vigna/south/agent/*/alive")
         .await
         .unwrap();
-    let north_seen = north_witness.declare_subscriber("vigna/north/agent/ugv-1/status").await.unwrap();
-    let before = t.status(Machine::Ground, &ep, "south", &["--zenoh-config", &south_obs]).unwrap();
+    let north_seen = north_witness
+        .declare_subscriber("vigna/north/agent/ugv-1/status")
+        .await
+        .unwrap();
+    let before = t
+        .status(
+            Machine::Ground,
+            &ep,
+            "south",
+            &["--zenoh-config", &south_obs],
+        )
+        .unwrap();
     // north's ugv-1 attacks south's keys
     let attacker = session_with(&cfg("agent-north-ugv-1"), &ep).await;
     tokio::time::sleep(Duration::from_millis(500)).await;
@@ -411,7 +548,10 @@ async fn two_fleets_on_one_router_keep_to_their_own_keys() {
         .await
         .unwrap();
     // the control: the same session's put on its own key does get through
-    attacker.put("vigna/north/agent/ugv-1/status", forged.clone()).await.unwrap();
+    attacker
+        .put("vigna/north/agent/ugv-1/status", forged.clone())
+        .await
+        .unwrap();
     tokio::time::sleep(Duration::from_secs(2)).await;
     let mut leaked = vec![];
     while let Ok(Some(s)) = south_seen.try_recv() {
@@ -424,14 +564,27 @@ async fn two_fleets_on_one_router_keep_to_their_own_keys() {
             leaked.push(s.key_expr().to_string());
         }
     }
-    assert!(leaked.is_empty(), "north's agent reached south's keys: {leaked:?}");
+    assert!(
+        leaked.is_empty(),
+        "north's agent reached south's keys: {leaked:?}"
+    );
     let mut control = false;
     while let Ok(Some(s)) = north_seen.try_recv() {
         control |= s.payload().to_bytes().as_ref() == forged.as_slice();
     }
     assert!(control, "the control put on north's own key did not arrive");
-    let after = t.status(Machine::Ground, &ep, "south", &["--zenoh-config", &south_obs]).unwrap();
-    assert_eq!(before["dropped"], after["dropped"], "south counted a forged payload");
+    let after = t
+        .status(
+            Machine::Ground,
+            &ep,
+            "south",
+            &["--zenoh-config", &south_obs],
+        )
+        .unwrap();
+    assert_eq!(
+        before["dropped"], after["dropped"],
+        "south counted a forged payload"
+    );
     assert!(agent(&after, "ugv-9").is_none(), "{:#}", after["agents"]);
     assert!(agent(&after, "ugv-1").is_some_and(|a| a["online"] == true));
     for s in [attacker, south_witness, north_witness] {
@@ -444,24 +597,52 @@ async fn two_fleets_on_one_router_keep_to_their_own_keys() {
 fn a_short_soak_prints_its_figures() {
     let out = run_with_timeout(
         Command::new(VIGNA).args([
-            "bench", "soak", "--json", "--agents", "12", "--processes", "3", "--minutes", "0.25",
-            "--samples", "5",
+            "bench",
+            "soak",
+            "--json",
+            "--agents",
+            "12",
+            "--processes",
+            "3",
+            "--minutes",
+            "0.25",
+            "--samples",
+            "5",
         ]),
         Duration::from_secs(180),
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let r: Value = serde_json::from_str(&text).unwrap();
     eprintln!("{r:#}");
     assert_eq!(r["light_agents"], 12);
-    assert!(r["coordinator"]["series"].as_array().unwrap().len() >= 4, "{r:#}");
-    assert!(r["status_query_under_load"]["n"].as_u64() > Some(10), "{r:#}");
-    assert!(r["messages"]["witness_expected"].as_u64() > Some(0), "{r:#}");
+    assert!(
+        r["coordinator"]["series"].as_array().unwrap().len() >= 4,
+        "{r:#}"
+    );
+    assert!(
+        r["status_query_under_load"]["n"].as_u64() > Some(10),
+        "{r:#}"
+    );
+    assert!(
+        r["messages"]["witness_expected"].as_u64() > Some(0),
+        "{r:#}"
+    );
     assert_eq!(r["messages"]["agents_never_heard"], 0, "{r:#}");
     let faults = r["faults"].as_array().unwrap();
     assert_eq!(faults.len(), 2, "{r:#}");
     for f in faults {
-        assert!(f["detected_offline_ms"].as_f64().is_some(), "not detected: {f}");
+        assert!(
+            f["detected_offline_ms"].as_f64().is_some(),
+            "not detected: {f}"
+        );
     }
-    assert!(faults[1]["rejoined_after_sigcont_ms"].as_f64().is_some(), "{r:#}");
+    assert!(
+        faults[1]["rejoined_after_sigcont_ms"].as_f64().is_some(),
+        "{r:#}"
+    );
 }

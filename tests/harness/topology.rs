@@ -95,8 +95,24 @@ fn make_namespaces(tag: &str) -> Result<[String; 3], String> {
                 "link", "add", &va, "netns", &names[a], "type", "veth", "peer", "name", &vb,
                 "netns", &names[b],
             ])?;
-            ip(&["-n", &names[a], "addr", "add", &format!("{addr_a}/30"), "dev", &va])?;
-            ip(&["-n", &names[b], "addr", "add", &format!("{addr_b}/30"), "dev", &vb])?;
+            ip(&[
+                "-n",
+                &names[a],
+                "addr",
+                "add",
+                &format!("{addr_a}/30"),
+                "dev",
+                &va,
+            ])?;
+            ip(&[
+                "-n",
+                &names[b],
+                "addr",
+                "add",
+                &format!("{addr_b}/30"),
+                "dev",
+                &vb,
+            ])?;
             ip(&["-n", &names[a], "link", "set", &va, "up"])?;
             ip(&["-n", &names[b], "link", "set", &vb, "up"])?;
         }
@@ -144,7 +160,9 @@ impl Topology {
     /// Every machine on this host's loopback, distinct ports (for a test whose own process
     /// must reach the processes it starts).
     pub fn new_loopback(tag: &str) -> Self {
-        eprintln!("topology {tag}: LOOPBACK PORTS on 127.0.0.1 (chosen: the test's own sessions take part)");
+        eprintln!(
+            "topology {tag}: LOOPBACK PORTS on 127.0.0.1 (chosen: the test's own sessions take part)"
+        );
         Topology {
             group: ChildGroup::new(),
             kind: Kind::Loopback("chosen by the test".into()),
@@ -221,7 +239,14 @@ impl Topology {
 
     /// `vigna router` on `m` as `name`, listening on `port`, connecting to `connect`, with
     /// `extra` arguments; waits for its "router ready" line.
-    pub fn router(&mut self, name: &str, m: Machine, port: u16, connect: &[String], extra: &[&str]) {
+    pub fn router(
+        &mut self,
+        name: &str,
+        m: Machine,
+        port: u16,
+        connect: &[String],
+        extra: &[&str],
+    ) {
         let mut args = vec!["router".to_string()];
         for e in self.listen_endpoints(m, port) {
             args.extend(["--listen".into(), e]);
@@ -249,7 +274,10 @@ impl Topology {
             }
             std::thread::sleep(Duration::from_millis(50));
         }
-        panic!("{name} did not log {text:?} within {limit:?}\n{}", self.log_tails());
+        panic!(
+            "{name} did not log {text:?} within {limit:?}\n{}",
+            self.log_tails()
+        );
     }
 
     /// Runs `vigna ARGS` on `m` to completion (30 s at most).

@@ -722,7 +722,10 @@ pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
     if b.estate_scale != 1.0 {
         let scenario = logs.join("estate.toml");
         std::fs::write(&scenario, scaled_estate(b.estate_scale).to_toml())?;
-        fleet.push_str(&format!("scenario = {:?}\n", scenario.display().to_string()));
+        fleet.push_str(&format!(
+            "scenario = {:?}\n",
+            scenario.display().to_string()
+        ));
     }
     std::fs::write(&fleet_file, fleet)?;
     let (ep, echo_ep) = (
@@ -991,7 +994,9 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
     let real = [("ugv-1", "ugv4ws"), ("quad-1", "quadrotor")];
     let mut fleet = "fleet = \"soak\"\nwait_for_fleet_s = 30.0\nstatus_rate_hz = 5.0\nlease_ms = 2000\nmap_density_per_m2 = 20.0\n".to_string();
     for (id, kind) in real {
-        fleet.push_str(&format!("\n[[vehicle]]\nid = \"{id}\"\nkind = \"{kind}\"\n"));
+        fleet.push_str(&format!(
+            "\n[[vehicle]]\nid = \"{id}\"\nkind = \"{kind}\"\n"
+        ));
     }
     let fleet_file = logs.join("fleet.toml");
     std::fs::write(&fleet_file, fleet)?;
@@ -1029,7 +1034,10 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
     {
         if t_ready.elapsed() > Duration::from_secs(20) {
             group.stop_all(Duration::from_secs(3));
-            anyhow::bail!("the coordinator did not answer within 20 s (logs in {})", logs.display());
+            anyhow::bail!(
+                "the coordinator did not answer within 20 s (logs in {})",
+                logs.display()
+            );
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
@@ -1114,7 +1122,9 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
         )?;
         procs.push((
             name,
-            (first..first + count).map(|i| format!("sim-{i:04}")).collect(),
+            (first..first + count)
+                .map(|i| format!("sim-{i:04}"))
+                .collect(),
         ));
     }
     // all online, then the run begins
@@ -1165,15 +1175,21 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
                 && let Some(p) = group.get_mut(&f.proc)
             {
                 let _ = p.signal(nix::sys::signal::Signal::SIGKILL);
-                faults.push(SoakFault { at: Instant::now(), ..f });
+                faults.push(SoakFault {
+                    at: Instant::now(),
+                    ..f
+                });
             }
-        } else if faults.len() == 1 && now >= run / 2 {
-            if let Some(f) = inject("sigstop", 1)
-                && let Some(p) = group.get_mut(&f.proc)
-            {
-                let _ = p.signal(nix::sys::signal::Signal::SIGSTOP);
-                faults.push(SoakFault { at: Instant::now(), ..f });
-            }
+        } else if faults.len() == 1
+            && now >= run / 2
+            && let Some(f) = inject("sigstop", 1)
+            && let Some(p) = group.get_mut(&f.proc)
+        {
+            let _ = p.signal(nix::sys::signal::Signal::SIGSTOP);
+            faults.push(SoakFault {
+                at: Instant::now(),
+                ..f
+            });
         }
         let t = Instant::now();
         match vigna_net::get_one::<FleetStatus>(&observer, &status_key, Duration::from_secs(2))
@@ -1182,10 +1198,7 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
             Ok(Some(s)) => {
                 queries.push(t.elapsed().as_secs_f64() * 1e6);
                 for f in &mut faults {
-                    let all_off = f
-                        .agents
-                        .iter()
-                        .all(|id| online_in(&s, id) == Some(false));
+                    let all_off = f.agents.iter().all(|id| online_in(&s, id) == Some(false));
                     if f.detected_ms.is_none() && all_off {
                         f.detected_ms = Some(f.at.elapsed().as_secs_f64() * 1e3);
                         // a hung process is let go again a second after it was seen offline
@@ -1243,8 +1256,6 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
             let _ = p.signal(nix::sys::signal::Signal::SIGCONT);
         }
     }
-    let cpu_total = cpu_seconds(coord_pid)?;
-    let _ = cpu_total;
     let streams = streams.lock().unwrap_or_else(|e| e.into_inner()).clone();
     let _ = witness.close().await;
     let _ = observer.close().await;
@@ -1254,8 +1265,7 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
     let faulted: std::collections::BTreeSet<&String> =
         faults.iter().flat_map(|f| f.agents.iter()).collect();
     let (mut expected, mut received, mut out_of_order, mut silent) = (0u64, 0u64, 0u64, 0usize);
-    for (i, (_, ids)) in procs.iter().enumerate() {
-        let _ = i;
+    for (_, ids) in &procs {
         for id in ids.iter().filter(|id| !faulted.contains(id)) {
             match streams.get(id) {
                 Some(s) => {
