@@ -429,6 +429,200 @@ fn terrain_at(terrain: &dyn Fn(f64, f64) -> f64, x: f64, y: f64) -> Result<f64, 
     }
 }
 
+/// Checks the path: points, finite coordinates, non-empty map bounds, passes in order.
+fn validate_path(path: &InterRowPath, home: [f64; 2]) -> Result<(), QuadError> {
+    if path.points.is_empty() {
+        return Err(QuadError::BadPath("the path has no points".into()));
+    }
+    if !home.iter().all(|v| v.is_finite())
+        || path.points.iter().any(|p| !p.iter().all(|v| v.is_finite()))
+    {
+        return Err(QuadError::BadPath("non-finite coordinate".into()));
+    }
+    let b = path.bounds;
+    if !(b.min.iter().chain(b.max.iter()).all(|v| v.is_finite())
+        && b.min[0] < b.max[0]
+        && b.min[1] < b.max[1])
+    {
+        return Err(QuadError::BadPath(
+            "map bounds are empty or not finite".into(),
+        ));
+    }
+    let mut last_end = 0usize;
+    for (k, ps) in path.passes.iter().enumerate() {
+        if ps.start >= ps.end || ps.end >= path.points.len() || (k > 0 && ps.start < last_end) {
+            return Err(QuadError::BadPath(format!(
+                "pass {k} spans vertices {}..={} (path has {} points; passes must be in order)",
+                ps.start,
+                ps.end,
+                path.points.len()
+            )));
+        }
+        last_end = ps.end;
+    }
+    Ok(())
+}
+
+/// A hover of `dur` seconds at the last sample.
+fn pause(out: &mut Vec<Sample>, t: &mut f64, dur: f64) {
+    if dur > 0.0
+        && let Some(last) = out.last().cloned()
+    {
+        *t += dur;
+        out.push(Sample {
+            t: *t,
+            v: [0.0; 3],
+            a: [0.0; 3],
+            ..last
+        });
+    }
+}
+
+/// A vertical leg at `xy` from height `z0` to `z1` (ground `g`), at the climb rate, or for a
+/// landing at the descent rate and the touchdown speed below the flare height.
+fn vertical_leg(
+    cfg: &ReferenceConfig,
+    xy: [f64; 2],
+    g: f64,
+    z0: f64,
+    z1: f64,
+    phase: Phase,
+) -> Vec<P3> {
+    let ds = cfg.sample_spacing_m;
+    let k = ((z1 - z0).abs() / ds).ceil().max(1.0) as usize;
+    (0..=k)
+        .map(|i| {
+            let z = z0 + (z1 - z0) * i as f64 / k as f64;
+            let vmax = match phase {
+                Phase::Landing => {
+                    if z - g <= cfg.flare_agl_m {
+                        cfg.touchdown_speed_mps
+                    } else {
+                        cfg.descent_rate_mps
+                    }
+                }
+                _ => cfg.climb_rate_mps,
+            };
+            P3 {
+                p: [xy[0], xy[1], z],
+                vmax,
+                ground: g,
+                phase,
+                pass: None,
+            }
+        })
+        .collect()
+}
+
+/// The cruise over the filleted path at the cruise height above the terrain, its speed limited
+/// by the corners' lateral and the terrain's vertical acceleration; each sample tagged with its
+/// pass.
+fn cruise_leg(
+    path: &InterRowPath,
+    full: &[[f64; 2]],
+    map_idx: &[usize],
+    cfg: &ReferenceConfig,
+    terrain: &dyn Fn(f64, f64) -> f64,
+) -> Result<Vec<P3>, QuadError> {
+    let ds = cfg.sample_spacing_m;
+    let pts = fillet_sample(full, cfg.corner_radius_m, cfg.corner_cut_max_m, ds);
+    // vertex -> sample index
+    let mut vsample = vec![usize::MAX; full.len()];
+    for (i, q) in pts.iter().enumerate() {
+        if let Some(v) = q.vertex {
+            vsample[v] = i;
+        }
+    }
+    let mut pass_of = vec![None; pts.len()];
+    for (k, ps) in path.passes.iter().enumerate() {
+        let (a, b) = (vsample[map_idx[ps.start]], vsample[map_idx[ps.end]]);
+        if a == usize::MAX || b == usize::MAX || a >= b {
+            return Err(QuadError::BadPath(format!("pass {k} collapses to a point")));
+        }
+        for po in pass_of.iter_mut().take(b + 1).skip(a) {
+            *po = Some(k);
+        }
+    }
+    let mut ground = Vec::with_capacity(pts.len());
+    for q in &pts {
+        ground.push(terrain_at(terrain, q.p[0], q.p[1])?);
+    }
+    let w = ((0.5 / ds).round() as usize).max(1);
+    let mut leg = Vec::with_capacity(pts.len());
+    for (i, q) in pts.iter().enumerate() {
+        let mut vmax = cfg.cruise_speed_mps;
+        if q.kappa.is_infinite() {
+            vmax = 0.0;
+        } else if q.kappa > 0.0 {
+            vmax = vmax.min((cfg.lateral_acc_mps2 / q.kappa).sqrt());
+        }
+        if i >= w && i + w < pts.len() {
+            let h = (w as f64) * ds;
+            let d2 = (ground[i + w] - 2.0 * ground[i] + ground[i - w]) / (h * h);
+            if d2.abs() > 1e-9 {
+                vmax = vmax.min((cfg.vertical_acc_mps2 / d2.abs()).sqrt());
+            }
+        }
+        leg.push(P3 {
+            p: [q.p[0], q.p[1], ground[i] + cfg.cruise_agl_m],
+            vmax,
+            ground: ground[i],
+            phase: Phase::Cruise,
+            pass: pass_of[i],
+        });
+    }
+    Ok(leg)
+}
+
+/// The straight overflight from the last row end back home at the overflight height above the
+/// terrain (None when the path ends at home).
+fn overflight_leg(
+    end: [f64; 2],
+    home: [f64; 2],
+    cfg: &ReferenceConfig,
+    terrain: &dyn Fn(f64, f64) -> f64,
+) -> Result<Option<Vec<P3>>, QuadError> {
+    let ds = cfg.sample_spacing_m;
+    let d = sub(home, end);
+    let len = norm(d);
+    // (written so that a non-finite length gives no leg, as a comparison `len > 1e-6` does)
+    if len.partial_cmp(&1e-6) != Some(std::cmp::Ordering::Greater) {
+        return Ok(None);
+    }
+    let k = (len / ds).ceil().max(1.0) as usize;
+    let mut leg = Vec::with_capacity(k + 1);
+    let mut ground = Vec::with_capacity(k + 1);
+    for i in 0..=k {
+        let f = i as f64 / k as f64;
+        let (x, y) = (end[0] + f * d[0], end[1] + f * d[1]);
+        ground.push(terrain_at(terrain, x, y)?);
+    }
+    let w = ((0.5 / ds).round() as usize).max(1);
+    for i in 0..=k {
+        let f = i as f64 / k as f64;
+        let mut vmax = cfg.overflight_speed_mps;
+        if i >= w && i + w <= k {
+            let h = (w as f64) * (len / k as f64);
+            let d2 = (ground[i + w] - 2.0 * ground[i] + ground[i - w]) / (h * h);
+            if d2.abs() > 1e-9 {
+                vmax = vmax.min((cfg.vertical_acc_mps2 / d2.abs()).sqrt());
+            }
+        }
+        leg.push(P3 {
+            p: [
+                end[0] + f * d[0],
+                end[1] + f * d[1],
+                ground[i] + cfg.overflight_agl_m,
+            ],
+            vmax,
+            ground: ground[i],
+            phase: Phase::Overflight,
+            pass: None,
+        });
+    }
+    Ok(Some(leg))
+}
+
 impl Reference {
     /// Build the reference. Errors: a malformed path or pass list, a non-finite terrain height,
     /// a reference point outside the map bounds, invalid parameters.
@@ -439,35 +633,8 @@ impl Reference {
         terrain: &dyn Fn(f64, f64) -> f64,
     ) -> Result<Self, QuadError> {
         cfg.validate()?;
-        if path.points.is_empty() {
-            return Err(QuadError::BadPath("the path has no points".into()));
-        }
-        if !home.iter().all(|v| v.is_finite())
-            || path.points.iter().any(|p| !p.iter().all(|v| v.is_finite()))
-        {
-            return Err(QuadError::BadPath("non-finite coordinate".into()));
-        }
+        validate_path(path, home)?;
         let b = path.bounds;
-        if !(b.min.iter().chain(b.max.iter()).all(|v| v.is_finite())
-            && b.min[0] < b.max[0]
-            && b.min[1] < b.max[1])
-        {
-            return Err(QuadError::BadPath(
-                "map bounds are empty or not finite".into(),
-            ));
-        }
-        let mut last_end = 0usize;
-        for (k, ps) in path.passes.iter().enumerate() {
-            if ps.start >= ps.end || ps.end >= path.points.len() || (k > 0 && ps.start < last_end) {
-                return Err(QuadError::BadPath(format!(
-                    "pass {k} spans vertices {}..={} (path has {} points; passes must be in order)",
-                    ps.start,
-                    ps.end,
-                    path.points.len()
-                )));
-            }
-            last_end = ps.end;
-        }
         // full 2-D path: home, then the points (consecutive duplicates removed)
         let mut full: Vec<[f64; 2]> = vec![home];
         let mut map_idx = Vec::with_capacity(path.points.len()); // points index -> full index
@@ -478,48 +645,9 @@ impl Reference {
             }
             map_idx.push(full.len() - 1);
         }
-        let ds = cfg.sample_spacing_m;
         let g_home = terrain_at(terrain, home[0], home[1])?;
         let mut out: Vec<Sample> = Vec::new();
         let mut t = 0.0;
-        let pause = |out: &mut Vec<Sample>, t: &mut f64, dur: f64| {
-            if dur > 0.0
-                && let Some(last) = out.last().cloned()
-            {
-                *t += dur;
-                out.push(Sample {
-                    t: *t,
-                    v: [0.0; 3],
-                    a: [0.0; 3],
-                    ..last
-                });
-            }
-        };
-        let vertical = |xy: [f64; 2], g: f64, z0: f64, z1: f64, phase: Phase| -> Vec<P3> {
-            let k = ((z1 - z0).abs() / ds).ceil().max(1.0) as usize;
-            (0..=k)
-                .map(|i| {
-                    let z = z0 + (z1 - z0) * i as f64 / k as f64;
-                    let vmax = match phase {
-                        Phase::Landing => {
-                            if z - g <= cfg.flare_agl_m {
-                                cfg.touchdown_speed_mps
-                            } else {
-                                cfg.descent_rate_mps
-                            }
-                        }
-                        _ => cfg.climb_rate_mps,
-                    };
-                    P3 {
-                        p: [xy[0], xy[1], z],
-                        vmax,
-                        ground: g,
-                        phase,
-                        pass: None,
-                    }
-                })
-                .collect()
-        };
         // 1. take-off
         out.push(Sample {
             t: 0.0,
@@ -530,7 +658,8 @@ impl Reference {
             ground: g_home,
             pass: None,
         });
-        let leg = vertical(
+        let leg = vertical_leg(
+            cfg,
             home,
             g_home,
             g_home,
@@ -546,59 +675,15 @@ impl Reference {
         pause(&mut out, &mut t, cfg.hover_pause_s);
         // 2. cruise over the path
         if full.len() >= 2 {
-            let pts = fillet_sample(&full, cfg.corner_radius_m, cfg.corner_cut_max_m, ds);
-            // vertex -> sample index
-            let mut vsample = vec![usize::MAX; full.len()];
-            for (i, q) in pts.iter().enumerate() {
-                if let Some(v) = q.vertex {
-                    vsample[v] = i;
-                }
-            }
-            let mut pass_of = vec![None; pts.len()];
-            for (k, ps) in path.passes.iter().enumerate() {
-                let (a, b) = (vsample[map_idx[ps.start]], vsample[map_idx[ps.end]]);
-                if a == usize::MAX || b == usize::MAX || a >= b {
-                    return Err(QuadError::BadPath(format!("pass {k} collapses to a point")));
-                }
-                for po in pass_of.iter_mut().take(b + 1).skip(a) {
-                    *po = Some(k);
-                }
-            }
-            let mut ground = Vec::with_capacity(pts.len());
-            for q in &pts {
-                ground.push(terrain_at(terrain, q.p[0], q.p[1])?);
-            }
-            let w = ((0.5 / ds).round() as usize).max(1);
-            let mut leg = Vec::with_capacity(pts.len());
-            for (i, q) in pts.iter().enumerate() {
-                let mut vmax = cfg.cruise_speed_mps;
-                if q.kappa.is_infinite() {
-                    vmax = 0.0;
-                } else if q.kappa > 0.0 {
-                    vmax = vmax.min((cfg.lateral_acc_mps2 / q.kappa).sqrt());
-                }
-                if i >= w && i + w < pts.len() {
-                    let h = (w as f64) * ds;
-                    let d2 = (ground[i + w] - 2.0 * ground[i] + ground[i - w]) / (h * h);
-                    if d2.abs() > 1e-9 {
-                        vmax = vmax.min((cfg.vertical_acc_mps2 / d2.abs()).sqrt());
-                    }
-                }
-                leg.push(P3 {
-                    p: [q.p[0], q.p[1], ground[i] + cfg.cruise_agl_m],
-                    vmax,
-                    ground: ground[i],
-                    phase: Phase::Cruise,
-                    pass: pass_of[i],
-                });
-            }
+            let leg = cruise_leg(path, &full, &map_idx, cfg, terrain)?;
             t = time_leg(&leg, cfg.longitudinal_acc_mps2, t, &mut out);
             pause(&mut out, &mut t, cfg.hover_pause_s);
         }
         // 3. climb at the last row end
         let end = full[full.len() - 1];
         let g_end = terrain_at(terrain, end[0], end[1])?;
-        let leg = vertical(
+        let leg = vertical_leg(
+            cfg,
             end,
             g_end,
             g_end + cfg.cruise_agl_m,
@@ -608,45 +693,13 @@ impl Reference {
         t = time_leg(&leg, cfg.vertical_acc_mps2, t, &mut out);
         pause(&mut out, &mut t, cfg.hover_pause_s);
         // 4. diagonal overflight back home at overflight height above the terrain
-        let d = sub(home, end);
-        let len = norm(d);
-        if len > 1e-6 {
-            let k = (len / ds).ceil().max(1.0) as usize;
-            let mut leg = Vec::with_capacity(k + 1);
-            let mut ground = Vec::with_capacity(k + 1);
-            for i in 0..=k {
-                let f = i as f64 / k as f64;
-                let (x, y) = (end[0] + f * d[0], end[1] + f * d[1]);
-                ground.push(terrain_at(terrain, x, y)?);
-            }
-            let w = ((0.5 / ds).round() as usize).max(1);
-            for i in 0..=k {
-                let f = i as f64 / k as f64;
-                let mut vmax = cfg.overflight_speed_mps;
-                if i >= w && i + w <= k {
-                    let h = (w as f64) * (len / k as f64);
-                    let d2 = (ground[i + w] - 2.0 * ground[i] + ground[i - w]) / (h * h);
-                    if d2.abs() > 1e-9 {
-                        vmax = vmax.min((cfg.vertical_acc_mps2 / d2.abs()).sqrt());
-                    }
-                }
-                leg.push(P3 {
-                    p: [
-                        end[0] + f * d[0],
-                        end[1] + f * d[1],
-                        ground[i] + cfg.overflight_agl_m,
-                    ],
-                    vmax,
-                    ground: ground[i],
-                    phase: Phase::Overflight,
-                    pass: None,
-                });
-            }
+        if let Some(leg) = overflight_leg(end, home, cfg, terrain)? {
             t = time_leg(&leg, cfg.longitudinal_acc_mps2, t, &mut out);
             pause(&mut out, &mut t, cfg.hover_pause_s);
         }
         // 5. landing
-        let leg = vertical(
+        let leg = vertical_leg(
+            cfg,
             home,
             g_home,
             g_home + cfg.overflight_agl_m,
@@ -740,198 +793,4 @@ impl Reference {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn slope(x: f64, y: f64) -> f64 {
-        0.1 * x + 0.05 * y
-    }
-
-    fn path() -> InterRowPath {
-        InterRowPath {
-            points: vec![
-                [0.0, 1.0],
-                [20.0, 1.0],
-                [23.0, 1.0],
-                [23.0, 4.0],
-                [20.0, 4.0],
-                [0.0, 4.0],
-            ],
-            passes: vec![PassSpan { start: 0, end: 1 }, PassSpan { start: 4, end: 5 }],
-            bounds: MapBounds {
-                min: [-10.0, -10.0],
-                max: [40.0, 20.0],
-            },
-        }
-    }
-
-    #[test]
-    fn phases_heights_and_speed_limits() {
-        let cfg = ReferenceConfig::default();
-        let r = Reference::build(&path(), [-3.0, 1.0], &cfg, &slope).expect("reference");
-        let dur = r.duration();
-        assert!(dur > 30.0 && dur < 120.0, "duration {dur}");
-        let mut seen = Vec::new();
-        let mut vmax: f64 = 0.0;
-        let mut amax_cruise: f64 = 0.0;
-        let mut t = 0.0;
-        while t <= dur {
-            let p = r.at(t);
-            if seen.last() != Some(&p.phase) {
-                seen.push(p.phase);
-            }
-            let g = slope(p.p[0], p.p[1]);
-            let agl = p.p[2] - g;
-            match p.phase {
-                Phase::Cruise => {
-                    assert!((agl - 1.5).abs() < 1e-6, "agl {agl} at {t}");
-                    vmax = vmax.max((p.v[0].hypot(p.v[1])).hypot(p.v[2]));
-                    amax_cruise = amax_cruise.max(p.a[0].hypot(p.a[1]));
-                }
-                Phase::Overflight => assert!((agl - 3.0).abs() < 1e-6),
-                _ => assert!(agl > -1e-9 && agl < 3.0 + 1e-9),
-            }
-            t += 0.01;
-        }
-        assert_eq!(
-            seen,
-            vec![
-                Phase::TakeOff,
-                Phase::Cruise,
-                Phase::Climb,
-                Phase::Overflight,
-                Phase::Landing
-            ]
-        );
-        assert!((vmax - 3.0).abs() < 0.02, "cruise speed {vmax}");
-        // fillet radius 1 m, lateral 2 m/s² + longitudinal 1.5 m/s²; allow finite-difference slack
-        assert!(amax_cruise < 3.0, "acc {amax_cruise}");
-        // ends at rest on the ground at home
-        let end = r.at(dur + 5.0);
-        assert!((end.p[0] + 3.0).abs() < 1e-9 && (end.p[2] - slope(-3.0, 1.0)).abs() < 1e-9);
-        assert_eq!(end.phase, Phase::Landed);
-        // pass windows are ordered and inside the cruise
-        let w = r.pass_windows();
-        assert_eq!(w.len(), 2);
-        assert!(w[0].0 < w[0].1 && w[0].1 < w[1].0 && w[1].0 < w[1].1);
-        // pass 0 covers ~20 m at up to 3 m/s
-        assert!(w[0].1 - w[0].0 > 20.0 / 3.0 - 0.5);
-    }
-
-    #[test]
-    fn jagged_nearly_straight_path_keeps_cruise_speed_and_stays_close() {
-        // a planner-like polyline: 0.5 m steps with a ±5 mm zig-zag (±1.1° kinks)
-        let pts: Vec<[f64; 2]> = (0..60)
-            .map(|i| [i as f64 * 0.5, if i % 2 == 0 { 0.005 } else { -0.005 }])
-            .collect();
-        let p = InterRowPath {
-            points: pts.clone(),
-            passes: vec![PassSpan { start: 0, end: 59 }],
-            bounds: MapBounds {
-                min: [-10.0, -10.0],
-                max: [40.0, 10.0],
-            },
-        };
-        let r = Reference::build(&p, [0.0, 0.005], &ReferenceConfig::default(), &slope)
-            .expect("reference");
-        let (a, b) = r.pass_windows()[0];
-        let mut vmin_mid = f64::INFINITY;
-        let mut t = a;
-        while t < b {
-            let q = r.at(t);
-            if q.p[0] > 6.0 && q.p[0] < 23.0 {
-                vmin_mid = vmin_mid.min(q.v[0].hypot(q.v[1]));
-                assert!(q.p[1].abs() <= 0.005 + 1e-9);
-            }
-            t += 0.01;
-        }
-        assert!(vmin_mid > 2.8, "speed dropped to {vmin_mid}");
-    }
-
-    #[test]
-    fn sharp_corner_cut_is_bounded() {
-        let p = InterRowPath {
-            points: vec![[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]],
-            passes: vec![],
-            bounds: MapBounds {
-                min: [-10.0, -10.0],
-                max: [40.0, 20.0],
-            },
-        };
-        let cfg = ReferenceConfig::default();
-        let r = Reference::build(&p, [0.0, 0.0], &cfg, &slope).expect("reference");
-        let mut dmin = f64::INFINITY;
-        let mut t = 0.0;
-        while t < r.duration() {
-            let q = r.at(t);
-            if q.phase == Phase::Cruise {
-                dmin = dmin.min((q.p[0] - 10.0).hypot(q.p[1]));
-            }
-            t += 0.005;
-        }
-        assert!(
-            dmin <= cfg.corner_cut_max_m + 0.01 && dmin > 0.5 * cfg.corner_cut_max_m,
-            "cut {dmin}"
-        );
-    }
-
-    #[test]
-    fn leaving_the_map_is_an_error() {
-        let mut p = path();
-        p.bounds.max = [21.0, 20.0];
-        let r = Reference::build(&p, [-3.0, 1.0], &ReferenceConfig::default(), &slope);
-        assert!(
-            matches!(r, Err(QuadError::ReferenceOutOfMap { .. })),
-            "{r:?}"
-        );
-    }
-
-    #[test]
-    fn bad_inputs_are_errors() {
-        let cfg = ReferenceConfig::default();
-        let mut p = path();
-        p.passes = vec![PassSpan { start: 3, end: 9 }];
-        assert!(matches!(
-            Reference::build(&p, [0.0, 1.0], &cfg, &slope),
-            Err(QuadError::BadPath(_))
-        ));
-        let nan_terrain = |_x: f64, _y: f64| f64::NAN;
-        assert!(matches!(
-            Reference::build(&path(), [0.0, 1.0], &cfg, &nan_terrain),
-            Err(QuadError::BadTerrain { .. })
-        ));
-        let mut p = path();
-        p.points.clear();
-        assert!(Reference::build(&p, [0.0, 1.0], &cfg, &slope).is_err());
-    }
-
-    proptest::proptest! {
-        #[test]
-        fn reference_is_continuous_and_bounded(
-            pts in proptest::collection::vec((0.0f64..30.0, 0.0f64..30.0), 2..8),
-            seed_home in (0.0f64..30.0, 0.0f64..30.0),
-        ) {
-            let path = InterRowPath {
-                points: pts.iter().map(|&(x, y)| [x, y]).collect(),
-                passes: vec![],
-                bounds: MapBounds { min: [-1.0, -1.0], max: [31.0, 31.0] },
-            };
-            let cfg = ReferenceConfig { sample_spacing_m: 0.1, ..Default::default() };
-            let r = Reference::build(&path, [seed_home.0, seed_home.1], &cfg, &slope)
-                .expect("reference");
-            let mut prev = r.at(0.0);
-            let mut t = 0.0;
-            while t < r.duration() {
-                t += 0.02;
-                let p = r.at(t);
-                let jump = ((p.p[0] - prev.p[0]).powi(2) + (p.p[1] - prev.p[1]).powi(2)
-                    + (p.p[2] - prev.p[2]).powi(2)).sqrt();
-                // never faster than the cruise speed (plus interpolation slack)
-                proptest::prop_assert!(jump <= 3.0 * 0.02 + 1e-6, "jump {} at {}", jump, t);
-                let sp = (p.v[0].powi(2) + p.v[1].powi(2) + p.v[2].powi(2)).sqrt();
-                proptest::prop_assert!(sp <= 3.0 + 1e-6);
-                prev = p;
-            }
-        }
-    }
-}
+mod tests;

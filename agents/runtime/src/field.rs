@@ -179,7 +179,7 @@ pub fn ugv_world(
 /// vehicle to the headland its next pass starts from.
 pub struct UgvRoute {
     pub world: vigna_ugv::world::PlanningWorld,
-    pub passes: Vec<vigna_ugv::mission::Pass>,
+    pub passes: Vec<vigna_ugv::drive::Pass>,
     pub work: Vec<Option<usize>>,
 }
 
@@ -246,7 +246,7 @@ pub fn ugv_route(
     headland_extension_m: f64,
 ) -> Result<UgvRoute, FieldError> {
     use vigna_domain::polygon::sub_line;
-    use vigna_ugv::mission::Pass;
+    use vigna_ugv::drive::Pass;
     let lines: Vec<Vec<[f64; 2]>> = (0..map.inter_row_count())
         .map(|k| map.inter_row_line(k, Direction::Forward))
         .collect::<Result<_, _>>()?;
@@ -661,11 +661,11 @@ mod tests {
         m
     }
 
-    fn starts_at(p: &vigna_ugv::mission::Pass) -> [f64; 2] {
+    fn starts_at(p: &vigna_ugv::drive::Pass) -> [f64; 2] {
         p.driving_line()[0]
     }
 
-    fn ends_at(p: &vigna_ugv::mission::Pass) -> [f64; 2] {
+    fn ends_at(p: &vigna_ugv::drive::Pass) -> [f64; 2] {
         *p.driving_line().last().unwrap()
     }
 

@@ -409,7 +409,7 @@ pub fn survey_panels(log: &vigna_fixedwing::FlightLog) -> Vec<Panel> {
 /// The UGV's drive: the track among the passes' lines, and steering and wheel-speed commands
 /// against what the vehicle actuated.
 pub fn drive_panels(
-    log: &vigna_ugv::mission::DriveLog,
+    log: &vigna_ugv::drive::DriveLog,
     lines: &[Vec<[f64; 2]>],
     rows: &[Vec<[f64; 2]>],
 ) -> Vec<Panel> {

@@ -2,7 +2,7 @@
 //! against the simulated plant of its kind, on a thread of its own.
 //!
 //! The control loops are the phase crates' own closed loops (`vigna_fixedwing::fly_mission_paced`,
-//! `vigna_ugv::mission::drive_passes_paced`, `vigna_quadrotor::Flight`): the runtime only paces
+//! `vigna_ugv::drive::drive_passes_paced`, `vigna_quadrotor::Flight`): the runtime only paces
 //! them to its clock (a loop step may not run ahead of the agent's simulated time) and turns
 //! what they do into [`SortieReport`]s. A real vehicle would replace the simulated plant inside
 //! those loops by a bridge implementing the crate's `Plant` trait; nothing here changes.
@@ -448,7 +448,7 @@ fn passes_of(map: &VineyardMap, tasks: &[Task]) -> Result<SortiePasses, String> 
 
 /// The UGV's passes: the steering law and wheel QP along the rows, RRT* + DWA in the turns.
 fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd {
-    use vigna_ugv::mission::{Phase, UgvConfig, drive_passes_paced};
+    use vigna_ugv::drive::{Phase, UgvConfig, drive_passes_paced};
     use vigna_ugv::world::Pose2;
     let map = &plan.map;
     let here = [plan.start.position.east, plan.start.position.north];

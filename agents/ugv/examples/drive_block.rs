@@ -1,7 +1,7 @@
 //! Drives a synthetic 6-row block (rows 30 m, 6 m headlands) and prints the report metrics.
 //! `cargo run -p vigna-ugv --release --example drive_block -- [seed]`
 use serde_json::json;
-use vigna_ugv::mission::{Pass, UgvConfig, drive_passes};
+use vigna_ugv::drive::{Pass, UgvConfig, drive_passes};
 use vigna_ugv::world::{PlanningWorld, Pose2};
 
 fn main() {

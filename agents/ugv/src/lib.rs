@@ -22,18 +22,20 @@
 //!   wheel limits (eqs. 27, 30–33), solved with clarabel.
 //! - [`plant`]: the vehicle behind the [`plant::Plant`] trait; [`plant::SimPlant`] simulates it
 //!   with seeded wheel/lateral slip and sensor noise.
-//! - [`mission`]: the step-wise [`mission::UgvAutopilot`] and the closed-loop
-//!   [`mission::drive_passes`] with the report's metrics (passes, distance, cross-track error,
-//!   collisions, turning-area exits, slip, limit violations, decimated track and commands).
+//! - [`drive`]: driving passes: the [`drive::Pass`]es, their reference segments and the path
+//!   tracker, turn planning (RRT* then DWA), the step-wise [`drive::UgvAutopilot`] and the
+//!   closed-loop [`drive::drive_passes`] with the report's metrics (passes, distance,
+//!   cross-track error, collisions, turning-area exits, slip, limit violations, decimated track
+//!   and commands).
 //! - [`bench`]: the vineyard U-turn benchmark (both planner modes) and the DWA and wheel-QP
 //!   timings; the only module that reads the clock.
 pub mod bench;
 pub mod control;
 pub mod curves;
+pub mod drive;
 pub mod dubins;
 pub mod dwa;
 pub mod kinematics;
-pub mod mission;
 pub mod plant;
 pub mod rrt_star;
 pub mod world;

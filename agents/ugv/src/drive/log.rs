@@ -1,0 +1,110 @@
+//! The drive's log: the report's metrics and the decimated track and commands.
+
+use serde::{Deserialize, Serialize};
+
+use super::Phase;
+use super::autopilot::TurnInfo;
+use crate::plant::{ActuatorCommand, PlantTruth};
+use crate::world::Pose2;
+
+/// A decimated track sample.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrackSample {
+    /// Simulation time (s).
+    pub t: f64,
+    /// True CoG pose.
+    pub pose: Pose2,
+    /// Phase.
+    pub phase: Phase,
+}
+
+/// A decimated command sample: commanded vs actuated.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CommandSample {
+    /// Simulation time (s).
+    pub t: f64,
+    /// Commanded front / rear axle angles (rad).
+    pub delta_cmd: [f64; 2],
+    /// Actuated front / rear axle angles (rad).
+    pub delta_act: [f64; 2],
+    /// Commanded wheel speeds (rad/s).
+    pub omega_cmd: [f64; 4],
+    /// Actuated wheel speeds (rad/s).
+    pub omega_act: [f64; 4],
+}
+
+/// The drive's log and the report metrics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DriveLog {
+    /// Passes driven end to end.
+    pub passes_done: usize,
+    /// Distance driven (m).
+    pub distance_m: f64,
+    /// Largest cross-track error inside the rows (m).
+    pub cte_max_m: f64,
+    /// RMS cross-track error inside the rows (m).
+    pub cte_rms_m: f64,
+    /// Collision events of the body footprint with any obstacle (from the simulation).
+    pub collisions: usize,
+    /// Turning-area exit events during turns (from the simulation).
+    pub turning_area_exits: usize,
+    /// Largest residual of the no-slip constraints (eq. 33) of the commanded wheel speeds at the
+    /// true wheel angles at the moment they are commanded.
+    pub slip_max: f64,
+    /// The same residual at the wheel angles reached at the end of each control period (the
+    /// steering moves within a period while the wheel speeds are held): a discretisation figure.
+    pub slip_end_of_step_max: f64,
+    /// Commands beyond the steering angle, steering rate or wheel speed limits.
+    pub limit_violations: usize,
+    /// Simulated time (s).
+    pub sim_time_s: f64,
+    /// Turns planned.
+    pub turns: Vec<TurnInfo>,
+    /// Decimated track.
+    pub track: Vec<TrackSample>,
+    /// Decimated commands vs actuation.
+    pub commands: Vec<CommandSample>,
+    /// Why the drive stopped early, if it did.
+    pub failure: Option<String>,
+}
+
+impl DriveLog {
+    /// A log before the first step: no distance, no events.
+    pub(super) fn empty() -> Self {
+        Self {
+            passes_done: 0,
+            distance_m: 0.0,
+            cte_max_m: 0.0,
+            cte_rms_m: 0.0,
+            collisions: 0,
+            turning_area_exits: 0,
+            slip_max: 0.0,
+            slip_end_of_step_max: 0.0,
+            limit_violations: 0,
+            sim_time_s: 0.0,
+            turns: Vec::new(),
+            track: Vec::new(),
+            commands: Vec::new(),
+            failure: None,
+        }
+    }
+
+    /// Keeps one decimated track and command sample at time `t`.
+    pub(super) fn record(
+        &mut self,
+        t: f64,
+        pose: Pose2,
+        phase: Phase,
+        c: &ActuatorCommand,
+        truth: &PlantTruth,
+    ) {
+        self.track.push(TrackSample { t, pose, phase });
+        self.commands.push(CommandSample {
+            t,
+            delta_cmd: [c.delta_f, c.delta_r],
+            delta_act: [truth.delta_f, truth.delta_r],
+            omega_cmd: c.wheel_omega,
+            omega_act: truth.wheel_omega,
+        });
+    }
+}

@@ -1,0 +1,273 @@
+use super::*;
+use crate::plant::{Measurement, Plant, SimPlant};
+use crate::world::{PlanningWorld, Pose2};
+
+/// A synthetic block: 6 rows 30 m long along x at y = 2.5 i, canopy 0.6 m wide, 6 m
+/// headlands with one turning area each, fenced.
+fn block() -> (PlanningWorld, Vec<[f64; 2]>) {
+    block_with_headland(6.0)
+}
+
+fn block_with_headland(h: f64) -> (PlanningWorld, Vec<[f64; 2]>) {
+    let rows: Vec<Vec<[f64; 2]>> = (0..6)
+        .map(|i| {
+            let y = 2.5 * i as f64;
+            vec![
+                [0.0, y - 0.3],
+                [30.0, y - 0.3],
+                [30.0, y + 0.3],
+                [0.0, y + 0.3],
+            ]
+        })
+        .collect();
+    let (x0, x1, y0, y1) = (-h, 30.0 + h, -1.5, 14.0);
+    let fence = vec![
+        [[x0, y0], [x1, y0]],
+        [[x1, y0], [x1, y1]],
+        [[x1, y1], [x0, y1]],
+        [[x0, y1], [x0, y0]],
+    ];
+    let areas = vec![
+        vec![[30.0, y0], [x1, y0], [x1, y1], [30.0, y1]],
+        vec![[x0, y0], [0.0, y0], [0.0, y1], [x0, y1]],
+    ];
+    let world = PlanningWorld::new(&rows, &fence, &areas).expect("block world");
+    let centres = (0..5).map(|j| [0.0, 1.25 + 2.5 * j as f64]).collect();
+    (world, centres)
+}
+
+fn pass(j: usize, reversed: bool) -> Pass {
+    let y = 1.25 + 2.5 * j as f64;
+    Pass {
+        centerline: vec![[0.0, y], [30.0, y]],
+        reversed,
+    }
+}
+
+#[test]
+fn drives_skipping_rows_without_collision() {
+    let (world, _) = block();
+    // skip a row at every turn: 0 → 2 → 4 → 1 → 3, alternating direction
+    let order = [0usize, 2, 4, 1, 3];
+    let passes: Vec<Pass> = order
+        .iter()
+        .enumerate()
+        .map(|(k, &j)| pass(j, k % 2 == 1))
+        .collect();
+    let cfg = UgvConfig::default();
+    let start = Pose2::new(-cfg.headland_extension, 1.25, 0.0);
+    let log = drive_passes(&world, &passes, start, &cfg, 42).expect("drive");
+    eprintln!(
+        "passes {} dist {:.1} cte max {:.4} rms {:.4} coll {} exits {} slip {:.2e} (end of step {:.2e}) viol {} t {:.1}",
+        log.passes_done,
+        log.distance_m,
+        log.cte_max_m,
+        log.cte_rms_m,
+        log.collisions,
+        log.turning_area_exits,
+        log.slip_max,
+        log.slip_end_of_step_max,
+        log.limit_violations,
+        log.sim_time_s
+    );
+    for t in &log.turns {
+        eprintln!(
+            "turn -> {} rrt {:.1} m cusps {} iters {} dwa {} ref {:.1} m",
+            t.to_pass,
+            t.rrt_length_m,
+            t.cusps,
+            t.rrt_iterations,
+            t.dwa_reference,
+            t.reference_length_m
+        );
+    }
+    assert_eq!(log.failure, None);
+    assert_eq!(log.passes_done, 5, "turns {:?}", log.turns);
+    assert_eq!(log.collisions, 0);
+    assert_eq!(log.turning_area_exits, 0);
+    assert_eq!(log.limit_violations, 0);
+    assert!(log.slip_max <= cfg.epsilon + 1e-6, "slip {}", log.slip_max);
+    assert!(log.cte_max_m <= 0.15, "cte max {}", log.cte_max_m);
+    assert!(log.cte_rms_m <= 0.05, "cte rms {}", log.cte_rms_m);
+    assert!(log.distance_m > 5.0 * 30.0);
+    assert_eq!(log.turns.len(), 4);
+}
+
+#[test]
+fn bad_input_is_an_error() {
+    let (world, _) = block();
+    let cfg = UgvConfig::default();
+    let s = Pose2::new(-1.2, 1.25, 0.0);
+    assert_eq!(
+        drive_passes(&world, &[], s, &cfg, 1).err(),
+        Some(MissionError::NoPasses)
+    );
+    let bad = Pass {
+        centerline: vec![[0.0, 1.0], [0.0, 1.0]],
+        reversed: false,
+    };
+    assert_eq!(
+        drive_passes(&world, &[bad], s, &cfg, 1).err(),
+        Some(MissionError::BadPass(0))
+    );
+    // a world without a turning area: the turn fails with a clear error in the log
+    let plain = PlanningWorld::new(
+        &[vec![[0.0, 0.0], [30.0, 0.0], [30.0, 0.6], [0.0, 0.6]]],
+        &[],
+        &[],
+    )
+    .expect("w");
+    let log = drive_passes(&plain, &[pass(0, false), pass(1, true)], s, &cfg, 1).expect("log");
+    assert_eq!(log.passes_done, 1);
+    assert!(
+        log.failure
+            .as_deref()
+            .is_some_and(|f| f.contains("turning area")),
+        "{:?}",
+        log.failure
+    );
+}
+
+#[test]
+fn adjacent_row_needs_a_multi_point_turn() {
+    let (world, _) = block();
+    // 2.5 m between centres < 2 R_min ≈ 3.53 m: a plain U-turn cannot fit
+    let passes = vec![pass(1, false), pass(2, true), pass(3, false)];
+    let cfg = UgvConfig::default();
+    let start = Pose2::new(-cfg.headland_extension, 3.75, 0.0);
+    let log = drive_passes(&world, &passes, start, &cfg, 9).expect("drive");
+    for t in &log.turns {
+        eprintln!(
+            "turn -> {} rrt {:.1} m cusps {} iters {} dwa {} ref {:.1} m",
+            t.to_pass,
+            t.rrt_length_m,
+            t.cusps,
+            t.rrt_iterations,
+            t.dwa_reference,
+            t.reference_length_m
+        );
+    }
+    eprintln!(
+        "{:?} cte {} {} slip {}",
+        log.failure, log.cte_max_m, log.cte_rms_m, log.slip_max
+    );
+    assert_eq!(log.failure, None);
+    assert_eq!(log.passes_done, 3);
+    // not a 1.25 m semicircle (3.9 m): an omega turn or a multi-point manoeuvre
+    assert!(
+        log.turns
+            .iter()
+            .all(|t| t.rrt_length_m + 1e-9
+                >= std::f64::consts::PI * cfg.vehicle.min_turning_radius())
+    );
+    assert_eq!(log.collisions, 0);
+    assert_eq!(log.turning_area_exits, 0);
+    assert_eq!(log.limit_violations, 0);
+    assert!(log.slip_max <= cfg.epsilon + 1e-6);
+    assert!(
+        log.cte_max_m <= 0.15 && log.cte_rms_m <= 0.05,
+        "{} {}",
+        log.cte_max_m,
+        log.cte_rms_m
+    );
+}
+
+#[test]
+fn shallow_headland_forces_reversing() {
+    // a 4 m headland leaves no room for an omega turn: the planner must reverse
+    let (world, _) = block_with_headland(4.0);
+    let passes = vec![pass(1, false), pass(2, true)];
+    let cfg = UgvConfig::default();
+    let start = Pose2::new(-cfg.headland_extension, 3.75, 0.0);
+    let log = drive_passes(&world, &passes, start, &cfg, 5).expect("drive");
+    for t in &log.turns {
+        eprintln!(
+            "turn -> {} rrt {:.1} m cusps {} iters {} dwa {} ref {:.1} m",
+            t.to_pass,
+            t.rrt_length_m,
+            t.cusps,
+            t.rrt_iterations,
+            t.dwa_reference,
+            t.reference_length_m
+        );
+    }
+    eprintln!(
+        "{:?} cte {} {} slip {} coll {} exits {}",
+        log.failure,
+        log.cte_max_m,
+        log.cte_rms_m,
+        log.slip_max,
+        log.collisions,
+        log.turning_area_exits
+    );
+    assert_eq!(log.failure, None);
+    assert_eq!(log.passes_done, 2);
+    assert!(log.turns[0].cusps >= 1);
+    assert_eq!(log.collisions, 0);
+    assert_eq!(log.turning_area_exits, 0);
+    assert_eq!(log.limit_violations, 0);
+}
+
+#[test]
+fn dwa_refines_a_uturn() {
+    let (world, _) = block();
+    let passes = vec![pass(0, false), pass(2, true)];
+    let cfg = UgvConfig::default();
+    let start = Pose2::new(-1.2, 1.25, 0.0);
+    let mut ap = UgvAutopilot::new(&world, &passes, start, &cfg, 3).expect("ap");
+    let m = Measurement {
+        pose: Pose2::new(31.2, 1.25, 0.0),
+        ..Default::default()
+    };
+    let (tr, info) = ap.plan_turn(&m, 1).expect("turn");
+    eprintln!("{info:?}");
+    assert!(info.dwa_reference);
+    assert!(tr.total_length() > 6.0);
+}
+
+#[test]
+fn step_wise_api_reports_progress_and_pass_done() {
+    let (world, _) = block();
+    let cfg = UgvConfig::default();
+    let start = Pose2::new(-cfg.headland_extension, 1.25, 0.0);
+    let passes = vec![pass(0, false)];
+    let mut ap = UgvAutopilot::new(&world, &passes, start, &cfg, 1).expect("ap");
+    let mut plant = SimPlant::new(cfg.vehicle, cfg.noise, start, 2);
+    let mut last_progress = 0.0;
+    let mut done_at = None;
+    for k in 0..2000 {
+        let out = ap.step(&plant.measure()).expect("step");
+        if out.events.contains(&AutopilotEvent::PassDone(0)) {
+            done_at = Some(k);
+        }
+        if out.phase == Phase::Done {
+            break;
+        }
+        assert!(out.progress + 1e-9 >= last_progress, "progress went back");
+        last_progress = out.progress;
+        plant.apply(&out.cmd, cfg.dt).expect("apply");
+    }
+    assert!(done_at.is_some());
+    let end = plant.ground_truth().expect("truth").pose;
+    // stopped at the pass end, 1.2 m beyond the row end
+    assert!(
+        (end.x - 31.2).abs() < 0.1 && (end.y - 1.25).abs() < 0.05,
+        "{end:?}"
+    );
+    assert_eq!(ap.passes_done(), 1);
+    assert!(matches!(
+        ap.step(&Measurement {
+            pose: Pose2::new(f64::NAN, 0.0, 0.0),
+            ..Default::default()
+        }),
+        Err(MissionError::BadMeasurement)
+    ));
+}
+
+#[test]
+fn polyline_offset_signs() {
+    let l = [[0.0, 0.0], [10.0, 0.0]];
+    assert_eq!(polyline_offset(&l, [5.0, 1.0]), Some((1.0, true)));
+    assert_eq!(polyline_offset(&l, [5.0, -2.0]), Some((-2.0, true)));
+    assert_eq!(polyline_offset(&l, [11.0, 0.0]).map(|x| x.1), Some(false));
+}
