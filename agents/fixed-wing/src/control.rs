@@ -315,18 +315,7 @@ impl FlightController {
             self.stats.rejected_measurements += 1;
             return self.last_cmd;
         }
-        let af = &self.cfg.airframe;
-        // actuator estimate: the first-order lags driven by the last command
-        if let Some(t0) = self.last_time {
-            let dt = (now_s - t0).max(0.0);
-            let c = self.last_cmd.saturate(af);
-            let lag = |x: f64, u: f64, tau: f64| x + (u - x) * (1.0 - (-dt / tau).exp());
-            self.act_est = Actuators {
-                throttle: lag(self.act_est.throttle, c.throttle, af.tau_throttle_s),
-                elevator: lag(self.act_est.elevator, c.elevator, af.tau_elevator_s),
-                aileron: lag(self.act_est.aileron, c.aileron, af.tau_aileron_s),
-            };
-        }
+        self.estimate_actuators(now_s);
         self.last_time = Some(now_s);
         let r = self.guidance.update(now_s, measured);
         let state = State {
@@ -341,50 +330,15 @@ impl FlightController {
             z[LinIdx::PSI] = wrap_pi(z[LinIdx::PSI] - wrap_pi(r.heading - h0));
         }
         self.last_ref = Some((r.heading, r.altitude));
-        let fig = &self.design.figures;
-        let mut reset = false;
-        let z = match self.z {
-            None => {
-                reset = true;
-                x
-            }
-            Some(z) => {
-                let mut e = [0.0; NX];
-                for i in 0..NX {
-                    e[i] = x[i] - z[i];
-                }
-                e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
-                let f = self.cfg.reset_factor;
-                let out_state = TRACKED
-                    .iter()
-                    .any(|&i| e[i].abs() > f * fig.tube_box[i] + fig.noise_box[i]);
-                let out_input = (0..NU).any(|j| {
-                    let ke: f64 = (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum();
-                    let noise = fig.input_noise_allowance[j];
-                    let tube = if fig.input_noise_tightened[j] {
-                        fig.input_tightening[j] - noise
-                    } else {
-                        fig.input_tightening[j]
-                    };
-                    ke.abs() > f * tube + noise
-                });
-                if out_state || out_input {
-                    reset = true;
-                    x
-                } else {
-                    z
-                }
-            }
-        };
+        let (z, reset) = self.nominal_state(&x);
         if reset && self.z.is_some() {
             self.stats.tube_resets += 1;
         }
         let targets = self.targets(&r);
         self.stats.steps += 1;
         let outcome = solve(&mut self.mpc, &z, &targets);
-        let mut u_lin = [0.0; NU];
         let (mut solver_fallback, mut active_constraints) = (false, 0);
-        let (feasible, iterations) = match outcome {
+        let (u_lin, feasible, iterations) = match outcome {
             Ok(SolveOutcome::Solved {
                 v0,
                 iterations,
@@ -395,46 +349,20 @@ impl FlightController {
                 active_constraints = active;
                 self.stats.solver_fallbacks += u64::from(fallback);
                 self.stats.steps_with_active_constraint += u64::from(active > 0);
-                // u = v* + K (x − z)   (eq. 12)
-                let mut e = [0.0; NX];
-                for i in 0..NX {
-                    e[i] = x[i] - z[i];
-                }
-                e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
-                for j in 0..NU {
-                    u_lin[j] = v0[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
-                }
-                // nominal dynamics z+ = A z + B v*   (eq. 13)
-                let a = &self.design.model.a;
-                let b = &self.design.model.b;
-                let mut zn = [0.0; NX];
-                for i in 0..NX {
-                    zn[i] = (0..NX).map(|l| a[(i, l)] * z[l]).sum::<f64>()
-                        + (0..NU).map(|l| b[(i, l)] * v0[l]).sum::<f64>();
-                }
-                self.z = Some(zn);
+                let u_lin = self.tube_input(&x, &z, &v0);
+                self.z = Some(self.nominal_successor(&z, &v0));
                 self.stats.solver_iterations += u64::from(iterations);
-                (true, iterations)
+                (u_lin, true, iterations)
             }
             _ => {
-                // fallback: LQR on the error to the target, saturated at the actuator band
-                let xt = targets.x[0];
-                let ut = targets.u[0];
-                let mut e = [0.0; NX];
-                for i in 0..NX {
-                    e[i] = x[i] - xt[i];
-                }
-                e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
-                let band = fig.input_bands;
-                for j in 0..NU {
-                    let v = ut[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
-                    u_lin[j] = v.clamp(-band[j], band[j]);
-                }
+                let u_lin = self.lqr_fallback_input(&x, &targets);
                 self.z = None;
                 self.stats.infeasible_steps += 1;
-                (false, 0)
+                (u_lin, false, 0)
             }
         };
+        let fig = &self.design.figures;
+        let af = &self.cfg.airframe;
         let t = self.trim.actuators;
         let demanded = Commands {
             throttle: t.throttle + u_lin[0],
@@ -463,6 +391,101 @@ impl FlightController {
             commands,
         });
         commands
+    }
+
+    /// Advances the actuator estimate to `now_s`: the first-order lags driven by the last
+    /// command.
+    fn estimate_actuators(&mut self, now_s: f64) {
+        let af = &self.cfg.airframe;
+        if let Some(t0) = self.last_time {
+            let dt = (now_s - t0).max(0.0);
+            let c = self.last_cmd.saturate(af);
+            let lag = |x: f64, u: f64, tau: f64| x + (u - x) * (1.0 - (-dt / tau).exp());
+            self.act_est = Actuators {
+                throttle: lag(self.act_est.throttle, c.throttle, af.tau_throttle_s),
+                elevator: lag(self.act_est.elevator, c.elevator, af.tau_elevator_s),
+                aileron: lag(self.act_est.aileron, c.aileron, af.tau_aileron_s),
+            };
+        }
+    }
+
+    /// The nominal state for this step and whether it was reset to the measured `x`: at the
+    /// first step, or when the error `x − z` leaves the tube (times the reset factor, plus the
+    /// noise allowance) in a tracked state or in the feedback input `K(x − z)`.
+    fn nominal_state(&self, x: &[f64; NX]) -> ([f64; NX], bool) {
+        let fig = &self.design.figures;
+        match self.z {
+            None => (*x, true),
+            Some(z) => {
+                let e = self.error(x, &z);
+                let f = self.cfg.reset_factor;
+                let out_state = TRACKED
+                    .iter()
+                    .any(|&i| e[i].abs() > f * fig.tube_box[i] + fig.noise_box[i]);
+                let out_input = (0..NU).any(|j| {
+                    let ke: f64 = (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum();
+                    let noise = fig.input_noise_allowance[j];
+                    let tube = if fig.input_noise_tightened[j] {
+                        fig.input_tightening[j] - noise
+                    } else {
+                        fig.input_tightening[j]
+                    };
+                    ke.abs() > f * tube + noise
+                });
+                if out_state || out_input {
+                    (*x, true)
+                } else {
+                    (z, false)
+                }
+            }
+        }
+    }
+
+    /// `x − z` with the heading error wrapped to (−π, π].
+    fn error(&self, x: &[f64; NX], z: &[f64; NX]) -> [f64; NX] {
+        let mut e = [0.0; NX];
+        for i in 0..NX {
+            e[i] = x[i] - z[i];
+        }
+        e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
+        e
+    }
+
+    /// The tube law u = v* + K (x − z) (eq. 12).
+    fn tube_input(&self, x: &[f64; NX], z: &[f64; NX], v0: &[f64; NU]) -> [f64; NU] {
+        let e = self.error(x, z);
+        let mut u_lin = [0.0; NU];
+        for j in 0..NU {
+            u_lin[j] = v0[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
+        }
+        u_lin
+    }
+
+    /// The nominal dynamics z+ = A z + B v* (eq. 13).
+    fn nominal_successor(&self, z: &[f64; NX], v0: &[f64; NU]) -> [f64; NX] {
+        let a = &self.design.model.a;
+        let b = &self.design.model.b;
+        let mut zn = [0.0; NX];
+        for i in 0..NX {
+            zn[i] = (0..NX).map(|l| a[(i, l)] * z[l]).sum::<f64>()
+                + (0..NU).map(|l| b[(i, l)] * v0[l]).sum::<f64>();
+        }
+        zn
+    }
+
+    /// The fallback without a nominal solution: LQR on the error to the target, saturated at
+    /// the actuator band.
+    fn lqr_fallback_input(&self, x: &[f64; NX], targets: &Targets) -> [f64; NU] {
+        let xt = targets.x[0];
+        let ut = targets.u[0];
+        let e = self.error(x, &xt);
+        let band = self.design.figures.input_bands;
+        let mut u_lin = [0.0; NU];
+        for j in 0..NU {
+            let v = ut[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
+            u_lin[j] = v.clamp(-band[j], band[j]);
+        }
+        u_lin
     }
 }
 

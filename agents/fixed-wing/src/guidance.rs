@@ -442,9 +442,38 @@ impl Guidance {
         };
         self.last_time = Some(now_s);
         self.update_wind(now_s, ac, dt);
-        let mut cte = 0.0;
-        let mut bound = 0.0;
-        // phase transitions (at most a few per call)
+        self.advance_phase(p, ac, last);
+        let (course, cte, bound) = self.course(p, last);
+        let desired = self.crab(course, ac.airspeed);
+        let (heading, heading_rate) = self.limit_heading(desired, ac, dt);
+        let altitude = self.altitude_ramp(p, last);
+        if let Some(prev_alt) = self.last_alt
+            && dt > 0.0
+        {
+            let raw = (altitude - prev_alt) / dt;
+            let k = dt / (self.cfg.altitude_rate_filter_s + dt);
+            self.alt_rate += k * (raw - self.alt_rate);
+        }
+        self.last_alt = Some(altitude);
+        Reference {
+            airspeed: self.cfg.airspeed_mps,
+            heading,
+            heading_rate,
+            heading_target: wrap_pi(desired),
+            altitude,
+            altitude_rate: self.alt_rate,
+            phase: self.phase,
+            leg: self.leg,
+            target: self.target,
+            cte_m: cte,
+            cte_bound_m: bound,
+            done: self.phase == Phase::Done,
+        }
+    }
+
+    /// The phase transitions at position `p` (at most a few per call): approach → turn at a
+    /// waypoint, turn → straight on the leg's heading, on to the next leg or the next approach.
+    fn advance_phase(&mut self, p: (f64, f64), ac: &AircraftState, last: usize) {
         for _ in 0..4 {
             match self.phase {
                 Phase::Approach => {
@@ -514,6 +543,13 @@ impl Guidance {
                 Phase::Done => break,
             }
         }
+    }
+
+    /// The course to fly in the current phase, with the cross-track error and its bound on a
+    /// straight leg (eqs. 1–5; zero elsewhere).
+    fn course(&self, p: (f64, f64), last: usize) -> (f64, f64, f64) {
+        let mut cte = 0.0;
+        let mut bound = 0.0;
         let course = match self.phase {
             Phase::Approach => bearing(p, self.wp(self.target)),
             Phase::Turn => {
@@ -537,9 +573,13 @@ impl Guidance {
                 bearing(self.wp(i), self.wp(last))
             }
         };
-        let desired = self.crab(course, ac.airspeed);
-        // reference heading limited in rate (bank limit) and in rate change (roll rate):
-        // the turn rate ramps up, holds ψ̇_max and ramps down to stop on the target heading
+        (course, cte, bound)
+    }
+
+    /// The reference heading towards `desired`, limited in rate (bank limit) and in rate change
+    /// (roll rate): the turn rate ramps up, holds ψ̇_max and ramps down to stop on the target
+    /// heading. Returns the heading and its rate.
+    fn limit_heading(&mut self, desired: f64, ac: &AircraftState, dt: f64) -> (f64, f64) {
         let prev = self.heading_ref.unwrap_or(ac.heading);
         let err = wrap_pi(desired - prev);
         let rmax = self.cfg.max_turn_rate();
@@ -555,9 +595,12 @@ impl Guidance {
         let heading = wrap_pi(prev + step);
         self.heading_ref = Some(heading);
         self.heading_rate = rate;
-        let heading_rate = rate;
-        // altitude ramp (eqs. 6-7)
-        let altitude = match (self.phase, self.leg) {
+        (heading, rate)
+    }
+
+    /// The altitude ramp along the leg (eqs. 6–7).
+    fn altitude_ramp(&self, p: (f64, f64), last: usize) -> f64 {
+        match (self.phase, self.leg) {
             (Phase::Done, _) => self.wps[last].up,
             (_, None) => self.wps[0].up,
             (_, Some(i)) => {
@@ -569,28 +612,6 @@ impl Guidance {
                 let d = self.along_leg(i, p).clamp(0.0, len);
                 (self.wps[i + 1].up - self.wps[i].up) / len * d + self.wps[i].up
             }
-        };
-        if let Some(prev_alt) = self.last_alt
-            && dt > 0.0
-        {
-            let raw = (altitude - prev_alt) / dt;
-            let k = dt / (self.cfg.altitude_rate_filter_s + dt);
-            self.alt_rate += k * (raw - self.alt_rate);
-        }
-        self.last_alt = Some(altitude);
-        Reference {
-            airspeed: self.cfg.airspeed_mps,
-            heading,
-            heading_rate,
-            heading_target: wrap_pi(desired),
-            altitude,
-            altitude_rate: self.alt_rate,
-            phase: self.phase,
-            leg: self.leg,
-            target: self.target,
-            cte_m: cte,
-            cte_bound_m: bound,
-            done: self.phase == Phase::Done,
         }
     }
 }

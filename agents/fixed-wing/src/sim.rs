@@ -312,19 +312,7 @@ pub fn fly_mission_with(
     on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
     solve: &mut crate::control::NominalSolveFn<'_>,
 ) -> Result<FlightLog, FlightError> {
-    if cfg.log_every == 0 {
-        return Err(FlightError::BadConfig("log_every must be at least 1"));
-    }
-    if !(cfg.camera.rate_hz.is_finite() && cfg.camera.rate_hz > 0.0) {
-        return Err(FlightError::BadConfig("camera rate must be positive"));
-    }
-    let ha = cfg.camera.half_angle_across_rad;
-    let hl = cfg.camera.half_angle_along_rad;
-    if !(ha.is_finite() && hl.is_finite() && ha > 0.0 && hl > 0.0 && ha < 1.4 && hl < 1.4) {
-        return Err(FlightError::BadConfig(
-            "camera half-angles must be in (0, 1.4) rad",
-        ));
-    }
+    validate_flight(cfg)?;
     let mut ctl = FlightController::new(waypoints, &cfg.controller)?;
     let ccfg = &cfg.controller;
     let dt = ccfg.control_dt_s;
@@ -341,25 +329,13 @@ pub fn fly_mission_with(
         cfg.sim_dt_s,
         seed,
     )?;
-    let path: f64 = waypoints
-        .windows(2)
-        .map(|p| ((p[1].east - p[0].east).powi(2) + (p[1].north - p[0].north).powi(2)).sqrt())
-        .sum();
-    let max_time = match cfg.max_time_s {
-        Some(t) if t.is_finite() && t > 0.0 => t,
-        Some(_) => return Err(FlightError::BadConfig("max_time_s must be positive")),
-        None => 3.0 * path / ccfg.guidance.airspeed_mps + 60.0,
-    };
+    let max_time = max_flight_time(waypoints, cfg)?;
     let band = ctl.actuator_band();
     let bound_pct = ccfg.mpc.state_bound_frac * 100.0;
-    let mut dev = DeviationPct::default();
-    let mut exc = StateExceedances::default();
-    let mut viol = ActuatorViolations::default();
+    let mut tally = FlightTally::default();
     let mut track = Vec::new();
     let mut controls = Vec::new();
     let mut captures = Vec::new();
-    let mut wind_max: f64 = 0.0;
-    let (mut cte_max, mut cte_sum, mut cte_n): (f64, f64, u64) = (0.0, 0.0, 0);
     let mut next_capture = 0.0;
     let mut k: u64 = 0;
     let mut completed = false;
@@ -387,63 +363,22 @@ pub fn fly_mission_with(
                 north: truth.north,
             });
         }
-        if r.phase == crate::guidance::Phase::Straight
-            && let Some(i) = r.leg
-        {
-            let (a, b) = (waypoints[i], waypoints[i + 1]);
-            let c = crate::guidance::cross_track_error(
-                (truth.east, truth.north),
-                (a.east, a.north),
-                (b.east, b.north),
-            );
-            cte_max = cte_max.max(c);
-            cte_sum += c;
-            cte_n += 1;
-        }
-        // deviations from the reference (true state)
-        let agl_ref = (r.altitude - ground).max(1.0);
-        let d_alt = (truth.up - r.altitude).abs() / agl_ref * 100.0;
-        let d_hdg = wrap_pi(truth.heading - r.heading).abs() / std::f64::consts::PI * 100.0;
-        let d_spd = (truth.airspeed - r.airspeed).abs() / r.airspeed * 100.0;
-        dev.altitude = dev.altitude.max(d_alt);
-        dev.heading = dev.heading.max(d_hdg);
-        dev.airspeed = dev.airspeed.max(d_spd);
-        exc.altitude += u64::from(d_alt > bound_pct);
-        exc.heading += u64::from(d_hdg > bound_pct);
-        exc.airspeed += u64::from(d_spd > bound_pct);
-        // actuator band: the law's demand (the commands sent are clamped at the band)
-        let c = info.demanded.to_array();
-        let mut any = false;
-        for j in 0..3 {
-            let excess = (band[j].0 - c[j]).max(c[j] - band[j].1);
-            if excess > 1e-9 {
-                any = true;
-                viol.max_excess[j] = viol.max_excess[j].max(excess);
-                match j {
-                    0 => viol.throttle += 1,
-                    1 => viol.elevator += 1,
-                    _ => viol.aileron += 1,
-                }
-            }
-        }
-        viol.total += u64::from(any);
+        tally.cross_track(waypoints, &r, &truth);
+        tally.deviations(&r, &truth, ground, bound_pct);
+        tally.actuator_band(&info.demanded.to_array(), &band);
         let wind = plant.wind();
-        wind_max = wind_max.max((wind[0] * wind[0] + wind[1] * wind[1] + wind[2] * wind[2]).sqrt());
-        // camera
+        tally.wind_max = tally
+            .wind_max
+            .max((wind[0] * wind[0] + wind[1] * wind[1] + wind[2] * wind[2]).sqrt());
         let captures_before = captures.len();
-        while now + 1e-9 >= next_capture {
-            let pitch = truth.pitch();
-            let pos = [truth.east, truth.north, truth.up];
-            captures.push(Capture {
-                time_s: now,
-                position: pos,
-                roll: truth.roll,
-                pitch,
-                yaw: truth.heading,
-                footprint: footprint(pos, truth.roll, pitch, truth.heading, ha, hl, ground),
-            });
-            next_capture += 1.0 / cfg.camera.rate_hz;
-        }
+        trigger_camera(
+            &cfg.camera,
+            now,
+            &truth,
+            ground,
+            &mut next_capture,
+            &mut captures,
+        );
         if k.is_multiple_of(cfg.log_every as u64) {
             track.push(TrackSample {
                 time_s: now,
@@ -473,8 +408,218 @@ pub fn fly_mission_with(
         plant.apply(&cmd, dt)?;
         k += 1;
     }
+    let metrics = flight_metrics(
+        tally,
+        &ctl,
+        cfg,
+        captures.len(),
+        completed,
+        k as f64 * dt,
+        max_time,
+    );
+    Ok(FlightLog {
+        waypoints: waypoints.to_vec(),
+        track,
+        controls,
+        captures,
+        metrics,
+        tube: ctl.tube_figures().clone(),
+    })
+}
+
+/// The camera triggers due by `now` (at the camera rate), with their ground footprints.
+fn trigger_camera(
+    camera: &CameraConfig,
+    now: f64,
+    truth: &AircraftState,
+    ground: f64,
+    next_capture: &mut f64,
+    captures: &mut Vec<Capture>,
+) {
+    let ha = camera.half_angle_across_rad;
+    let hl = camera.half_angle_along_rad;
+    while now + 1e-9 >= *next_capture {
+        let pitch = truth.pitch();
+        let pos = [truth.east, truth.north, truth.up];
+        captures.push(Capture {
+            time_s: now,
+            position: pos,
+            roll: truth.roll,
+            pitch,
+            yaw: truth.heading,
+            footprint: footprint(pos, truth.roll, pitch, truth.heading, ha, hl, ground),
+        });
+        *next_capture += 1.0 / camera.rate_hz;
+    }
+}
+
+/// The report's metrics from the running figures and the controller's counters.
+fn flight_metrics(
+    tally: FlightTally,
+    ctl: &FlightController,
+    cfg: &FlightConfig,
+    captures: usize,
+    completed: bool,
+    flight_time_s: f64,
+    max_time: f64,
+) -> FlightMetrics {
+    let FlightTally {
+        mut dev,
+        exc,
+        viol,
+        wind_max,
+        cte_max,
+        cte_sum,
+        cte_n,
+    } = tally;
     dev.max = dev.altitude.max(dev.heading).max(dev.airspeed);
     let stats = ctl.stats();
+    let bound_pct = cfg.controller.mpc.state_bound_frac * 100.0;
+    let mut unheld = unheld_limits(
+        &dev,
+        &exc,
+        &viol,
+        bound_pct,
+        cfg.controller.mpc.actuator_band_frac,
+    );
+    if !completed {
+        unheld.push(format!("mission not completed within {max_time:.0} s"));
+    }
+    FlightMetrics {
+        max_dev_pct: dev,
+        state_bound_pct: bound_pct,
+        state_exceedances: exc,
+        constraint_violations: viol,
+        captures,
+        wind_mps: cfg.wind.mean_speed_mps(),
+        turbulence_sigma_mps: cfg.wind.turbulence_sigma_mps,
+        wind_max_mps: wind_max,
+        mpc_steps: stats.steps,
+        infeasible_steps: stats.infeasible_steps,
+        tube_resets: stats.tube_resets,
+        solver_fallbacks: stats.solver_fallbacks,
+        mean_solver_iterations: if stats.steps > stats.infeasible_steps {
+            stats.solver_iterations as f64 / (stats.steps - stats.infeasible_steps) as f64
+        } else {
+            0.0
+        },
+        completed,
+        flight_time_s,
+        cross_track_max_m: cte_max,
+        cross_track_mean_m: if cte_n > 0 {
+            cte_sum / cte_n as f64
+        } else {
+            0.0
+        },
+        unheld,
+    }
+}
+
+/// Checks the flight settings: the log decimation and the camera.
+fn validate_flight(cfg: &FlightConfig) -> Result<(), FlightError> {
+    if cfg.log_every == 0 {
+        return Err(FlightError::BadConfig("log_every must be at least 1"));
+    }
+    if !(cfg.camera.rate_hz.is_finite() && cfg.camera.rate_hz > 0.0) {
+        return Err(FlightError::BadConfig("camera rate must be positive"));
+    }
+    let ha = cfg.camera.half_angle_across_rad;
+    let hl = cfg.camera.half_angle_along_rad;
+    if !(ha.is_finite() && hl.is_finite() && ha > 0.0 && hl > 0.0 && ha < 1.4 && hl < 1.4) {
+        return Err(FlightError::BadConfig(
+            "camera half-angles must be in (0, 1.4) rad",
+        ));
+    }
+    Ok(())
+}
+
+/// The configured time limit, or three times the path's flight time plus a minute.
+fn max_flight_time(waypoints: &[Waypoint], cfg: &FlightConfig) -> Result<f64, FlightError> {
+    let path: f64 = waypoints
+        .windows(2)
+        .map(|p| ((p[1].east - p[0].east).powi(2) + (p[1].north - p[0].north).powi(2)).sqrt())
+        .sum();
+    match cfg.max_time_s {
+        Some(t) if t.is_finite() && t > 0.0 => Ok(t),
+        Some(_) => Err(FlightError::BadConfig("max_time_s must be positive")),
+        None => Ok(3.0 * path / cfg.controller.guidance.airspeed_mps + 60.0),
+    }
+}
+
+/// The running figures of the metrics: deviations, exceedances, actuator-band violations, the
+/// strongest wind and the cross-track error on straight legs.
+#[derive(Default)]
+struct FlightTally {
+    dev: DeviationPct,
+    exc: StateExceedances,
+    viol: ActuatorViolations,
+    wind_max: f64,
+    cte_max: f64,
+    cte_sum: f64,
+    cte_n: u64,
+}
+
+impl FlightTally {
+    /// The cross-track error of the true position on a straight leg.
+    fn cross_track(&mut self, waypoints: &[Waypoint], r: &Reference, truth: &AircraftState) {
+        if r.phase == crate::guidance::Phase::Straight
+            && let Some(i) = r.leg
+        {
+            let (a, b) = (waypoints[i], waypoints[i + 1]);
+            let c = crate::guidance::cross_track_error(
+                (truth.east, truth.north),
+                (a.east, a.north),
+                (b.east, b.north),
+            );
+            self.cte_max = self.cte_max.max(c);
+            self.cte_sum += c;
+            self.cte_n += 1;
+        }
+    }
+
+    /// Deviations of the true state from the reference, in % of the reference's scale.
+    fn deviations(&mut self, r: &Reference, truth: &AircraftState, ground: f64, bound_pct: f64) {
+        let (dev, exc) = (&mut self.dev, &mut self.exc);
+        let agl_ref = (r.altitude - ground).max(1.0);
+        let d_alt = (truth.up - r.altitude).abs() / agl_ref * 100.0;
+        let d_hdg = wrap_pi(truth.heading - r.heading).abs() / std::f64::consts::PI * 100.0;
+        let d_spd = (truth.airspeed - r.airspeed).abs() / r.airspeed * 100.0;
+        dev.altitude = dev.altitude.max(d_alt);
+        dev.heading = dev.heading.max(d_hdg);
+        dev.airspeed = dev.airspeed.max(d_spd);
+        exc.altitude += u64::from(d_alt > bound_pct);
+        exc.heading += u64::from(d_hdg > bound_pct);
+        exc.airspeed += u64::from(d_spd > bound_pct);
+    }
+
+    /// The actuator band against the law's demand (the commands sent are clamped at the band).
+    fn actuator_band(&mut self, c: &[f64; 3], band: &[(f64, f64); 3]) {
+        let viol = &mut self.viol;
+        let mut any = false;
+        for j in 0..3 {
+            let excess = (band[j].0 - c[j]).max(c[j] - band[j].1);
+            if excess > 1e-9 {
+                any = true;
+                viol.max_excess[j] = viol.max_excess[j].max(excess);
+                match j {
+                    0 => viol.throttle += 1,
+                    1 => viol.elevator += 1,
+                    _ => viol.aileron += 1,
+                }
+            }
+        }
+        viol.total += u64::from(any);
+    }
+}
+
+/// The limits the flight did not hold, in words.
+fn unheld_limits(
+    dev: &DeviationPct,
+    exc: &StateExceedances,
+    viol: &ActuatorViolations,
+    bound_pct: f64,
+    actuator_band_frac: f64,
+) -> Vec<String> {
     let mut unheld = Vec::new();
     let names = [
         ("altitude", dev.altitude, exc.altitude),
@@ -507,50 +652,11 @@ pub fn fly_mission_with(
         if n > 0 {
             unheld.push(format!(
                 "{name} command outside its ±{:.0} % band in {n} control steps (largest excess {e:.3}{unit})",
-                ccfg.mpc.actuator_band_frac * 100.0
+                actuator_band_frac * 100.0
             ));
         }
     }
-    if !completed {
-        unheld.push(format!("mission not completed within {max_time:.0} s"));
-    }
-    let flight_time_s = k as f64 * dt;
-    let metrics = FlightMetrics {
-        max_dev_pct: dev,
-        state_bound_pct: bound_pct,
-        state_exceedances: exc,
-        constraint_violations: viol,
-        captures: captures.len(),
-        wind_mps: cfg.wind.mean_speed_mps(),
-        turbulence_sigma_mps: cfg.wind.turbulence_sigma_mps,
-        wind_max_mps: wind_max,
-        mpc_steps: stats.steps,
-        infeasible_steps: stats.infeasible_steps,
-        tube_resets: stats.tube_resets,
-        solver_fallbacks: stats.solver_fallbacks,
-        mean_solver_iterations: if stats.steps > stats.infeasible_steps {
-            stats.solver_iterations as f64 / (stats.steps - stats.infeasible_steps) as f64
-        } else {
-            0.0
-        },
-        completed,
-        flight_time_s,
-        cross_track_max_m: cte_max,
-        cross_track_mean_m: if cte_n > 0 {
-            cte_sum / cte_n as f64
-        } else {
-            0.0
-        },
-        unheld,
-    };
-    Ok(FlightLog {
-        waypoints: waypoints.to_vec(),
-        track,
-        controls,
-        captures,
-        metrics,
-        tube: ctl.tube_figures().clone(),
-    })
+    unheld
 }
 
 #[cfg(test)]

@@ -72,75 +72,101 @@ fn dot_from(a: &[f64], b: &[f64], from: usize) -> f64 {
     a[from..].iter().zip(&b[from..]).map(|(p, q)| p * q).sum()
 }
 
+/// Checks the dimensions, finiteness and settings of a problem.
+/// Checks the dimensions and values of the problem data and the settings.
+fn validate_problem(
+    h: &DMatrix<f64>,
+    a: &DMatrix<f64>,
+    settings: &QpSettings,
+) -> Result<(), QpError> {
+    let n = h.nrows();
+    let m = a.nrows();
+    if h.ncols() != n {
+        return Err(QpError::Dimension {
+            what: "hessian columns",
+            expected: n,
+            got: h.ncols(),
+        });
+    }
+    if n == 0 {
+        return Err(QpError::Dimension {
+            what: "variables",
+            expected: 1,
+            got: 0,
+        });
+    }
+    if m > 0 && a.ncols() != n {
+        return Err(QpError::Dimension {
+            what: "constraint matrix columns",
+            expected: n,
+            got: a.ncols(),
+        });
+    }
+    if !h.iter().all(|v| v.is_finite()) {
+        return Err(QpError::NonFinite("hessian"));
+    }
+    if !a.iter().all(|v| v.is_finite()) {
+        return Err(QpError::NonFinite("constraint matrix"));
+    }
+    if !(settings.max_iter > 0
+        && settings.primal_tol > 0.0
+        && settings.dual_tol > 0.0
+        && settings.pivot_tol > 0.0)
+    {
+        return Err(QpError::NonFinite("settings"));
+    }
+    Ok(())
+}
+
+/// The Cholesky factor `H = L Lᵀ`, row-major lower (only the lower triangle of `h` is read).
+fn cholesky(h: &DMatrix<f64>) -> Result<Vec<f64>, QpError> {
+    let n = h.nrows();
+    // Cholesky H = L Lᵀ (row-major lower)
+    let mut chol = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let mut s = h[(i, j)];
+            for k in 0..j {
+                s -= chol[i * n + k] * chol[j * n + k];
+            }
+            if i == j {
+                if !(s > 0.0 && s.is_finite()) {
+                    return Err(QpError::NotPositiveDefinite);
+                }
+                chol[i * n + i] = s.sqrt();
+            } else {
+                chol[i * n + j] = s / chol[j * n + j];
+            }
+        }
+    }
+    Ok(chol)
+}
+
+/// `L⁻¹` (lower, row-major) of the Cholesky factor.
+fn lower_inverse(chol: &[f64], n: usize) -> Vec<f64> {
+    // L⁻¹ (lower): its column i, transposed, is row i of L⁻ᵀ = M's bound row i
+    let mut linv = vec![0.0; n * n];
+    for c in 0..n {
+        for i in c..n {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for k in c..i {
+                s -= chol[i * n + k] * linv[k * n + c];
+            }
+            linv[i * n + c] = s / chol[i * n + i];
+        }
+    }
+    linv
+}
+
 impl DenseQp {
     /// Set up the QP with Hessian `h` (n × n, symmetric positive definite; only its lower
     /// triangle is read) and general rows `a` (m × n; m may be 0).
     pub fn new(h: &DMatrix<f64>, a: &DMatrix<f64>, settings: QpSettings) -> Result<Self, QpError> {
         let n = h.nrows();
-        if h.ncols() != n {
-            return Err(QpError::Dimension {
-                what: "hessian columns",
-                expected: n,
-                got: h.ncols(),
-            });
-        }
-        if n == 0 {
-            return Err(QpError::Dimension {
-                what: "variables",
-                expected: 1,
-                got: 0,
-            });
-        }
         let m = a.nrows();
-        if m > 0 && a.ncols() != n {
-            return Err(QpError::Dimension {
-                what: "constraint matrix columns",
-                expected: n,
-                got: a.ncols(),
-            });
-        }
-        if !h.iter().all(|v| v.is_finite()) {
-            return Err(QpError::NonFinite("hessian"));
-        }
-        if !a.iter().all(|v| v.is_finite()) {
-            return Err(QpError::NonFinite("constraint matrix"));
-        }
-        if !(settings.max_iter > 0
-            && settings.primal_tol > 0.0
-            && settings.dual_tol > 0.0
-            && settings.pivot_tol > 0.0)
-        {
-            return Err(QpError::NonFinite("settings"));
-        }
-        // Cholesky H = L Lᵀ (row-major lower)
-        let mut chol = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..=i {
-                let mut s = h[(i, j)];
-                for k in 0..j {
-                    s -= chol[i * n + k] * chol[j * n + k];
-                }
-                if i == j {
-                    if !(s > 0.0 && s.is_finite()) {
-                        return Err(QpError::NotPositiveDefinite);
-                    }
-                    chol[i * n + i] = s.sqrt();
-                } else {
-                    chol[i * n + j] = s / chol[j * n + j];
-                }
-            }
-        }
-        // L⁻¹ (lower): its column i, transposed, is row i of L⁻ᵀ = M's bound row i
-        let mut linv = vec![0.0; n * n];
-        for c in 0..n {
-            for i in c..n {
-                let mut s = if i == c { 1.0 } else { 0.0 };
-                for k in c..i {
-                    s -= chol[i * n + k] * linv[k * n + c];
-                }
-                linv[i * n + c] = s / chol[i * n + i];
-            }
-        }
+        validate_problem(h, a, &settings)?;
+        let chol = cholesky(h)?;
+        let linv = lower_inverse(&chol, n);
         let nr = n + m;
         let mut mrow = vec![0.0; nr * n];
         for i in 0..n {
@@ -260,65 +286,11 @@ impl DenseQp {
         upper: &[f64],
         warm: &ActiveSet,
     ) -> Result<SolveInfo, QpError> {
-        let (n, nr) = (self.n, self.n + self.m);
-        for (what, len, expected) in [
-            ("linear term", f.len(), n),
-            ("lower bounds", lower.len(), nr),
-            ("upper bounds", upper.len(), nr),
-        ] {
-            if len != expected {
-                return Err(QpError::Dimension {
-                    what,
-                    expected,
-                    got: len,
-                });
-            }
-        }
-        if !f.iter().all(|v| v.is_finite()) {
-            return Err(QpError::NonFinite("linear term"));
-        }
-        for i in 0..nr {
-            let (l, u) = (lower[i], upper[i]);
-            if l.is_nan() || u.is_nan() {
-                return Err(QpError::NonFinite("bounds"));
-            }
-            if l > u || l == f64::INFINITY || u == f64::NEG_INFINITY {
-                return Err(QpError::Infeasible);
-            }
-        }
+        self.check_problem(f, lower, upper)?;
         self.lower.copy_from_slice(lower);
         self.upper.copy_from_slice(upper);
         self.unconstrained(f);
-        // reset the working set
-        for &r in &self.ws_row {
-            self.pos[r] = NONE;
-        }
-        self.ws_row.clear();
-        self.ws_side.clear();
-        self.ws_eq.clear();
-        self.ws_b.clear();
-        self.lam.clear();
-        // equality rows first, then the warm start
-        for i in 0..nr {
-            if self.lower[i] == self.upper[i] && !self.add(i, Side::Upper, true) {
-                self.pop_last();
-            }
-        }
-        for &(r, side) in warm.rows() {
-            if r >= nr || self.pos[r] != NONE {
-                continue;
-            }
-            let b = match side {
-                Side::Upper => self.upper[r],
-                Side::Lower => self.lower[r],
-            };
-            if !b.is_finite() || self.ws_row.len() >= n {
-                continue;
-            }
-            if !self.add(r, side, false) {
-                self.pop_last();
-            }
-        }
+        self.load_working_set(warm);
         let mut iterations = 0usize;
         loop {
             self.solve_lam_star()?;
@@ -333,32 +305,7 @@ impl DenseQp {
                     && self.ws_side[k].sign() * self.lam_star[k] < -self.settings.dual_tol * scale
             });
             if wrong_sign {
-                // step from λ towards λ* until the first multiplier reaches zero, drop it
-                let mut best = NONE;
-                let (mut alpha, mut worst) = (f64::INFINITY, 0.0);
-                for k in 0..self.ws_row.len() {
-                    if self.ws_eq[k] {
-                        continue;
-                    }
-                    let s = self.ws_side[k].sign();
-                    let p = self.lam_star[k] - self.lam[k];
-                    if s * p < 0.0 && s * self.lam_star[k] < -self.settings.dual_tol * scale {
-                        let ratio = (s * self.lam[k]).max(0.0) / (-s * p);
-                        if ratio < alpha || (ratio == alpha && s * p < worst) {
-                            alpha = ratio;
-                            worst = s * p;
-                            best = k;
-                        }
-                    }
-                }
-                if best == NONE {
-                    return Err(QpError::Numerical("no blocking multiplier"));
-                }
-                let alpha = alpha.min(1.0);
-                for k in 0..self.ws_row.len() {
-                    self.lam[k] += alpha * (self.lam_star[k] - self.lam[k]);
-                }
-                self.remove(best);
+                self.drop_blocking(scale)?;
                 iterations += 1;
                 if iterations > self.settings.max_iter {
                     return Err(QpError::IterationLimit(self.settings.max_iter));
@@ -391,43 +338,149 @@ impl DenseQp {
                 // row j depends on W: move λ along the null-space direction of M_W M_Wᵀ
                 // (y is unchanged, the dual objective decreases) until a multiplier of W
                 // reaches zero, and drop that row
-                self.null_direction();
-                let mut best = NONE;
-                let (mut alpha, mut size) = (f64::INFINITY, 0.0);
-                let last = self.ws_row.len() - 1;
-                // components at round-off level are zeros: removing such a row would leave
-                // the set dependent
-                let pmax = self.dir[..=last].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                for k in 0..last {
-                    if self.ws_eq[k] {
-                        continue;
-                    }
-                    let s = self.ws_side[k].sign();
-                    let p = self.dir[k];
-                    if s * p < -1e-9 * pmax {
-                        // ties (degenerate rows with zero multipliers): the largest component,
-                        // whose removal leaves the best-conditioned set
-                        let ratio = (s * self.lam[k]).max(0.0) / (-s * p);
-                        if ratio < alpha || (ratio == alpha && p.abs() > size) {
-                            alpha = ratio;
-                            size = p.abs();
-                            best = k;
-                        }
-                    }
-                }
-                if best == NONE {
-                    return Err(QpError::Infeasible);
-                }
-                for k in 0..=last {
-                    self.lam[k] += alpha * self.dir[k];
-                }
-                self.remove(best);
+                self.drop_dependent()?;
                 iterations += 1;
                 if iterations > self.settings.max_iter {
                     return Err(QpError::IterationLimit(self.settings.max_iter));
                 }
             }
         }
+    }
+
+    /// Checks the lengths and values of a step's data: a bound pair that no point satisfies
+    /// is infeasible.
+    fn check_problem(&self, f: &[f64], lower: &[f64], upper: &[f64]) -> Result<(), QpError> {
+        let (n, nr) = (self.n, self.n + self.m);
+        for (what, len, expected) in [
+            ("linear term", f.len(), n),
+            ("lower bounds", lower.len(), nr),
+            ("upper bounds", upper.len(), nr),
+        ] {
+            if len != expected {
+                return Err(QpError::Dimension {
+                    what,
+                    expected,
+                    got: len,
+                });
+            }
+        }
+        if !f.iter().all(|v| v.is_finite()) {
+            return Err(QpError::NonFinite("linear term"));
+        }
+        for i in 0..nr {
+            let (l, u) = (lower[i], upper[i]);
+            if l.is_nan() || u.is_nan() {
+                return Err(QpError::NonFinite("bounds"));
+            }
+            if l > u || l == f64::INFINITY || u == f64::NEG_INFINITY {
+                return Err(QpError::Infeasible);
+            }
+        }
+        Ok(())
+    }
+
+    /// Resets the working set and loads the equality rows, then the warm start (rows now
+    /// dependent, or without a finite bound on that side, are skipped).
+    fn load_working_set(&mut self, warm: &ActiveSet) {
+        let (n, nr) = (self.n, self.n + self.m);
+        for &r in &self.ws_row {
+            self.pos[r] = NONE;
+        }
+        self.ws_row.clear();
+        self.ws_side.clear();
+        self.ws_eq.clear();
+        self.ws_b.clear();
+        self.lam.clear();
+        // equality rows first, then the warm start
+        for i in 0..nr {
+            if self.lower[i] == self.upper[i] && !self.add(i, Side::Upper, true) {
+                self.pop_last();
+            }
+        }
+        for &(r, side) in warm.rows() {
+            if r >= nr || self.pos[r] != NONE {
+                continue;
+            }
+            let b = match side {
+                Side::Upper => self.upper[r],
+                Side::Lower => self.lower[r],
+            };
+            if !b.is_finite() || self.ws_row.len() >= n {
+                continue;
+            }
+            if !self.add(r, side, false) {
+                self.pop_last();
+            }
+        }
+    }
+
+    /// Steps λ towards λ* until the first multiplier of the wrong sign reaches zero, and drops
+    /// that row (ties: the most negative).
+    fn drop_blocking(&mut self, scale: f64) -> Result<(), QpError> {
+        let mut best = NONE;
+        let (mut alpha, mut worst) = (f64::INFINITY, 0.0);
+        for k in 0..self.ws_row.len() {
+            if self.ws_eq[k] {
+                continue;
+            }
+            let s = self.ws_side[k].sign();
+            let p = self.lam_star[k] - self.lam[k];
+            if s * p < 0.0 && s * self.lam_star[k] < -self.settings.dual_tol * scale {
+                let ratio = (s * self.lam[k]).max(0.0) / (-s * p);
+                if ratio < alpha || (ratio == alpha && s * p < worst) {
+                    alpha = ratio;
+                    worst = s * p;
+                    best = k;
+                }
+            }
+        }
+        if best == NONE {
+            return Err(QpError::Numerical("no blocking multiplier"));
+        }
+        let alpha = alpha.min(1.0);
+        for k in 0..self.ws_row.len() {
+            self.lam[k] += alpha * (self.lam_star[k] - self.lam[k]);
+        }
+        self.remove(best);
+        Ok(())
+    }
+
+    /// Moves λ along the null-space direction of `M_W M_Wᵀ` (after a dependent row was
+    /// appended) until a multiplier of W reaches zero and drops that row; no blocking
+    /// multiplier means the dual is unbounded, the QP infeasible.
+    fn drop_dependent(&mut self) -> Result<(), QpError> {
+        self.null_direction();
+        let mut best = NONE;
+        let (mut alpha, mut size) = (f64::INFINITY, 0.0);
+        let last = self.ws_row.len() - 1;
+        // components at round-off level are zeros: removing such a row would leave
+        // the set dependent
+        let pmax = self.dir[..=last].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for k in 0..last {
+            if self.ws_eq[k] {
+                continue;
+            }
+            let s = self.ws_side[k].sign();
+            let p = self.dir[k];
+            if s * p < -1e-9 * pmax {
+                // ties (degenerate rows with zero multipliers): the largest component,
+                // whose removal leaves the best-conditioned set
+                let ratio = (s * self.lam[k]).max(0.0) / (-s * p);
+                if ratio < alpha || (ratio == alpha && p.abs() > size) {
+                    alpha = ratio;
+                    size = p.abs();
+                    best = k;
+                }
+            }
+        }
+        if best == NONE {
+            return Err(QpError::Infeasible);
+        }
+        for k in 0..=last {
+            self.lam[k] += alpha * self.dir[k];
+        }
+        self.remove(best);
+        Ok(())
     }
 
     /// `w = L⁻¹ f`, `x_u = −L⁻ᵀ w`, `C x_u`.

@@ -288,26 +288,7 @@ impl QuadController {
             None => self.reference.at(t),
         };
         let agl = x[idx::Z] - r_now.ground_z;
-        // touchdown at the end of the landing (or of a fallback descent)
-        let final_descent = matches!(r_now.phase, Phase::Landing | Phase::Landed)
-            && r_now.p[2] - r_now.ground_z < self.cfg.touchdown_agl_m + 0.05;
-        if !self.landed && finite && final_descent {
-            if agl < self.cfg.touchdown_agl_m && x[idx::VZ].abs() < 0.3 {
-                self.landed = true;
-            }
-            // the ground under the vehicle may be higher than the reference's: a descent that
-            // has stopped while the reference is below the vehicle is a touchdown too
-            let a = (self.dt_s() / 0.3).min(1.0);
-            self.vz_filt += a * (x[idx::VZ] - self.vz_filt);
-            if self.vz_filt.abs() < 0.08 && x[idx::Z] > r_now.p[2] + 0.02 {
-                self.stall_s += self.dt_s();
-            } else {
-                self.stall_s = 0.0;
-            }
-            if self.stall_s >= 1.0 {
-                self.landed = true;
-            }
-        }
+        self.detect_touchdown(x, &r_now, agl, finite);
         if self.landed {
             let c = self.idle();
             return ControlOutput {
@@ -322,70 +303,13 @@ impl QuadController {
             };
         }
         if !finite {
-            let failure = MpcFailure::NonFiniteInput;
-            if self.fallback.is_none() {
-                self.fallback = Some(FallbackState {
-                    reason: failure.to_string(),
-                    since: t,
-                    hold: r_now.p,
-                    ground: r_now.ground_z,
-                });
-            }
-            // no trustworthy state: hold hover thrust, level
-            let c = Command {
-                thrust_n: hover,
-                torque_nm: [0.0; 3],
-            };
-            let c = self.af.limits.clip(&c);
-            return ControlOutput {
-                cmd: c,
-                raw_cmd: c,
-                reference: r_now,
-                mode: self.mode(),
-                iterations: 0,
-                mpc: None,
-                failure: Some(failure),
-                disturbance_mps2: [self.dist[0], self.dist[1], self.dist[2]],
-            };
+            return self.hold_without_state(t, r_now);
         }
-        // disturbance observer (frozen near the ground, where contact forces act)
-        if let Some((xp, up)) = &self.last
-            && agl > 0.3
-            && self.cfg.observer_gain > 0.0
-        {
-            let pred = self.mpc.model.a * xp + self.mpc.model.b * up + self.mpc.model.e * self.dist;
-            let res = Vector3::new(x[3] - pred[3], x[4] - pred[4], x[5] - pred[5]) / dt;
-            // a residual no disturbance explains (a measurement glitch) is ignored
-            if res.norm() < 10.0 * self.cfg.observer_limit_mps2.max(1.0) {
-                self.dist += self.cfg.observer_gain * res;
-            }
-            let lim = self.cfg.observer_limit_mps2;
-            self.dist.iter_mut().for_each(|d| *d = d.clamp(-lim, lim));
-        }
-        let n = self.mpc.horizon();
-        let m = self.af.mass_kg;
+        self.observe_disturbance(x, agl, dt);
         let mut failure = None;
         let mut iterations = 0;
         let u_dev: Vector4<f64>;
-        // the horizon reference: the mission's, or the fallback's (hover, then descend)
-        let fb = self.fallback.clone();
-        let sample = |this: &Self, tt: f64| match &fb {
-            Some(f) => this.fallback_ref(f, tt),
-            None => this.reference.at(tt),
-        };
-        let r0 = ref_state(&sample(self, t));
-        let mut prev = r0;
-        for i in 0..n {
-            let ri = sample(self, t + (i + 1) as f64 * dt);
-            let mut s = ref_state(&ri);
-            // angular-rate feed-forward from the attitude feed-forward
-            s[idx::P] = (s[idx::PHI] - prev[idx::PHI]) / dt;
-            s[idx::Q] = (s[idx::THETA] - prev[idx::THETA]) / dt;
-            prev = s;
-            self.refs[i] = s;
-            let ra = sample(self, t + i as f64 * dt);
-            self.uff[i] = Vector4::new(m * ra.a[2], 0.0, 0.0, 0.0);
-        }
+        self.fill_horizon(t, dt);
         let mut solution = None;
         match solve(&mut self.mpc, x, &self.refs, &self.uff, &self.dist) {
             Ok(sol) => {
@@ -438,6 +362,104 @@ impl QuadController {
             mpc: solution,
             failure,
             disturbance_mps2: [self.dist[0], self.dist[1], self.dist[2]],
+        }
+    }
+
+    /// Touchdown at the end of the landing (or of a fallback descent): low and slow, or a
+    /// descent that has stopped above the reference.
+    fn detect_touchdown(&mut self, x: &State12, r_now: &RefPoint, agl: f64, finite: bool) {
+        let final_descent = matches!(r_now.phase, Phase::Landing | Phase::Landed)
+            && r_now.p[2] - r_now.ground_z < self.cfg.touchdown_agl_m + 0.05;
+        if !self.landed && finite && final_descent {
+            if agl < self.cfg.touchdown_agl_m && x[idx::VZ].abs() < 0.3 {
+                self.landed = true;
+            }
+            // the ground under the vehicle may be higher than the reference's: a descent that
+            // has stopped while the reference is below the vehicle is a touchdown too
+            let a = (self.dt_s() / 0.3).min(1.0);
+            self.vz_filt += a * (x[idx::VZ] - self.vz_filt);
+            if self.vz_filt.abs() < 0.08 && x[idx::Z] > r_now.p[2] + 0.02 {
+                self.stall_s += self.dt_s();
+            } else {
+                self.stall_s = 0.0;
+            }
+            if self.stall_s >= 1.0 {
+                self.landed = true;
+            }
+        }
+    }
+
+    /// No trustworthy state: enter the fallback and hold hover thrust, level.
+    fn hold_without_state(&mut self, t: f64, r_now: RefPoint) -> ControlOutput {
+        let hover = self.af.hover_thrust_n();
+        let failure = MpcFailure::NonFiniteInput;
+        if self.fallback.is_none() {
+            self.fallback = Some(FallbackState {
+                reason: failure.to_string(),
+                since: t,
+                hold: r_now.p,
+                ground: r_now.ground_z,
+            });
+        }
+        // no trustworthy state: hold hover thrust, level
+        let c = Command {
+            thrust_n: hover,
+            torque_nm: [0.0; 3],
+        };
+        let c = self.af.limits.clip(&c);
+        ControlOutput {
+            cmd: c,
+            raw_cmd: c,
+            reference: r_now,
+            mode: self.mode(),
+            iterations: 0,
+            mpc: None,
+            failure: Some(failure),
+            disturbance_mps2: [self.dist[0], self.dist[1], self.dist[2]],
+        }
+    }
+
+    /// The disturbance observer on the velocity residual of the model's prediction (frozen
+    /// near the ground, where contact forces act).
+    fn observe_disturbance(&mut self, x: &State12, agl: f64, dt: f64) {
+        if let Some((xp, up)) = &self.last
+            && agl > 0.3
+            && self.cfg.observer_gain > 0.0
+        {
+            let pred = self.mpc.model.a * xp + self.mpc.model.b * up + self.mpc.model.e * self.dist;
+            let res = Vector3::new(x[3] - pred[3], x[4] - pred[4], x[5] - pred[5]) / dt;
+            // a residual no disturbance explains (a measurement glitch) is ignored
+            if res.norm() < 10.0 * self.cfg.observer_limit_mps2.max(1.0) {
+                self.dist += self.cfg.observer_gain * res;
+            }
+            let lim = self.cfg.observer_limit_mps2;
+            self.dist.iter_mut().for_each(|d| *d = d.clamp(-lim, lim));
+        }
+    }
+
+    /// The horizon reference: the mission's, or the fallback's (hover, then descend), with the
+    /// angular-rate and thrust feed-forward.
+    fn fill_horizon(&mut self, t: f64, dt: f64) {
+        let n = self.mpc.horizon();
+        let m = self.af.mass_kg;
+        // the horizon reference: the mission's, or the fallback's (hover, then descend)
+        let fb = self.fallback.clone();
+        let sample = |this: &Self, tt: f64| match &fb {
+            Some(f) => this.fallback_ref(f, tt),
+            None => this.reference.at(tt),
+        };
+        let r0 = ref_state(&sample(self, t));
+        let mut prev = r0;
+        for i in 0..n {
+            let ri = sample(self, t + (i + 1) as f64 * dt);
+            let mut s = ref_state(&ri);
+            // angular-rate feed-forward from the attitude feed-forward
+            s[idx::P] = (s[idx::PHI] - prev[idx::PHI]) / dt;
+            s[idx::Q] = (s[idx::THETA] - prev[idx::THETA]) / dt;
+            prev = s;
+            self.refs[i] = s;
+            let ra = sample(self, t + i as f64 * dt);
+            self.uff[i] = Vector4::new(m * ra.a[2], 0.0, 0.0, 0.0);
         }
     }
 }

@@ -172,25 +172,9 @@ impl Dwa {
         direction: i8,
         v_limit: f64,
     ) -> Result<DwaCommand, DwaError> {
-        if !state.pose.is_finite()
-            || !goal.is_finite()
-            || !state.v.is_finite()
-            || !state.delta_f.is_finite()
-            || !state.delta_r.is_finite()
-        {
-            return Err(DwaError::BadInput);
-        }
+        self.check(state, goal)?;
         let c = &self.cfg;
         let p = &self.params;
-        let pos = |x: f64| x.is_finite() && x > 0.0;
-        if !pos(c.dt)
-            || !pos(c.horizon)
-            || !pos(c.rollout_dt)
-            || !pos(c.v_max)
-            || !c.accel_max.is_finite()
-        {
-            return Err(DwaError::BadInput);
-        }
         let (vlo, vhi) = match direction {
             d if d > 0 => (0.0, c.v_max),
             d if d < 0 => (-c.v_max, 0.0),
@@ -231,25 +215,12 @@ impl Dwa {
             for df in linspace(f0, f1, c.n_steer) {
                 for dr in linspace(r0, r1, c.n_steer) {
                     evaluated += 1;
-                    let mut pose = state.pose;
-                    let mut ok = true;
                     let (beta, kappa) = (side_slip(p, df, dr), curvature(p, df, dr));
-                    for _ in 0..steps {
-                        pose = integrate_twist(pose, v, beta, kappa, c.rollout_dt);
-                        if world.collides(&safety, pose) {
-                            ok = false;
-                            break;
-                        }
-                        if let Some(a) = c.turning_area
-                            && !world.footprint_inside_area(&body, pose, a)
-                        {
-                            ok = false;
-                            break;
-                        }
-                    }
-                    if !ok {
+                    let Some(pose) =
+                        self.rollout(world, &safety, &body, state.pose, v, beta, kappa, steps)
+                    else {
                         continue;
-                    }
+                    };
                     admissible += 1;
                     let d_o = world.clearance(pose.xy(), c.clearance_cap);
                     let d_goal = (pose.x - goal.x).hypot(pose.y - goal.y);
@@ -287,6 +258,59 @@ impl Dwa {
             }
             None => Err(DwaError::NoAdmissible),
         }
+    }
+
+    /// Rejects a non-finite state or goal and settings out of range.
+    fn check(&self, state: &DwaState, goal: Pose2) -> Result<(), DwaError> {
+        if !state.pose.is_finite()
+            || !goal.is_finite()
+            || !state.v.is_finite()
+            || !state.delta_f.is_finite()
+            || !state.delta_r.is_finite()
+        {
+            return Err(DwaError::BadInput);
+        }
+        let c = &self.cfg;
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        if !pos(c.dt)
+            || !pos(c.horizon)
+            || !pos(c.rollout_dt)
+            || !pos(c.v_max)
+            || !c.accel_max.is_finite()
+        {
+            return Err(DwaError::BadInput);
+        }
+        Ok(())
+    }
+
+    /// The end pose of a constant-command rollout over `steps`, or None when the safety disc
+    /// collides or the body leaves the turning area on the way.
+    #[allow(clippy::too_many_arguments)]
+    fn rollout(
+        &self,
+        world: &PlanningWorld,
+        safety: &Footprint,
+        body: &Footprint,
+        start: Pose2,
+        v: f64,
+        beta: f64,
+        kappa: f64,
+        steps: usize,
+    ) -> Option<Pose2> {
+        let c = &self.cfg;
+        let mut pose = start;
+        for _ in 0..steps {
+            pose = integrate_twist(pose, v, beta, kappa, c.rollout_dt);
+            if world.collides(safety, pose) {
+                return None;
+            }
+            if let Some(a) = c.turning_area
+                && !world.footprint_inside_area(body, pose, a)
+            {
+                return None;
+            }
+        }
+        Some(pose)
     }
 
     /// Curvature of a command (1/m).

@@ -58,103 +58,10 @@ impl ClarabelProblem {
         u_lo: &Vector4<f64>,
         u_hi: &Vector4<f64>,
     ) -> Result<Self, QuadError> {
-        let (q, p_term) = (*q, *p_term);
-        let (n, nx, nu) = (cfg.horizon, 12, 4);
-        let (gamma, hess) = (&pred.gamma, &pred.hess);
+        let n = cfg.horizon;
         let (n_vars, n_rows, p_csc, a_csc, b, cones) = match cfg.formulation {
-            Formulation::Condensed => {
-                let n_vars = nu * n;
-                let n_rows = 2 * n_vars + 2 * xrows.len();
-                let mut amat = DMatrix::<f64>::zeros(n_rows, n_vars);
-                let mut b = vec![0.0; n_rows];
-                for v in 0..n_vars {
-                    amat[(2 * v, v)] = 1.0;
-                    amat[(2 * v + 1, v)] = -1.0;
-                    b[2 * v] = u_hi[v % nu];
-                    b[2 * v + 1] = -u_lo[v % nu];
-                }
-                for (k, &(row, lo, hi)) in xrows.iter().enumerate() {
-                    let r0 = 2 * n_vars + 2 * k;
-                    for v in 0..n_vars {
-                        let g = gamma[(row, v)];
-                        if g != 0.0 {
-                            amat[(r0, v)] = g;
-                            amat[(r0 + 1, v)] = -g;
-                        }
-                    }
-                    b[r0] = hi;
-                    b[r0 + 1] = -lo;
-                }
-                let cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(n_rows)];
-                (
-                    n_vars,
-                    n_rows,
-                    csc_from_dense(hess, true),
-                    csc_from_dense(&amat, false),
-                    b,
-                    cones,
-                )
-            }
-            Formulation::Sparse => {
-                // z = [u_0, x_1, u_1, x_2, …, u_{N-1}, x_N]
-                let blk = nu + nx;
-                let n_vars = blk * n;
-                let n_eq = nx * n;
-                let n_ineq = 2 * nu * n + 2 * xrows.len();
-                let n_rows = n_eq + n_ineq;
-                let mut pm = DMatrix::<f64>::zeros(n_vars, n_vars);
-                let mut am = DMatrix::<f64>::zeros(n_rows, n_vars);
-                let mut b = vec![0.0; n_rows];
-                for i in 0..n {
-                    let (ou, ox) = (i * blk, i * blk + nu);
-                    for k in 0..nu {
-                        pm[(ou + k, ou + k)] = 2.0 * cfg.r_diag[k];
-                    }
-                    let w = if i + 1 == n { p_term } else { q };
-                    pm.view_mut((ox, ox), (nx, nx)).copy_from(&(w * 2.0));
-                    // dynamics rows: x_{i+1} − A x_i − B u_i = c (+ A x0 for i = 0)
-                    let r0 = i * nx;
-                    for a in 0..nx {
-                        am[(r0 + a, ox + a)] = 1.0;
-                        for k in 0..nu {
-                            am[(r0 + a, ou + k)] = -model.b[(a, k)];
-                        }
-                        if i > 0 {
-                            let oxp = (i - 1) * blk + nu;
-                            for c in 0..nx {
-                                am[(r0 + a, oxp + c)] = -model.a[(a, c)];
-                            }
-                        }
-                    }
-                    // input box rows
-                    for k in 0..nu {
-                        let r = n_eq + 2 * (i * nu + k);
-                        am[(r, ou + k)] = 1.0;
-                        am[(r + 1, ou + k)] = -1.0;
-                        b[r] = u_hi[k];
-                        b[r + 1] = -u_lo[k];
-                    }
-                }
-                let base = n_eq + 2 * nu * n;
-                for (k, &(row, lo, hi)) in xrows.iter().enumerate() {
-                    let (i, j) = (row / nx, row % nx);
-                    let col = i * blk + nu + j;
-                    am[(base + 2 * k, col)] = 1.0;
-                    am[(base + 2 * k + 1, col)] = -1.0;
-                    b[base + 2 * k] = hi;
-                    b[base + 2 * k + 1] = -lo;
-                }
-                let cones: Vec<SupportedConeT<f64>> =
-                    vec![ZeroConeT(n_eq), NonnegativeConeT(n_ineq)];
-                (
-                    n_vars,
-                    n_rows,
-                    csc_from_dense(&pm, true),
-                    csc_from_dense(&am, false),
-                    b,
-                    cones,
-                )
-            }
+            Formulation::Condensed => condensed_form(n, &pred.gamma, &pred.hess, xrows, u_lo, u_hi),
+            Formulation::Sparse => sparse_form(cfg, model, q, p_term, xrows, u_lo, u_hi),
         };
         let q0 = vec![0.0; n_vars];
         let settings = DefaultSettings::<f64> {
@@ -182,6 +89,132 @@ impl ClarabelProblem {
             solver,
         })
     }
+}
+
+/// The sizes, matrices, constant `b` and cones of one formulation of the QP.
+type QpForm = (
+    usize,
+    usize,
+    CscMatrix<f64>,
+    CscMatrix<f64>,
+    Vec<f64>,
+    Vec<SupportedConeT<f64>>,
+);
+
+/// The condensed form: the 4N inputs as variables, the input boxes and the state-box rows
+/// `±Γ_j U` as inequalities (their right-hand sides move with the free response each step).
+fn condensed_form(
+    n: usize,
+    gamma: &DMatrix<f64>,
+    hess: &DMatrix<f64>,
+    xrows: &[(usize, f64, f64)],
+    u_lo: &Vector4<f64>,
+    u_hi: &Vector4<f64>,
+) -> QpForm {
+    let nu = 4;
+    let n_vars = nu * n;
+    let n_rows = 2 * n_vars + 2 * xrows.len();
+    let mut amat = DMatrix::<f64>::zeros(n_rows, n_vars);
+    let mut b = vec![0.0; n_rows];
+    for v in 0..n_vars {
+        amat[(2 * v, v)] = 1.0;
+        amat[(2 * v + 1, v)] = -1.0;
+        b[2 * v] = u_hi[v % nu];
+        b[2 * v + 1] = -u_lo[v % nu];
+    }
+    for (k, &(row, lo, hi)) in xrows.iter().enumerate() {
+        let r0 = 2 * n_vars + 2 * k;
+        for v in 0..n_vars {
+            let g = gamma[(row, v)];
+            if g != 0.0 {
+                amat[(r0, v)] = g;
+                amat[(r0 + 1, v)] = -g;
+            }
+        }
+        b[r0] = hi;
+        b[r0 + 1] = -lo;
+    }
+    let cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(n_rows)];
+    (
+        n_vars,
+        n_rows,
+        csc_from_dense(hess, true),
+        csc_from_dense(&amat, false),
+        b,
+        cones,
+    )
+}
+
+/// The sparse form: `z = [u_0, x_1, u_1, x_2, …, u_{N-1}, x_N]`, the dynamics as equality rows
+/// (block-banded KKT), the input and state boxes as inequalities.
+fn sparse_form(
+    cfg: &MpcConfig,
+    model: &LinearModel,
+    q: &Mat12,
+    p_term: &Mat12,
+    xrows: &[(usize, f64, f64)],
+    u_lo: &Vector4<f64>,
+    u_hi: &Vector4<f64>,
+) -> QpForm {
+    let (q, p_term) = (*q, *p_term);
+    let (n, nx, nu) = (cfg.horizon, 12, 4);
+    // z = [u_0, x_1, u_1, x_2, …, u_{N-1}, x_N]
+    let blk = nu + nx;
+    let n_vars = blk * n;
+    let n_eq = nx * n;
+    let n_ineq = 2 * nu * n + 2 * xrows.len();
+    let n_rows = n_eq + n_ineq;
+    let mut pm = DMatrix::<f64>::zeros(n_vars, n_vars);
+    let mut am = DMatrix::<f64>::zeros(n_rows, n_vars);
+    let mut b = vec![0.0; n_rows];
+    for i in 0..n {
+        let (ou, ox) = (i * blk, i * blk + nu);
+        for k in 0..nu {
+            pm[(ou + k, ou + k)] = 2.0 * cfg.r_diag[k];
+        }
+        let w = if i + 1 == n { p_term } else { q };
+        pm.view_mut((ox, ox), (nx, nx)).copy_from(&(w * 2.0));
+        // dynamics rows: x_{i+1} − A x_i − B u_i = c (+ A x0 for i = 0)
+        let r0 = i * nx;
+        for a in 0..nx {
+            am[(r0 + a, ox + a)] = 1.0;
+            for k in 0..nu {
+                am[(r0 + a, ou + k)] = -model.b[(a, k)];
+            }
+            if i > 0 {
+                let oxp = (i - 1) * blk + nu;
+                for c in 0..nx {
+                    am[(r0 + a, oxp + c)] = -model.a[(a, c)];
+                }
+            }
+        }
+        // input box rows
+        for k in 0..nu {
+            let r = n_eq + 2 * (i * nu + k);
+            am[(r, ou + k)] = 1.0;
+            am[(r + 1, ou + k)] = -1.0;
+            b[r] = u_hi[k];
+            b[r + 1] = -u_lo[k];
+        }
+    }
+    let base = n_eq + 2 * nu * n;
+    for (k, &(row, lo, hi)) in xrows.iter().enumerate() {
+        let (i, j) = (row / nx, row % nx);
+        let col = i * blk + nu + j;
+        am[(base + 2 * k, col)] = 1.0;
+        am[(base + 2 * k + 1, col)] = -1.0;
+        b[base + 2 * k] = hi;
+        b[base + 2 * k + 1] = -lo;
+    }
+    let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(n_eq), NonnegativeConeT(n_ineq)];
+    (
+        n_vars,
+        n_rows,
+        csc_from_dense(&pm, true),
+        csc_from_dense(&am, false),
+        b,
+        cones,
+    )
 }
 
 impl Mpc {
