@@ -5,14 +5,14 @@
 //! (add `-- --json` for JSON only).
 
 use vigna_fixedwing::bench::tube_mpc_bench;
-use vigna_fixedwing::control::{ControllerConfig, design_tube};
+use vigna_fixedwing::control::{FlightControllerConfig, design_tube};
 use vigna_fixedwing::model::trim;
 use vigna_fixedwing::sim::{FlightConfig, fly_mission, gentle_slope, synthetic_survey};
 use vigna_fixedwing::wind::WindConfig;
 
 fn main() {
     let json = std::env::args().any(|a| a == "--json");
-    let ccfg = ControllerConfig::default();
+    let ccfg = FlightControllerConfig::default();
     let t = match trim(&ccfg.airframe, ccfg.trim_airspeed_mps) {
         Ok(t) => t,
         Err(e) => {

@@ -4,7 +4,7 @@
 //!
 //! Scenario: the controller ([`FlightController::step_with`], i.e. guidance, targets, QP
 //! update and solve) flies the synthetic survey on the nonlinear MH900 plant
-//! ([`SimPlant`]: RK4, actuator lags, sensor noise) in the default 1 m/s Dryden turbulence
+//! ([`FixedWingSim`]: RK4, actuator lags, sensor noise) in the default 1 m/s Dryden turbulence
 //! plus a 2 m/s mean wind and discrete "1 − cos" gusts of 1.5 m/s ([`bench_wind`]). Two times
 //! are taken per step inside that loop: the whole controller step, and the nominal QP solve
 //! ([`NominalMpc::solve`]: vector update and solve). Both solvers fly their own closed loop in
@@ -21,7 +21,8 @@ use vigna_qp::QpSolver;
 
 use crate::FlightError;
 use crate::control::{
-    ControllerConfig, ControllerStats, FlightController, Plant, SimPlant, design_tube,
+    ControllerStats, FixedWingPlant, FixedWingSim, FlightController, FlightControllerConfig,
+    design_tube,
 };
 use crate::guidance::bearing;
 use crate::model::{NX, trim};
@@ -157,12 +158,12 @@ pub fn bench_wind() -> WindConfig {
 
 fn bench_config(solver: QpSolver) -> FlightConfig {
     FlightConfig {
-        controller: ControllerConfig {
+        controller: FlightControllerConfig {
             mpc: TubeMpcConfig {
                 solver,
                 ..TubeMpcConfig::default()
             },
-            ..ControllerConfig::default()
+            ..FlightControllerConfig::default()
         },
         wind: bench_wind(),
         ..FlightConfig::default()
@@ -191,7 +192,7 @@ fn timed_run(
     let mut ctl = FlightController::new(&wps, ccfg)?;
     let heading0 = bearing((wps[0].east, wps[0].north), (wps[1].east, wps[1].north));
     let initial = t0.state_at(wps[0].east, wps[0].north, wps[0].up, heading0);
-    let mut plant = SimPlant::new(
+    let mut plant = FixedWingSim::new(
         &ccfg.airframe,
         initial,
         &cfg.wind,

@@ -2,11 +2,11 @@
 //!
 //! [`FlightController`] is the on-board software: guidance (eqs. 1–7) plus tube MPC
 //! (eqs. 8–20). It takes the time and a measured [`AircraftState`] and returns actuator
-//! [`Commands`]; it never sees the plant, the wind or the terrain. [`Plant`] is what it flies:
-//! [`SimPlant`] (model + wind + seeded sensor noise) here, an autopilot bridge later.
+//! [`Commands`]; it never sees the plant, the wind or the terrain. [`FixedWingPlant`] is what it flies:
+//! [`FixedWingSim`] (model + wind + seeded sensor noise) here, an autopilot bridge later.
 //!
 //! The agent runtime calls [`FlightController::step`] once per control period
-//! ([`ControllerConfig::control_dt_s`], 0.1 s by default) with the latest measurement, sends
+//! ([`FlightControllerConfig::control_dt_s`], 0.1 s by default) with the latest measurement, sends
 //! the commands to the plant, and reads [`FlightController::last_step`] for status.
 
 use rand::SeedableRng;
@@ -14,22 +14,22 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::guidance::{Guidance, GuidanceConfig, Reference, Waypoint};
+use crate::guidance::{Guidance, GuidanceConfig, GuidanceReference, Waypoint};
 use crate::model::{
-    Actuators, AircraftState, Airframe, Commands, LinIdx, NU, NX, State, Trim, apply_gust,
+    Actuators, AircraftState, Commands, FixedWingAirframe, LinIdx, NU, NX, State, Trim, apply_gust,
     linear_state, linearise, rk4_step, trim, trim_general, wrap_pi,
 };
 use crate::tube_mpc::{
     NominalMpc, SolveOutcome, TRACKED, Targets, TubeDesign, TubeFigures, TubeMpcConfig,
 };
 use crate::wind::{Wind, WindConfig, disturbance_box};
-use crate::{ControlError, MpcError, PlantError};
+use crate::{ControlError, FixedWingSimError, MpcError};
 
 /// Controller configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct ControllerConfig {
-    pub airframe: Airframe,
+pub struct FlightControllerConfig {
+    pub airframe: FixedWingAirframe,
     pub guidance: GuidanceConfig,
     pub mpc: TubeMpcConfig,
     /// control period, s
@@ -45,14 +45,14 @@ pub struct ControllerConfig {
     pub reset_factor: f64,
     /// the sensor accuracy the tube is designed for: `noise_sigmas` standard deviations of it
     /// bound the measurement error
-    pub design_noise: SensorNoise,
+    pub design_noise: FixedWingSensorNoise,
     pub noise_sigmas: f64,
 }
 
-impl Default for ControllerConfig {
+impl Default for FlightControllerConfig {
     fn default() -> Self {
         Self {
-            airframe: Airframe::mh900(),
+            airframe: FixedWingAirframe::mh900(),
             guidance: GuidanceConfig::default(),
             mpc: TubeMpcConfig::default(),
             control_dt_s: 0.1,
@@ -60,7 +60,7 @@ impl Default for ControllerConfig {
             design_wind: WindConfig::default(),
             max_gamma_rad: 0.06,
             reset_factor: 1.0,
-            design_noise: SensorNoise::default(),
+            design_noise: FixedWingSensorNoise::default(),
             noise_sigmas: 3.0,
         }
     }
@@ -70,7 +70,7 @@ impl Default for ControllerConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StepInfo {
     pub time_s: f64,
-    pub reference: Reference,
+    pub reference: GuidanceReference,
     /// the nominal MPC solved (false: fallback law used)
     pub feasible: bool,
     /// the nominal state was reset to the measurement this step
@@ -120,7 +120,7 @@ pub type NominalSolveFn<'a> =
 /// Guidance + tube MPC: measured state and time in, actuator commands out.
 #[derive(Debug)]
 pub struct FlightController {
-    cfg: ControllerConfig,
+    cfg: FlightControllerConfig,
     guidance: Guidance,
     design: TubeDesign,
     mpc: NominalMpc,
@@ -150,7 +150,7 @@ fn lin_of(trim: &Trim, base: &Trim) -> ([f64; NX], [f64; NU]) {
 
 impl FlightController {
     /// Offline design (trim, linearisation, LQR, tube, QP set-up) for a mission.
-    pub fn new(waypoints: &[Waypoint], cfg: &ControllerConfig) -> Result<Self, ControlError> {
+    pub fn new(waypoints: &[Waypoint], cfg: &FlightControllerConfig) -> Result<Self, ControlError> {
         if !(cfg.control_dt_s.is_finite() && cfg.control_dt_s > 0.0 && cfg.control_dt_s <= 1.0) {
             return Err(ControlError::BadConfig("control_dt_s must be in (0, 1]"));
         }
@@ -204,7 +204,7 @@ impl FlightController {
     }
 
     /// The configuration.
-    pub fn config(&self) -> &ControllerConfig {
+    pub fn config(&self) -> &FlightControllerConfig {
         &self.cfg
     }
 
@@ -239,7 +239,7 @@ impl FlightController {
         ]
     }
 
-    fn targets(&self, r: &Reference) -> Targets {
+    fn targets(&self, r: &GuidanceReference) -> Targets {
         let n = self.mpc.horizon();
         let dt = self.cfg.control_dt_s;
         let af = &self.cfg.airframe;
@@ -495,7 +495,7 @@ impl FlightController {
 /// inside 90 % of the tightened throttle band, where [`FlightController`] projects its targets.
 /// A survey plan whose altitude profile is no steeper than this is flown without the altitude
 /// lagging behind a climb the band cannot power.
-pub fn climb_gradient_limit(cfg: &ControllerConfig) -> Result<f64, ControlError> {
+pub fn climb_gradient_limit(cfg: &FlightControllerConfig) -> Result<f64, ControlError> {
     let trim0 = trim(&cfg.airframe, cfg.trim_airspeed_mps)?;
     let design = design_tube(cfg, &trim0)?;
     let band = 0.9 * design.figures.input_bands_tightened[0];
@@ -532,7 +532,7 @@ pub fn climb_gradient_limit(cfg: &ControllerConfig) -> Result<f64, ControlError>
 }
 
 /// The offline tube design for a controller configuration (exposed for the benchmark).
-pub fn design_tube(cfg: &ControllerConfig, trim0: &Trim) -> Result<TubeDesign, ControlError> {
+pub fn design_tube(cfg: &FlightControllerConfig, trim0: &Trim) -> Result<TubeDesign, ControlError> {
     let lm = linearise(&cfg.airframe, trim0, cfg.control_dt_s)?;
     let w = disturbance_box(
         &cfg.design_wind,
@@ -556,11 +556,11 @@ pub fn design_tube(cfg: &ControllerConfig, trim0: &Trim) -> Result<TubeDesign, C
 }
 
 /// Something the controller can fly: the simulated plant or, later, an autopilot bridge.
-pub trait Plant {
+pub trait FixedWingPlant {
     /// The current measurement.
     fn measure(&mut self) -> AircraftState;
     /// Apply commands for `dt_s` seconds.
-    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), PlantError>;
+    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), FixedWingSimError>;
     /// Plant time, s.
     fn time_s(&self) -> f64;
 }
@@ -571,7 +571,7 @@ pub trait Plant {
 /// 0.003 rad/s on rates.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct SensorNoise {
+pub struct FixedWingSensorNoise {
     /// horizontal position, m
     pub position_m: f64,
     /// altitude, m
@@ -584,7 +584,7 @@ pub struct SensorNoise {
     pub rate_radps: f64,
 }
 
-impl Default for SensorNoise {
+impl Default for FixedWingSensorNoise {
     fn default() -> Self {
         Self {
             position_m: 0.3,
@@ -596,7 +596,7 @@ impl Default for SensorNoise {
     }
 }
 
-impl SensorNoise {
+impl FixedWingSensorNoise {
     /// No noise.
     pub fn none() -> Self {
         Self {
@@ -608,7 +608,7 @@ impl SensorNoise {
         }
     }
     /// Check that every deviation is finite and non-negative.
-    pub fn validate(&self) -> Result<(), PlantError> {
+    pub fn validate(&self) -> Result<(), FixedWingSimError> {
         let v = [
             self.position_m,
             self.altitude_m,
@@ -617,7 +617,7 @@ impl SensorNoise {
             self.rate_radps,
         ];
         if v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
-            return Err(PlantError::BadConfig(
+            return Err(FixedWingSimError::BadConfig(
                 "sensor noise must be finite and non-negative",
             ));
         }
@@ -627,35 +627,37 @@ impl SensorNoise {
 
 /// The simulated plant: nonlinear model + wind + seeded sensor noise, RK4 at a fixed step.
 #[derive(Debug, Clone)]
-pub struct SimPlant {
-    airframe: Airframe,
+pub struct FixedWingSim {
+    airframe: FixedWingAirframe,
     state: State,
     wind: Wind,
     wind_now: [f64; 3],
-    noise: SensorNoise,
+    noise: FixedWingSensorNoise,
     rng: ChaCha8Rng,
     sim_dt_s: f64,
     time_s: f64,
 }
 
-impl SimPlant {
+impl FixedWingSim {
     /// A plant starting at `initial`, with its own seeded wind and noise streams.
     pub fn new(
-        airframe: &Airframe,
+        airframe: &FixedWingAirframe,
         initial: State,
         wind: &WindConfig,
-        noise: &SensorNoise,
+        noise: &FixedWingSensorNoise,
         sim_dt_s: f64,
         seed: u64,
-    ) -> Result<Self, PlantError> {
+    ) -> Result<Self, FixedWingSimError> {
         airframe
             .validate()
-            .map_err(|_| PlantError::BadConfig("airframe"))?;
+            .map_err(|_| FixedWingSimError::BadConfig("airframe"))?;
         noise.validate()?;
         if !(sim_dt_s.is_finite() && sim_dt_s > 0.0 && sim_dt_s <= 0.05) {
-            return Err(PlantError::BadConfig("sim_dt_s must be in (0, 0.05]"));
+            return Err(FixedWingSimError::BadConfig(
+                "sim_dt_s must be in (0, 0.05]",
+            ));
         }
-        let wind = Wind::new(wind, seed).map_err(|_| PlantError::BadConfig("wind"))?;
+        let wind = Wind::new(wind, seed).map_err(|_| FixedWingSimError::BadConfig("wind"))?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(2);
         Ok(Self {
@@ -689,7 +691,7 @@ impl SimPlant {
     }
 }
 
-impl Plant for SimPlant {
+impl FixedWingPlant for FixedWingSim {
     fn measure(&mut self) -> AircraftState {
         let a = self.state.aircraft;
         let nz = self.noise.clone();
@@ -707,9 +709,9 @@ impl Plant for SimPlant {
         }
     }
 
-    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), PlantError> {
+    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), FixedWingSimError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(PlantError::BadConfig("step must be positive"));
+            return Err(FixedWingSimError::BadConfig("step must be positive"));
         }
         let steps = (dt_s / self.sim_dt_s).round().max(1.0) as usize;
         let h = dt_s / steps as f64;
@@ -732,7 +734,7 @@ impl Plant for SimPlant {
                 || a.alpha.abs() > 0.6
                 || a.roll.abs() > 1.4
             {
-                return Err(PlantError::Diverged {
+                return Err(FixedWingSimError::Diverged {
                     time_s: self.time_s,
                 });
             }
@@ -752,7 +754,7 @@ mod tests {
     use proptest::prelude::*;
 
     fn controller() -> FlightController {
-        FlightController::new(&synthetic_survey(), &ControllerConfig::default()).expect("ctl")
+        FlightController::new(&synthetic_survey(), &FlightControllerConfig::default()).expect("ctl")
     }
 
     proptest! {
@@ -769,7 +771,7 @@ mod tests {
                 pitch_rate: q, roll, roll_rate: p };
             for k in 0..3 {
                 let c = ctl.step(t + k as f64 * 0.1, &m);
-                let af = Airframe::mh900();
+                let af = FixedWingAirframe::mh900();
                 prop_assert!(c.throttle.is_finite() && (0.0..=1.0).contains(&c.throttle));
                 prop_assert!(c.elevator.abs() <= af.max_deflection_rad + 1e-12);
                 prop_assert!(c.aileron.abs() <= af.max_deflection_rad + 1e-12);
@@ -785,11 +787,18 @@ mod tests {
 
     #[test]
     fn sim_plant_is_deterministic_and_holds_trim_in_calm_air() {
-        let af = Airframe::mh900();
+        let af = FixedWingAirframe::mh900();
         let t = trim(&af, 12.0).expect("trim");
         let s0 = t.state_at(0.0, 0.0, 200.0, 1.0);
-        let mut a = SimPlant::new(&af, s0, &WindConfig::calm(), &SensorNoise::none(), 0.01, 3)
-            .expect("plant");
+        let mut a = FixedWingSim::new(
+            &af,
+            s0,
+            &WindConfig::calm(),
+            &FixedWingSensorNoise::none(),
+            0.01,
+            3,
+        )
+        .expect("plant");
         for _ in 0..50 {
             a.apply(&t.actuators, 0.1).expect("apply");
         }
@@ -797,11 +806,11 @@ mod tests {
         assert!((a.state().aircraft.up - 200.0).abs() < 1e-6);
         let m = a.measure();
         assert_eq!(m, a.state().aircraft, "no noise configured");
-        let mut b = SimPlant::new(
+        let mut b = FixedWingSim::new(
             &af,
             s0,
             &WindConfig::default(),
-            &SensorNoise::default(),
+            &FixedWingSensorNoise::default(),
             0.01,
             4,
         )
@@ -812,6 +821,16 @@ mod tests {
             c.apply(&t.actuators, 0.1).expect("apply");
             assert_eq!(b.measure(), c.measure());
         }
-        assert!(SimPlant::new(&af, s0, &WindConfig::calm(), &SensorNoise::none(), 0.5, 1).is_err());
+        assert!(
+            FixedWingSim::new(
+                &af,
+                s0,
+                &WindConfig::calm(),
+                &FixedWingSensorNoise::none(),
+                0.5,
+                1
+            )
+            .is_err()
+        );
     }
 }

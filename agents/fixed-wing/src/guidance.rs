@@ -50,13 +50,9 @@ use serde::{Deserialize, Serialize};
 use crate::GuidanceError;
 use crate::model::{AircraftState, wrap_pi};
 
-/// A 3-D waypoint in local ENU metres; `up` is the altitude AMSL to hold there.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Waypoint {
-    pub east: f64,
-    pub north: f64,
-    pub up: f64,
-}
+/// A 3-D waypoint in local ENU metres; `up` is the altitude AMSL to hold there. The survey
+/// task's own type ([`vigna_domain::task::Waypoint`]), so a task's waypoints are flown as given.
+pub use vigna_domain::task::Waypoint;
 
 /// Margin on the bank-limit turn radius for planned survey turns.
 const SURVEY_TURN_MARGIN: f64 = 1.25;
@@ -182,7 +178,7 @@ impl GuidanceConfig {
 
 /// Guidance phase.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Phase {
+pub enum GuidancePhase {
     Approach,
     Turn,
     Straight,
@@ -191,7 +187,7 @@ pub enum Phase {
 
 /// The guidance output: the references the controller tracks.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Reference {
+pub struct GuidanceReference {
     /// V_ref, m/s
     pub airspeed: f64,
     /// ψ_ref (rate limited), rad clockwise from north
@@ -204,7 +200,7 @@ pub struct Reference {
     pub altitude: f64,
     /// filtered rate of h_ref, m/s
     pub altitude_rate: f64,
-    pub phase: Phase,
+    pub phase: GuidancePhase,
     /// active leg: from waypoint `leg` to `leg + 1` (None before the first waypoint)
     pub leg: Option<usize>,
     /// waypoint being approached
@@ -263,7 +259,7 @@ pub struct Guidance {
     through: Vec<bool>,
     // for each leg, the waypoint that ends its straight line
     line_end: Vec<usize>,
-    phase: Phase,
+    phase: GuidancePhase,
     leg: Option<usize>,
     target: usize,
     heading_ref: Option<f64>,
@@ -325,7 +321,7 @@ impl Guidance {
             acceptance,
             through,
             line_end,
-            phase: Phase::Approach,
+            phase: GuidancePhase::Approach,
             leg: None,
             target: 0,
             heading_ref: None,
@@ -433,7 +429,7 @@ impl Guidance {
     }
 
     /// Update with the current time and aircraft state and return the reference.
-    pub fn update(&mut self, now_s: f64, ac: &AircraftState) -> Reference {
+    pub fn update(&mut self, now_s: f64, ac: &AircraftState) -> GuidanceReference {
         let p = (ac.east, ac.north);
         let last = self.wps.len() - 1;
         let dt = match self.last_time {
@@ -455,7 +451,7 @@ impl Guidance {
             self.alt_rate += k * (raw - self.alt_rate);
         }
         self.last_alt = Some(altitude);
-        Reference {
+        GuidanceReference {
             airspeed: self.cfg.airspeed_mps,
             heading,
             heading_rate,
@@ -467,7 +463,7 @@ impl Guidance {
             target: self.target,
             cte_m: cte,
             cte_bound_m: bound,
-            done: self.phase == Phase::Done,
+            done: self.phase == GuidancePhase::Done,
         }
     }
 
@@ -476,7 +472,7 @@ impl Guidance {
     fn advance_phase(&mut self, p: (f64, f64), ac: &AircraftState, last: usize) {
         for _ in 0..4 {
             match self.phase {
-                Phase::Approach => {
+                GuidancePhase::Approach => {
                     let i = self.target;
                     // inside the acceptance circle, or past the perpendicular through the
                     // waypoint at the end of the leg flown (an overshoot: a waypoint left
@@ -486,9 +482,9 @@ impl Guidance {
                         .is_some_and(|l| l + 1 == i && self.past_leg_end(l, p));
                     if passed || dist(p, self.wp(i)) < self.acceptance[i] {
                         if i == last {
-                            self.phase = Phase::Done;
+                            self.phase = GuidancePhase::Done;
                         } else {
-                            self.phase = Phase::Turn;
+                            self.phase = GuidancePhase::Turn;
                             self.leg = Some(i);
                             self.target = i + 1;
                         }
@@ -496,17 +492,17 @@ impl Guidance {
                         break;
                     }
                 }
-                Phase::Turn | Phase::Straight => {
+                GuidancePhase::Turn | GuidancePhase::Straight => {
                     let Some(i) = self.leg else { break };
                     let seg = self.crab(bearing(self.wp(i), self.wp(i + 1)), ac.airspeed);
-                    if self.phase == Phase::Turn
+                    if self.phase == GuidancePhase::Turn
                         && wrap_pi(ac.heading - seg).abs() < self.cfg.heading_tolerance_rad
                     {
-                        self.phase = Phase::Straight;
+                        self.phase = GuidancePhase::Straight;
                         continue;
                     }
                     let dn = dist(p, self.wp(i + 1));
-                    if self.phase == Phase::Straight && self.through[i + 1] {
+                    if self.phase == GuidancePhase::Straight && self.through[i + 1] {
                         // on a straight line: the next leg begins where this one ends
                         if self.past_leg_end(i, p) {
                             self.leg = Some(i + 1);
@@ -517,30 +513,30 @@ impl Guidance {
                     }
                     if dn < self.acceptance[i + 1] {
                         // reached the end of the leg (also from a turn on a short leg)
-                        self.phase = Phase::Approach;
+                        self.phase = GuidancePhase::Approach;
                         continue;
                     }
                     // flown past the end of the leg (its perpendicular through the next
                     // waypoint) without coming within the acceptance radius, as after a wide
                     // turn onto a short leg: take the next leg rather than fly on for ever
-                    if self.phase == Phase::Straight && self.past_leg_end(i, p) {
+                    if self.phase == GuidancePhase::Straight && self.past_leg_end(i, p) {
                         if i + 1 == last {
-                            self.phase = Phase::Done;
+                            self.phase = GuidancePhase::Done;
                         } else {
-                            self.phase = Phase::Turn;
+                            self.phase = GuidancePhase::Turn;
                             self.leg = Some(i + 1);
                             self.target = i + 2;
                         }
                         continue;
                     }
-                    if self.phase == Phase::Straight
+                    if self.phase == GuidancePhase::Straight
                         && dn < self.cfg.approach_factor * self.acceptance[i + 1]
                     {
-                        self.phase = Phase::Approach;
+                        self.phase = GuidancePhase::Approach;
                     }
                     break;
                 }
-                Phase::Done => break,
+                GuidancePhase::Done => break,
             }
         }
     }
@@ -551,12 +547,12 @@ impl Guidance {
         let mut cte = 0.0;
         let mut bound = 0.0;
         let course = match self.phase {
-            Phase::Approach => bearing(p, self.wp(self.target)),
-            Phase::Turn => {
+            GuidancePhase::Approach => bearing(p, self.wp(self.target)),
+            GuidancePhase::Turn => {
                 let i = self.leg.unwrap_or(0);
                 bearing(self.wp(i), self.wp(i + 1))
             }
-            Phase::Straight => {
+            GuidancePhase::Straight => {
                 // the straight line this leg is part of, from the leg's start to the line's
                 // end: the cross-track error, its bound and the correction refer to it
                 let i = self.leg.unwrap_or(0);
@@ -568,7 +564,7 @@ impl Guidance {
                 bound = (eps_max * self.cfg.cte_scale_m).max(self.cfg.cte_floor_m);
                 if cte > bound { bearing(p, b) } else { seg }
             }
-            Phase::Done => {
+            GuidancePhase::Done => {
                 let i = last - 1;
                 bearing(self.wp(i), self.wp(last))
             }
@@ -601,7 +597,7 @@ impl Guidance {
     /// The altitude ramp along the leg (eqs. 6–7).
     fn altitude_ramp(&self, p: (f64, f64), last: usize) -> f64 {
         match (self.phase, self.leg) {
-            (Phase::Done, _) => self.wps[last].up,
+            (GuidancePhase::Done, _) => self.wps[last].up,
             (_, None) => self.wps[0].up,
             (_, Some(i)) => {
                 let (a, b) = (self.wp(i), self.wp(i + 1));

@@ -16,18 +16,18 @@
 //!   `vigna-qp` (clarabel on the sparse form as reference and fallback); u = v* + K(x − z)
 //!   (eq. 12);
 //! - [`control`]: the controller (guidance + tube MPC) behind a small boundary from the plant
-//!   ([`control::Plant`], [`control::SimPlant`]);
+//!   ([`control::FixedWingPlant`], [`control::FixedWingSim`]);
 //! - [`sim`]: closed-loop survey flight with camera triggers and footprints, log and metrics;
 //! - [`bench`]: tube-MPC step time in the closed loop (both solvers, with a replay through
 //!   clarabel) and offline tube computation time.
 //!
 //! Using it from an agent runtime: build a [`FlightController`] once per mission
-//! (`FlightController::new(&waypoints, &ControllerConfig::default())`, which does the offline
+//! (`FlightController::new(&waypoints, &FlightControllerConfig::default())`, which does the offline
 //! design), then every `control_dt_s` (0.1 s) call `step(now_s, &measured_state)` and send the
 //! returned [`Commands`] to the plant; [`FlightController::last_step`] gives the reference,
 //! feasibility and the commands, [`FlightController::stats`] the counters,
 //! [`FlightController::mission_done`] the end. [`sim::fly_mission`] does all of this against
-//! [`SimPlant`] and also logs camera captures and the report metrics.
+//! [`FixedWingSim`] and also logs camera captures and the report metrics.
 //!
 //! Readings of the paper that are ours (documented where they are used): the aerodynamic
 //! coefficients; "±20 % of trim" for the actuators read as ±20 % of each actuator's span about
@@ -49,12 +49,13 @@ pub mod tube_mpc;
 pub mod wind;
 
 pub use control::{
-    ControllerConfig, ControllerStats, FlightController, Plant, SensorNoise, SimPlant, StepInfo,
+    ControllerStats, FixedWingPlant, FixedWingSensorNoise, FixedWingSim, FlightController,
+    FlightControllerConfig, StepInfo,
 };
-pub use guidance::{Guidance, GuidanceConfig, Phase, Reference, Waypoint};
-pub use model::{Actuators, AircraftState, Airframe, Commands, State, Trim};
+pub use guidance::{Guidance, GuidanceConfig, GuidancePhase, GuidanceReference, Waypoint};
+pub use model::{Actuators, AircraftState, Commands, FixedWingAirframe, State, Trim};
 pub use sim::{
-    CameraConfig, Capture, FlightConfig, FlightLog, FlightMetrics, FlightStep, fly_mission,
+    CameraConfig, Capture, FlightConfig, FlightMetrics, FlightStep, SurveyFlightLog, fly_mission,
     fly_mission_paced,
 };
 pub use tube_mpc::{TubeFigures, TubeMpcConfig};
@@ -137,7 +138,7 @@ pub enum ControlError {
 
 /// Errors of the simulated plant.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PlantError {
+pub enum FixedWingSimError {
     #[error("plant setting: {0}")]
     BadConfig(&'static str),
     #[error("the simulated aircraft left its flight envelope at t = {time_s:.2} s")]
@@ -152,7 +153,7 @@ pub enum FlightError {
     #[error(transparent)]
     Control(#[from] ControlError),
     #[error(transparent)]
-    Plant(#[from] PlantError),
+    FixedWingPlant(#[from] FixedWingSimError),
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error("terrain height is not finite at east {east:.1} m, north {north:.1} m")]

@@ -70,10 +70,10 @@ impl LinIdx {
     pub const AIL: usize = 10;
 }
 
-/// Airframe parameters. [`Airframe::mh900`] gives the documented MH900-class values.
+/// Airframe parameters. [`FixedWingAirframe::mh900`] gives the documented MH900-class values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Airframe {
+pub struct FixedWingAirframe {
     /// mass, kg (paper: about 1.2 kg with 250 g payload)
     pub mass_kg: f64,
     /// wing span, m (paper: 0.9 m)
@@ -117,7 +117,7 @@ pub struct Airframe {
     pub alpha_stall_rad: f64,
 }
 
-impl Airframe {
+impl FixedWingAirframe {
     /// MH900-class flying wing (our choice; the paper gives mass, span and speeds only).
     ///
     /// S = 0.25 m², c = 0.28 m (aspect ratio 3.24), CLα = 3.5/rad (finite low-aspect-ratio wing),
@@ -276,7 +276,7 @@ impl Actuators {
         }
     }
     /// Saturate at the physical travel of the airframe.
-    pub fn saturate(self, af: &Airframe) -> Self {
+    pub fn saturate(self, af: &FixedWingAirframe) -> Self {
         let d = af.max_deflection_rad;
         Self {
             throttle: finite_or(self.throttle, 0.0).clamp(0.0, 1.0),
@@ -314,7 +314,7 @@ pub struct Trim {
 }
 
 /// Time derivatives of the full state for the given commands and a constant wind.
-pub fn derivatives(af: &Airframe, s: &State, cmd: &Commands, wind_enu: [f64; 3]) -> State {
+pub fn derivatives(af: &FixedWingAirframe, s: &State, cmd: &Commands, wind_enu: [f64; 3]) -> State {
     let a = &s.aircraft;
     let act = &s.actuators;
     let v = a.airspeed.max(1.0);
@@ -406,7 +406,13 @@ fn from_vec(v: &[f64; 13]) -> State {
 }
 
 /// One classical Runge–Kutta step of `dt` seconds with constant commands and wind.
-pub fn rk4_step(af: &Airframe, s: &State, cmd: &Commands, wind_enu: [f64; 3], dt: f64) -> State {
+pub fn rk4_step(
+    af: &FixedWingAirframe,
+    s: &State,
+    cmd: &Commands,
+    wind_enu: [f64; 3],
+    dt: f64,
+) -> State {
     let x0 = to_vec(s);
     let f = |x: &[f64; 13]| to_vec(&derivatives(af, &from_vec(x), cmd, wind_enu));
     let add = |x: &[f64; 13], k: &[f64; 13], h: f64| {
@@ -474,14 +480,14 @@ pub fn wrap_pi(a: f64) -> f64 {
 }
 
 /// Straight and level trim at `airspeed` (m/s).
-pub fn trim(af: &Airframe, airspeed: f64) -> Result<Trim, ModelError> {
+pub fn trim(af: &FixedWingAirframe, airspeed: f64) -> Result<Trim, ModelError> {
     trim_general(af, airspeed, 0.0, 0.0)
 }
 
 /// Trim for a steady climbing turn: airspeed (m/s), flight-path angle γ (rad), turn rate ψ̇
 /// (rad/s). Newton's method on (α, q, φ, δe, δT) with a finite-difference Jacobian.
 pub fn trim_general(
-    af: &Airframe,
+    af: &FixedWingAirframe,
     airspeed: f64,
     gamma: f64,
     turn_rate: f64,
@@ -624,7 +630,7 @@ impl Trim {
 /// Linearised model about a trim: continuous (`a_c`, `b_c`) and discretised with a zero-order
 /// hold at `dt_s` (`a`, `b`). State order [`LinIdx`], inputs the three commands.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LinearModel {
+pub struct TrimLinearModel {
     pub trim: Trim,
     pub dt_s: f64,
     pub a_c: DMatrix<f64>,
@@ -675,7 +681,7 @@ fn lin_to_state(x: &[f64; NX], trim: &Trim) -> State {
     }
 }
 
-fn lin_derivative(af: &Airframe, trim: &Trim, x: &[f64; NX], u: &[f64; NU]) -> [f64; NX] {
+fn lin_derivative(af: &FixedWingAirframe, trim: &Trim, x: &[f64; NX], u: &[f64; NU]) -> [f64; NX] {
     let s = lin_to_state(x, trim);
     let cmd = Actuators {
         throttle: trim.actuators.throttle + u[0],
@@ -702,7 +708,11 @@ fn lin_derivative(af: &Airframe, trim: &Trim, x: &[f64; NX], u: &[f64; NU]) -> [
 
 /// Linearise about `trim` by central finite differences and discretise at `dt_s` with a
 /// zero-order hold (matrix exponential of the augmented matrix).
-pub fn linearise(af: &Airframe, trim: &Trim, dt_s: f64) -> Result<LinearModel, ModelError> {
+pub fn linearise(
+    af: &FixedWingAirframe,
+    trim: &Trim,
+    dt_s: f64,
+) -> Result<TrimLinearModel, ModelError> {
     af.validate()?;
     if !(dt_s.is_finite() && dt_s > 0.0 && dt_s <= 1.0) {
         return Err(ModelError::BadInput("control step must be in (0, 1] s"));
@@ -753,7 +763,7 @@ pub fn linearise(af: &Airframe, trim: &Trim, dt_s: f64) -> Result<LinearModel, M
     let e = m.exp();
     let a = e.view((0, 0), (NX, NX)).into_owned();
     let b = e.view((0, NX), (NX, NU)).into_owned();
-    Ok(LinearModel {
+    Ok(TrimLinearModel {
         trim: *trim,
         dt_s,
         a_c,

@@ -1,11 +1,13 @@
-//! Closed-loop survey flight: [`FlightController`] flying a [`SimPlant`] over a terrain, with
+//! Closed-loop survey flight: [`FlightController`] flying a [`FixedWingSim`] over a terrain, with
 //! camera triggers, a decimated log and the metrics of the report.
 
 use serde::{Deserialize, Serialize};
 
 use crate::FlightError;
-use crate::control::{ControllerConfig, FlightController, Plant, SensorNoise, SimPlant};
-use crate::guidance::{Reference, Waypoint, bearing};
+use crate::control::{
+    FixedWingPlant, FixedWingSensorNoise, FixedWingSim, FlightController, FlightControllerConfig,
+};
+use crate::guidance::{GuidanceReference, Waypoint, bearing};
 use crate::model::{Actuators, AircraftState, Commands, trim, wrap_pi};
 use crate::tube_mpc::TubeFigures;
 use crate::wind::WindConfig;
@@ -37,10 +39,10 @@ impl Default for CameraConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FlightConfig {
-    pub controller: ControllerConfig,
+    pub controller: FlightControllerConfig,
     /// the actual wind of this flight
     pub wind: WindConfig,
-    pub sensor_noise: SensorNoise,
+    pub sensor_noise: FixedWingSensorNoise,
     pub camera: CameraConfig,
     /// plant integration step, s
     pub sim_dt_s: f64,
@@ -53,9 +55,9 @@ pub struct FlightConfig {
 impl Default for FlightConfig {
     fn default() -> Self {
         Self {
-            controller: ControllerConfig::default(),
+            controller: FlightControllerConfig::default(),
             wind: WindConfig::default(),
-            sensor_noise: SensorNoise::default(),
+            sensor_noise: FixedWingSensorNoise::default(),
             camera: CameraConfig::default(),
             sim_dt_s: 0.01,
             max_time_s: None,
@@ -82,11 +84,11 @@ pub struct Capture {
 
 /// A decimated track sample.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct TrackSample {
+pub struct FlightTrackSample {
     pub time_s: f64,
     /// true state
     pub state: AircraftState,
-    pub reference: Reference,
+    pub reference: GuidanceReference,
     /// terrain height under the aircraft, m
     pub terrain_m: f64,
     /// wind, ENU m/s
@@ -167,9 +169,9 @@ pub struct FlightMetrics {
 
 /// The result of a flight.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FlightLog {
+pub struct SurveyFlightLog {
     pub waypoints: Vec<Waypoint>,
-    pub track: Vec<TrackSample>,
+    pub track: Vec<FlightTrackSample>,
     pub controls: Vec<ControlSample>,
     pub captures: Vec<Capture>,
     pub metrics: FlightMetrics,
@@ -268,7 +270,7 @@ pub struct FlightStep<'a> {
     /// The true aircraft state.
     pub state: &'a AircraftState,
     /// The guidance reference of the step.
-    pub reference: &'a Reference,
+    pub reference: &'a GuidanceReference,
     /// The camera trigger of this step, if any.
     pub capture: Option<&'a Capture>,
     /// The leg being flown (index of its first waypoint) and the number of legs.
@@ -283,7 +285,7 @@ pub fn fly_mission(
     cfg: &FlightConfig,
     terrain: &dyn Fn(f64, f64) -> f64,
     seed: u64,
-) -> Result<FlightLog, FlightError> {
+) -> Result<SurveyFlightLog, FlightError> {
     fly_mission_paced(waypoints, cfg, terrain, seed, &mut |_| true)
 }
 
@@ -296,7 +298,7 @@ pub fn fly_mission_paced(
     terrain: &dyn Fn(f64, f64) -> f64,
     seed: u64,
     on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
-) -> Result<FlightLog, FlightError> {
+) -> Result<SurveyFlightLog, FlightError> {
     fly_mission_with(waypoints, cfg, terrain, seed, on_step, &mut |mpc, z0, t| {
         mpc.solve(z0, t)
     })
@@ -311,7 +313,7 @@ pub fn fly_mission_with(
     seed: u64,
     on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
     solve: &mut crate::control::NominalSolveFn<'_>,
-) -> Result<FlightLog, FlightError> {
+) -> Result<SurveyFlightLog, FlightError> {
     validate_flight(cfg)?;
     let mut ctl = FlightController::new(waypoints, &cfg.controller)?;
     let ccfg = &cfg.controller;
@@ -321,7 +323,7 @@ pub fn fly_mission_with(
     let w1 = waypoints[1];
     let heading0 = bearing((w0.east, w0.north), (w1.east, w1.north));
     let initial = t0.state_at(w0.east, w0.north, w0.up, heading0);
-    let mut plant = SimPlant::new(
+    let mut plant = FixedWingSim::new(
         &ccfg.airframe,
         initial,
         &cfg.wind,
@@ -380,7 +382,7 @@ pub fn fly_mission_with(
             &mut captures,
         );
         if k.is_multiple_of(cfg.log_every as u64) {
-            track.push(TrackSample {
+            track.push(FlightTrackSample {
                 time_s: now,
                 state: truth,
                 reference: r,
@@ -417,7 +419,7 @@ pub fn fly_mission_with(
         k as f64 * dt,
         max_time,
     );
-    Ok(FlightLog {
+    Ok(SurveyFlightLog {
         waypoints: waypoints.to_vec(),
         track,
         controls,
@@ -561,8 +563,13 @@ struct FlightTally {
 
 impl FlightTally {
     /// The cross-track error of the true position on a straight leg.
-    fn cross_track(&mut self, waypoints: &[Waypoint], r: &Reference, truth: &AircraftState) {
-        if r.phase == crate::guidance::Phase::Straight
+    fn cross_track(
+        &mut self,
+        waypoints: &[Waypoint],
+        r: &GuidanceReference,
+        truth: &AircraftState,
+    ) {
+        if r.phase == crate::guidance::GuidancePhase::Straight
             && let Some(i) = r.leg
         {
             let (a, b) = (waypoints[i], waypoints[i + 1]);
@@ -578,7 +585,13 @@ impl FlightTally {
     }
 
     /// Deviations of the true state from the reference, in % of the reference's scale.
-    fn deviations(&mut self, r: &Reference, truth: &AircraftState, ground: f64, bound_pct: f64) {
+    fn deviations(
+        &mut self,
+        r: &GuidanceReference,
+        truth: &AircraftState,
+        ground: f64,
+        bound_pct: f64,
+    ) {
         let (dev, exc) = (&mut self.dev, &mut self.exc);
         let agl_ref = (r.altitude - ground).max(1.0);
         let d_alt = (truth.up - r.altitude).abs() / agl_ref * 100.0;

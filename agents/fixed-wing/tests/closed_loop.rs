@@ -2,14 +2,18 @@
 //! above a plane rising 1.5 % east and 1 % north): guidance + tube MPC flying the nonlinear
 //! MH900 model with turbulence, sensor noise and mean wind.
 
-use vigna_fixedwing::control::{ControllerConfig, FlightController, Plant, SensorNoise, SimPlant};
+use vigna_fixedwing::control::{
+    FixedWingPlant, FixedWingSensorNoise, FixedWingSim, FlightController, FlightControllerConfig,
+};
 use vigna_fixedwing::guidance::Waypoint;
 use vigna_fixedwing::model::{AircraftState, trim};
-use vigna_fixedwing::sim::{FlightConfig, FlightLog, fly_mission, gentle_slope, synthetic_survey};
+use vigna_fixedwing::sim::{
+    FlightConfig, SurveyFlightLog, fly_mission, gentle_slope, synthetic_survey,
+};
 use vigna_fixedwing::wind::WindConfig;
 use vigna_fixedwing::{ControlError, FlightError, GuidanceError};
 
-fn fly(wind: WindConfig, seed: u64) -> FlightLog {
+fn fly(wind: WindConfig, seed: u64) -> SurveyFlightLog {
     let cfg = FlightConfig {
         wind,
         ..FlightConfig::default()
@@ -17,7 +21,7 @@ fn fly(wind: WindConfig, seed: u64) -> FlightLog {
     fly_mission(&synthetic_survey(), &cfg, &gentle_slope, seed).expect("flight")
 }
 
-fn print(name: &str, log: &FlightLog) {
+fn print(name: &str, log: &SurveyFlightLog) {
     let m = &log.metrics;
     println!(
         "{name}: dev % alt {:.2} hdg {:.2} spd {:.2}; violations {}; infeasible {}; resets {}; captures {}; {:.1} s; cte max {:.1} mean {:.1} m",
@@ -158,7 +162,7 @@ fn a_storm_is_reported_as_unheld_constraints() {
             }
         }
         // leaving the flight envelope is an error, not a panic
-        Err(e) => assert!(matches!(e, FlightError::Plant(_)), "{e}"),
+        Err(e) => assert!(matches!(e, FlightError::FixedWingPlant(_)), "{e}"),
     }
 }
 
@@ -221,7 +225,7 @@ fn track_follows_the_terrain_at_150_m() {
 #[test]
 fn step_api_drives_any_plant_and_rejects_garbage() {
     let wps = synthetic_survey();
-    let cfg = ControllerConfig::default();
+    let cfg = FlightControllerConfig::default();
     let mut ctl = FlightController::new(&wps, &cfg).expect("controller");
     let t = trim(&cfg.airframe, 12.0).expect("trim");
     let initial = t.state_at(
@@ -230,11 +234,11 @@ fn step_api_drives_any_plant_and_rejects_garbage() {
         wps[0].up,
         std::f64::consts::FRAC_PI_2,
     );
-    let mut plant = SimPlant::new(
+    let mut plant = FixedWingSim::new(
         &cfg.airframe,
         initial,
         &WindConfig::default(),
-        &SensorNoise::default(),
+        &FixedWingSensorNoise::default(),
         0.01,
         9,
     )

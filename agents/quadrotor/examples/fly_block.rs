@@ -1,7 +1,7 @@
 //! Fly the synthetic 4-row block (30 m rows, 2.8 m apart, 0.4 m canopy, 12 % slope) calm and
 //! with a 3 m/s gusty wind at full take-off mass, and print the report metrics:
 //! `cargo run --release -p vigna-quadrotor --example fly_block`.
-use vigna_quadrotor::model::AirframeConfig;
+use vigna_quadrotor::model::QuadAirframeConfig;
 use vigna_quadrotor::scenario::{synthetic_block, synthetic_terrain};
 use vigna_quadrotor::sim::{QuadConfig, fly_passes};
 use vigna_quadrotor::wind::WindConfig;
@@ -16,7 +16,7 @@ fn main() {
     for (name, wind, payload) in runs {
         let cfg = QuadConfig {
             wind,
-            airframe: AirframeConfig {
+            airframe: QuadAirframeConfig {
                 payload_kg: payload,
                 ..Default::default()
             },

@@ -1,10 +1,10 @@
 //! The MPC step-time benchmark (`vigna bench mpc --json`): 12 states, 4 inputs, horizon 20,
 //! box limits on the inputs and on eight states, in the loop the controller really runs in.
 //!
-//! Scenarios ([`Scenario`]): [`crate::sim::Flight`] (the runtime's loop: measure,
+//! Scenarios ([`BenchScenario`]): [`crate::sim::Flight`] (the runtime's loop: measure,
 //! [`crate::control::QuadController::step`], apply) flies the synthetic 4-row block (30 m rows,
 //! 2.8 m apart, 12 % slope; and a 10 m-row block flown hard) at full take-off mass on the
-//! nonlinear plant ([`crate::sim::SimPlant`]: rigid body, rotor lags,
+//! nonlinear plant ([`crate::sim::QuadrotorSim`]: rigid body, rotor lags,
 //! sensor noise) in a gusty 3 m/s wind ([`crate::wind`]: Dryden turbulence plus discrete
 //! gusts). Missions are flown back to back (seeds `seed`, `seed + 1`, …) until `steps` MPC
 //! steps have been solved. The MPC solve ([`crate::mpc::Mpc::solve`]: vector update and QP
@@ -28,7 +28,7 @@ use serde::Serialize;
 use vigna_qp::QpSolver;
 
 use crate::error::QuadError;
-use crate::model::{Airframe, AirframeConfig, State12};
+use crate::model::{QuadAirframe, QuadAirframeConfig, State12};
 use crate::mpc::{Formulation, Mpc, MpcConfig};
 use crate::scenario::{synthetic_block, synthetic_terrain};
 use crate::sim::{Flight, QuadConfig, QuadMetrics};
@@ -105,7 +105,7 @@ pub struct ReplayFigures {
 #[derive(Debug, Clone, Serialize)]
 pub struct ScenarioFigures {
     /// The scenario.
-    pub scenario: Scenario,
+    pub scenario: BenchScenario,
     /// The active-set solver in its own closed loop.
     pub active_set: SolverFigures,
     /// clarabel alone in its own closed loop.
@@ -186,7 +186,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 /// The two benchmark flights.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Scenario {
+pub enum BenchScenario {
     /// The survey as flown: 3 m/s in the rows, full take-off mass, gusty 3 m/s wind. The
     /// constraints are rarely active.
     Survey,
@@ -198,9 +198,9 @@ pub enum Scenario {
 }
 
 /// The benchmark flight's configuration for a scenario.
-pub fn bench_flight_config(mpc: &MpcConfig, scenario: Scenario) -> QuadConfig {
+pub fn bench_flight_config(mpc: &MpcConfig, scenario: BenchScenario) -> QuadConfig {
     let mut cfg = QuadConfig {
-        airframe: AirframeConfig {
+        airframe: QuadAirframeConfig {
             payload_kg: 3.0,
             ..Default::default()
         },
@@ -208,7 +208,7 @@ pub fn bench_flight_config(mpc: &MpcConfig, scenario: Scenario) -> QuadConfig {
         mpc: mpc.clone(),
         ..Default::default()
     };
-    if scenario == Scenario::Aggressive {
+    if scenario == BenchScenario::Aggressive {
         cfg.wind = WindConfig::gusty(5.0, 2.0);
         let r = &mut cfg.reference;
         r.cruise_speed_mps = 7.0;
@@ -225,15 +225,15 @@ pub fn bench_flight_config(mpc: &MpcConfig, scenario: Scenario) -> QuadConfig {
 /// problem for the replay.
 fn episode(
     mpc: &MpcConfig,
-    scenario: Scenario,
+    scenario: BenchScenario,
     steps: usize,
     seed: u64,
     record: bool,
 ) -> Result<Episode, QuadError> {
     let block = match scenario {
-        Scenario::Survey => synthetic_block(30.0, 2.8, 0.4),
+        BenchScenario::Survey => synthetic_block(30.0, 2.8, 0.4),
         // short rows: most of the flight is spent braking, turning and accelerating
-        Scenario::Aggressive => synthetic_block(10.0, 2.8, 0.4),
+        BenchScenario::Aggressive => synthetic_block(10.0, 2.8, 0.4),
     };
     let cfg = bench_flight_config(mpc, scenario);
     let mut ep = Episode {
@@ -350,7 +350,7 @@ fn figures(solver: QpSolver, runs: &[Episode]) -> SolverFigures {
 /// 1e-10) and a fresh
 /// active-set solver (same order, so the same warm starts).
 fn replay(cfg: &MpcConfig, problems: &[Problem]) -> Result<ReplayFigures, QuadError> {
-    let af = Airframe::new(&bench_flight_config(cfg, Scenario::Survey).airframe)?;
+    let af = QuadAirframe::new(&bench_flight_config(cfg, BenchScenario::Survey).airframe)?;
     let mut asq = Mpc::new(
         &af,
         &MpcConfig {
@@ -425,7 +425,7 @@ pub fn bench_mpc(steps: usize, seed: u64) -> Result<MpcBenchReport, QuadError> {
 /// Both solvers and the replay on one scenario.
 pub fn bench_scenario(
     cfg: &MpcConfig,
-    scenario: Scenario,
+    scenario: BenchScenario,
     steps: usize,
     seed: u64,
 ) -> Result<ScenarioFigures, QuadError> {
@@ -459,7 +459,7 @@ pub fn bench_mpc_with(
     steps: usize,
     seed: u64,
 ) -> Result<MpcBenchReport, QuadError> {
-    let af = Airframe::new(&bench_flight_config(cfg, Scenario::Survey).airframe)?;
+    let af = QuadAirframe::new(&bench_flight_config(cfg, BenchScenario::Survey).airframe)?;
     let t0 = Instant::now();
     let probe = Mpc::new(
         &af,
@@ -471,8 +471,8 @@ pub fn bench_mpc_with(
     )?;
     let setup_us = t0.elapsed().as_secs_f64() * 1e6;
     let scenarios = vec![
-        bench_scenario(cfg, Scenario::Survey, steps, seed)?,
-        bench_scenario(cfg, Scenario::Aggressive, steps, seed)?,
+        bench_scenario(cfg, BenchScenario::Survey, steps, seed)?,
+        bench_scenario(cfg, BenchScenario::Aggressive, steps, seed)?,
     ];
     let worst = |f: fn(&SolverFigures) -> f64| {
         scenarios

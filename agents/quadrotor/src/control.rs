@@ -1,6 +1,6 @@
 //! The on-board controller (reference + MPC: measured state and time in, thrust and torques
 //! out) and the plant interface it drives. The controller never sees the simulator: the
-//! [`Plant`] trait is all it needs, so an autopilot bridge can replace [`crate::sim::SimPlant`].
+//! [`QuadrotorPlant`] trait is all it needs, so an autopilot bridge can replace [`crate::sim::QuadrotorSim`].
 //!
 //! Per step: the reference is sampled over the horizon (positions, velocities, and the
 //! hover-model-consistent attitude feed-forward `θ_ref = a_x/g`, `φ_ref = −a_y/g`,
@@ -15,22 +15,22 @@ use nalgebra::{Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MpcFailure, QuadError};
-use crate::model::{Airframe, Command, G, State12, idx};
+use crate::model::{G, QuadAirframe, QuadCommand, State12, idx};
 use crate::mpc::{Mpc, MpcConfig, MpcSolution};
-use crate::reference::{Phase, RefPoint, Reference};
+use crate::reference::{FlightPhase, RefPoint, TrajectoryReference};
 
 /// The plant the controller drives: a simulation or, later, a real autopilot bridge.
-pub trait Plant {
+pub trait QuadrotorPlant {
     /// The current measured (estimated) state `[x y z vx vy vz φ θ ψ p q r]`.
     fn measure(&mut self) -> Result<State12, QuadError>;
     /// Apply a thrust/torque command for `dt_s` seconds.
-    fn apply(&mut self, cmd: &Command, dt_s: f64) -> Result<(), QuadError>;
+    fn apply(&mut self, cmd: &QuadCommand, dt_s: f64) -> Result<(), QuadError>;
 }
 
 /// Controller tuning beyond the MPC itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct ControllerConfig {
+pub struct QuadControllerConfig {
     /// Gain of the acceleration-disturbance observer per step (0 disables it).
     pub observer_gain: f64,
     /// Bound on the disturbance estimate, m/s².
@@ -43,7 +43,7 @@ pub struct ControllerConfig {
     pub touchdown_agl_m: f64,
 }
 
-impl Default for ControllerConfig {
+impl Default for QuadControllerConfig {
     fn default() -> Self {
         Self {
             observer_gain: 0.06,
@@ -76,9 +76,9 @@ pub enum ControlMode {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ControlOutput {
     /// The command to apply (always inside the input box).
-    pub cmd: Command,
+    pub cmd: QuadCommand,
     /// The command the law produced before the final clip to the box.
-    pub raw_cmd: Command,
+    pub raw_cmd: QuadCommand,
     /// The reference at this instant (in fallback: the fallback target).
     pub reference: RefPoint,
     /// Mode after this step.
@@ -117,10 +117,10 @@ pub type MpcSolveFn<'a> = dyn FnMut(
 /// Reference + MPC controller.
 #[derive(Debug)]
 pub struct QuadController {
-    af: Airframe,
+    af: QuadAirframe,
     mpc: Mpc,
-    reference: Reference,
-    cfg: ControllerConfig,
+    reference: TrajectoryReference,
+    cfg: QuadControllerConfig,
     dist: Vector3<f64>,
     last: Option<(State12, Vector4<f64>)>,
     fallback: Option<FallbackState>,
@@ -145,10 +145,10 @@ fn ref_state(r: &RefPoint) -> State12 {
 impl QuadController {
     /// Build the controller (sets up the MPC solver once).
     pub fn new(
-        af: &Airframe,
+        af: &QuadAirframe,
         mpc_cfg: &MpcConfig,
-        cfg: &ControllerConfig,
-        reference: Reference,
+        cfg: &QuadControllerConfig,
+        reference: TrajectoryReference,
     ) -> Result<Self, QuadError> {
         let checks: [(&'static str, f64, bool); 5] = [
             (
@@ -205,7 +205,7 @@ impl QuadController {
     }
 
     /// The reference being tracked.
-    pub fn reference(&self) -> &Reference {
+    pub fn reference(&self) -> &TrajectoryReference {
         &self.reference
     }
     /// Controller sample time, s.
@@ -252,17 +252,17 @@ impl QuadController {
             ],
             a: [0.0; 3],
             phase: if dt > 0.0 {
-                Phase::Landing
+                FlightPhase::Landing
             } else {
-                Phase::Cruise
+                FlightPhase::Cruise
             },
             ground_z: f.ground,
             pass: None,
         }
     }
 
-    fn idle(&self) -> Command {
-        Command {
+    fn idle(&self) -> QuadCommand {
+        QuadCommand {
             thrust_n: self.af.limits.thrust_min_n,
             torque_nm: [0.0; 3],
         }
@@ -337,7 +337,7 @@ impl QuadController {
                 u_dev = self.mpc.lqr_fallback(x, &ref_state(&rp), &Vector4::zeros());
             }
         }
-        let raw = Command {
+        let raw = QuadCommand {
             thrust_n: hover + u_dev[0],
             torque_nm: [u_dev[1], u_dev[2], u_dev[3]],
         };
@@ -368,7 +368,7 @@ impl QuadController {
     /// Touchdown at the end of the landing (or of a fallback descent): low and slow, or a
     /// descent that has stopped above the reference.
     fn detect_touchdown(&mut self, x: &State12, r_now: &RefPoint, agl: f64, finite: bool) {
-        let final_descent = matches!(r_now.phase, Phase::Landing | Phase::Landed)
+        let final_descent = matches!(r_now.phase, FlightPhase::Landing | FlightPhase::Landed)
             && r_now.p[2] - r_now.ground_z < self.cfg.touchdown_agl_m + 0.05;
         if !self.landed && finite && final_descent {
             if agl < self.cfg.touchdown_agl_m && x[idx::VZ].abs() < 0.3 {
@@ -402,7 +402,7 @@ impl QuadController {
             });
         }
         // no trustworthy state: hold hover thrust, level
-        let c = Command {
+        let c = QuadCommand {
             thrust_n: hover,
             torque_nm: [0.0; 3],
         };
@@ -467,9 +467,9 @@ impl QuadController {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::AirframeConfig;
+    use crate::model::QuadAirframeConfig;
     use crate::reference::{InterRowPath, MapBounds, ReferenceConfig};
-    use crate::sim::{SensorNoise, SimPlant};
+    use crate::sim::{QuadSensorNoise, QuadrotorSim};
     use crate::wind::WindConfig;
 
     fn flat(_x: f64, _y: f64) -> f64 {
@@ -479,7 +479,7 @@ mod tests {
     #[test]
     fn steady_wind_is_rejected_without_offset() {
         // hover over one point (a one-point path) in a steady 3 m/s wind, no turbulence
-        let af = Airframe::new(&AirframeConfig::default()).expect("af");
+        let af = QuadAirframe::new(&QuadAirframeConfig::default()).expect("af");
         let path = InterRowPath {
             points: vec![[0.0, 0.0]],
             passes: vec![],
@@ -492,11 +492,11 @@ mod tests {
             hover_pause_s: 20.0,
             ..Default::default()
         };
-        let reference = Reference::build(&path, [0.0, 0.0], &rcfg, &flat).expect("ref");
+        let reference = TrajectoryReference::build(&path, [0.0, 0.0], &rcfg, &flat).expect("ref");
         let mut ctrl = QuadController::new(
             &af,
             &MpcConfig::default(),
-            &ControllerConfig::default(),
+            &QuadControllerConfig::default(),
             reference,
         )
         .expect("ctrl");
@@ -505,14 +505,14 @@ mod tests {
             toward_rad: 0.0,
             ..WindConfig::calm()
         };
-        let noise = SensorNoise {
+        let noise = QuadSensorNoise {
             pos_m: 0.0,
             vel_mps: 0.0,
             att_rad: 0.0,
             rate_radps: 0.0,
         };
-        let mut plant =
-            SimPlant::new(af.clone(), [0.0, 0.0], &wind, &noise, &flat, 0.005, 1).expect("plant");
+        let mut plant = QuadrotorSim::new(af.clone(), [0.0, 0.0], &wind, &noise, &flat, 0.005, 1)
+            .expect("plant");
         let dt = ctrl.dt_s();
         let mut t = 0.0;
         let mut out = None;
@@ -545,7 +545,7 @@ mod tests {
 
     #[test]
     fn nan_measurement_gives_fallback_not_panic() {
-        let af = Airframe::new(&AirframeConfig::default()).expect("af");
+        let af = QuadAirframe::new(&QuadAirframeConfig::default()).expect("af");
         let path = InterRowPath {
             points: vec![[0.0, 0.0], [5.0, 0.0]],
             passes: vec![],
@@ -555,11 +555,12 @@ mod tests {
             },
         };
         let reference =
-            Reference::build(&path, [0.0, 0.0], &ReferenceConfig::default(), &flat).expect("ref");
+            TrajectoryReference::build(&path, [0.0, 0.0], &ReferenceConfig::default(), &flat)
+                .expect("ref");
         let mut ctrl = QuadController::new(
             &af,
             &MpcConfig::default(),
-            &ControllerConfig::default(),
+            &QuadControllerConfig::default(),
             reference,
         )
         .expect("ctrl");

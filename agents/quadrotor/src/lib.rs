@@ -20,8 +20,8 @@
 //! - [`reference`]: the 3-D time-parameterised reference (`h_ref = h_terrain + 1.5 m` in the
 //!   rows at 3 m/s; climb to 3 m above the terrain; diagonal overflight home; landing);
 //! - [`control`]: [`control::QuadController`] (reference + MPC + disturbance observer +
-//!   hover-then-land fallback) and the [`control::Plant`] trait;
-//! - [`sim`]: [`sim::SimPlant`], the step-wise [`sim::Flight`], [`sim::fly_passes`] and
+//!   hover-then-land fallback) and the [`control::QuadrotorPlant`] trait;
+//! - [`sim`]: [`sim::QuadrotorSim`], the step-wise [`sim::Flight`], [`sim::fly_passes`] and
 //!   [`sim::QuadMetrics`];
 //! - [`scenario`]: a synthetic 4-row block on a sloped terrain (tests, examples);
 //! - [`bench`]: the MPC step-time benchmark (12 states, 4 inputs, N = 20) in the closed loop
@@ -37,12 +37,14 @@ pub mod scenario;
 pub mod sim;
 pub mod wind;
 
-pub use control::{ControlMode, ControlOutput, ControllerConfig, Plant, QuadController};
+pub use control::{
+    ControlMode, ControlOutput, QuadController, QuadControllerConfig, QuadrotorPlant,
+};
 pub use error::{MpcFailure, QuadError};
-pub use model::{Airframe, AirframeConfig, Command, InputLimits, State12};
+pub use model::{InputLimits, QuadAirframe, QuadAirframeConfig, QuadCommand, State12};
 pub use mpc::{Formulation, Mpc, MpcConfig};
 pub use reference::{
-    InterRowPath, MapBounds, PassSpan, Phase, RefPoint, Reference, ReferenceConfig,
+    FlightPhase, InterRowPath, MapBounds, PassSpan, RefPoint, ReferenceConfig, TrajectoryReference,
 };
-pub use sim::{Flight, FlightLog, QuadConfig, QuadMetrics, SimPlant, fly_passes};
+pub use sim::{Flight, QuadConfig, QuadFlightLog, QuadMetrics, QuadrotorSim, fly_passes};
 pub use wind::WindConfig;

@@ -62,14 +62,14 @@ pub mod idx {
 
 /// A control command: total thrust and the three body torques.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Command {
+pub struct QuadCommand {
     /// Total thrust along body z, N.
     pub thrust_n: f64,
     /// Body torques `[τφ, τθ, τψ]`, N·m.
     pub torque_nm: [f64; 3],
 }
 
-impl Command {
+impl QuadCommand {
     /// As a vector `[T, τφ, τθ, τψ]`.
     pub fn as_vec(&self) -> Vector4<f64> {
         Vector4::new(
@@ -95,7 +95,7 @@ impl Command {
 /// Airframe parameters of the Q4T class (defaults from the paper's §2 and PAPER-FACTS.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct AirframeConfig {
+pub struct QuadAirframeConfig {
     /// Net mass without payload and battery, kg (paper: about 2 kg).
     pub net_mass_kg: f64,
     /// Payload including the battery, kg.
@@ -125,7 +125,7 @@ pub struct AirframeConfig {
     pub torque_margin_share: f64,
 }
 
-impl Default for AirframeConfig {
+impl Default for QuadAirframeConfig {
     fn default() -> Self {
         Self {
             net_mass_kg: 2.0,
@@ -159,16 +159,16 @@ pub struct InputLimits {
 
 impl InputLimits {
     /// True when the command is within the limits up to `tol` (relative to each range).
-    pub fn thrust_ok(&self, c: &Command, tol: f64) -> bool {
+    pub fn thrust_ok(&self, c: &QuadCommand, tol: f64) -> bool {
         let r = self.thrust_max_n - self.thrust_min_n;
         c.thrust_n >= self.thrust_min_n - tol * r && c.thrust_n <= self.thrust_max_n + tol * r
     }
     /// True when all torques are within the limits up to `tol` (relative).
-    pub fn torque_ok(&self, c: &Command, tol: f64) -> bool {
+    pub fn torque_ok(&self, c: &QuadCommand, tol: f64) -> bool {
         (0..3).all(|i| c.torque_nm[i].abs() <= self.torque_max_nm[i] * (1.0 + tol))
     }
     /// Clip a command into the box.
-    pub fn clip(&self, c: &Command) -> Command {
+    pub fn clip(&self, c: &QuadCommand) -> QuadCommand {
         let mut out = *c;
         out.thrust_n = c.thrust_n.clamp(self.thrust_min_n, self.thrust_max_n);
         for i in 0..3 {
@@ -208,21 +208,21 @@ impl Mixer {
         Ok(Self { m, m_inv })
     }
     /// Rotor thrusts for a command (no saturation).
-    pub fn to_rotors(&self, c: &Command) -> [f64; 4] {
+    pub fn to_rotors(&self, c: &QuadCommand) -> [f64; 4] {
         let f = self.m_inv * c.as_vec();
         [f[0], f[1], f[2], f[3]]
     }
     /// Command produced by the given rotor thrusts.
-    pub fn from_rotors(&self, f: &[f64; 4]) -> Command {
-        Command::from_vec(&(self.m * Vector4::from_row_slice(f)))
+    pub fn from_rotors(&self, f: &[f64; 4]) -> QuadCommand {
+        QuadCommand::from_vec(&(self.m * Vector4::from_row_slice(f)))
     }
 }
 
 /// Derived airframe: masses, inertia, limits, mixer.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Airframe {
+pub struct QuadAirframe {
     /// The configuration it was built from.
-    pub cfg: AirframeConfig,
+    pub cfg: QuadAirframeConfig,
     /// Take-off mass, kg.
     pub mass_kg: f64,
     /// Principal moments of inertia `[Jxx, Jyy, Jzz]`, kg·m².
@@ -257,10 +257,10 @@ fn non_negative(name: &'static str, v: f64) -> Result<f64, QuadError> {
     }
 }
 
-impl Airframe {
+impl QuadAirframe {
     /// Validate the configuration and derive mass, inertia, limits and mixer.
     /// A take-off mass above `max_takeoff_mass_kg` is [`QuadError::Overweight`].
-    pub fn new(cfg: &AirframeConfig) -> Result<Self, QuadError> {
+    pub fn new(cfg: &QuadAirframeConfig) -> Result<Self, QuadError> {
         let net = positive("net_mass_kg", cfg.net_mass_kg)?;
         let payload = non_negative("payload_kg", cfg.payload_kg)?;
         let mtom = positive("max_takeoff_mass_kg", cfg.max_takeoff_mass_kg)?;
@@ -370,7 +370,7 @@ pub fn rotation(phi: f64, theta: f64, psi: f64) -> Matrix3<f64> {
 
 /// Full plant state: rigid body plus the four rotor thrusts.
 #[derive(Debug, Clone, PartialEq)]
-pub struct PlantState {
+pub struct QuadPlantState {
     /// Rigid-body state.
     pub x: State12,
     /// Current rotor thrusts, N.
@@ -381,14 +381,14 @@ pub struct PlantState {
 #[derive(Debug, Clone)]
 pub struct QuadModel {
     /// The airframe.
-    pub af: Airframe,
+    pub af: QuadAirframe,
 }
 
 type Aug = SVector<f64, 16>;
 
 impl QuadModel {
     /// Model for an airframe.
-    pub fn new(af: Airframe) -> Self {
+    pub fn new(af: QuadAirframe) -> Self {
         Self { af }
     }
 
@@ -459,12 +459,12 @@ impl QuadModel {
     /// vehicle rests on the ground when the net force pushes it down).
     pub fn step(
         &self,
-        st: &PlantState,
+        st: &QuadPlantState,
         f_cmd: &[f64; 4],
         wind: &Vector3<f64>,
         dt: f64,
         ground_z: f64,
-    ) -> PlantState {
+    ) -> QuadPlantState {
         let mut s = Aug::zeros();
         s.fixed_rows_mut::<12>(0).copy_from(&st.x);
         for i in 0..4 {
@@ -486,7 +486,7 @@ impl QuadModel {
         }
         let mut x = State12::zeros();
         x.copy_from(&n.fixed_rows::<12>(0));
-        PlantState {
+        QuadPlantState {
             x,
             rotors: [n[12], n[13], n[14], n[15]],
         }
@@ -499,40 +499,40 @@ mod tests {
 
     #[test]
     fn overweight_payload_is_an_error() {
-        let cfg = AirframeConfig {
+        let cfg = QuadAirframeConfig {
             payload_kg: 3.2,
             ..Default::default()
         };
         assert!(matches!(
-            Airframe::new(&cfg),
+            QuadAirframe::new(&cfg),
             Err(QuadError::Overweight { .. })
         ));
-        let ok = AirframeConfig {
+        let ok = QuadAirframeConfig {
             payload_kg: 3.0,
             ..Default::default()
         };
-        assert!(Airframe::new(&ok).is_ok());
-        let nan = AirframeConfig {
+        assert!(QuadAirframe::new(&ok).is_ok());
+        let nan = QuadAirframeConfig {
             payload_kg: f64::NAN,
             ..Default::default()
         };
         assert!(matches!(
-            Airframe::new(&nan),
+            QuadAirframe::new(&nan),
             Err(QuadError::InvalidParameter { .. })
         ));
     }
 
     #[test]
     fn mixer_round_trip_and_hover_split() {
-        let af = Airframe::new(&AirframeConfig::default()).expect("default airframe");
-        let c = Command {
+        let af = QuadAirframe::new(&QuadAirframeConfig::default()).expect("default airframe");
+        let c = QuadCommand {
             thrust_n: 40.0,
             torque_nm: [0.3, -0.2, 0.05],
         };
         let f = af.mixer.to_rotors(&c);
         let back = af.mixer.from_rotors(&f);
         assert!((back.as_vec() - c.as_vec()).norm() < 1e-12);
-        let h = af.mixer.to_rotors(&Command {
+        let h = af.mixer.to_rotors(&QuadCommand {
             thrust_n: 40.0,
             torque_nm: [0.0; 3],
         });
@@ -540,7 +540,7 @@ mod tests {
             assert!((v - 10.0).abs() < 1e-12);
         }
         // positive roll torque: left rotors (2,3) push more
-        let r = af.mixer.to_rotors(&Command {
+        let r = af.mixer.to_rotors(&QuadCommand {
             thrust_n: 40.0,
             torque_nm: [0.5, 0.0, 0.0],
         });
@@ -550,7 +550,7 @@ mod tests {
     #[test]
     fn input_box_maps_inside_rotor_range() {
         for payload in [0.0, 1.0, 2.5, 3.0] {
-            let af = Airframe::new(&AirframeConfig {
+            let af = QuadAirframe::new(&QuadAirframeConfig {
                 payload_kg: payload,
                 ..Default::default()
             })
@@ -561,7 +561,7 @@ mod tests {
             for t in [l.thrust_min_n, l.thrust_max_n] {
                 for s in 0..8 {
                     let sg = |b: usize| if s & (1 << b) != 0 { 1.0 } else { -1.0 };
-                    let c = Command {
+                    let c = QuadCommand {
                         thrust_n: t,
                         torque_nm: [
                             sg(0) * l.torque_max_nm[0],
@@ -580,7 +580,7 @@ mod tests {
 
     #[test]
     fn inertia_at_full_load_is_documented_value() {
-        let af = Airframe::new(&AirframeConfig {
+        let af = QuadAirframe::new(&QuadAirframeConfig {
             payload_kg: 3.0,
             ..Default::default()
         })
@@ -591,10 +591,10 @@ mod tests {
 
     #[test]
     fn hover_is_an_equilibrium_and_free_fall_falls() {
-        let af = Airframe::new(&AirframeConfig::default()).expect("airframe");
+        let af = QuadAirframe::new(&QuadAirframeConfig::default()).expect("airframe");
         let model = QuadModel::new(af.clone());
         let h = af.hover_thrust_n() / 4.0;
-        let mut st = PlantState {
+        let mut st = QuadPlantState {
             x: State12::zeros(),
             rotors: [h; 4],
         };
@@ -637,15 +637,15 @@ mod props {
     proptest! {
         #[test]
         fn mixer_is_invertible_for_any_command(t in 5.0f64..90.0, a in -2.0f64..2.0, b in -2.0f64..2.0, c in -0.2f64..0.2) {
-            let af = Airframe::new(&AirframeConfig::default()).expect("af");
-            let cmd = Command { thrust_n: t, torque_nm: [a, b, c] };
+            let af = QuadAirframe::new(&QuadAirframeConfig::default()).expect("af");
+            let cmd = QuadCommand { thrust_n: t, torque_nm: [a, b, c] };
             let back = af.mixer.from_rotors(&af.mixer.to_rotors(&cmd));
             prop_assert!((back.as_vec() - cmd.as_vec()).norm() < 1e-9);
         }
 
         #[test]
         fn any_payload_up_to_the_limit_builds_and_above_fails(p in 0.0f64..4.0) {
-            let r = Airframe::new(&AirframeConfig { payload_kg: p, ..Default::default() });
+            let r = QuadAirframe::new(&QuadAirframeConfig { payload_kg: p, ..Default::default() });
             if p <= 3.0 {
                 let af = r.expect("within limit");
                 prop_assert!(af.limits.thrust_min_n < af.hover_thrust_n());

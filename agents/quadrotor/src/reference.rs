@@ -162,7 +162,7 @@ impl ReferenceConfig {
 /// Mission phase of a reference point.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Phase {
+pub enum FlightPhase {
     /// Vertical take-off at home.
     TakeOff,
     /// Flying the inter-row path at cruise height.
@@ -189,7 +189,7 @@ pub struct RefPoint {
     /// Acceleration, m/s².
     pub a: [f64; 3],
     /// Phase.
-    pub phase: Phase,
+    pub phase: FlightPhase,
     /// Terrain height under the reference point, m.
     pub ground_z: f64,
     /// Index of the pass being flown, if any.
@@ -202,14 +202,14 @@ struct Sample {
     p: [f64; 3],
     v: [f64; 3],
     a: [f64; 3],
-    phase: Phase,
+    phase: FlightPhase,
     ground: f64,
     pass: Option<usize>,
 }
 
 /// The whole time-parameterised reference.
 #[derive(Debug, Clone)]
-pub struct Reference {
+pub struct TrajectoryReference {
     samples: Vec<Sample>,
     pass_windows: Vec<(f64, f64)>,
     home: [f64; 2],
@@ -332,7 +332,7 @@ struct P3 {
     p: [f64; 3],
     vmax: f64,
     ground: f64,
-    phase: Phase,
+    phase: FlightPhase,
     pass: Option<usize>,
 }
 
@@ -486,7 +486,7 @@ fn vertical_leg(
     g: f64,
     z0: f64,
     z1: f64,
-    phase: Phase,
+    phase: FlightPhase,
 ) -> Vec<P3> {
     let ds = cfg.sample_spacing_m;
     let k = ((z1 - z0).abs() / ds).ceil().max(1.0) as usize;
@@ -494,7 +494,7 @@ fn vertical_leg(
         .map(|i| {
             let z = z0 + (z1 - z0) * i as f64 / k as f64;
             let vmax = match phase {
-                Phase::Landing => {
+                FlightPhase::Landing => {
                     if z - g <= cfg.flare_agl_m {
                         cfg.touchdown_speed_mps
                     } else {
@@ -567,7 +567,7 @@ fn cruise_leg(
             p: [q.p[0], q.p[1], ground[i] + cfg.cruise_agl_m],
             vmax,
             ground: ground[i],
-            phase: Phase::Cruise,
+            phase: FlightPhase::Cruise,
             pass: pass_of[i],
         });
     }
@@ -616,14 +616,14 @@ fn overflight_leg(
             ],
             vmax,
             ground: ground[i],
-            phase: Phase::Overflight,
+            phase: FlightPhase::Overflight,
             pass: None,
         });
     }
     Ok(Some(leg))
 }
 
-impl Reference {
+impl TrajectoryReference {
     /// Build the reference. Errors: a malformed path or pass list, a non-finite terrain height,
     /// a reference point outside the map bounds, invalid parameters.
     pub fn build(
@@ -654,7 +654,7 @@ impl Reference {
             p: [home[0], home[1], g_home],
             v: [0.0; 3],
             a: [0.0; 3],
-            phase: Phase::TakeOff,
+            phase: FlightPhase::TakeOff,
             ground: g_home,
             pass: None,
         });
@@ -664,7 +664,7 @@ impl Reference {
             g_home,
             g_home,
             g_home + cfg.cruise_agl_m,
-            Phase::TakeOff,
+            FlightPhase::TakeOff,
         );
         t = time_leg(
             &leg,
@@ -688,7 +688,7 @@ impl Reference {
             g_end,
             g_end + cfg.cruise_agl_m,
             g_end + cfg.overflight_agl_m,
-            Phase::Climb,
+            FlightPhase::Climb,
         );
         t = time_leg(&leg, cfg.vertical_acc_mps2, t, &mut out);
         pause(&mut out, &mut t, cfg.hover_pause_s);
@@ -704,7 +704,7 @@ impl Reference {
             g_home,
             g_home + cfg.overflight_agl_m,
             g_home,
-            Phase::Landing,
+            FlightPhase::Landing,
         );
         t = time_leg(&leg, cfg.vertical_acc_mps2, t, &mut out);
         let _ = t;
@@ -767,7 +767,7 @@ impl Reference {
             let mut r = point(&s[s.len() - 1], t);
             r.v = [0.0; 3];
             r.a = [0.0; 3];
-            r.phase = Phase::Landed;
+            r.phase = FlightPhase::Landed;
             return r;
         }
         let (a, b) = (&s[k - 1], &s[k]);

@@ -9,20 +9,21 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::control::{
-    ControlMode, ControlOutput, ControllerConfig, MpcSolveFn, Plant, QuadController,
+    ControlMode, ControlOutput, MpcSolveFn, QuadController, QuadControllerConfig, QuadrotorPlant,
 };
 use crate::error::QuadError;
 use crate::model::{
-    Airframe, AirframeConfig, Command, InputLimits, PlantState, QuadModel, State12, idx,
+    InputLimits, QuadAirframe, QuadAirframeConfig, QuadCommand, QuadModel, QuadPlantState, State12,
+    idx,
 };
 use crate::mpc::MpcConfig;
-use crate::reference::{InterRowPath, Phase, Reference, ReferenceConfig};
+use crate::reference::{FlightPhase, InterRowPath, ReferenceConfig, TrajectoryReference};
 use crate::wind::{WindConfig, WindModel};
 
 /// Standard deviations of the simulated navigation errors (RTK GNSS + IMU class).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct SensorNoise {
+pub struct QuadSensorNoise {
     /// Position, m.
     pub pos_m: f64,
     /// Velocity, m/s.
@@ -33,7 +34,7 @@ pub struct SensorNoise {
     pub rate_radps: f64,
 }
 
-impl Default for SensorNoise {
+impl Default for QuadSensorNoise {
     fn default() -> Self {
         Self {
             pos_m: 0.02,
@@ -49,17 +50,17 @@ impl Default for SensorNoise {
 #[serde(deny_unknown_fields, default)]
 pub struct QuadConfig {
     /// Airframe and payload.
-    pub airframe: AirframeConfig,
+    pub airframe: QuadAirframeConfig,
     /// MPC tuning.
     pub mpc: MpcConfig,
     /// Controller (observer, fallback).
-    pub controller: ControllerConfig,
+    pub controller: QuadControllerConfig,
     /// Reference generation.
     pub reference: ReferenceConfig,
     /// Wind (simulation).
     pub wind: WindConfig,
     /// Sensor noise (simulation).
-    pub noise: SensorNoise,
+    pub noise: QuadSensorNoise,
     /// Simulation options.
     pub sim: SimOptions,
 }
@@ -94,12 +95,12 @@ impl Default for SimOptions {
 }
 
 /// The simulated plant.
-pub struct SimPlant<'a> {
+pub struct QuadrotorSim<'a> {
     model: QuadModel,
-    state: PlantState,
+    state: QuadPlantState,
     wind: WindModel,
     rng: ChaCha8Rng,
-    noise: SensorNoise,
+    noise: QuadSensorNoise,
     terrain: &'a dyn Fn(f64, f64) -> f64,
     dt: f64,
     t: f64,
@@ -108,22 +109,22 @@ pub struct SimPlant<'a> {
     pub rotor_saturation_steps: u64,
 }
 
-impl std::fmt::Debug for SimPlant<'_> {
+impl std::fmt::Debug for QuadrotorSim<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SimPlant")
+        f.debug_struct("QuadrotorSim")
             .field("t", &self.t)
             .field("state", &self.state)
             .finish()
     }
 }
 
-impl<'a> SimPlant<'a> {
+impl<'a> QuadrotorSim<'a> {
     /// A vehicle resting on the ground at `(x, y)`, motors at idle.
     pub fn new(
-        af: Airframe,
+        af: QuadAirframe,
         start: [f64; 2],
         wind: &WindConfig,
-        noise: &SensorNoise,
+        noise: &QuadSensorNoise,
         terrain: &'a dyn Fn(f64, f64) -> f64,
         plant_dt_s: f64,
         seed: u64,
@@ -163,7 +164,7 @@ impl<'a> SimPlant<'a> {
         let idle = af.cfg.rotor_min_thrust_n;
         Ok(Self {
             model: QuadModel::new(af),
-            state: PlantState {
+            state: QuadPlantState {
                 x,
                 rotors: [idle; 4],
             },
@@ -195,7 +196,7 @@ impl<'a> SimPlant<'a> {
     }
 }
 
-impl Plant for SimPlant<'_> {
+impl QuadrotorPlant for QuadrotorSim<'_> {
     fn measure(&mut self) -> Result<State12, QuadError> {
         let mut m = self.state.x;
         let sig = [
@@ -211,7 +212,7 @@ impl Plant for SimPlant<'_> {
         Ok(m)
     }
 
-    fn apply(&mut self, cmd: &Command, dt_s: f64) -> Result<(), QuadError> {
+    fn apply(&mut self, cmd: &QuadCommand, dt_s: f64) -> Result<(), QuadError> {
         if !cmd.is_finite() {
             return Err(QuadError::NonFinite("command"));
         }
@@ -299,7 +300,7 @@ pub struct LogRow {
     /// Time, s.
     pub t: f64,
     /// Reference phase.
-    pub phase: Phase,
+    pub phase: FlightPhase,
     /// Reference position, m.
     pub ref_p: [f64; 3],
     /// Reference velocity, m/s.
@@ -307,7 +308,7 @@ pub struct LogRow {
     /// True state `[x y z vx vy vz φ θ ψ p q r]`.
     pub x: [f64; 12],
     /// Applied command.
-    pub cmd: Command,
+    pub cmd: QuadCommand,
     /// Terrain height under the vehicle, m.
     pub ground_z: f64,
     /// Wind, m/s.
@@ -327,7 +328,7 @@ pub struct FallbackEvent {
 
 /// The result of a flight.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct FlightLog {
+pub struct QuadFlightLog {
     /// Metrics.
     pub metrics: QuadMetrics,
     /// Decimated log.
@@ -376,7 +377,7 @@ pub fn point_polygon_distance(p: [f64; 2], poly: &[[f64; 2]]) -> f64 {
 /// A flight in progress, advanced one control period at a time (for the agent runtime).
 pub struct Flight<'a> {
     ctrl: QuadController,
-    plant: SimPlant<'a>,
+    plant: QuadrotorSim<'a>,
     terrain: &'a dyn Fn(f64, f64) -> f64,
     rows_fp: &'a [Vec<[f64; 2]>],
     cfg: QuadConfig,
@@ -437,8 +438,8 @@ impl<'a> Flight<'a> {
         row_footprints: &'a [Vec<[f64; 2]>],
         seed: u64,
     ) -> Result<Self, QuadError> {
-        let af = Airframe::new(&cfg.airframe)?;
-        let reference = Reference::build(path, home, &cfg.reference, terrain)?;
+        let af = QuadAirframe::new(&cfg.airframe)?;
+        let reference = TrajectoryReference::build(path, home, &cfg.reference, terrain)?;
         let o = &cfg.sim;
         for (name, v) in [
             ("sim.log_every_s", o.log_every_s),
@@ -456,7 +457,7 @@ impl<'a> Flight<'a> {
         }
         let n_pass = path.passes.len();
         let ctrl = QuadController::new(&af, &cfg.mpc, &cfg.controller, reference)?;
-        let plant = SimPlant::new(
+        let plant = QuadrotorSim::new(
             af.clone(),
             home,
             &cfg.wind,
@@ -599,7 +600,7 @@ impl<'a> Flight<'a> {
                 }
             }
         }
-        if r.phase == Phase::Cruise && airborne {
+        if r.phase == FlightPhase::Cruise && airborne {
             for fp in self.rows_fp {
                 let d = point_polygon_distance([x[0], x[1]], fp);
                 self.clearance_min = self.clearance_min.min(d);
@@ -636,7 +637,7 @@ impl<'a> Flight<'a> {
     }
 
     /// Finish and compute the metrics.
-    pub fn finish(self) -> FlightLog {
+    pub fn finish(self) -> QuadFlightLog {
         let windows = self.ctrl.reference().pass_windows().to_vec();
         let passes_done = windows
             .iter()
@@ -678,7 +679,7 @@ impl<'a> Flight<'a> {
             rotor_saturation_steps: self.plant.rotor_saturation_steps,
             max_tilt_deg: self.max_tilt,
         };
-        FlightLog {
+        QuadFlightLog {
             metrics,
             rows: self.rows,
             fallbacks: self.fallbacks,
@@ -697,7 +698,7 @@ pub fn fly_passes(
     terrain: &dyn Fn(f64, f64) -> f64,
     row_footprints: &[Vec<[f64; 2]>],
     seed: u64,
-) -> Result<FlightLog, QuadError> {
+) -> Result<QuadFlightLog, QuadError> {
     let mut f = Flight::new(path, home, cfg, terrain, row_footprints, seed)?;
     while !f.is_done() {
         f.step()?;

@@ -1,13 +1,13 @@
 //! Closed-loop flights over the synthetic 4-row block on a sloped terrain.
 
 use vigna_qp::QpSolver;
-use vigna_quadrotor::control::{ControlMode, ControllerConfig, Plant, QuadController};
+use vigna_quadrotor::control::{ControlMode, QuadController, QuadControllerConfig, QuadrotorPlant};
 use vigna_quadrotor::error::QuadError;
-use vigna_quadrotor::model::{Airframe, AirframeConfig, Command, State12, idx};
+use vigna_quadrotor::model::{QuadAirframe, QuadAirframeConfig, QuadCommand, State12, idx};
 use vigna_quadrotor::mpc::MpcConfig;
-use vigna_quadrotor::reference::{Phase, Reference, ReferenceConfig};
+use vigna_quadrotor::reference::{FlightPhase, ReferenceConfig, TrajectoryReference};
 use vigna_quadrotor::scenario::{synthetic_block, synthetic_terrain};
-use vigna_quadrotor::sim::{Flight, QuadConfig, SensorNoise, SimPlant, fly_passes};
+use vigna_quadrotor::sim::{Flight, QuadConfig, QuadSensorNoise, QuadrotorSim, fly_passes};
 use vigna_quadrotor::wind::WindConfig;
 
 fn check_targets(name: &str, m: &vigna_quadrotor::sim::QuadMetrics) {
@@ -34,30 +34,34 @@ fn calm_flight_meets_the_targets() {
         "{m:?}"
     );
     // the log shows every phase, and the cruise at 1.5 m above ground
-    let phases: Vec<Phase> = log.rows.iter().map(|r| r.phase).collect();
+    let phases: Vec<FlightPhase> = log.rows.iter().map(|r| r.phase).collect();
     for p in [
-        Phase::TakeOff,
-        Phase::Cruise,
-        Phase::Climb,
-        Phase::Overflight,
-        Phase::Landing,
+        FlightPhase::TakeOff,
+        FlightPhase::Cruise,
+        FlightPhase::Climb,
+        FlightPhase::Overflight,
+        FlightPhase::Landing,
     ] {
         assert!(phases.contains(&p), "missing {p:?}");
     }
     let over: Vec<_> = log
         .rows
         .iter()
-        .filter(|r| r.phase == Phase::Overflight)
+        .filter(|r| r.phase == FlightPhase::Overflight)
         .collect();
     assert!(over.iter().all(|r| r.x[idx::Z] - r.ground_z > 2.5));
     // thrust commands stay near hover on average (m g ≈ 44 N at 4.5 kg)
     let mean_t: f64 = log
         .rows
         .iter()
-        .filter(|r| r.phase == Phase::Cruise)
+        .filter(|r| r.phase == FlightPhase::Cruise)
         .map(|r| r.cmd.thrust_n)
         .sum::<f64>()
-        / log.rows.iter().filter(|r| r.phase == Phase::Cruise).count() as f64;
+        / log
+            .rows
+            .iter()
+            .filter(|r| r.phase == FlightPhase::Cruise)
+            .count() as f64;
     assert!((mean_t - 4.5 * 9.80665).abs() < 2.0, "mean thrust {mean_t}");
 }
 
@@ -65,7 +69,7 @@ fn calm_flight_meets_the_targets() {
 fn gusty_wind_full_payload_meets_the_targets() {
     let b = synthetic_block(30.0, 2.8, 0.4);
     let cfg = QuadConfig {
-        airframe: AirframeConfig {
+        airframe: QuadAirframeConfig {
             payload_kg: 3.0,
             ..Default::default()
         },
@@ -120,7 +124,7 @@ fn same_seed_same_flight_and_stepwise_api_matches() {
 fn bad_inputs_are_errors_not_panics() {
     let b = synthetic_block(12.0, 2.8, 0.4);
     let heavy = QuadConfig {
-        airframe: AirframeConfig {
+        airframe: QuadAirframeConfig {
             payload_kg: 3.5,
             ..Default::default()
         },
@@ -154,14 +158,14 @@ fn bad_inputs_are_errors_not_panics() {
 }
 
 /// A plant wrapper that corrupts one measurement (a glitching attitude estimate), through the
-/// same `Plant` trait an autopilot bridge would implement.
+/// same `QuadrotorPlant` trait an autopilot bridge would implement.
 struct Glitch<'a> {
-    inner: SimPlant<'a>,
+    inner: QuadrotorSim<'a>,
     k: usize,
     at: usize,
 }
 
-impl Plant for Glitch<'_> {
+impl QuadrotorPlant for Glitch<'_> {
     fn measure(&mut self) -> Result<State12, QuadError> {
         let mut m = self.inner.measure()?;
         self.k += 1;
@@ -171,7 +175,7 @@ impl Plant for Glitch<'_> {
         }
         Ok(m)
     }
-    fn apply(&mut self, cmd: &Command, dt_s: f64) -> Result<(), QuadError> {
+    fn apply(&mut self, cmd: &QuadCommand, dt_s: f64) -> Result<(), QuadError> {
         self.inner.apply(cmd, dt_s)
     }
 }
@@ -187,8 +191,8 @@ fn infeasible_step_falls_back_to_hover_then_lands() {
 
 fn glitch_then_land(solver: QpSolver) {
     let b = synthetic_block(12.0, 2.8, 0.4);
-    let af = Airframe::new(&AirframeConfig::default()).expect("af");
-    let reference = Reference::build(
+    let af = QuadAirframe::new(&QuadAirframeConfig::default()).expect("af");
+    let reference = TrajectoryReference::build(
         &b.path,
         b.home,
         &ReferenceConfig::default(),
@@ -201,15 +205,15 @@ fn glitch_then_land(solver: QpSolver) {
             solver,
             ..MpcConfig::default()
         },
-        &ControllerConfig::default(),
+        &QuadControllerConfig::default(),
         reference,
     )
     .expect("ctrl");
-    let inner = SimPlant::new(
+    let inner = QuadrotorSim::new(
         af.clone(),
         b.home,
         &WindConfig::calm(),
-        &SensorNoise::default(),
+        &QuadSensorNoise::default(),
         &synthetic_terrain,
         0.005,
         9,

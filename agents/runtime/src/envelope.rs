@@ -9,7 +9,7 @@ use vigna_domain::{PerformanceEnvelope, VehicleKind};
 pub fn performance_envelope(kind: VehicleKind) -> Result<Option<PerformanceEnvelope>, String> {
     match kind {
         VehicleKind::FixedWing => {
-            let controller = vigna_fixedwing::ControllerConfig::default();
+            let controller = vigna_fixedwing::FlightControllerConfig::default();
             let guidance = &controller.guidance;
             let climb = vigna_fixedwing::control::climb_gradient_limit(&controller)
                 .map_err(|e| format!("climb limit: {e}"))?;

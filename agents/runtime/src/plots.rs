@@ -301,7 +301,7 @@ pub fn write_panels(path: &Path, title: &str, panels: &[Panel]) -> Result<(), St
 
 /// The survey flight: the track over the waypoints, altitude and airspeed against the guidance
 /// reference, and the three actuator commands.
-pub fn survey_panels(log: &vigna_fixedwing::FlightLog) -> Vec<Panel> {
+pub fn survey_panels(log: &vigna_fixedwing::SurveyFlightLog) -> Vec<Panel> {
     let t = &log.track;
     let c = &log.controls;
     vec![
@@ -556,7 +556,7 @@ fn ring(polygon: &[[f64; 2]]) -> Vec<(f64, f64)> {
 
 /// The quadrotor's flight: the track against the reference, altitude over the terrain, and the
 /// thrust and torque commands.
-pub fn quad_panels(log: &vigna_quadrotor::FlightLog, rows: &[Vec<[f64; 2]>]) -> Vec<Panel> {
+pub fn quad_panels(log: &vigna_quadrotor::QuadFlightLog, rows: &[Vec<[f64; 2]>]) -> Vec<Panel> {
     let r = &log.rows;
     let mut top = vec![];
     for fp in rows {

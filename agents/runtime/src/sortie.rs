@@ -448,7 +448,7 @@ fn passes_of(map: &VineyardMap, tasks: &[Task]) -> Result<SortiePasses, String> 
 
 /// The UGV's passes: the steering law and wheel QP along the rows, RRT* + DWA in the turns.
 fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd {
-    use vigna_ugv::drive::{Phase, UgvConfig, drive_passes_paced};
+    use vigna_ugv::drive::{DrivePhase, UgvConfig, drive_passes_paced};
     use vigna_ugv::world::Pose2;
     let map = &plan.map;
     let here = [plan.start.position.east, plan.start.position.north];
@@ -481,7 +481,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
         if !pace.wait_until(st.t) {
             return false;
         }
-        if let Phase::Row { pass } = st.phase
+        if let DrivePhase::Row { pass } = st.phase
             && let Some(k) = work(pass)
             && plan.fail_in_inter_rows.contains(&tasks[k].0)
             && measures[k].at([st.pose.x, st.pose.y]) >= 1.0 / 3.0
@@ -503,7 +503,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
             };
             let at = [st.pose.x, st.pose.y];
             let in_row = match st.phase {
-                Phase::Row { pass } => work(pass).map_or(0.0, |k| measures[k].at(at)),
+                DrivePhase::Row { pass } => work(pass).map_or(0.0, |k| measures[k].at(at)),
                 _ => 0.0,
             };
             let overall = (route.work_done(st.passes_done) as f64 + in_row) / tasks.len() as f64;
@@ -512,12 +512,12 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
                 progress: overall as f32,
             });
             match st.phase {
-                Phase::Row { pass } => {
+                DrivePhase::Row { pass } => {
                     if let Some(k) = work(pass) {
                         tracker.progress(k, in_row)
                     }
                 }
-                Phase::Turn { to, .. } => {
+                DrivePhase::Turn { to, .. } => {
                     if let Some(k) = work(to) {
                         tracker.progress(k, 0.0)
                     }

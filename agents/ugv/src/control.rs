@@ -97,7 +97,7 @@ pub fn steering_law_ff(
 
 /// Errors of the wheel-speed QP.
 #[derive(Debug, Error, Clone, PartialEq)]
-pub enum QpError {
+pub enum WheelQpError {
     /// clarabel refused the problem data.
     #[error("clarabel setup failed: {0}")]
     Setup(String),
@@ -244,7 +244,7 @@ fn hessian(alpha: &[f64; 4], lambda: f64) -> CscMatrix<f64> {
     CscMatrix::new(4, 4, colptr, rowval, nz.to_vec())
 }
 
-fn settings() -> Result<DefaultSettings<f64>, QpError> {
+fn settings() -> Result<DefaultSettings<f64>, WheelQpError> {
     DefaultSettingsBuilder::default()
         .verbose(false)
         .presolve_enable(false)
@@ -261,14 +261,14 @@ fn settings() -> Result<DefaultSettings<f64>, QpError> {
         // limit), measured over a 400-point sweep of speeds and axle angles.
         .iterative_refinement_enable(false)
         .build()
-        .map_err(|e| QpError::Setup(e.to_string()))
+        .map_err(|e| WheelQpError::Setup(e.to_string()))
 }
 
 impl WheelQp {
     /// Builds the solver once (slip tolerance ε, e.g. 1e-3).
-    pub fn new(params: VehicleParams, epsilon: f64) -> Result<Self, QpError> {
+    pub fn new(params: VehicleParams, epsilon: f64) -> Result<Self, WheelQpError> {
         if !(epsilon.is_finite() && epsilon > 0.0) {
-            return Err(QpError::BadInput);
+            return Err(WheelQpError::BadInput);
         }
         let lambda = 1e-3;
         let a = no_slip_matrix(&[0.0; 4]);
@@ -280,7 +280,7 @@ impl WheelQp {
         b.extend([vmax; 8]);
         let cones = [NonnegativeConeT(16)];
         let solver = DefaultSolver::new(&p, &q, &amat, &b, &cones, settings()?)
-            .map_err(|e| QpError::Setup(format!("{e:?}")))?;
+            .map_err(|e| WheelQpError::Setup(format!("{e:?}")))?;
         Ok(Self {
             params,
             epsilon,
@@ -304,9 +304,9 @@ impl WheelQp {
         v_des: f64,
         delta_f_act: f64,
         delta_r_act: f64,
-    ) -> Result<WheelSpeeds, QpError> {
+    ) -> Result<WheelSpeeds, WheelQpError> {
         if !(v_des.is_finite() && delta_f_act.is_finite() && delta_r_act.is_finite()) {
-            return Err(QpError::BadInput);
+            return Err(WheelQpError::BadInput);
         }
         let p = &self.params;
         let vmax = p.max_wheel_linear_speed();
@@ -335,18 +335,18 @@ impl WheelQp {
         constraint_values(&no_slip_matrix(&ws.angles), &mut self.a_nz);
         self.solver
             .update_P(&self.p_nz)
-            .map_err(|e| QpError::Setup(format!("{e:?}")))?;
+            .map_err(|e| WheelQpError::Setup(format!("{e:?}")))?;
         self.solver
             .update_q(&self.q_buf)
-            .map_err(|e| QpError::Setup(format!("{e:?}")))?;
+            .map_err(|e| WheelQpError::Setup(format!("{e:?}")))?;
         self.solver
             .update_A(&self.a_nz)
-            .map_err(|e| QpError::Setup(format!("{e:?}")))?;
+            .map_err(|e| WheelQpError::Setup(format!("{e:?}")))?;
         self.solver.solve();
         let sol = &self.solver.solution;
         match sol.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-            s => return Err(QpError::NotSolved(format!("{s:?}"))),
+            s => return Err(WheelQpError::NotSolved(format!("{s:?}"))),
         }
         let mut v = [0.0; 4];
         for (k, x) in sol.x.iter().take(4).enumerate() {

@@ -20,7 +20,7 @@
 //! - [`control`]: the proportional steering law on a virtual wheel at the CoG (eqs. 24–26) and
 //!   the wheel-speed QP min ‖αᵀv − β‖² s.t. the linearised no-slip constraints |A v| ≤ ε and the
 //!   wheel limits (eqs. 27, 30–33), solved with clarabel.
-//! - [`plant`]: the vehicle behind the [`plant::Plant`] trait; [`plant::SimPlant`] simulates it
+//! - [`plant`]: the vehicle behind the [`plant::UgvPlant`] trait; [`plant::UgvSim`] simulates it
 //!   with seeded wheel/lateral slip and sensor noise.
 //! - [`drive`]: driving passes: the [`drive::Pass`]es, their reference segments and the path
 //!   tracker, turn planning (RRT* then DWA), the step-wise [`drive::UgvAutopilot`] and the

@@ -1,5 +1,5 @@
 //! The vehicle behind a small trait: a simulated 4WS plant with seeded slip and sensor noise.
-//! A real-vehicle bridge implements [`Plant`] and replaces [`SimPlant`] without touching the
+//! A real-vehicle bridge implements [`UgvPlant`] and replaces [`UgvSim`] without touching the
 //! planners or the controller.
 
 use nalgebra::{Matrix3, Vector3};
@@ -40,16 +40,16 @@ pub struct Measurement {
 
 /// Plant errors.
 #[derive(Debug, Error, Clone, PartialEq)]
-pub enum PlantError {
+pub enum UgvPlantError {
     /// A non-finite command or time step.
     #[error("non-finite actuator command or time step")]
     BadCommand,
 }
 
 /// A vehicle the controller can drive: the simulated plant or a bridge to a real one.
-pub trait Plant {
+pub trait UgvPlant {
     /// Applies the command for `dt` seconds.
-    fn apply(&mut self, cmd: &ActuatorCommand, dt: f64) -> Result<(), PlantError>;
+    fn apply(&mut self, cmd: &ActuatorCommand, dt: f64) -> Result<(), UgvPlantError>;
     /// The current measurement.
     fn measure(&mut self) -> Measurement;
     /// The true state, known only to a simulation (collision and exit counting).
@@ -122,7 +122,7 @@ impl PlantNoise {
 /// saturating at their speed limit, seeded wheel and lateral slip, body motion from the
 /// least-squares rigid-body fit of the four wheel velocities, noisy measurements.
 #[derive(Debug, Clone)]
-pub struct SimPlant {
+pub struct UgvSim {
     params: VehicleParams,
     noise: PlantNoise,
     pose: Pose2,
@@ -142,7 +142,7 @@ fn normal(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
     }
 }
 
-impl SimPlant {
+impl UgvSim {
     /// A plant at `pose`, wheels straight and at rest.
     pub fn new(params: VehicleParams, noise: PlantNoise, pose: Pose2, seed: u64) -> Self {
         Self {
@@ -159,15 +159,15 @@ impl SimPlant {
     }
 }
 
-impl Plant for SimPlant {
-    fn apply(&mut self, cmd: &ActuatorCommand, dt: f64) -> Result<(), PlantError> {
+impl UgvPlant for UgvSim {
+    fn apply(&mut self, cmd: &ActuatorCommand, dt: f64) -> Result<(), UgvPlantError> {
         let finite = cmd.delta_f.is_finite()
             && cmd.delta_r.is_finite()
             && cmd.wheel_omega.iter().all(|w| w.is_finite())
             && dt.is_finite()
             && dt > 0.0;
         if !finite {
-            return Err(PlantError::BadCommand);
+            return Err(UgvPlantError::BadCommand);
         }
         let p = self.params;
         let step = p.max_steer_rate * dt;
@@ -257,7 +257,7 @@ mod tests {
     #[test]
     fn noiseless_plant_follows_kinematics() {
         let p = VehicleParams::default();
-        let mut plant = SimPlant::new(p, PlantNoise::none(), Pose2::new(0.0, 0.0, 0.0), 1);
+        let mut plant = UgvSim::new(p, PlantNoise::none(), Pose2::new(0.0, 0.0, 0.0), 1);
         let (df, dr) = (0.2, -0.1);
         // settle the steering first (rate limit 2 rad/s)
         for _ in 0..10 {
@@ -294,7 +294,7 @@ mod tests {
     #[test]
     fn steering_is_rate_limited_and_wheels_saturate() {
         let p = VehicleParams::default();
-        let mut plant = SimPlant::new(p, PlantNoise::none(), Pose2::default(), 1);
+        let mut plant = UgvSim::new(p, PlantNoise::none(), Pose2::default(), 1);
         plant
             .apply(
                 &ActuatorCommand {
@@ -338,7 +338,7 @@ mod tests {
     fn noise_is_seeded() {
         let p = VehicleParams::default();
         let run = |seed| {
-            let mut pl = SimPlant::new(p, PlantNoise::default(), Pose2::default(), seed);
+            let mut pl = UgvSim::new(p, PlantNoise::default(), Pose2::default(), seed);
             let cmd = ActuatorCommand {
                 wheel_omega: [5.0; 4],
                 ..Default::default()

@@ -54,7 +54,7 @@ fn crosswind_is_estimated_and_crabbed_into() {
     );
     assert_eq!(
         r.phase,
-        Phase::Straight,
+        GuidancePhase::Straight,
         "the turn ended on the crabbed heading"
     );
 }
@@ -106,7 +106,7 @@ fn altitude_ramps_linearly_between_waypoints() {
     assert_eq!(r.leg, Some(0));
     assert!((r.altitude - 100.0).abs() < 1e-9);
     let r = g.update(0.1, &ac(0.0, 50.0, 105.0, 0.0));
-    assert_eq!(r.phase, Phase::Straight);
+    assert_eq!(r.phase, GuidancePhase::Straight);
     assert!((r.altitude - 105.0).abs() < 1e-9, "{}", r.altitude);
     let r = g.update(0.2, &ac(3.0, 100.0, 110.0, 0.0));
     // d is the distance flown along the leg: 3 m off it, the reference does not run ahead
@@ -136,7 +136,7 @@ fn straight_flight_corrects_only_beyond_the_bound() {
     // small offset: heading reference is the segment's (north)
     let mut t = 0.1;
     let mut r = g.update(t, &ac(0.5, 100.0, 100.0, 0.0));
-    assert_eq!(r.phase, Phase::Straight);
+    assert_eq!(r.phase, GuidancePhase::Straight);
     assert!(r.heading_target.abs() < 1e-12);
     // large offset to the east: the target heading points back at WP1 (west of north)
     for _ in 0..100 {
@@ -177,7 +177,7 @@ fn turn_is_rate_limited_and_ends_within_5_degrees() {
         0.1,
         &ac(0.0, 300.0 - cfg.survey_turn_radius_m() + 1.0, 100.0, 0.0),
     );
-    assert_eq!(r.phase, Phase::Turn);
+    assert_eq!(r.phase, GuidancePhase::Turn);
     assert_eq!(r.leg, Some(1));
     // the turn rate ramps up at the roll-rate limit: one step of acceleration
     let a = cfg.max_turn_accel();
@@ -185,7 +185,7 @@ fn turn_is_rate_limited_and_ends_within_5_degrees() {
     assert!((r.heading - a * 0.1 * 0.1).abs() < 1e-12);
     // aircraft heading 4° off the new segment (east): straight flight
     let r = g.update(0.2, &ac(30.0, 300.0, 100.0, 86f64.to_radians()));
-    assert_eq!(r.phase, Phase::Straight);
+    assert_eq!(r.phase, GuidancePhase::Straight);
     let r = g.update(0.3, &ac(295.0, 300.0, 100.0, 90f64.to_radians()));
     assert!(r.done);
 }

@@ -2,7 +2,7 @@ use super::*;
 
 #[test]
 fn level_trim_is_plausible_and_steady() {
-    let af = Airframe::mh900();
+    let af = FixedWingAirframe::mh900();
     let t = trim(&af, 12.0).expect("trim");
     assert!(
         t.alpha > 2f64.to_radians() && t.alpha < 10f64.to_radians(),
@@ -29,7 +29,7 @@ fn level_trim_is_plausible_and_steady() {
 
 #[test]
 fn turn_trim_matches_coordinated_turn_kinematics() {
-    let af = Airframe::mh900();
+    let af = FixedWingAirframe::mh900();
     let rate = 0.3;
     let t = trim_general(&af, 12.0, 0.0, rate).expect("trim");
     // coordinated turn: tan φ = V ψ̇ / g (thrust tilts the lift vector only slightly)
@@ -53,7 +53,7 @@ fn turn_trim_matches_coordinated_turn_kinematics() {
 
 #[test]
 fn climb_needs_more_throttle() {
-    let af = Airframe::mh900();
+    let af = FixedWingAirframe::mh900();
     let l = trim(&af, 12.0).expect("trim");
     let c = trim_general(&af, 12.0, 0.03, 0.0).expect("trim");
     assert!(c.actuators.throttle > l.actuators.throttle);
@@ -61,19 +61,19 @@ fn climb_needs_more_throttle() {
 
 #[test]
 fn bad_trim_inputs_are_errors() {
-    let af = Airframe::mh900();
+    let af = FixedWingAirframe::mh900();
     assert!(trim(&af, f64::NAN).is_err());
     assert!(trim(&af, 0.5).is_err());
     // far beyond stall speed: no trim within the stall angle
     assert!(trim(&af, 5.0).is_err());
-    let mut bad = Airframe::mh900();
+    let mut bad = FixedWingAirframe::mh900();
     bad.mass_kg = -1.0;
     assert!(trim(&bad, 12.0).is_err());
 }
 
 #[test]
 fn linearisation_matches_known_structure() {
-    let af = Airframe::mh900();
+    let af = FixedWingAirframe::mh900();
     let t = trim(&af, 12.0).expect("trim");
     let lm = linearise(&af, &t, 0.1).expect("lin");
     // ψ̇ = (g/V) φ in level flight (Fn = mg)
@@ -109,7 +109,7 @@ fn linearisation_matches_known_structure() {
 
 #[test]
 fn gust_changes_airspeed_not_ground_velocity() {
-    let af = Airframe::mh900();
+    let af = FixedWingAirframe::mh900();
     let t = trim(&af, 12.0).expect("trim");
     let mut s = t.state_at(0.0, 0.0, 0.0, 0.0);
     // a 1 m/s head-wind increase (wind blowing towards south, the aircraft flies north)

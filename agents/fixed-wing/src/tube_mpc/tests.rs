@@ -1,10 +1,10 @@
 use super::*;
-use crate::model::{Airframe, linearise, trim};
+use crate::model::{FixedWingAirframe, linearise, trim};
 use crate::wind::{WindConfig, disturbance_box};
 use nalgebra::{DMatrix, DVector};
 
 fn design() -> TubeDesign {
-    let af = Airframe::mh900();
+    let af = FixedWingAirframe::mh900();
     let t = trim(&af, 12.0).expect("trim");
     let lm = linearise(&af, &t, 0.1).expect("lin");
     let cfg = TubeMpcConfig::default();

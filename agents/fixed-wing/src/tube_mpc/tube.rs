@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{TRACKED, TubeMpcConfig};
 use crate::MpcError;
-use crate::model::{LinearModel, NU, NX};
+use crate::model::{NU, NX, TrimLinearModel};
 
 /// Offline tube figures, for the report.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,7 +45,7 @@ pub struct TubeFigures {
 /// The offline part: K, P, and the tube.
 #[derive(Debug, Clone)]
 pub struct TubeDesign {
-    pub model: LinearModel,
+    pub model: TrimLinearModel,
     pub k: DMatrix<f64>,
     pub p: DMatrix<f64>,
     pub a_k: DMatrix<f64>,
@@ -109,7 +109,7 @@ impl TubeDesign {
     /// nominal throttle, so there the controller relies on its clamp at the band and counts
     /// every step where the law demanded more.
     pub fn new(
-        model: &LinearModel,
+        model: &TrimLinearModel,
         w_box: &[f64; NX],
         noise_box: &[f64; NX],
         cfg: &TubeMpcConfig,

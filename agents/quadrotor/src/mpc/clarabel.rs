@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, DVector, Vector3, Vector4};
 use vigna_qp::QpSolver;
 
 use super::condensed::Prediction;
-use super::model::{LinearModel, Mat12};
+use super::model::{HoverLinearModel, Mat12};
 use super::{Formulation, LastAnswer, Mpc, MpcConfig, MpcSolution};
 use crate::error::{MpcFailure, QuadError};
 use crate::model::State12;
@@ -50,7 +50,7 @@ impl ClarabelProblem {
     #[allow(clippy::too_many_arguments)]
     pub(super) fn new(
         cfg: &MpcConfig,
-        model: &LinearModel,
+        model: &HoverLinearModel,
         q: &Mat12,
         p_term: &Mat12,
         pred: &Prediction,
@@ -149,7 +149,7 @@ fn condensed_form(
 /// (block-banded KKT), the input and state boxes as inequalities.
 fn sparse_form(
     cfg: &MpcConfig,
-    model: &LinearModel,
+    model: &HoverLinearModel,
     q: &Mat12,
     p_term: &Mat12,
     xrows: &[(usize, f64, f64)],

@@ -5,7 +5,7 @@
 use nalgebra::{DMatrix, Vector3, Vector4};
 use vigna_qp::{ActiveSet, DenseQp, QpError, QpSettings, QpSolver};
 
-use super::model::{LinearModel, Mat12};
+use super::model::{HoverLinearModel, Mat12};
 use super::{LastAnswer, Mpc, MpcConfig, MpcSolution};
 use crate::error::{MpcFailure, QuadError};
 use crate::model::State12;
@@ -54,7 +54,7 @@ pub(super) struct Prediction {
 impl Prediction {
     /// Stacks the powers of `A` over `n` steps, with `Q` on the stages and `P` at the end.
     pub(super) fn new(
-        model: &LinearModel,
+        model: &HoverLinearModel,
         q: &Mat12,
         p_term: &Mat12,
         r_diag: &[f64; 4],

@@ -46,13 +46,13 @@ use ::clarabel::solver::DefaultSolver;
 use vigna_qp::{KktResiduals, QpSolver, kkt_residuals};
 
 use crate::error::{MpcFailure, QuadError};
-use crate::model::{Airframe, State12, idx};
+use crate::model::{QuadAirframe, State12, idx};
 
 mod clarabel;
 mod condensed;
 pub mod model;
 
-pub use model::{LinearModel, Mat4x12, Mat12, Mat12x4, dare, discretise, hover_linearisation};
+pub use model::{HoverLinearModel, Mat4x12, Mat12, Mat12x4, dare, discretise, hover_linearisation};
 
 use clarabel::ClarabelProblem;
 use condensed::{CondensedQp, Prediction, RowSparse};
@@ -170,7 +170,7 @@ enum LastAnswer {
 pub struct Mpc {
     cfg: MpcConfig,
     /// The discrete model it predicts with.
-    pub model: LinearModel,
+    pub model: HoverLinearModel,
     /// Terminal weight (DARE solution).
     pub p_term: Mat12,
     /// LQR gain of the same weights (used by the fallback controller).
@@ -220,7 +220,7 @@ impl std::fmt::Debug for Mpc {
 impl Mpc {
     /// Build the MPC for an airframe (linearised about hover at yaw `psi0`), computing the
     /// condensed matrices and setting up the clarabel solver once.
-    pub fn new(af: &Airframe, cfg: &MpcConfig, psi0: f64) -> Result<Self, QuadError> {
+    pub fn new(af: &QuadAirframe, cfg: &MpcConfig, psi0: f64) -> Result<Self, QuadError> {
         validate(cfg)?;
         let n = cfg.horizon;
         let (ac, bc) = hover_linearisation(af, psi0);
@@ -515,7 +515,7 @@ fn validate(cfg: &MpcConfig) -> Result<(), QuadError> {
 }
 
 /// The input box as deviations from hover: thrust between its limits, torques symmetric.
-fn input_deviation_box(af: &Airframe) -> (Vector4<f64>, Vector4<f64>) {
+fn input_deviation_box(af: &QuadAirframe) -> (Vector4<f64>, Vector4<f64>) {
     let hover = af.hover_thrust_n();
     let l = af.limits;
     let u_lo = Vector4::new(

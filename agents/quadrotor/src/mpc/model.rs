@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, SMatrix};
 
 use crate::error::QuadError;
-use crate::model::{Airframe, G, idx};
+use crate::model::{G, QuadAirframe, idx};
 
 /// 12 × 12 matrix.
 pub type Mat12 = SMatrix<f64, 12, 12>;
@@ -15,7 +15,7 @@ pub type Mat4x12 = SMatrix<f64, 4, 12>;
 
 /// d: acceleration disturbance on the three velocity states).
 #[derive(Debug, Clone, PartialEq)]
-pub struct LinearModel {
+pub struct HoverLinearModel {
     /// State matrix.
     pub a: Mat12,
     /// Input matrix.
@@ -27,7 +27,7 @@ pub struct LinearModel {
 }
 
 /// Continuous-time hover linearisation at yaw `psi0`: returns `(A_c, B_c)`.
-pub fn hover_linearisation(af: &Airframe, psi0: f64) -> (Mat12, Mat12x4) {
+pub fn hover_linearisation(af: &QuadAirframe, psi0: f64) -> (Mat12, Mat12x4) {
     let mut a = Mat12::zeros();
     let mut b = Mat12x4::zeros();
     let (s, c) = psi0.sin_cos();
@@ -54,7 +54,7 @@ pub fn hover_linearisation(af: &Airframe, psi0: f64) -> (Mat12, Mat12x4) {
 
 /// Zero-order-hold discretisation via the exponential of the augmented matrix
 /// `[[A, B, E], [0, 0, 0]]·dt` (Taylor series; exact for the nilpotent hover model).
-pub fn discretise(a_c: &Mat12, b_c: &Mat12x4, dt: f64) -> LinearModel {
+pub fn discretise(a_c: &Mat12, b_c: &Mat12x4, dt: f64) -> HoverLinearModel {
     let n = 12 + 4 + 3;
     let mut m = DMatrix::<f64>::zeros(n, n);
     m.view_mut((0, 0), (12, 12)).copy_from(&(a_c * dt));
@@ -77,7 +77,7 @@ pub fn discretise(a_c: &Mat12, b_c: &Mat12x4, dt: f64) -> LinearModel {
     a.copy_from(&sum.view((0, 0), (12, 12)));
     b.copy_from(&sum.view((0, 12), (12, 4)));
     e.copy_from(&sum.view((0, 16), (12, 3)));
-    LinearModel { a, b, e, dt_s: dt }
+    HoverLinearModel { a, b, e, dt_s: dt }
 }
 
 /// Discrete algebraic Riccati equation `P = Q + AᵀPA − AᵀPB(R + BᵀPB)⁻¹BᵀPA` by the

@@ -1,8 +1,8 @@
 use super::*;
-use crate::model::{AirframeConfig, G};
+use crate::model::{G, QuadAirframeConfig};
 
-fn af() -> Airframe {
-    Airframe::new(&AirframeConfig::default()).expect("airframe")
+fn af() -> QuadAirframe {
+    QuadAirframe::new(&QuadAirframeConfig::default()).expect("airframe")
 }
 
 #[test]

@@ -25,7 +25,7 @@ fn path() -> InterRowPath {
 #[test]
 fn phases_heights_and_speed_limits() {
     let cfg = ReferenceConfig::default();
-    let r = Reference::build(&path(), [-3.0, 1.0], &cfg, &slope).expect("reference");
+    let r = TrajectoryReference::build(&path(), [-3.0, 1.0], &cfg, &slope).expect("reference");
     let dur = r.duration();
     assert!(dur > 30.0 && dur < 120.0, "duration {dur}");
     let mut seen = Vec::new();
@@ -40,12 +40,12 @@ fn phases_heights_and_speed_limits() {
         let g = slope(p.p[0], p.p[1]);
         let agl = p.p[2] - g;
         match p.phase {
-            Phase::Cruise => {
+            FlightPhase::Cruise => {
                 assert!((agl - 1.5).abs() < 1e-6, "agl {agl} at {t}");
                 vmax = vmax.max((p.v[0].hypot(p.v[1])).hypot(p.v[2]));
                 amax_cruise = amax_cruise.max(p.a[0].hypot(p.a[1]));
             }
-            Phase::Overflight => assert!((agl - 3.0).abs() < 1e-6),
+            FlightPhase::Overflight => assert!((agl - 3.0).abs() < 1e-6),
             _ => assert!(agl > -1e-9 && agl < 3.0 + 1e-9),
         }
         t += 0.01;
@@ -53,11 +53,11 @@ fn phases_heights_and_speed_limits() {
     assert_eq!(
         seen,
         vec![
-            Phase::TakeOff,
-            Phase::Cruise,
-            Phase::Climb,
-            Phase::Overflight,
-            Phase::Landing
+            FlightPhase::TakeOff,
+            FlightPhase::Cruise,
+            FlightPhase::Climb,
+            FlightPhase::Overflight,
+            FlightPhase::Landing
         ]
     );
     assert!((vmax - 3.0).abs() < 0.02, "cruise speed {vmax}");
@@ -66,7 +66,7 @@ fn phases_heights_and_speed_limits() {
     // ends at rest on the ground at home
     let end = r.at(dur + 5.0);
     assert!((end.p[0] + 3.0).abs() < 1e-9 && (end.p[2] - slope(-3.0, 1.0)).abs() < 1e-9);
-    assert_eq!(end.phase, Phase::Landed);
+    assert_eq!(end.phase, FlightPhase::Landed);
     // pass windows are ordered and inside the cruise
     let w = r.pass_windows();
     assert_eq!(w.len(), 2);
@@ -89,8 +89,8 @@ fn jagged_nearly_straight_path_keeps_cruise_speed_and_stays_close() {
             max: [40.0, 10.0],
         },
     };
-    let r =
-        Reference::build(&p, [0.0, 0.005], &ReferenceConfig::default(), &slope).expect("reference");
+    let r = TrajectoryReference::build(&p, [0.0, 0.005], &ReferenceConfig::default(), &slope)
+        .expect("reference");
     let (a, b) = r.pass_windows()[0];
     let mut vmin_mid = f64::INFINITY;
     let mut t = a;
@@ -116,12 +116,12 @@ fn sharp_corner_cut_is_bounded() {
         },
     };
     let cfg = ReferenceConfig::default();
-    let r = Reference::build(&p, [0.0, 0.0], &cfg, &slope).expect("reference");
+    let r = TrajectoryReference::build(&p, [0.0, 0.0], &cfg, &slope).expect("reference");
     let mut dmin = f64::INFINITY;
     let mut t = 0.0;
     while t < r.duration() {
         let q = r.at(t);
-        if q.phase == Phase::Cruise {
+        if q.phase == FlightPhase::Cruise {
             dmin = dmin.min((q.p[0] - 10.0).hypot(q.p[1]));
         }
         t += 0.005;
@@ -136,7 +136,7 @@ fn sharp_corner_cut_is_bounded() {
 fn leaving_the_map_is_an_error() {
     let mut p = path();
     p.bounds.max = [21.0, 20.0];
-    let r = Reference::build(&p, [-3.0, 1.0], &ReferenceConfig::default(), &slope);
+    let r = TrajectoryReference::build(&p, [-3.0, 1.0], &ReferenceConfig::default(), &slope);
     assert!(
         matches!(r, Err(QuadError::ReferenceOutOfMap { .. })),
         "{r:?}"
@@ -149,17 +149,17 @@ fn bad_inputs_are_errors() {
     let mut p = path();
     p.passes = vec![PassSpan { start: 3, end: 9 }];
     assert!(matches!(
-        Reference::build(&p, [0.0, 1.0], &cfg, &slope),
+        TrajectoryReference::build(&p, [0.0, 1.0], &cfg, &slope),
         Err(QuadError::BadPath(_))
     ));
     let nan_terrain = |_x: f64, _y: f64| f64::NAN;
     assert!(matches!(
-        Reference::build(&path(), [0.0, 1.0], &cfg, &nan_terrain),
+        TrajectoryReference::build(&path(), [0.0, 1.0], &cfg, &nan_terrain),
         Err(QuadError::BadTerrain { .. })
     ));
     let mut p = path();
     p.points.clear();
-    assert!(Reference::build(&p, [0.0, 1.0], &cfg, &slope).is_err());
+    assert!(TrajectoryReference::build(&p, [0.0, 1.0], &cfg, &slope).is_err());
 }
 
 proptest::proptest! {
@@ -174,7 +174,7 @@ proptest::proptest! {
             bounds: MapBounds { min: [-1.0, -1.0], max: [31.0, 31.0] },
         };
         let cfg = ReferenceConfig { sample_spacing_m: 0.1, ..Default::default() };
-        let r = Reference::build(&path, [seed_home.0, seed_home.1], &cfg, &slope)
+        let r = TrajectoryReference::build(&path, [seed_home.0, seed_home.1], &cfg, &slope)
             .expect("reference");
         let mut prev = r.at(0.0);
         let mut t = 0.0;

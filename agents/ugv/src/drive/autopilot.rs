@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::reference::{RefSegment, row_reference};
-use super::tracker::Tracker;
-use super::{MissionError, Pass, Phase, UgvConfig};
+use super::tracker::PathTracker;
+use super::{DriveError, DrivePhase, Pass, UgvConfig};
 use crate::control::{SteeringCommand, WheelQp, steering_law_ff};
 use crate::kinematics::wrap_angle;
 use crate::plant::{ActuatorCommand, Measurement};
@@ -50,7 +50,7 @@ pub struct AutopilotOutput {
     /// Command to send to the vehicle.
     pub cmd: ActuatorCommand,
     /// Phase after this step.
-    pub phase: Phase,
+    pub phase: DrivePhase,
     /// Passes driven end to end so far.
     pub passes_done: usize,
     /// Progress along the current phase's reference, 0..1.
@@ -76,8 +76,8 @@ pub struct UgvAutopilot<'w> {
     pub(super) refs: Vec<RefSegment>,
     pub(super) cfg: UgvConfig,
     pub(super) seed: u64,
-    pub(super) phase: Phase,
-    pub(super) tracker: Option<Tracker>,
+    pub(super) phase: DrivePhase,
+    pub(super) tracker: Option<PathTracker>,
     pub(super) qp: WheelQp,
     pub(super) last_cmd: ActuatorCommand,
     pub(super) v_cmd: f64,
@@ -103,9 +103,9 @@ impl<'w> UgvAutopilot<'w> {
         start: Pose2,
         cfg: &UgvConfig,
         seed: u64,
-    ) -> Result<Self, MissionError> {
+    ) -> Result<Self, DriveError> {
         if passes.is_empty() {
-            return Err(MissionError::NoPasses);
+            return Err(DriveError::NoPasses);
         }
         let ok = |v: f64| v.is_finite() && v > 0.0;
         if !ok(cfg.dt)
@@ -114,15 +114,15 @@ impl<'w> UgvAutopilot<'w> {
             || !ok(cfg.accel)
             || !ok(cfg.max_sim_time)
         {
-            return Err(MissionError::BadConfig(
+            return Err(DriveError::BadConfig(
                 "dt, speeds, accel and max_sim_time must be positive",
             ));
         }
         if !(cfg.headland_extension.is_finite() && cfg.headland_extension >= 0.0) {
-            return Err(MissionError::BadConfig("headland_extension"));
+            return Err(DriveError::BadConfig("headland_extension"));
         }
         if !start.is_finite() {
-            return Err(MissionError::BadMeasurement);
+            return Err(DriveError::BadMeasurement);
         }
         let mut lines = Vec::new();
         let mut refs = Vec::new();
@@ -130,7 +130,7 @@ impl<'w> UgvAutopilot<'w> {
             let mut line: Vec<[f64; 2]> = Vec::new();
             for q in p.driving_line() {
                 if !(q[0].is_finite() && q[1].is_finite()) {
-                    return Err(MissionError::BadPass(i));
+                    return Err(DriveError::BadPass(i));
                 }
                 if line
                     .last()
@@ -140,10 +140,10 @@ impl<'w> UgvAutopilot<'w> {
                 }
             }
             if line.len() < 2 {
-                return Err(MissionError::BadPass(i));
+                return Err(DriveError::BadPass(i));
             }
-            let r = row_reference(&line, cfg.headland_extension, 0.05)
-                .ok_or(MissionError::BadPass(i))?;
+            let r =
+                row_reference(&line, cfg.headland_extension, 0.05).ok_or(DriveError::BadPass(i))?;
             lines.push(line);
             refs.push(r);
         }
@@ -166,12 +166,12 @@ impl<'w> UgvAutopilot<'w> {
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(k, _, _)| k);
         let (phase, tracker) = if let Some(k) = on_first {
-            let mut t = Tracker::new(vec![refs[0].clone()]);
+            let mut t = PathTracker::new(vec![refs[0].clone()]);
             t.idx = k;
-            (Phase::Row { pass: 0 }, Some(t))
+            (DrivePhase::Row { pass: 0 }, Some(t))
         } else {
             (
-                Phase::Turn {
+                DrivePhase::Turn {
                     to: 0,
                     area: usize::MAX,
                 },
@@ -196,7 +196,7 @@ impl<'w> UgvAutopilot<'w> {
     }
 
     /// The current phase.
-    pub fn phase(&self) -> Phase {
+    pub fn phase(&self) -> DrivePhase {
         self.phase
     }
     /// Passes driven end to end.
@@ -217,9 +217,9 @@ impl<'w> UgvAutopilot<'w> {
     }
 
     /// One control step: measurement in, command out.
-    pub fn step(&mut self, m: &Measurement) -> Result<AutopilotOutput, MissionError> {
+    pub fn step(&mut self, m: &Measurement) -> Result<AutopilotOutput, DriveError> {
         if !m.pose.is_finite() || !m.delta_f.is_finite() || !m.delta_r.is_finite() {
-            return Err(MissionError::BadMeasurement);
+            return Err(DriveError::BadMeasurement);
         }
         let mut events = Vec::new();
         let p = self.cfg.vehicle;
@@ -227,10 +227,10 @@ impl<'w> UgvAutopilot<'w> {
         let mut out_track = None;
         for _ in 0..4 {
             match self.phase {
-                Phase::Done => break,
-                Phase::Turn { to, area } if self.tracker.is_none() || area == usize::MAX => {
+                DrivePhase::Done => break,
+                DrivePhase::Turn { to, area } if self.tracker.is_none() || area == usize::MAX => {
                     let (tr, info) = self.plan_turn(m, to)?;
-                    self.phase = Phase::Turn {
+                    self.phase = DrivePhase::Turn {
                         to,
                         area: info.area,
                     };
@@ -241,8 +241,8 @@ impl<'w> UgvAutopilot<'w> {
                 _ => {}
             }
             let (vmax, tracker) = match (self.phase, self.tracker.as_mut()) {
-                (Phase::Row { .. }, Some(t)) => (self.cfg.row_speed, t),
-                (Phase::Turn { .. }, Some(t)) => (self.cfg.turn_speed, t),
+                (DrivePhase::Row { .. }, Some(t)) => (self.cfg.row_speed, t),
+                (DrivePhase::Turn { .. }, Some(t)) => (self.cfg.turn_speed, t),
                 _ => break,
             };
             let o = tracker.step(m.pose, vmax, self.cfg.accel, self.v_cmd);
@@ -252,24 +252,24 @@ impl<'w> UgvAutopilot<'w> {
             }
             // phase transition
             match self.phase {
-                Phase::Row { pass } => {
+                DrivePhase::Row { pass } => {
                     self.passes_done += 1;
                     events.push(AutopilotEvent::PassDone(pass));
                     if pass + 1 < self.refs.len() {
-                        self.phase = Phase::Turn {
+                        self.phase = DrivePhase::Turn {
                             to: pass + 1,
                             area: usize::MAX,
                         };
                     } else {
-                        self.phase = Phase::Done;
+                        self.phase = DrivePhase::Done;
                         self.tracker = None;
                     }
                 }
-                Phase::Turn { to, .. } => {
-                    self.phase = Phase::Row { pass: to };
-                    self.tracker = Some(Tracker::new(vec![self.refs[to].clone()]));
+                DrivePhase::Turn { to, .. } => {
+                    self.phase = DrivePhase::Row { pass: to };
+                    self.tracker = Some(PathTracker::new(vec![self.refs[to].clone()]));
                 }
-                Phase::Done => {}
+                DrivePhase::Done => {}
             }
         }
         let (steer, v_target, lat, progress) = match out_track {

@@ -1,14 +1,14 @@
 //! The closed loop against the simulated plant: [`drive_passes`] and [`drive_passes_paced`]
-//! run the [`UgvAutopilot`] on the [`SimPlant`] and count the report's metrics from the
+//! run the [`UgvAutopilot`] on the [`UgvSim`] and count the report's metrics from the
 //! simulation's ground truth.
 
 use super::autopilot::UgvAutopilot;
 use super::log::DriveLog;
 use super::reference::polyline_offset;
-use super::{MissionError, Pass, Phase, UgvConfig};
+use super::{DriveError, DrivePhase, Pass, UgvConfig};
 use crate::control::slip_residual;
 use crate::kinematics::VehicleParams;
-use crate::plant::{ActuatorCommand, Plant, SimPlant};
+use crate::plant::{ActuatorCommand, UgvPlant, UgvSim};
 use crate::world::{Footprint, PlanningWorld, Pose2};
 
 /// What [`drive_passes_paced`] tells its caller after each control step.
@@ -20,7 +20,7 @@ pub struct DriveStep {
     pub pose: Pose2,
     /// Speed of the centre of gravity over the step, m/s.
     pub speed_mps: f64,
-    pub phase: Phase,
+    pub phase: DrivePhase,
     /// Passes driven end to end so far.
     pub passes_done: usize,
     /// Progress along the current phase's reference, 0..1.
@@ -35,7 +35,7 @@ pub fn drive_passes(
     start: Pose2,
     cfg: &UgvConfig,
     seed: u64,
-) -> Result<DriveLog, MissionError> {
+) -> Result<DriveLog, DriveError> {
     drive_passes_paced(world, passes, start, cfg, seed, &mut |_| true)
 }
 
@@ -49,9 +49,9 @@ pub fn drive_passes_paced(
     cfg: &UgvConfig,
     seed: u64,
     on_step: &mut dyn FnMut(&DriveStep) -> bool,
-) -> Result<DriveLog, MissionError> {
+) -> Result<DriveLog, DriveError> {
     let mut ap = UgvAutopilot::new(world, passes, start, cfg, seed)?;
-    let mut plant = SimPlant::new(cfg.vehicle, cfg.noise, start, seed ^ 0x0005_EED0_F1A7);
+    let mut plant = UgvSim::new(cfg.vehicle, cfg.noise, start, seed ^ 0x0005_EED0_F1A7);
     let p = cfg.vehicle;
     let mut log = DriveLog::empty();
     let mut tally = Tally::new(world, p.footprint(), start);
@@ -73,7 +73,7 @@ pub fn drive_passes_paced(
                 break;
             }
         };
-        if out.phase == Phase::Done {
+        if out.phase == DrivePhase::Done {
             break;
         }
         let c = out.cmd;
@@ -177,21 +177,21 @@ impl<'w> Tally<'w> {
 
     /// Counts collision onsets, turning-area exits in turns and the cross-track error inside the
     /// rows at the true pose after a step.
-    fn count(&mut self, log: &mut DriveLog, ap: &UgvAutopilot<'_>, pose: Pose2, phase: Phase) {
+    fn count(&mut self, log: &mut DriveLog, ap: &UgvAutopilot<'_>, pose: Pose2, phase: DrivePhase) {
         let coll = self.world.collides(&self.body, pose);
         if coll && !self.in_collision {
             log.collisions += 1;
         }
         self.in_collision = coll;
         match phase {
-            Phase::Turn { area, .. } if area != usize::MAX => {
+            DrivePhase::Turn { area, .. } if area != usize::MAX => {
                 let inside = self.world.footprint_inside_area(&self.body, pose, area);
                 if !inside && !self.outside {
                     log.turning_area_exits += 1;
                 }
                 self.outside = !inside;
             }
-            Phase::Row { pass } => {
+            DrivePhase::Row { pass } => {
                 self.outside = false;
                 if let Some((d, inside)) = ap
                     .pass_line(pass)

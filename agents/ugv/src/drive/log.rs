@@ -2,20 +2,20 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Phase;
+use super::DrivePhase;
 use super::autopilot::TurnInfo;
 use crate::plant::{ActuatorCommand, PlantTruth};
 use crate::world::Pose2;
 
 /// A decimated track sample.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct TrackSample {
+pub struct DriveTrackSample {
     /// Simulation time (s).
     pub t: f64,
     /// True CoG pose.
     pub pose: Pose2,
     /// Phase.
-    pub phase: Phase,
+    pub phase: DrivePhase,
 }
 
 /// A decimated command sample: commanded vs actuated.
@@ -61,7 +61,7 @@ pub struct DriveLog {
     /// Turns planned.
     pub turns: Vec<TurnInfo>,
     /// Decimated track.
-    pub track: Vec<TrackSample>,
+    pub track: Vec<DriveTrackSample>,
     /// Decimated commands vs actuation.
     pub commands: Vec<CommandSample>,
     /// Why the drive stopped early, if it did.
@@ -94,11 +94,11 @@ impl DriveLog {
         &mut self,
         t: f64,
         pose: Pose2,
-        phase: Phase,
+        phase: DrivePhase,
         c: &ActuatorCommand,
         truth: &PlantTruth,
     ) {
-        self.track.push(TrackSample { t, pose, phase });
+        self.track.push(DriveTrackSample { t, pose, phase });
         self.commands.push(CommandSample {
             t,
             delta_cmd: [c.delta_f, c.delta_r],

@@ -3,7 +3,7 @@
 //! area, refined by the DWA (eq. 23) into a reference, and tracked by the same controller.
 //!
 //! [`UgvAutopilot`] is the step-wise API (measurement in, actuator command out) an agent
-//! runtime calls from its own loop; [`drive_passes`] runs it against the [`SimPlant`] and counts
+//! runtime calls from its own loop; [`drive_passes`] runs it against the [`UgvSim`] and counts
 //! the report's metrics from the simulation's ground truth.
 //!
 //! The module's files follow its concepts:
@@ -15,15 +15,15 @@
 //! - [`turn`]: headland turn planning (kinematic RRT*, then the DWA through its path);
 //! - [`autopilot`]: the step-wise [`UgvAutopilot`] (phases, steering law, rate limits, wheel QP);
 //! - [`log`]: the drive's log and the report's metrics ([`DriveLog`]);
-//! - [`closed_loop`]: [`drive_passes`] / [`drive_passes_paced`] against the [`SimPlant`].
+//! - [`closed_loop`]: [`drive_passes`] / [`drive_passes_paced`] against the [`UgvSim`].
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::control::{QpError, SteeringGains};
+use crate::control::{SteeringGains, WheelQpError};
 use crate::dwa::DwaConfig;
 use crate::kinematics::VehicleParams;
-use crate::plant::{PlantError, PlantNoise};
+use crate::plant::{PlantNoise, UgvPlantError};
 use crate::rrt_star::{PlanError, RrtConfig};
 
 pub mod autopilot;
@@ -36,12 +36,12 @@ mod turn;
 
 pub use autopilot::{AutopilotEvent, AutopilotOutput, TurnInfo, UgvAutopilot};
 pub use closed_loop::{DriveStep, drive_passes, drive_passes_paced};
-pub use log::{CommandSample, DriveLog, TrackSample};
+pub use log::{CommandSample, DriveLog, DriveTrackSample};
 pub use pass::Pass;
 pub use reference::polyline_offset;
 
 #[cfg(doc)]
-use crate::plant::SimPlant;
+use crate::plant::UgvSim;
 
 /// Mission settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -114,7 +114,7 @@ impl Default for UgvConfig {
 
 /// Mission errors.
 #[derive(Debug, Error, Clone, PartialEq)]
-pub enum MissionError {
+pub enum DriveError {
     /// No passes, or a pass with fewer than two distinct points.
     #[error("bad pass {0}: needs at least two distinct finite points")]
     BadPass(usize),
@@ -137,10 +137,10 @@ pub enum MissionError {
     },
     /// The QP failed.
     #[error("wheel QP: {0}")]
-    Qp(#[from] QpError),
+    Qp(#[from] WheelQpError),
     /// The plant refused a command.
     #[error("plant: {0}")]
-    Plant(#[from] PlantError),
+    UgvPlant(#[from] UgvPlantError),
     /// A non-finite measurement.
     #[error("non-finite measurement")]
     BadMeasurement,
@@ -148,7 +148,7 @@ pub enum MissionError {
 
 /// What the vehicle is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Phase {
+pub enum DrivePhase {
     /// Driving pass `pass` along its inter-row.
     Row {
         /// Pass index.

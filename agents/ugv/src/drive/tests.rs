@@ -1,5 +1,5 @@
 use super::*;
-use crate::plant::{Measurement, Plant, SimPlant};
+use crate::plant::{Measurement, UgvPlant, UgvSim};
 use crate::world::{PlanningWorld, Pose2};
 
 /// A synthetic block: 6 rows 30 m long along x at y = 2.5 i, canopy 0.6 m wide, 6 m
@@ -100,7 +100,7 @@ fn bad_input_is_an_error() {
     let s = Pose2::new(-1.2, 1.25, 0.0);
     assert_eq!(
         drive_passes(&world, &[], s, &cfg, 1).err(),
-        Some(MissionError::NoPasses)
+        Some(DriveError::NoPasses)
     );
     let bad = Pass {
         centerline: vec![[0.0, 1.0], [0.0, 1.0]],
@@ -108,7 +108,7 @@ fn bad_input_is_an_error() {
     };
     assert_eq!(
         drive_passes(&world, &[bad], s, &cfg, 1).err(),
-        Some(MissionError::BadPass(0))
+        Some(DriveError::BadPass(0))
     );
     // a world without a turning area: the turn fails with a clear error in the log
     let plain = PlanningWorld::new(
@@ -232,7 +232,7 @@ fn step_wise_api_reports_progress_and_pass_done() {
     let start = Pose2::new(-cfg.headland_extension, 1.25, 0.0);
     let passes = vec![pass(0, false)];
     let mut ap = UgvAutopilot::new(&world, &passes, start, &cfg, 1).expect("ap");
-    let mut plant = SimPlant::new(cfg.vehicle, cfg.noise, start, 2);
+    let mut plant = UgvSim::new(cfg.vehicle, cfg.noise, start, 2);
     let mut last_progress = 0.0;
     let mut done_at = None;
     for k in 0..2000 {
@@ -240,7 +240,7 @@ fn step_wise_api_reports_progress_and_pass_done() {
         if out.events.contains(&AutopilotEvent::PassDone(0)) {
             done_at = Some(k);
         }
-        if out.phase == Phase::Done {
+        if out.phase == DrivePhase::Done {
             break;
         }
         assert!(out.progress + 1e-9 >= last_progress, "progress went back");
@@ -260,7 +260,7 @@ fn step_wise_api_reports_progress_and_pass_done() {
             pose: Pose2::new(f64::NAN, 0.0, 0.0),
             ..Default::default()
         }),
-        Err(MissionError::BadMeasurement)
+        Err(DriveError::BadMeasurement)
     ));
 }
 

@@ -8,7 +8,7 @@ use crate::world::Pose2;
 
 /// Path tracker over a sequence of direction segments.
 #[derive(Debug, Clone)]
-pub(super) struct Tracker {
+pub(super) struct PathTracker {
     segs: Vec<RefSegment>,
     seg: usize,
     pub(super) idx: usize,
@@ -27,7 +27,7 @@ pub(super) struct TrackOut {
     pub(super) progress: f64,
 }
 
-impl Tracker {
+impl PathTracker {
     pub(super) fn new(segs: Vec<RefSegment>) -> Self {
         Self {
             segs,

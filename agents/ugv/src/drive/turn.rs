@@ -2,10 +2,10 @@
 //! (eq. 22), then the DWA (eq. 23) on the nominal model through the RRT* path, which gives the
 //! reference the tracker follows (or the RRT* path itself when the DWA cannot reach the goal).
 
-use super::MissionError;
+use super::DriveError;
 use super::autopilot::{TurnInfo, UgvAutopilot};
 use super::reference::{RefSample, RefSegment, build_segment, rrt_reference};
-use super::tracker::Tracker;
+use super::tracker::PathTracker;
 use crate::dwa::{Dwa, DwaConfig, DwaState};
 use crate::kinematics::{curvature, side_slip, wrap_angle};
 use crate::plant::Measurement;
@@ -18,12 +18,12 @@ impl UgvAutopilot<'_> {
         &mut self,
         m: &Measurement,
         to: usize,
-    ) -> Result<(Tracker, TurnInfo), MissionError> {
+    ) -> Result<(PathTracker, TurnInfo), DriveError> {
         let goal = self.refs[to].pts[0].pose;
         let area = self
             .world
             .turning_area_at(goal.xy())
-            .ok_or(MissionError::NoTurningArea(to))?;
+            .ok_or(DriveError::NoTurningArea(to))?;
         let poly = &self.world.turning_areas()[area];
         let mut bmin = [f64::INFINITY; 2];
         let mut bmax = [f64::NEG_INFINITY; 2];
@@ -96,9 +96,9 @@ impl UgvAutopilot<'_> {
                 dwa_failure,
                 reference_length_m: segs.iter().map(|s| s.length).sum(),
             };
-            return Ok((Tracker::new(segs), info));
+            return Ok((PathTracker::new(segs), info));
         }
-        Err(MissionError::Plan {
+        Err(DriveError::Plan {
             pass: to,
             err: last_err,
         })
