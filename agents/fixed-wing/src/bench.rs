@@ -136,12 +136,10 @@ pub struct TubeMpcBench {
     pub target_fallback_fraction: f64,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let idx = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[idx.min(sorted.len() - 1)]
+/// Percentile `q` of the sorted samples of a run; a run that measured nothing is an error.
+fn percentile(sorted: &[f64], q: f64) -> Result<f64, FlightError> {
+    vigna_domain::stats::percentile(sorted, q)
+        .ok_or(FlightError::BadConfig("the benchmark measured no steps"))
 }
 
 /// The benchmark's wind: the default 1 m/s turbulence, a 2 m/s mean wind from the
@@ -295,20 +293,20 @@ fn figures(
     Ok(TubeSolverFigures {
         solver,
         steps: n,
-        step_p50_us: percentile(&step, 0.5),
-        step_p99_us: percentile(&step, 0.99),
+        step_p50_us: percentile(&step, 0.5)?,
+        step_p99_us: percentile(&step, 0.99)?,
         step_max_us: step.last().copied().unwrap_or(0.0),
         step_mean_us: step.iter().sum::<f64>() / n.max(1) as f64,
-        step_min_of_runs_p50_us: percentile(&step_best, 0.5),
-        step_min_of_runs_p99_us: percentile(&step_best, 0.99),
+        step_min_of_runs_p50_us: percentile(&step_best, 0.5)?,
+        step_min_of_runs_p99_us: percentile(&step_best, 0.99)?,
         step_min_of_runs_max_us: step_best.last().copied().unwrap_or(0.0),
-        qp_p50_us: percentile(&qp, 0.5),
-        qp_p99_us: percentile(&qp, 0.99),
+        qp_p50_us: percentile(&qp, 0.5)?,
+        qp_p99_us: percentile(&qp, 0.99)?,
         qp_max_us: qp.last().copied().unwrap_or(0.0),
-        qp_min_of_runs_p50_us: percentile(&qp_best, 0.5),
-        qp_min_of_runs_p99_us: percentile(&qp_best, 0.99),
-        iterations_p50: percentile(&it, 0.5),
-        iterations_p99: percentile(&it, 0.99),
+        qp_min_of_runs_p50_us: percentile(&qp_best, 0.5)?,
+        qp_min_of_runs_p99_us: percentile(&qp_best, 0.99)?,
+        iterations_p50: percentile(&it, 0.5)?,
+        iterations_p99: percentile(&it, 0.99)?,
         iterations_max: first.iterations.iter().copied().max().unwrap_or(0),
         iterations_mean: it.iter().sum::<f64>() / it.len().max(1) as f64,
         steps_with_active_constraint: first.active.iter().filter(|&&a| a > 0).count(),
@@ -445,7 +443,7 @@ pub fn tube_mpc_bench(
         step_min_of_runs_p50_us: active_set.step_min_of_runs_p50_us,
         step_min_of_runs_p99_us: active_set.step_min_of_runs_p99_us,
         step_min_of_runs_max_us: active_set.step_min_of_runs_max_us,
-        offline_tube_us: percentile(&offline, 0.5),
+        offline_tube_us: percentile(&offline, 0.5)?,
         offline_runs,
         qp_setup_us,
         horizon: qp.horizon(),

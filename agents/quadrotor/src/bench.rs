@@ -175,12 +175,13 @@ struct Episode {
     problems: Vec<Problem>,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[k.min(sorted.len() - 1)]
+/// Percentile `q` of the sorted samples of a run; a run that measured nothing is an error.
+fn percentile(sorted: &[f64], q: f64) -> Result<f64, QuadError> {
+    vigna_domain::stats::percentile(sorted, q).ok_or(QuadError::InvalidParameter {
+        name: "steps",
+        value: 0.0,
+        why: "the benchmark measured no steps",
+    })
 }
 
 /// The two benchmark flights.
@@ -289,7 +290,7 @@ fn episode(
     Ok(ep)
 }
 
-fn figures(solver: QpSolver, runs: &[Episode]) -> SolverFigures {
+fn figures(solver: QpSolver, runs: &[Episode]) -> Result<SolverFigures, QuadError> {
     let first = &runs[0];
     let n = first.times.len();
     let mut t = first.times.clone();
@@ -312,19 +313,19 @@ fn figures(solver: QpSolver, runs: &[Episode]) -> SolverFigures {
             c + x.flight_time_s,
         )
     });
-    SolverFigures {
+    Ok(SolverFigures {
         solver,
         steps: n,
         missions: m.len(),
-        step_p50_us: percentile(&t, 0.5),
-        step_p99_us: percentile(&t, 0.99),
+        step_p50_us: percentile(&t, 0.5)?,
+        step_p99_us: percentile(&t, 0.99)?,
         step_max_us: t.last().copied().unwrap_or(f64::NAN),
         step_mean_us: t.iter().sum::<f64>() / n.max(1) as f64,
-        step_min_of_runs_p50_us: percentile(&best, 0.5),
-        step_min_of_runs_p99_us: percentile(&best, 0.99),
+        step_min_of_runs_p50_us: percentile(&best, 0.5)?,
+        step_min_of_runs_p99_us: percentile(&best, 0.99)?,
         step_min_of_runs_max_us: best.last().copied().unwrap_or(f64::NAN),
-        iterations_p50: percentile(&it, 0.5),
-        iterations_p99: percentile(&it, 0.99),
+        iterations_p50: percentile(&it, 0.5)?,
+        iterations_p99: percentile(&it, 0.99)?,
         iterations_max: first.iterations.iter().copied().max().unwrap_or(0),
         iterations_mean: it.iter().sum::<f64>() / it.len().max(1) as f64,
         steps_with_active_constraint: first.active.iter().filter(|&&a| a > 0).count(),
@@ -343,7 +344,7 @@ fn figures(solver: QpSolver, runs: &[Episode]) -> SolverFigures {
         passes_total: m.iter().map(|x| x.passes_total).sum(),
         all_landed: m.iter().all(|x| x.landed),
         landing_error_max_m: m.iter().map(|x| x.landing_error_m).fold(0.0, f64::max),
-    }
+    })
 }
 
 /// Replay every recorded problem through clarabel (controller settings, and condensed at
@@ -448,8 +449,8 @@ pub fn bench_scenario(
     Ok(ScenarioFigures {
         scenario,
         replay: replay(cfg, &as_runs[0].problems)?,
-        active_set: figures(QpSolver::ActiveSet, &as_runs),
-        clarabel: figures(QpSolver::Clarabel, &cl_runs),
+        active_set: figures(QpSolver::ActiveSet, &as_runs)?,
+        clarabel: figures(QpSolver::Clarabel, &cl_runs)?,
     })
 }
 

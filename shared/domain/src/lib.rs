@@ -1,6 +1,7 @@
 //! Domain types shared by the coordinator and the agents: validated ids, WGS84 ↔ local ENU,
 //! plane polygons, the terrain trait and the synthetic hill, the scenario (boundary, terrain,
-//! ground-truth vine rows, TOML format), the map, the tasks and a vehicle's performance envelope.
+//! ground-truth vine rows, TOML format), the map, the tasks and a vehicle's performance envelope;
+//! and the workspace's one statistics helper ([`stats`]: percentiles, summary).
 //!
 //! No async, no zenoh, no clock: everything here is plain data and pure functions.
 
@@ -11,6 +12,7 @@ pub mod ids;
 pub mod map;
 pub mod polygon;
 pub mod scenario;
+pub mod stats;
 pub mod task;
 pub mod terrain;
 

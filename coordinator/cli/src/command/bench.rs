@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use serde_json::json;
+use vigna_domain::stats::percentile;
 use vigna_domain::{AgentId, Enu, FleetId, GeoPoint, VehicleKind};
 use vigna_net::{SessionSpec, build_config, profiles};
 use vigna_wire::messages::{AgentState, AgentStatus, Pose};
@@ -253,14 +254,6 @@ async fn round_trip(session: &zenoh::Session, selector: &str) -> anyhow::Result<
     Ok((t.elapsed().as_secs_f64() * 1e6, size))
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
-}
-
 fn summary(mut v: Vec<f64>) -> serde_json::Value {
     v.sort_by(f64::total_cmp);
     json!({ "n": v.len(), "p50_us": percentile(&v, 0.5), "p99_us": percentile(&v, 0.99), "max_us": v.last() })
@@ -390,7 +383,9 @@ pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
         let (mut a, mut r) = (st.clone(), raw.clone());
         a.sort_by(f64::total_cmp);
         r.sort_by(f64::total_cmp);
-        percentile(&a, 0.5) / percentile(&r, 0.5)
+        percentile(&a, 0.5)
+            .zip(percentile(&r, 0.5))
+            .map(|(a, r)| a / r)
     };
 
     // 100 simulated agents, each its own client session, publishing status at the rate.

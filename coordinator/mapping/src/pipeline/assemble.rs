@@ -6,9 +6,10 @@ use vigna_domain::map::{MappedRow, Mesh, TerrainGrid, VineyardMap};
 
 use super::ground::GroundModel;
 use super::row_model::RowModel;
-use super::{BuildDetail, MapError, MapFigures, quantile};
+use super::{BuildDetail, MapError, MapFigures};
 use crate::cloud::PointCloud;
 use crate::geom::{self, Raster};
+use vigna_domain::stats::percentile_unsorted;
 
 /// The parcel boundary, validated: `boundary` (world ENU), or without one the convex hull of the
 /// ground cells that have points.
@@ -185,10 +186,10 @@ pub(super) fn map_figures(
         .windows(2)
         .map(|w| w[1].mean_v() - w[0].mean_v())
         .collect();
-    let row_spacing_m = if sp.is_empty() {
-        detail.orientation.map_or(f64::NAN, |o| o.spacing_m)
-    } else {
-        quantile(&mut sp, 0.5)
+    // the median spacing of the tracks, else (fewer than two tracks) the orientation's
+    let row_spacing_m = match percentile_unsorted(&mut sp, 0.5) {
+        Some(m) => m,
+        None => detail.orientation.map_or(f64::NAN, |o| o.spacing_m),
     };
     Ok(MapFigures {
         input_points: cloud.len() as u64,

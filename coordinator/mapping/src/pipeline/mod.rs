@@ -205,16 +205,6 @@ pub struct MapFigures {
 /// Points per unit of parallel work.
 const CHUNK: usize = 1 << 16;
 
-/// The value of rank round((n − 1) · q) of `v` (reordered), NaN when empty.
-fn quantile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let k = ((v.len() - 1) as f64 * q).round() as usize;
-    let (_, x, _) = v.select_nth_unstable_by(k, f64::total_cmp);
-    *x
-}
-
 // ------------------------------------------------------------------ step 6: the map
 
 /// Everything the pipeline found, beyond the map itself (for plots and tests).

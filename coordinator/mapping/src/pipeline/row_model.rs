@@ -5,11 +5,12 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
+use super::MapConfig;
 use super::ground::GroundModel;
 use super::orientation::{Orientation, from_uv, to_uv};
 use super::rows::{RowTrack, TrackEval};
-use super::{MapConfig, quantile};
 use crate::geom;
+use vigna_domain::stats::percentile_unsorted;
 
 /// One row's model before it goes into the map.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -63,7 +64,8 @@ fn trim_section(pts: &mut [[f64; 2]], band: f64) -> usize {
             proj[n] = v;
             n += (v >= lo) as usize;
         }
-        *lim = quantile(&mut proj[..n], 0.5);
+        // no projection in the band (only NaN points): a NaN limit, which drops every point
+        *lim = percentile_unsorted(&mut proj[..n], 0.5).unwrap_or(f64::NAN);
     }
     let mut n = 0;
     for i in 0..pts.len() {
@@ -199,8 +201,9 @@ pub fn row_model(
         centerline,
         ends,
         length_m,
-        width_m: quantile(&mut widths, 0.5),
-        height_m: quantile(&mut tops, 0.5),
+        // (one width and one top per section, and there are sections)
+        width_m: percentile_unsorted(&mut widths, 0.5)?,
+        height_m: percentile_unsorted(&mut tops, 0.5)?,
         volume_m3: volume,
         gap_fraction: empty as f64 / nsec as f64,
         mesh_vertices,
@@ -248,7 +251,8 @@ fn row_extent(
         .filter(|b| b.0 > 0)
         .map(|b| b.0 as f64)
         .collect();
-    let med = quantile(&mut nonzero, 0.5);
+    // no non-empty bin: no extent (as no bin would be strong)
+    let med = percentile_unsorted(&mut nonzero, 0.5)?;
     let strong = |b: &(usize, f64)| b.0 as f64 >= 0.05 * med && b.0 >= 3;
     let first = bins.iter().position(strong)?;
     let last = bins.iter().rposition(strong)?;
