@@ -244,6 +244,9 @@ pub fn bearing(a: (f64, f64), b: (f64, f64)) -> f64 {
     (b.0 - a.0).atan2(b.1 - a.1)
 }
 
+/// Distance between `(east, north)` pairs as √(Δe² + Δn²). Not
+/// [`vigna_domain::geometry::dist`] (`hypot`): on legs that are not along an axis the two differ
+/// in the last bit, and the survey flights (the demo's survey figures) are kept bit-identical.
 fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
     ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt()
 }

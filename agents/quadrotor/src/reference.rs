@@ -15,6 +15,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::QuadError;
+use vigna_domain::geometry::{dist, norm, sub};
 
 /// Rectangular map bounds in local ENU metres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -221,13 +222,6 @@ struct Pt2 {
     p: [f64; 2],
     kappa: f64, // horizontal curvature; INFINITY at a stop point
     vertex: Option<usize>,
-}
-
-fn sub(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
-    [a[0] - b[0], a[1] - b[1]]
-}
-fn norm(a: [f64; 2]) -> f64 {
-    a[0].hypot(a[1])
 }
 
 /// Densely sample a polyline with filleted corners. Returns the samples; vertex markers carry
@@ -640,7 +634,7 @@ impl TrajectoryReference {
         let mut map_idx = Vec::with_capacity(path.points.len()); // points index -> full index
         for p in &path.points {
             let last = full[full.len() - 1];
-            if norm(sub(*p, last)) > 1e-6 {
+            if dist(last, *p) > 1e-6 {
                 full.push(*p);
             }
             map_idx.push(full.len() - 1);

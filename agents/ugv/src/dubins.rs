@@ -5,6 +5,7 @@
 //! produce a wrong path.
 
 use std::f64::consts::{PI, TAU};
+use vigna_domain::geometry::dist;
 
 use crate::kinematics::{integrate_twist, wrap_angle};
 use crate::world::Pose2;
@@ -125,9 +126,7 @@ pub fn dubins_all(a: Pose2, b: Pose2, rho: f64) -> Vec<(f64, Vec<Piece>)> {
             .collect();
         let len: f64 = pieces.iter().map(|p| p.length).sum();
         let e = chain_end(a, &pieces);
-        if (e.x - b.x).hypot(e.y - b.y) < 1e-6 * (1.0 + len)
-            && wrap_angle(e.theta - b.theta).abs() < 1e-6
-        {
+        if dist(e.xy(), b.xy()) < 1e-6 * (1.0 + len) && wrap_angle(e.theta - b.theta).abs() < 1e-6 {
             out.push((len, pieces));
         }
     }
@@ -153,9 +152,7 @@ pub fn reverse_dubins_all(a: Pose2, b: Pose2, rho: f64) -> Vec<(f64, Vec<Piece>)
             })
             .collect();
         let e = chain_end(a, &rev);
-        if (e.x - b.x).hypot(e.y - b.y) < 1e-6 * (1.0 + len)
-            && wrap_angle(e.theta - b.theta).abs() < 1e-6
-        {
+        if dist(e.xy(), b.xy()) < 1e-6 * (1.0 + len) && wrap_angle(e.theta - b.theta).abs() < 1e-6 {
             out.push((len, rev));
         }
     }

@@ -14,6 +14,7 @@
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
+use vigna_domain::geometry::dist;
 
 #[cfg(test)]
 use crate::kinematics::integrate;
@@ -223,7 +224,7 @@ impl Dwa {
                     };
                     admissible += 1;
                     let d_o = world.clearance(pose.xy(), c.clearance_cap);
-                    let d_goal = (pose.x - goal.x).hypot(pose.y - goal.y);
+                    let d_goal = dist(pose.xy(), goal.xy());
                     let head = wrap_angle(pose.theta - goal.theta).abs();
                     // the heading term matters near the goal only
                     let near = (1.0 - d_goal / 2.0).clamp(0.0, 1.0);
@@ -352,11 +353,7 @@ mod tests {
             s.delta_f = cmd.delta_f;
             s.delta_r = cmd.delta_r;
         }
-        assert!(
-            (s.pose.x - goal.x).hypot(s.pose.y - goal.y) < 0.3,
-            "{:?}",
-            s.pose
-        );
+        assert!(dist(s.pose.xy(), goal.xy()) < 0.3, "{:?}", s.pose);
     }
 
     #[test]
@@ -376,7 +373,7 @@ mod tests {
         let mut min_clear = f64::INFINITY;
         for _ in 0..300 {
             let goal = waypoints[wi];
-            if wi == 0 && (s.pose.x - goal.x).hypot(s.pose.y - goal.y) < 0.6 {
+            if wi == 0 && dist(s.pose.xy(), goal.xy()) < 0.6 {
                 wi = 1;
             }
             let Ok(cmd) = dwa.step(&w, &s, goal, 1) else {

@@ -10,6 +10,7 @@ use parry2d::query::{self, PointQuery};
 use parry2d::shape::{Capsule, ConvexPolygon, Cuboid, Polyline, Segment, Shape};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
+use vigna_domain::geometry::dist;
 
 /// A planar pose in local ENU metres; `theta` is the heading (rad, counter-clockwise from +x).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -316,16 +317,13 @@ fn clean_polygon(poly: &[[f64; 2]]) -> Option<Vec<[f64; 2]>> {
     }
     let mut out: Vec<[f64; 2]> = Vec::with_capacity(poly.len());
     for p in poly {
-        if out
-            .last()
-            .is_none_or(|q: &[f64; 2]| (q[0] - p[0]).hypot(q[1] - p[1]) > 1e-9)
-        {
+        if out.last().is_none_or(|q: &[f64; 2]| dist(*q, *p) > 1e-9) {
             out.push(*p);
         }
     }
     while out.len() > 1 {
         let (f, l) = (out[0], out[out.len() - 1]);
-        if (f[0] - l[0]).hypot(f[1] - l[1]) <= 1e-9 {
+        if dist(f, l) <= 1e-9 {
             out.pop();
         } else {
             break;
@@ -594,7 +592,7 @@ impl PlanningWorld {
     /// `true` when the disc of radius `r` can move straight from `a` to `b`, checked at samples
     /// every `step` m (both ends included); a disc may graze a corner between two samples.
     pub fn segment_free(&self, r: f64, a: [f64; 2], b: [f64; 2], step: f64) -> bool {
-        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let len = dist(b, a);
         if !len.is_finite() {
             return false;
         }

@@ -2,6 +2,14 @@
 //! polygon scanlines, the convex hull (Andrew's monotone chain) and the minimum-area enclosing
 //! c-gon of a cross-section (eq. 21: convex hull, then greedy removal of the edge whose removal
 //! adds the least area).
+//!
+//! Distances, areas and arc lengths are the domain's ([`vigna_domain::geometry`],
+//! [`vigna_domain::polygon`]); the hull here stays Andrew's monotone chain (the row model relies
+//! on its sort order, see `pipeline::row_model`), and [`polygon_contains`] the even-odd rule
+//! (the domain's `polygon::contains` is geo's, which treats boundary points differently).
+
+use vigna_domain::geometry::{dist, seg_dist};
+use vigna_domain::polygon::signed_area as area;
 
 /// A polyline with cumulative arc lengths.
 #[derive(Debug, Clone, PartialEq)]
@@ -66,37 +74,6 @@ impl Polyline {
             .map(|w| seg_dist(p, w[0], w[1]))
             .fold(f64::INFINITY, f64::min)
     }
-}
-
-pub fn polyline_len(line: &[[f64; 2]]) -> f64 {
-    line.windows(2).map(|w| dist(w[0], w[1])).sum()
-}
-
-pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (b[0] - a[0]).hypot(b[1] - a[1])
-}
-
-pub fn seg_dist(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
-    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-    let l2 = dx * dx + dy * dy;
-    let t = if l2 > 0.0 {
-        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    dist(p, [a[0] + t * dx, a[1] + t * dy])
-}
-
-/// Shoelace area, positive counter-clockwise.
-pub fn area(poly: &[[f64; 2]]) -> f64 {
-    let n = poly.len();
-    (0..n)
-        .map(|i| {
-            let (a, b) = (poly[i], poly[(i + 1) % n]);
-            a[0] * b[1] - b[0] * a[1]
-        })
-        .sum::<f64>()
-        / 2.0
 }
 
 fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {

@@ -5,7 +5,7 @@ use serde::Serialize;
 use vigna_domain::map::VineyardMap;
 use vigna_domain::scenario::Scenario;
 
-use crate::geom::{self, Polyline};
+use crate::geom::Polyline;
 use crate::pipeline::MapFigures;
 use crate::simulate::plant_intervals;
 
@@ -39,7 +39,7 @@ pub fn truth_volume(scn: &Scenario) -> f64 {
     scn.rows
         .iter()
         .map(|r| {
-            let len = geom::polyline_len(&r.centerline);
+            let len = vigna_domain::polygon::polyline_length(&r.centerline);
             let along: f64 = plant_intervals(r, len).iter().map(|(a, b)| b - a).sum();
             along * r.canopy.width_m * (r.canopy.top_m - r.canopy.bottom_m)
         })

@@ -1,13 +1,15 @@
 //! Domain types shared by the coordinator and the agents: validated ids, WGS84 ↔ local ENU,
 //! plane polygons, the terrain trait and the synthetic hill, the scenario (boundary, terrain,
 //! ground-truth vine rows, TOML format), the map, the tasks and a vehicle's performance envelope;
-//! and the workspace's one statistics helper ([`stats`]: percentiles, summary).
+//! the workspace's one statistics helper ([`stats`]: percentiles, summary) and its plane-geometry
+//! vocabulary ([`geometry`]: `Point2`, `dist`; polygons and polylines in [`polygon`]).
 //!
 //! No async, no zenoh, no clock: everything here is plain data and pure functions.
 
 pub mod envelope;
 pub mod files;
 pub mod geodesy;
+pub mod geometry;
 pub mod ids;
 pub mod map;
 pub mod polygon;

@@ -3,6 +3,7 @@
 //! the speed slew and steering rate, and distributes the speed to the wheels with the QP.
 
 use serde::{Deserialize, Serialize};
+use vigna_domain::geometry::dist;
 
 use super::reference::{RefSegment, row_reference};
 use super::tracker::PathTracker;
@@ -132,10 +133,7 @@ impl<'w> UgvAutopilot<'w> {
                 if !(q[0].is_finite() && q[1].is_finite()) {
                     return Err(DriveError::BadPass(i));
                 }
-                if line
-                    .last()
-                    .is_none_or(|l| (l[0] - q[0]).hypot(l[1] - q[1]) > 1e-6)
-                {
+                if line.last().is_none_or(|l| dist(*l, q) > 1e-6) {
                     line.push(q);
                 }
             }
@@ -153,13 +151,7 @@ impl<'w> UgvAutopilot<'w> {
             .pts
             .iter()
             .enumerate()
-            .map(|(k, r)| {
-                (
-                    k,
-                    (r.pose.x - start.x).hypot(r.pose.y - start.y),
-                    r.pose.theta,
-                )
-            })
+            .map(|(k, r)| (k, dist(r.pose.xy(), start.xy()), r.pose.theta))
             .filter(|&(_, d, th)| {
                 d <= cfg.start_tolerance && wrap_angle(th - start.theta).abs() <= 0.3
             })

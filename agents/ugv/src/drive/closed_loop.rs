@@ -10,6 +10,7 @@ use crate::control::slip_residual;
 use crate::kinematics::VehicleParams;
 use crate::plant::{ActuatorCommand, UgvPlant, UgvSim};
 use crate::world::{Footprint, PlanningWorld, Pose2};
+use vigna_domain::geometry::dist;
 
 /// What [`drive_passes_paced`] tells its caller after each control step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -92,7 +93,7 @@ pub fn drive_passes_paced(
             break;
         };
         let pose = truth.pose;
-        let moved = (pose.x - tally.prev_pose.x).hypot(pose.y - tally.prev_pose.y);
+        let moved = dist(pose.xy(), tally.prev_pose.xy());
         log.distance_m += moved;
         tally.prev_pose = pose;
         let view = DriveStep {

@@ -4,6 +4,7 @@
 
 use crate::rrt_star::PlannedPath;
 use crate::world::Pose2;
+use vigna_domain::geometry::dist;
 
 /// (pose, side-slip, curvature) of one reference sample.
 pub(super) type RefSample = (Pose2, f64, f64);
@@ -35,7 +36,7 @@ pub(super) fn build_segment(poses: &[(Pose2, f64, f64)], dir: i8) -> Option<RefS
     for (k, &(pose, beta, kappa)) in poses.iter().enumerate() {
         if k > 0 {
             let q = poses[k - 1].0;
-            s += (pose.x - q.x).hypot(pose.y - q.y);
+            s += dist(pose.xy(), q.xy());
         }
         pts.push(RefPoint {
             pose,
@@ -74,7 +75,7 @@ pub(super) fn row_reference(line: &[[f64; 2]], ext: f64, ds: f64) -> Option<RefS
     let mut poses = Vec::new();
     for w in pts.windows(2) {
         let (a, b) = (w[0], w[1]);
-        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let len = dist(b, a);
         if len < 1e-9 {
             continue;
         }
@@ -110,11 +111,11 @@ pub fn polyline_offset(line: &[[f64; 2]], p: [f64; 2]) -> Option<(f64, bool)> {
         let inside = (t >= 0.0 || i > 0) && (t <= 1.0 || i + 2 < line.len());
         let tc = t.clamp(0.0, 1.0);
         let q = [a[0] + tc * d[0], a[1] + tc * d[1]];
-        let dist = (p[0] - q[0]).hypot(p[1] - q[1]);
+        let off = dist(p, q);
         let side = d[0] * (p[1] - a[1]) - d[1] * (p[0] - a[0]);
-        let signed = if side >= 0.0 { dist } else { -dist };
-        if best.is_none_or(|b| dist < b.0) {
-            best = Some((dist, signed, inside && (0.0..=1.0).contains(&t)));
+        let signed = if side >= 0.0 { off } else { -off };
+        if best.is_none_or(|b| off < b.0) {
+            best = Some((off, signed, inside && (0.0..=1.0).contains(&t)));
         }
     }
     best.map(|b| (b.1, b.2))

@@ -5,6 +5,7 @@
 use super::reference::RefSegment;
 use crate::kinematics::wrap_angle;
 use crate::world::Pose2;
+use vigna_domain::geometry::dist;
 
 /// Path tracker over a sequence of direction segments.
 #[derive(Debug, Clone)]
@@ -64,7 +65,7 @@ impl PathTracker {
             let mut best = (f64::INFINITY, self.idx);
             for k in self.idx..hi {
                 let q = seg.pts[k].pose;
-                let d = (q.x - pose.x).hypot(q.y - pose.y);
+                let d = dist(q.xy(), pose.xy());
                 if d < best.0 {
                     best = (d, k);
                 }

@@ -11,6 +11,7 @@ use crate::kinematics::{curvature, side_slip, wrap_angle};
 use crate::plant::Measurement;
 use crate::rrt_star::{PlanError, PlannedPath, PlannerMode, RrtConfig, RrtStar};
 use crate::world::Pose2;
+use vigna_domain::geometry::dist;
 
 impl UgvAutopilot<'_> {
     /// Plans the turn into pass `to` from the measured pose.
@@ -186,7 +187,7 @@ impl UgvAutopilot<'_> {
                 return Err(format!(
                     "step budget spent at {:?}, segment {si}, {:.2} m from its end",
                     state.pose,
-                    (target_end.x - state.pose.x).hypot(target_end.y - state.pose.y)
+                    dist(target_end.xy(), state.pose.xy())
                 ));
             }
             *budget -= 1;
@@ -194,13 +195,13 @@ impl UgvAutopilot<'_> {
             let hi = (idx + 60).min(pts.len());
             let mut best = (f64::INFINITY, idx);
             for (k, q) in pts.iter().enumerate().take(hi).skip(idx) {
-                let d = (q.x - state.pose.x).hypot(q.y - state.pose.y);
+                let d = dist(q.xy(), state.pose.xy());
                 if d < best.0 {
                     best = (d, k);
                 }
             }
             idx = best.1;
-            let d_end = (target_end.x - state.pose.x).hypot(target_end.y - state.pose.y);
+            let d_end = dist(target_end.xy(), state.pose.xy());
             let head_err = wrap_angle(target_end.theta - state.pose.theta).abs();
             let reached = if is_last {
                 d_end < 0.1 && head_err < 0.15

@@ -36,7 +36,7 @@ fn mark_capsule(
     for j in j0..j1 {
         for i in i0..i1 {
             let k = j * r.nx + i;
-            if !keep(r.data[k]) && geom::seg_dist(r.center(i, j), a, b) <= rad {
+            if !keep(r.data[k]) && vigna_domain::geometry::seg_dist(r.center(i, j), a, b) <= rad {
                 r.data[k] = v;
             }
         }
@@ -191,7 +191,7 @@ fn turning_area(
     poly.push(g2);
     poly.push(e2);
     poly.dedup();
-    let ar = geom::area(&poly);
+    let ar = vigna_domain::polygon::signed_area(&poly);
     if ar.abs() < 1e-6 {
         return None;
     }
@@ -227,7 +227,7 @@ fn boundary_walk(
     let mut pts = vec![g1];
     pts.extend(&v);
     pts.push(g2);
-    (v, geom::polyline_len(&pts))
+    (v, vigna_domain::polygon::polyline_length(&pts))
 }
 
 #[cfg(test)]
@@ -247,7 +247,10 @@ mod tests {
         assert_eq!(out.virtual_obstacles[0], [[5.0, 8.0], [0.0, 8.0]]);
         assert_eq!(out.turning_areas.len(), 2);
         for ta in &out.turning_areas {
-            assert!((geom::area(ta) - 15.0).abs() < 1e-9, "{ta:?}");
+            assert!(
+                (vigna_domain::polygon::signed_area(ta) - 15.0).abs() < 1e-9,
+                "{ta:?}"
+            );
         }
         assert_eq!(out.grid.at(2.5, 8.0), Some(OccupancyGrid::VIRTUAL));
         assert_eq!(out.grid.at(15.0, 8.0), Some(OccupancyGrid::CANOPY));

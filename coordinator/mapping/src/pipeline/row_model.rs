@@ -164,7 +164,7 @@ pub fn row_model(
             from_uv(o, u, center_v(u))
         })
         .collect();
-    let length_m = geom::polyline_len(&centerline);
+    let length_m = vigna_domain::polygon::polyline_length(&centerline);
     let ends = [centerline[0], centerline[centerline.len() - 1]];
     // Cross-sections.
     let ds = cfg.section_m;
@@ -505,7 +505,10 @@ impl RowMesh {
     /// Adds the volume of a run of non-empty sections at `us`: the trapezoid rule between them,
     /// or for a single section its area over its points' extent `su0` (at least Δs / 2).
     fn add_volume(&mut self, polys: &[Vec<[f64; 2]>], us: &[f64], su0: (f64, f64), ds: f64) {
-        let areas: Vec<f64> = polys.iter().map(|p| geom::area(p)).collect();
+        let areas: Vec<f64> = polys
+            .iter()
+            .map(|p| vigna_domain::polygon::signed_area(p))
+            .collect();
         if polys.len() == 1 {
             self.volume += areas[0] * (su0.1 - su0.0).max(ds * 0.5);
         } else {

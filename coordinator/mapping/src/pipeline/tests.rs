@@ -2,7 +2,7 @@
 //! LiDAR file and determinism.
 
 use super::*;
-use crate::geom::{self, Polyline};
+use crate::geom::Polyline;
 use crate::quality::quality;
 use crate::simulate::{SimConfig, simulate_cloud};
 use vigna_domain::map::OccupancyGrid;
@@ -96,12 +96,12 @@ fn barolo_meets_the_quality_targets_and_the_grid_is_consistent() {
     for [e, gp] in &map.virtual_obstacles {
         assert!(bl.distance(*gp) < 1e-6);
         let mid = [(e[0] + gp[0]) / 2.0, (e[1] + gp[1]) / 2.0];
-        if geom::dist(*e, *gp) > 0.5 {
+        if vigna_domain::geometry::dist(*e, *gp) > 0.5 {
             assert_eq!(g.at(mid[0], mid[1]), Some(OccupancyGrid::VIRTUAL));
         }
     }
     for ta in &map.turning_areas {
-        assert!(geom::area(ta) > 0.5, "{ta:?}");
+        assert!(vigna_domain::polygon::signed_area(ta) > 0.5, "{ta:?}");
         assert!(
             vigna_domain::polygon::validate_simple_polygon(ta).is_ok(),
             "{ta:?}"
@@ -199,7 +199,7 @@ fn no_rows_is_a_result_and_bad_input_is_an_error() {
     assert!(map.grid.is_some());
     // Without a boundary: the cloud's own hull.
     let (map2, _) = build_map(&c, None, &MapConfig::default()).unwrap();
-    assert!((geom::area(&map2.boundary) - 100.0 * 75.0).abs() < 300.0);
+    assert!((vigna_domain::polygon::signed_area(&map2.boundary) - 100.0 * 75.0).abs() < 300.0);
     let far = [[1000.0, 1000.0], [1100.0, 1000.0], [1100.0, 1100.0]];
     assert_eq!(
         build_map(&c, Some(&far), &MapConfig::default()).unwrap_err(),
