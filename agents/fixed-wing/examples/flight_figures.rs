@@ -8,7 +8,7 @@ use vigna_fixedwing::bench::tube_mpc_bench;
 use vigna_fixedwing::control::{FlightControllerConfig, design_tube};
 use vigna_fixedwing::model::trim;
 use vigna_fixedwing::sim::{FlightConfig, fly_mission, gentle_slope, synthetic_survey};
-use vigna_fixedwing::wind::WindConfig;
+use vigna_fixedwing::wind::SurveyWindConfig;
 
 fn main() {
     let json = std::env::args().any(|a| a == "--json");
@@ -38,13 +38,13 @@ fn main() {
     }
     let wps = synthetic_survey();
     let cases = [
-        ("calm", WindConfig::calm()),
-        ("turbulence_1mps", WindConfig::default()),
+        ("calm", SurveyWindConfig::calm()),
+        ("turbulence_1mps", SurveyWindConfig::default()),
         (
             "mean_5mps_plus_turbulence",
-            WindConfig {
+            SurveyWindConfig {
                 mean_enu_mps: [3.5355, 3.5355, 0.0],
-                ..WindConfig::default()
+                ..SurveyWindConfig::default()
             },
         ),
     ];

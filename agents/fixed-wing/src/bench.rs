@@ -28,7 +28,7 @@ use crate::guidance::bearing;
 use crate::model::{NX, trim};
 use crate::sim::{FlightConfig, fly_mission_with, gentle_slope, synthetic_survey};
 use crate::tube_mpc::{NominalMpc, SolveOutcome, Targets, TubeFigures, TubeMpcConfig};
-use crate::wind::WindConfig;
+use crate::wind::SurveyWindConfig;
 
 /// One solver's figures in the closed loop (times in µs).
 #[derive(Debug, Clone, Serialize)]
@@ -144,13 +144,13 @@ fn percentile(sorted: &[f64], q: f64) -> Result<f64, FlightError> {
 
 /// The benchmark's wind: the default 1 m/s turbulence, a 2 m/s mean wind from the
 /// south-west and discrete gusts of 1.5 m/s (one every 20 s on average, 2–6 s long).
-pub fn bench_wind() -> WindConfig {
-    WindConfig {
+pub fn bench_wind() -> SurveyWindConfig {
+    SurveyWindConfig {
         mean_enu_mps: [1.4, 1.4, 0.0],
         gust_amplitude_mps: 1.5,
         gust_rate_hz: 0.05,
         gust_duration_s: [2.0, 6.0],
-        ..WindConfig::default()
+        ..SurveyWindConfig::default()
     }
 }
 

@@ -22,8 +22,9 @@ use crate::model::{
 use crate::tube_mpc::{
     NominalMpc, SolveOutcome, TRACKED, Targets, TubeDesign, TubeFigures, TubeMpcConfig,
 };
-use crate::wind::{Wind, WindConfig, disturbance_box};
+use crate::wind::{SurveyWindConfig, disturbance_box};
 use crate::{ControlError, FixedWingSimError, MpcError};
+use vigna_domain::wind::DrydenWind;
 
 /// Controller configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -37,7 +38,7 @@ pub struct FlightControllerConfig {
     /// airspeed of the trim the MPC model is linearised about, m/s
     pub trim_airspeed_mps: f64,
     /// the wind the disturbance set W is sized for
-    pub design_wind: WindConfig,
+    pub design_wind: SurveyWindConfig,
     /// largest flight-path angle the reference may ask for, rad
     pub max_gamma_rad: f64,
     /// reset the nominal state when the measured error leaves this multiple of the tube
@@ -57,7 +58,7 @@ impl Default for FlightControllerConfig {
             mpc: TubeMpcConfig::default(),
             control_dt_s: 0.1,
             trim_airspeed_mps: 12.0,
-            design_wind: WindConfig::default(),
+            design_wind: SurveyWindConfig::default(),
             max_gamma_rad: 0.06,
             reset_factor: 1.0,
             design_noise: FixedWingSensorNoise::default(),
@@ -630,7 +631,7 @@ impl FixedWingSensorNoise {
 pub struct FixedWingSim {
     airframe: FixedWingAirframe,
     state: State,
-    wind: Wind,
+    wind: DrydenWind,
     wind_now: [f64; 3],
     noise: FixedWingSensorNoise,
     rng: ChaCha8Rng,
@@ -643,7 +644,7 @@ impl FixedWingSim {
     pub fn new(
         airframe: &FixedWingAirframe,
         initial: State,
-        wind: &WindConfig,
+        wind: &SurveyWindConfig,
         noise: &FixedWingSensorNoise,
         sim_dt_s: f64,
         seed: u64,
@@ -657,7 +658,10 @@ impl FixedWingSim {
                 "sim_dt_s must be in (0, 0.05]",
             ));
         }
-        let wind = Wind::new(wind, seed).map_err(|_| FixedWingSimError::BadConfig("wind"))?;
+        wind.validate()
+            .map_err(|_| FixedWingSimError::BadConfig("wind"))?;
+        let wind = DrydenWind::new(&wind.dryden(), seed)
+            .map_err(|_| FixedWingSimError::BadConfig("wind"))?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(2);
         Ok(Self {
@@ -717,7 +721,8 @@ impl FixedWingPlant for FixedWingSim {
         let h = dt_s / steps as f64;
         for _ in 0..steps {
             let v = self.state.aircraft.airspeed;
-            let w = self.wind.step(h, v);
+            // (the fixed-direction turbulence does not depend on the height above ground)
+            let w = self.wind.step(h, 0.0, v);
             let dw = [
                 w[0] - self.wind_now[0],
                 w[1] - self.wind_now[1],
@@ -793,7 +798,7 @@ mod tests {
         let mut a = FixedWingSim::new(
             &af,
             s0,
-            &WindConfig::calm(),
+            &SurveyWindConfig::calm(),
             &FixedWingSensorNoise::none(),
             0.01,
             3,
@@ -809,7 +814,7 @@ mod tests {
         let mut b = FixedWingSim::new(
             &af,
             s0,
-            &WindConfig::default(),
+            &SurveyWindConfig::default(),
             &FixedWingSensorNoise::default(),
             0.01,
             4,
@@ -825,7 +830,7 @@ mod tests {
             FixedWingSim::new(
                 &af,
                 s0,
-                &WindConfig::calm(),
+                &SurveyWindConfig::calm(),
                 &FixedWingSensorNoise::none(),
                 0.5,
                 1

@@ -59,7 +59,7 @@ pub use sim::{
     fly_mission_paced,
 };
 pub use tube_mpc::{TubeFigures, TubeMpcConfig};
-pub use wind::WindConfig;
+pub use wind::SurveyWindConfig;
 
 /// Errors of the vehicle model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

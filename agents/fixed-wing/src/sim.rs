@@ -10,7 +10,7 @@ use crate::control::{
 use crate::guidance::{GuidanceReference, Waypoint, bearing};
 use crate::model::{Actuators, AircraftState, Commands, trim, wrap_pi};
 use crate::tube_mpc::TubeFigures;
-use crate::wind::WindConfig;
+use crate::wind::SurveyWindConfig;
 
 /// Camera trigger and field of view.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,7 +41,7 @@ impl Default for CameraConfig {
 pub struct FlightConfig {
     pub controller: FlightControllerConfig,
     /// the actual wind of this flight
-    pub wind: WindConfig,
+    pub wind: SurveyWindConfig,
     pub sensor_noise: FixedWingSensorNoise,
     pub camera: CameraConfig,
     /// plant integration step, s
@@ -56,7 +56,7 @@ impl Default for FlightConfig {
     fn default() -> Self {
         Self {
             controller: FlightControllerConfig::default(),
-            wind: WindConfig::default(),
+            wind: SurveyWindConfig::default(),
             sensor_noise: FixedWingSensorNoise::default(),
             camera: CameraConfig::default(),
             sim_dt_s: 0.01,

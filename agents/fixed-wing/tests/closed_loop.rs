@@ -10,10 +10,10 @@ use vigna_fixedwing::model::{AircraftState, trim};
 use vigna_fixedwing::sim::{
     FlightConfig, SurveyFlightLog, fly_mission, gentle_slope, synthetic_survey,
 };
-use vigna_fixedwing::wind::WindConfig;
+use vigna_fixedwing::wind::SurveyWindConfig;
 use vigna_fixedwing::{ControlError, FlightError, GuidanceError};
 
-fn fly(wind: WindConfig, seed: u64) -> SurveyFlightLog {
+fn fly(wind: SurveyWindConfig, seed: u64) -> SurveyFlightLog {
     let cfg = FlightConfig {
         wind,
         ..FlightConfig::default()
@@ -40,7 +40,7 @@ fn print(name: &str, log: &SurveyFlightLog) {
 
 #[test]
 fn calm_air_tracks_within_5_percent() {
-    let log = fly(WindConfig::calm(), 1);
+    let log = fly(SurveyWindConfig::calm(), 1);
     print("calm", &log);
     let m = &log.metrics;
     assert!(m.completed, "{:?}", m.unheld);
@@ -58,7 +58,7 @@ fn calm_air_tracks_within_5_percent() {
 #[test]
 fn turbulence_1_mps_keeps_every_state_within_10_percent() {
     for seed in [1, 2, 3] {
-        let log = fly(WindConfig::default(), seed);
+        let log = fly(SurveyWindConfig::default(), seed);
         print(&format!("turbulence seed {seed}"), &log);
         let m = &log.metrics;
         assert!(m.completed);
@@ -101,9 +101,9 @@ fn turbulence_1_mps_keeps_every_state_within_10_percent() {
 fn mean_wind_5_mps_stays_within_10_percent() {
     for (e, n) in [(5.0, 0.0), (0.0, 5.0), (-3.5355, 3.5355)] {
         let log = fly(
-            WindConfig {
+            SurveyWindConfig {
                 mean_enu_mps: [e, n, 0.0],
-                ..WindConfig::default()
+                ..SurveyWindConfig::default()
             },
             4,
         );
@@ -128,10 +128,10 @@ fn a_storm_is_reported_as_unheld_constraints() {
     // 11 m/s across the legs plus 3 m/s turbulence: beyond what the ±20 % throttle band and the
     // ±10 % airspeed band can absorb; the log must say which constraint was not held
     let cfg = FlightConfig {
-        wind: WindConfig {
+        wind: SurveyWindConfig {
             mean_enu_mps: [0.0, 11.0, 0.0],
             turbulence_sigma_mps: 3.0,
-            ..WindConfig::default()
+            ..SurveyWindConfig::default()
         },
         max_time_s: Some(150.0),
         ..FlightConfig::default()
@@ -168,16 +168,16 @@ fn a_storm_is_reported_as_unheld_constraints() {
 
 #[test]
 fn same_seed_same_log_other_seed_other_log() {
-    let a = fly(WindConfig::default(), 11);
-    let b = fly(WindConfig::default(), 11);
+    let a = fly(SurveyWindConfig::default(), 11);
+    let b = fly(SurveyWindConfig::default(), 11);
     assert_eq!(a, b);
-    let c = fly(WindConfig::default(), 12);
+    let c = fly(SurveyWindConfig::default(), 12);
     assert_ne!(a.track, c.track);
 }
 
 #[test]
 fn captures_cover_the_flight_with_front_overlap() {
-    let log = fly(WindConfig::default(), 1);
+    let log = fly(SurveyWindConfig::default(), 1);
     let m = &log.metrics;
     // 1 Hz from t = 0 until the last waypoint is reached
     let expected = m.flight_time_s.floor() as usize + 1;
@@ -213,7 +213,7 @@ fn captures_cover_the_flight_with_front_overlap() {
 
 #[test]
 fn track_follows_the_terrain_at_150_m() {
-    let log = fly(WindConfig::default(), 2);
+    let log = fly(SurveyWindConfig::default(), 2);
     for s in &log.track {
         let agl = s.state.up - s.terrain_m;
         // the waypoints are 150 m above the plane, the ramp between them is linear (eq. 6), so
@@ -237,7 +237,7 @@ fn step_api_drives_any_plant_and_rejects_garbage() {
     let mut plant = FixedWingSim::new(
         &cfg.airframe,
         initial,
-        &WindConfig::default(),
+        &SurveyWindConfig::default(),
         &FixedWingSensorNoise::default(),
         0.01,
         9,

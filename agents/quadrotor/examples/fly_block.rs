@@ -4,14 +4,14 @@
 use vigna_quadrotor::model::QuadAirframeConfig;
 use vigna_quadrotor::scenario::{synthetic_block, synthetic_terrain};
 use vigna_quadrotor::sim::{QuadConfig, fly_passes};
-use vigna_quadrotor::wind::WindConfig;
+use vigna_quadrotor::wind::QuadWindConfig;
 
 fn main() {
     let block = synthetic_block(30.0, 2.8, 0.4);
     let runs = [
-        ("calm, 4.5 kg", WindConfig::calm(), 2.5),
-        ("gusty 3 m/s, 4.5 kg", WindConfig::gusty(3.0, 2.0), 2.5),
-        ("gusty 3 m/s, 5.0 kg", WindConfig::gusty(3.0, 2.0), 3.0),
+        ("calm, 4.5 kg", QuadWindConfig::calm(), 2.5),
+        ("gusty 3 m/s, 4.5 kg", QuadWindConfig::gusty(3.0, 2.0), 2.5),
+        ("gusty 3 m/s, 5.0 kg", QuadWindConfig::gusty(3.0, 2.0), 3.0),
     ];
     for (name, wind, payload) in runs {
         let cfg = QuadConfig {

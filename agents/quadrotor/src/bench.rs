@@ -32,7 +32,7 @@ use crate::model::{QuadAirframe, QuadAirframeConfig, State12};
 use crate::mpc::{Formulation, Mpc, MpcConfig};
 use crate::scenario::{synthetic_block, synthetic_terrain};
 use crate::sim::{Flight, QuadConfig, QuadMetrics};
-use crate::wind::WindConfig;
+use crate::wind::QuadWindConfig;
 
 /// Identical replays of each episode (the per-step minimum filters pre-emption).
 pub const RUNS: usize = 3;
@@ -205,12 +205,12 @@ pub fn bench_flight_config(mpc: &MpcConfig, scenario: BenchScenario) -> QuadConf
             payload_kg: 3.0,
             ..Default::default()
         },
-        wind: WindConfig::gusty(3.0, 2.0),
+        wind: QuadWindConfig::gusty(3.0, 2.0),
         mpc: mpc.clone(),
         ..Default::default()
     };
     if scenario == BenchScenario::Aggressive {
-        cfg.wind = WindConfig::gusty(5.0, 2.0);
+        cfg.wind = QuadWindConfig::gusty(5.0, 2.0);
         let r = &mut cfg.reference;
         r.cruise_speed_mps = 7.0;
         r.overflight_speed_mps = 7.0;

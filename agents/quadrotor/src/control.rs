@@ -470,7 +470,7 @@ mod tests {
     use crate::model::QuadAirframeConfig;
     use crate::reference::{InterRowPath, MapBounds, ReferenceConfig};
     use crate::sim::{QuadSensorNoise, QuadrotorSim};
-    use crate::wind::WindConfig;
+    use crate::wind::QuadWindConfig;
 
     fn flat(_x: f64, _y: f64) -> f64 {
         0.0
@@ -500,10 +500,10 @@ mod tests {
             reference,
         )
         .expect("ctrl");
-        let wind = WindConfig {
+        let wind = QuadWindConfig {
             mean_speed_mps: 3.0,
             toward_rad: 0.0,
-            ..WindConfig::calm()
+            ..QuadWindConfig::calm()
         };
         let noise = QuadSensorNoise {
             pos_m: 0.0,

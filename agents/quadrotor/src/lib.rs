@@ -47,4 +47,4 @@ pub use reference::{
     FlightPhase, InterRowPath, MapBounds, PassSpan, RefPoint, ReferenceConfig, TrajectoryReference,
 };
 pub use sim::{Flight, QuadConfig, QuadFlightLog, QuadMetrics, QuadrotorSim, fly_passes};
-pub use wind::WindConfig;
+pub use wind::QuadWindConfig;

@@ -18,7 +18,8 @@ use crate::model::{
 };
 use crate::mpc::MpcConfig;
 use crate::reference::{FlightPhase, InterRowPath, ReferenceConfig, TrajectoryReference};
-use crate::wind::{WindConfig, WindModel};
+use crate::wind::QuadWindConfig;
+use vigna_domain::wind::DrydenWind;
 
 /// Standard deviations of the simulated navigation errors (RTK GNSS + IMU class).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -58,7 +59,7 @@ pub struct QuadConfig {
     /// Reference generation.
     pub reference: ReferenceConfig,
     /// Wind (simulation).
-    pub wind: WindConfig,
+    pub wind: QuadWindConfig,
     /// Sensor noise (simulation).
     pub noise: QuadSensorNoise,
     /// Simulation options.
@@ -98,7 +99,7 @@ impl Default for SimOptions {
 pub struct QuadrotorSim<'a> {
     model: QuadModel,
     state: QuadPlantState,
-    wind: WindModel,
+    wind: DrydenWind,
     rng: ChaCha8Rng,
     noise: QuadSensorNoise,
     terrain: &'a dyn Fn(f64, f64) -> f64,
@@ -123,7 +124,7 @@ impl<'a> QuadrotorSim<'a> {
     pub fn new(
         af: QuadAirframe,
         start: [f64; 2],
-        wind: &WindConfig,
+        wind: &QuadWindConfig,
         noise: &QuadSensorNoise,
         terrain: &'a dyn Fn(f64, f64) -> f64,
         plant_dt_s: f64,
@@ -168,7 +169,14 @@ impl<'a> QuadrotorSim<'a> {
                 x,
                 rotors: [idle; 4],
             },
-            wind: WindModel::new(wind, seed)?,
+            wind: {
+                wind.validate()?;
+                DrydenWind::new(&wind.dryden(), seed).map_err(|_| QuadError::InvalidParameter {
+                    name: "wind",
+                    value: f64::NAN,
+                    why: "rejected by the wind model",
+                })?
+            },
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x004e_4f49_5345),
             noise: noise.clone(),
             terrain,
@@ -231,7 +239,10 @@ impl QuadrotorPlant for QuadrotorSim<'_> {
             let x = &self.state.x;
             let g = self.ground(x[idx::X], x[idx::Y]);
             let v = Vector3::new(x[idx::VX], x[idx::VY], x[idx::VZ]);
-            self.last_wind = self.wind.step(h, (x[idx::Z] - g).max(0.0), &v);
+            // the turbulence filters run at the airspeed relative to the mean wind
+            let m = self.wind.config().mean_enu_mps;
+            let air = (v - Vector3::new(m[0], m[1], m[2])).norm();
+            self.last_wind = Vector3::from(self.wind.step(h, (x[idx::Z] - g).max(0.0), air));
             // no wind below 0.1 m (sheltered on the ground)
             let w = if x[idx::Z] - g < 0.1 {
                 Vector3::zeros()

@@ -8,7 +8,7 @@ use vigna_quadrotor::mpc::MpcConfig;
 use vigna_quadrotor::reference::{FlightPhase, ReferenceConfig, TrajectoryReference};
 use vigna_quadrotor::scenario::{synthetic_block, synthetic_terrain};
 use vigna_quadrotor::sim::{Flight, QuadConfig, QuadSensorNoise, QuadrotorSim, fly_passes};
-use vigna_quadrotor::wind::WindConfig;
+use vigna_quadrotor::wind::QuadWindConfig;
 
 fn check_targets(name: &str, m: &vigna_quadrotor::sim::QuadMetrics) {
     assert_eq!(m.passes_done, m.passes_total, "{name}: passes {m:?}");
@@ -73,7 +73,7 @@ fn gusty_wind_full_payload_meets_the_targets() {
             payload_kg: 3.0,
             ..Default::default()
         },
-        wind: WindConfig::gusty(3.0, 2.0),
+        wind: QuadWindConfig::gusty(3.0, 2.0),
         ..Default::default()
     };
     let log = fly_passes(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 7).expect("flight");
@@ -100,7 +100,7 @@ fn gusty_wind_full_payload_meets_the_targets() {
 fn same_seed_same_flight_and_stepwise_api_matches() {
     let b = synthetic_block(12.0, 2.8, 0.4);
     let cfg = QuadConfig {
-        wind: WindConfig::gusty(3.0, 1.0),
+        wind: QuadWindConfig::gusty(3.0, 1.0),
         ..Default::default()
     };
     let a = fly_passes(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 3).expect("a");
@@ -212,7 +212,7 @@ fn glitch_then_land(solver: QpSolver) {
     let inner = QuadrotorSim::new(
         af.clone(),
         b.home,
-        &WindConfig::calm(),
+        &QuadWindConfig::calm(),
         &QuadSensorNoise::default(),
         &synthetic_terrain,
         0.005,

@@ -1,6 +1,6 @@
 use super::*;
 use crate::model::{FixedWingAirframe, linearise, trim};
-use crate::wind::{WindConfig, disturbance_box};
+use crate::wind::{SurveyWindConfig, disturbance_box};
 use nalgebra::{DMatrix, DVector};
 
 fn design() -> TubeDesign {
@@ -9,7 +9,7 @@ fn design() -> TubeDesign {
     let lm = linearise(&af, &t, 0.1).expect("lin");
     let cfg = TubeMpcConfig::default();
     let w = disturbance_box(
-        &WindConfig::default(),
+        &SurveyWindConfig::default(),
         12.0,
         0.1,
         cfg.w_n_sigma,
