@@ -6,8 +6,9 @@
 //! - [`model`]: flying-wing point-mass model with bank-to-turn, short-period and roll
 //!   dynamics, first-order actuators, trim and linearisation/ZOH discretisation (the plant of
 //!   eq. 8; the paper gives no aerodynamic data, the coefficients are ours and documented);
-//! - [`wind`]: mean wind plus fixed-direction Dryden-like turbulence (and optional discrete
-//!   gusts), and the disturbance box W of eq. 8;
+//! - [`wind`]: the survey's wind settings (mean wind, fixed-direction Dryden turbulence,
+//!   optional discrete gusts) for the workspace's wind model, `vigna_domain::wind`, and the
+//!   disturbance box W of eq. 8;
 //! - [`guidance`]: waypoint approach, turn, straight flight with cross-track correction
 //!   (eqs. 1–5) and the altitude ramp (eqs. 6–7);
 //! - [`tube_mpc`]: LQR gain K and terminal cost P, the Raković outer approximation of the mRPI

@@ -11,7 +11,8 @@
 //! Modules and the equations they implement:
 //! - [`model`]: rigid-body dynamics (Newton–Euler, ZYX Euler-angle kinematics, first-order
 //!   rotors, X mixer), airframe limits and the documented inertia;
-//! - [`wind`]: mean wind + Dryden turbulence (MIL-F-8785C low altitude) + discrete gusts;
+//! - [`wind`]: the wind settings (mean wind + MIL-F-8785C low-altitude Dryden turbulence +
+//!   discrete gusts) for the workspace's wind model, `vigna_domain::wind`;
 //! - [`mpc`]: hover linearisation, ZOH discretisation (paper eq. 8), the finite-horizon cost
 //!   (eq. 10) with the DARE terminal weight (the infinite-horizon cost, eq. 9), input and state
 //!   boxes (eq. 11); the condensed QP on `vigna_qp::DenseQp` (Cholesky factor and
