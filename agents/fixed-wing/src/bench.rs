@@ -4,7 +4,7 @@
 //!
 //! Scenario: the controller ([`FlightController::step_with`], i.e. guidance, targets, QP
 //! update and solve) flies the synthetic survey on the nonlinear MH900 plant
-//! ([`SimPlant`]: RK4, actuator lags, sensor noise) in the default 1 m/s Dryden turbulence
+//! ([`FixedWingSim`]: RK4, actuator lags, sensor noise) in the default 1 m/s Dryden turbulence
 //! plus a 2 m/s mean wind and discrete "1 − cos" gusts of 1.5 m/s ([`bench_wind`]). Two times
 //! are taken per step inside that loop: the whole controller step, and the nominal QP solve
 //! ([`NominalMpc::solve`]: vector update and solve). Both solvers fly their own closed loop in
@@ -21,13 +21,14 @@ use vigna_qp::QpSolver;
 
 use crate::FlightError;
 use crate::control::{
-    ControllerConfig, ControllerStats, FlightController, Plant, SimPlant, design_tube,
+    ControllerStats, FixedWingPlant, FixedWingSim, FlightController, FlightControllerConfig,
+    design_tube,
 };
 use crate::guidance::bearing;
 use crate::model::{NX, trim};
 use crate::sim::{FlightConfig, fly_mission_with, gentle_slope, synthetic_survey};
 use crate::tube_mpc::{NominalMpc, SolveOutcome, Targets, TubeFigures, TubeMpcConfig};
-use crate::wind::WindConfig;
+use crate::wind::SurveyWindConfig;
 
 /// One solver's figures in the closed loop (times in µs).
 #[derive(Debug, Clone, Serialize)]
@@ -135,34 +136,32 @@ pub struct TubeMpcBench {
     pub target_fallback_fraction: f64,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let idx = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[idx.min(sorted.len() - 1)]
+/// Percentile `q` of the sorted samples of a run; a run that measured nothing is an error.
+fn percentile(sorted: &[f64], q: f64) -> Result<f64, FlightError> {
+    vigna_domain::stats::percentile(sorted, q)
+        .ok_or(FlightError::BadConfig("the benchmark measured no steps"))
 }
 
 /// The benchmark's wind: the default 1 m/s turbulence, a 2 m/s mean wind from the
 /// south-west and discrete gusts of 1.5 m/s (one every 20 s on average, 2–6 s long).
-pub fn bench_wind() -> WindConfig {
-    WindConfig {
+pub fn bench_wind() -> SurveyWindConfig {
+    SurveyWindConfig {
         mean_enu_mps: [1.4, 1.4, 0.0],
         gust_amplitude_mps: 1.5,
         gust_rate_hz: 0.05,
         gust_duration_s: [2.0, 6.0],
-        ..WindConfig::default()
+        ..SurveyWindConfig::default()
     }
 }
 
 fn bench_config(solver: QpSolver) -> FlightConfig {
     FlightConfig {
-        controller: ControllerConfig {
+        controller: FlightControllerConfig {
             mpc: TubeMpcConfig {
                 solver,
                 ..TubeMpcConfig::default()
             },
-            ..ControllerConfig::default()
+            ..FlightControllerConfig::default()
         },
         wind: bench_wind(),
         ..FlightConfig::default()
@@ -191,7 +190,7 @@ fn timed_run(
     let mut ctl = FlightController::new(&wps, ccfg)?;
     let heading0 = bearing((wps[0].east, wps[0].north), (wps[1].east, wps[1].north));
     let initial = t0.state_at(wps[0].east, wps[0].north, wps[0].up, heading0);
-    let mut plant = SimPlant::new(
+    let mut plant = FixedWingSim::new(
         &ccfg.airframe,
         initial,
         &cfg.wind,
@@ -294,20 +293,20 @@ fn figures(
     Ok(TubeSolverFigures {
         solver,
         steps: n,
-        step_p50_us: percentile(&step, 0.5),
-        step_p99_us: percentile(&step, 0.99),
+        step_p50_us: percentile(&step, 0.5)?,
+        step_p99_us: percentile(&step, 0.99)?,
         step_max_us: step.last().copied().unwrap_or(0.0),
         step_mean_us: step.iter().sum::<f64>() / n.max(1) as f64,
-        step_min_of_runs_p50_us: percentile(&step_best, 0.5),
-        step_min_of_runs_p99_us: percentile(&step_best, 0.99),
+        step_min_of_runs_p50_us: percentile(&step_best, 0.5)?,
+        step_min_of_runs_p99_us: percentile(&step_best, 0.99)?,
         step_min_of_runs_max_us: step_best.last().copied().unwrap_or(0.0),
-        qp_p50_us: percentile(&qp, 0.5),
-        qp_p99_us: percentile(&qp, 0.99),
+        qp_p50_us: percentile(&qp, 0.5)?,
+        qp_p99_us: percentile(&qp, 0.99)?,
         qp_max_us: qp.last().copied().unwrap_or(0.0),
-        qp_min_of_runs_p50_us: percentile(&qp_best, 0.5),
-        qp_min_of_runs_p99_us: percentile(&qp_best, 0.99),
-        iterations_p50: percentile(&it, 0.5),
-        iterations_p99: percentile(&it, 0.99),
+        qp_min_of_runs_p50_us: percentile(&qp_best, 0.5)?,
+        qp_min_of_runs_p99_us: percentile(&qp_best, 0.99)?,
+        iterations_p50: percentile(&it, 0.5)?,
+        iterations_p99: percentile(&it, 0.99)?,
         iterations_max: first.iterations.iter().copied().max().unwrap_or(0),
         iterations_mean: it.iter().sum::<f64>() / it.len().max(1) as f64,
         steps_with_active_constraint: first.active.iter().filter(|&&a| a > 0).count(),
@@ -444,7 +443,7 @@ pub fn tube_mpc_bench(
         step_min_of_runs_p50_us: active_set.step_min_of_runs_p50_us,
         step_min_of_runs_p99_us: active_set.step_min_of_runs_p99_us,
         step_min_of_runs_max_us: active_set.step_min_of_runs_max_us,
-        offline_tube_us: percentile(&offline, 0.5),
+        offline_tube_us: percentile(&offline, 0.5)?,
         offline_runs,
         qp_setup_us,
         horizon: qp.horizon(),

@@ -2,11 +2,11 @@
 //!
 //! [`FlightController`] is the on-board software: guidance (eqs. 1–7) plus tube MPC
 //! (eqs. 8–20). It takes the time and a measured [`AircraftState`] and returns actuator
-//! [`Commands`]; it never sees the plant, the wind or the terrain. [`Plant`] is what it flies:
-//! [`SimPlant`] (model + wind + seeded sensor noise) here, an autopilot bridge later.
+//! [`Commands`]; it never sees the plant, the wind or the terrain. [`FixedWingPlant`] is what it flies:
+//! [`FixedWingSim`] (model + wind + seeded sensor noise) here, an autopilot bridge later.
 //!
 //! The agent runtime calls [`FlightController::step`] once per control period
-//! ([`ControllerConfig::control_dt_s`], 0.1 s by default) with the latest measurement, sends
+//! ([`FlightControllerConfig::control_dt_s`], 0.1 s by default) with the latest measurement, sends
 //! the commands to the plant, and reads [`FlightController::last_step`] for status.
 
 use rand::SeedableRng;
@@ -14,22 +14,23 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use crate::guidance::{Guidance, GuidanceConfig, Reference, Waypoint};
+use crate::guidance::{Guidance, GuidanceConfig, GuidanceReference, Waypoint};
 use crate::model::{
-    Actuators, AircraftState, Airframe, Commands, LinIdx, NU, NX, State, Trim, apply_gust,
+    Actuators, AircraftState, Commands, FixedWingAirframe, LinIdx, NU, NX, State, Trim, apply_gust,
     linear_state, linearise, rk4_step, trim, trim_general, wrap_pi,
 };
 use crate::tube_mpc::{
     NominalMpc, SolveOutcome, TRACKED, Targets, TubeDesign, TubeFigures, TubeMpcConfig,
 };
-use crate::wind::{Wind, WindConfig, disturbance_box};
-use crate::{ControlError, MpcError, PlantError};
+use crate::wind::{SurveyWindConfig, disturbance_box};
+use crate::{ControlError, FixedWingSimError, MpcError};
+use vigna_domain::wind::DrydenWind;
 
 /// Controller configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct ControllerConfig {
-    pub airframe: Airframe,
+pub struct FlightControllerConfig {
+    pub airframe: FixedWingAirframe,
     pub guidance: GuidanceConfig,
     pub mpc: TubeMpcConfig,
     /// control period, s
@@ -37,7 +38,7 @@ pub struct ControllerConfig {
     /// airspeed of the trim the MPC model is linearised about, m/s
     pub trim_airspeed_mps: f64,
     /// the wind the disturbance set W is sized for
-    pub design_wind: WindConfig,
+    pub design_wind: SurveyWindConfig,
     /// largest flight-path angle the reference may ask for, rad
     pub max_gamma_rad: f64,
     /// reset the nominal state when the measured error leaves this multiple of the tube
@@ -45,22 +46,22 @@ pub struct ControllerConfig {
     pub reset_factor: f64,
     /// the sensor accuracy the tube is designed for: `noise_sigmas` standard deviations of it
     /// bound the measurement error
-    pub design_noise: SensorNoise,
+    pub design_noise: FixedWingSensorNoise,
     pub noise_sigmas: f64,
 }
 
-impl Default for ControllerConfig {
+impl Default for FlightControllerConfig {
     fn default() -> Self {
         Self {
-            airframe: Airframe::mh900(),
+            airframe: FixedWingAirframe::mh900(),
             guidance: GuidanceConfig::default(),
             mpc: TubeMpcConfig::default(),
             control_dt_s: 0.1,
             trim_airspeed_mps: 12.0,
-            design_wind: WindConfig::default(),
+            design_wind: SurveyWindConfig::default(),
             max_gamma_rad: 0.06,
             reset_factor: 1.0,
-            design_noise: SensorNoise::default(),
+            design_noise: FixedWingSensorNoise::default(),
             noise_sigmas: 3.0,
         }
     }
@@ -70,7 +71,7 @@ impl Default for ControllerConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StepInfo {
     pub time_s: f64,
-    pub reference: Reference,
+    pub reference: GuidanceReference,
     /// the nominal MPC solved (false: fallback law used)
     pub feasible: bool,
     /// the nominal state was reset to the measurement this step
@@ -120,7 +121,7 @@ pub type NominalSolveFn<'a> =
 /// Guidance + tube MPC: measured state and time in, actuator commands out.
 #[derive(Debug)]
 pub struct FlightController {
-    cfg: ControllerConfig,
+    cfg: FlightControllerConfig,
     guidance: Guidance,
     design: TubeDesign,
     mpc: NominalMpc,
@@ -150,7 +151,7 @@ fn lin_of(trim: &Trim, base: &Trim) -> ([f64; NX], [f64; NU]) {
 
 impl FlightController {
     /// Offline design (trim, linearisation, LQR, tube, QP set-up) for a mission.
-    pub fn new(waypoints: &[Waypoint], cfg: &ControllerConfig) -> Result<Self, ControlError> {
+    pub fn new(waypoints: &[Waypoint], cfg: &FlightControllerConfig) -> Result<Self, ControlError> {
         if !(cfg.control_dt_s.is_finite() && cfg.control_dt_s > 0.0 && cfg.control_dt_s <= 1.0) {
             return Err(ControlError::BadConfig("control_dt_s must be in (0, 1]"));
         }
@@ -204,7 +205,7 @@ impl FlightController {
     }
 
     /// The configuration.
-    pub fn config(&self) -> &ControllerConfig {
+    pub fn config(&self) -> &FlightControllerConfig {
         &self.cfg
     }
 
@@ -239,7 +240,7 @@ impl FlightController {
         ]
     }
 
-    fn targets(&self, r: &Reference) -> Targets {
+    fn targets(&self, r: &GuidanceReference) -> Targets {
         let n = self.mpc.horizon();
         let dt = self.cfg.control_dt_s;
         let af = &self.cfg.airframe;
@@ -315,18 +316,7 @@ impl FlightController {
             self.stats.rejected_measurements += 1;
             return self.last_cmd;
         }
-        let af = &self.cfg.airframe;
-        // actuator estimate: the first-order lags driven by the last command
-        if let Some(t0) = self.last_time {
-            let dt = (now_s - t0).max(0.0);
-            let c = self.last_cmd.saturate(af);
-            let lag = |x: f64, u: f64, tau: f64| x + (u - x) * (1.0 - (-dt / tau).exp());
-            self.act_est = Actuators {
-                throttle: lag(self.act_est.throttle, c.throttle, af.tau_throttle_s),
-                elevator: lag(self.act_est.elevator, c.elevator, af.tau_elevator_s),
-                aileron: lag(self.act_est.aileron, c.aileron, af.tau_aileron_s),
-            };
-        }
+        self.estimate_actuators(now_s);
         self.last_time = Some(now_s);
         let r = self.guidance.update(now_s, measured);
         let state = State {
@@ -341,50 +331,15 @@ impl FlightController {
             z[LinIdx::PSI] = wrap_pi(z[LinIdx::PSI] - wrap_pi(r.heading - h0));
         }
         self.last_ref = Some((r.heading, r.altitude));
-        let fig = &self.design.figures;
-        let mut reset = false;
-        let z = match self.z {
-            None => {
-                reset = true;
-                x
-            }
-            Some(z) => {
-                let mut e = [0.0; NX];
-                for i in 0..NX {
-                    e[i] = x[i] - z[i];
-                }
-                e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
-                let f = self.cfg.reset_factor;
-                let out_state = TRACKED
-                    .iter()
-                    .any(|&i| e[i].abs() > f * fig.tube_box[i] + fig.noise_box[i]);
-                let out_input = (0..NU).any(|j| {
-                    let ke: f64 = (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum();
-                    let noise = fig.input_noise_allowance[j];
-                    let tube = if fig.input_noise_tightened[j] {
-                        fig.input_tightening[j] - noise
-                    } else {
-                        fig.input_tightening[j]
-                    };
-                    ke.abs() > f * tube + noise
-                });
-                if out_state || out_input {
-                    reset = true;
-                    x
-                } else {
-                    z
-                }
-            }
-        };
+        let (z, reset) = self.nominal_state(&x);
         if reset && self.z.is_some() {
             self.stats.tube_resets += 1;
         }
         let targets = self.targets(&r);
         self.stats.steps += 1;
         let outcome = solve(&mut self.mpc, &z, &targets);
-        let mut u_lin = [0.0; NU];
         let (mut solver_fallback, mut active_constraints) = (false, 0);
-        let (feasible, iterations) = match outcome {
+        let (u_lin, feasible, iterations) = match outcome {
             Ok(SolveOutcome::Solved {
                 v0,
                 iterations,
@@ -395,46 +350,20 @@ impl FlightController {
                 active_constraints = active;
                 self.stats.solver_fallbacks += u64::from(fallback);
                 self.stats.steps_with_active_constraint += u64::from(active > 0);
-                // u = v* + K (x − z)   (eq. 12)
-                let mut e = [0.0; NX];
-                for i in 0..NX {
-                    e[i] = x[i] - z[i];
-                }
-                e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
-                for j in 0..NU {
-                    u_lin[j] = v0[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
-                }
-                // nominal dynamics z+ = A z + B v*   (eq. 13)
-                let a = &self.design.model.a;
-                let b = &self.design.model.b;
-                let mut zn = [0.0; NX];
-                for i in 0..NX {
-                    zn[i] = (0..NX).map(|l| a[(i, l)] * z[l]).sum::<f64>()
-                        + (0..NU).map(|l| b[(i, l)] * v0[l]).sum::<f64>();
-                }
-                self.z = Some(zn);
+                let u_lin = self.tube_input(&x, &z, &v0);
+                self.z = Some(self.nominal_successor(&z, &v0));
                 self.stats.solver_iterations += u64::from(iterations);
-                (true, iterations)
+                (u_lin, true, iterations)
             }
             _ => {
-                // fallback: LQR on the error to the target, saturated at the actuator band
-                let xt = targets.x[0];
-                let ut = targets.u[0];
-                let mut e = [0.0; NX];
-                for i in 0..NX {
-                    e[i] = x[i] - xt[i];
-                }
-                e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
-                let band = fig.input_bands;
-                for j in 0..NU {
-                    let v = ut[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
-                    u_lin[j] = v.clamp(-band[j], band[j]);
-                }
+                let u_lin = self.lqr_fallback_input(&x, &targets);
                 self.z = None;
                 self.stats.infeasible_steps += 1;
-                (false, 0)
+                (u_lin, false, 0)
             }
         };
+        let fig = &self.design.figures;
+        let af = &self.cfg.airframe;
         let t = self.trim.actuators;
         let demanded = Commands {
             throttle: t.throttle + u_lin[0],
@@ -464,6 +393,101 @@ impl FlightController {
         });
         commands
     }
+
+    /// Advances the actuator estimate to `now_s`: the first-order lags driven by the last
+    /// command.
+    fn estimate_actuators(&mut self, now_s: f64) {
+        let af = &self.cfg.airframe;
+        if let Some(t0) = self.last_time {
+            let dt = (now_s - t0).max(0.0);
+            let c = self.last_cmd.saturate(af);
+            let lag = |x: f64, u: f64, tau: f64| x + (u - x) * (1.0 - (-dt / tau).exp());
+            self.act_est = Actuators {
+                throttle: lag(self.act_est.throttle, c.throttle, af.tau_throttle_s),
+                elevator: lag(self.act_est.elevator, c.elevator, af.tau_elevator_s),
+                aileron: lag(self.act_est.aileron, c.aileron, af.tau_aileron_s),
+            };
+        }
+    }
+
+    /// The nominal state for this step and whether it was reset to the measured `x`: at the
+    /// first step, or when the error `x − z` leaves the tube (times the reset factor, plus the
+    /// noise allowance) in a tracked state or in the feedback input `K(x − z)`.
+    fn nominal_state(&self, x: &[f64; NX]) -> ([f64; NX], bool) {
+        let fig = &self.design.figures;
+        match self.z {
+            None => (*x, true),
+            Some(z) => {
+                let e = self.error(x, &z);
+                let f = self.cfg.reset_factor;
+                let out_state = TRACKED
+                    .iter()
+                    .any(|&i| e[i].abs() > f * fig.tube_box[i] + fig.noise_box[i]);
+                let out_input = (0..NU).any(|j| {
+                    let ke: f64 = (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum();
+                    let noise = fig.input_noise_allowance[j];
+                    let tube = if fig.input_noise_tightened[j] {
+                        fig.input_tightening[j] - noise
+                    } else {
+                        fig.input_tightening[j]
+                    };
+                    ke.abs() > f * tube + noise
+                });
+                if out_state || out_input {
+                    (*x, true)
+                } else {
+                    (z, false)
+                }
+            }
+        }
+    }
+
+    /// `x − z` with the heading error wrapped to (−π, π].
+    fn error(&self, x: &[f64; NX], z: &[f64; NX]) -> [f64; NX] {
+        let mut e = [0.0; NX];
+        for i in 0..NX {
+            e[i] = x[i] - z[i];
+        }
+        e[LinIdx::PSI] = wrap_pi(e[LinIdx::PSI]);
+        e
+    }
+
+    /// The tube law u = v* + K (x − z) (eq. 12).
+    fn tube_input(&self, x: &[f64; NX], z: &[f64; NX], v0: &[f64; NU]) -> [f64; NU] {
+        let e = self.error(x, z);
+        let mut u_lin = [0.0; NU];
+        for j in 0..NU {
+            u_lin[j] = v0[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
+        }
+        u_lin
+    }
+
+    /// The nominal dynamics z+ = A z + B v* (eq. 13).
+    fn nominal_successor(&self, z: &[f64; NX], v0: &[f64; NU]) -> [f64; NX] {
+        let a = &self.design.model.a;
+        let b = &self.design.model.b;
+        let mut zn = [0.0; NX];
+        for i in 0..NX {
+            zn[i] = (0..NX).map(|l| a[(i, l)] * z[l]).sum::<f64>()
+                + (0..NU).map(|l| b[(i, l)] * v0[l]).sum::<f64>();
+        }
+        zn
+    }
+
+    /// The fallback without a nominal solution: LQR on the error to the target, saturated at
+    /// the actuator band.
+    fn lqr_fallback_input(&self, x: &[f64; NX], targets: &Targets) -> [f64; NU] {
+        let xt = targets.x[0];
+        let ut = targets.u[0];
+        let e = self.error(x, &xt);
+        let band = self.design.figures.input_bands;
+        let mut u_lin = [0.0; NU];
+        for j in 0..NU {
+            let v = ut[j] + (0..NX).map(|l| self.design.k[(j, l)] * e[l]).sum::<f64>();
+            u_lin[j] = v.clamp(-band[j], band[j]);
+        }
+        u_lin
+    }
 }
 
 /// The steepest climb (and descent) gradient, rise over horizontal distance, that the nominal
@@ -472,7 +496,7 @@ impl FlightController {
 /// inside 90 % of the tightened throttle band, where [`FlightController`] projects its targets.
 /// A survey plan whose altitude profile is no steeper than this is flown without the altitude
 /// lagging behind a climb the band cannot power.
-pub fn climb_gradient_limit(cfg: &ControllerConfig) -> Result<f64, ControlError> {
+pub fn climb_gradient_limit(cfg: &FlightControllerConfig) -> Result<f64, ControlError> {
     let trim0 = trim(&cfg.airframe, cfg.trim_airspeed_mps)?;
     let design = design_tube(cfg, &trim0)?;
     let band = 0.9 * design.figures.input_bands_tightened[0];
@@ -509,7 +533,7 @@ pub fn climb_gradient_limit(cfg: &ControllerConfig) -> Result<f64, ControlError>
 }
 
 /// The offline tube design for a controller configuration (exposed for the benchmark).
-pub fn design_tube(cfg: &ControllerConfig, trim0: &Trim) -> Result<TubeDesign, ControlError> {
+pub fn design_tube(cfg: &FlightControllerConfig, trim0: &Trim) -> Result<TubeDesign, ControlError> {
     let lm = linearise(&cfg.airframe, trim0, cfg.control_dt_s)?;
     let w = disturbance_box(
         &cfg.design_wind,
@@ -533,11 +557,11 @@ pub fn design_tube(cfg: &ControllerConfig, trim0: &Trim) -> Result<TubeDesign, C
 }
 
 /// Something the controller can fly: the simulated plant or, later, an autopilot bridge.
-pub trait Plant {
+pub trait FixedWingPlant {
     /// The current measurement.
     fn measure(&mut self) -> AircraftState;
     /// Apply commands for `dt_s` seconds.
-    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), PlantError>;
+    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), FixedWingSimError>;
     /// Plant time, s.
     fn time_s(&self) -> f64;
 }
@@ -548,7 +572,7 @@ pub trait Plant {
 /// 0.003 rad/s on rates.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct SensorNoise {
+pub struct FixedWingSensorNoise {
     /// horizontal position, m
     pub position_m: f64,
     /// altitude, m
@@ -561,7 +585,7 @@ pub struct SensorNoise {
     pub rate_radps: f64,
 }
 
-impl Default for SensorNoise {
+impl Default for FixedWingSensorNoise {
     fn default() -> Self {
         Self {
             position_m: 0.3,
@@ -573,7 +597,7 @@ impl Default for SensorNoise {
     }
 }
 
-impl SensorNoise {
+impl FixedWingSensorNoise {
     /// No noise.
     pub fn none() -> Self {
         Self {
@@ -585,7 +609,7 @@ impl SensorNoise {
         }
     }
     /// Check that every deviation is finite and non-negative.
-    pub fn validate(&self) -> Result<(), PlantError> {
+    pub fn validate(&self) -> Result<(), FixedWingSimError> {
         let v = [
             self.position_m,
             self.altitude_m,
@@ -594,7 +618,7 @@ impl SensorNoise {
             self.rate_radps,
         ];
         if v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
-            return Err(PlantError::BadConfig(
+            return Err(FixedWingSimError::BadConfig(
                 "sensor noise must be finite and non-negative",
             ));
         }
@@ -604,35 +628,40 @@ impl SensorNoise {
 
 /// The simulated plant: nonlinear model + wind + seeded sensor noise, RK4 at a fixed step.
 #[derive(Debug, Clone)]
-pub struct SimPlant {
-    airframe: Airframe,
+pub struct FixedWingSim {
+    airframe: FixedWingAirframe,
     state: State,
-    wind: Wind,
+    wind: DrydenWind,
     wind_now: [f64; 3],
-    noise: SensorNoise,
+    noise: FixedWingSensorNoise,
     rng: ChaCha8Rng,
     sim_dt_s: f64,
     time_s: f64,
 }
 
-impl SimPlant {
+impl FixedWingSim {
     /// A plant starting at `initial`, with its own seeded wind and noise streams.
     pub fn new(
-        airframe: &Airframe,
+        airframe: &FixedWingAirframe,
         initial: State,
-        wind: &WindConfig,
-        noise: &SensorNoise,
+        wind: &SurveyWindConfig,
+        noise: &FixedWingSensorNoise,
         sim_dt_s: f64,
         seed: u64,
-    ) -> Result<Self, PlantError> {
+    ) -> Result<Self, FixedWingSimError> {
         airframe
             .validate()
-            .map_err(|_| PlantError::BadConfig("airframe"))?;
+            .map_err(|_| FixedWingSimError::BadConfig("airframe"))?;
         noise.validate()?;
         if !(sim_dt_s.is_finite() && sim_dt_s > 0.0 && sim_dt_s <= 0.05) {
-            return Err(PlantError::BadConfig("sim_dt_s must be in (0, 0.05]"));
+            return Err(FixedWingSimError::BadConfig(
+                "sim_dt_s must be in (0, 0.05]",
+            ));
         }
-        let wind = Wind::new(wind, seed).map_err(|_| PlantError::BadConfig("wind"))?;
+        wind.validate()
+            .map_err(|_| FixedWingSimError::BadConfig("wind"))?;
+        let wind = DrydenWind::new(&wind.dryden(), seed)
+            .map_err(|_| FixedWingSimError::BadConfig("wind"))?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(2);
         Ok(Self {
@@ -666,7 +695,7 @@ impl SimPlant {
     }
 }
 
-impl Plant for SimPlant {
+impl FixedWingPlant for FixedWingSim {
     fn measure(&mut self) -> AircraftState {
         let a = self.state.aircraft;
         let nz = self.noise.clone();
@@ -684,15 +713,16 @@ impl Plant for SimPlant {
         }
     }
 
-    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), PlantError> {
+    fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), FixedWingSimError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(PlantError::BadConfig("step must be positive"));
+            return Err(FixedWingSimError::BadConfig("step must be positive"));
         }
         let steps = (dt_s / self.sim_dt_s).round().max(1.0) as usize;
         let h = dt_s / steps as f64;
         for _ in 0..steps {
             let v = self.state.aircraft.airspeed;
-            let w = self.wind.step(h, v);
+            // (the fixed-direction turbulence does not depend on the height above ground)
+            let w = self.wind.step(h, 0.0, v);
             let dw = [
                 w[0] - self.wind_now[0],
                 w[1] - self.wind_now[1],
@@ -709,7 +739,7 @@ impl Plant for SimPlant {
                 || a.alpha.abs() > 0.6
                 || a.roll.abs() > 1.4
             {
-                return Err(PlantError::Diverged {
+                return Err(FixedWingSimError::Diverged {
                     time_s: self.time_s,
                 });
             }
@@ -723,72 +753,4 @@ impl Plant for SimPlant {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::sim::synthetic_survey;
-    use proptest::prelude::*;
-
-    fn controller() -> FlightController {
-        FlightController::new(&synthetic_survey(), &ControllerConfig::default()).expect("ctl")
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(64))]
-        #[test]
-        fn any_measurement_gives_finite_commands_within_travel(
-            e in -2000.0..2000.0f64, n in -2000.0..2000.0f64, up in -100.0..1000.0f64,
-            v in 0.0..40.0f64, gamma in -1.0..1.0f64, heading in -10.0..10.0f64,
-            alpha in -1.0..1.0f64, q in -5.0..5.0f64, roll in -3.0..3.0f64, p in -5.0..5.0f64,
-            t in 0.0..1000.0f64,
-        ) {
-            let mut ctl = controller();
-            let m = AircraftState { east: e, north: n, up, airspeed: v, gamma, heading, alpha,
-                pitch_rate: q, roll, roll_rate: p };
-            for k in 0..3 {
-                let c = ctl.step(t + k as f64 * 0.1, &m);
-                let af = Airframe::mh900();
-                prop_assert!(c.throttle.is_finite() && (0.0..=1.0).contains(&c.throttle));
-                prop_assert!(c.elevator.abs() <= af.max_deflection_rad + 1e-12);
-                prop_assert!(c.aileron.abs() <= af.max_deflection_rad + 1e-12);
-                // commands never leave the ±20 % band (the clamp)
-                for (j, (lo, hi)) in ctl.actuator_band().iter().enumerate() {
-                    let x = c.to_array()[j];
-                    prop_assert!(x >= lo - 1e-12 && x <= hi + 1e-12);
-                }
-            }
-            prop_assert_eq!(ctl.stats().steps, 3);
-        }
-    }
-
-    #[test]
-    fn sim_plant_is_deterministic_and_holds_trim_in_calm_air() {
-        let af = Airframe::mh900();
-        let t = trim(&af, 12.0).expect("trim");
-        let s0 = t.state_at(0.0, 0.0, 200.0, 1.0);
-        let mut a = SimPlant::new(&af, s0, &WindConfig::calm(), &SensorNoise::none(), 0.01, 3)
-            .expect("plant");
-        for _ in 0..50 {
-            a.apply(&t.actuators, 0.1).expect("apply");
-        }
-        assert!((a.time_s() - 5.0).abs() < 1e-9);
-        assert!((a.state().aircraft.up - 200.0).abs() < 1e-6);
-        let m = a.measure();
-        assert_eq!(m, a.state().aircraft, "no noise configured");
-        let mut b = SimPlant::new(
-            &af,
-            s0,
-            &WindConfig::default(),
-            &SensorNoise::default(),
-            0.01,
-            4,
-        )
-        .expect("plant");
-        let mut c = b.clone();
-        for _ in 0..20 {
-            b.apply(&t.actuators, 0.1).expect("apply");
-            c.apply(&t.actuators, 0.1).expect("apply");
-            assert_eq!(b.measure(), c.measure());
-        }
-        assert!(SimPlant::new(&af, s0, &WindConfig::calm(), &SensorNoise::none(), 0.5, 1).is_err());
-    }
-}
+mod tests;

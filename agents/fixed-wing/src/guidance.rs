@@ -50,13 +50,9 @@ use serde::{Deserialize, Serialize};
 use crate::GuidanceError;
 use crate::model::{AircraftState, wrap_pi};
 
-/// A 3-D waypoint in local ENU metres; `up` is the altitude AMSL to hold there.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Waypoint {
-    pub east: f64,
-    pub north: f64,
-    pub up: f64,
-}
+/// A 3-D waypoint in local ENU metres; `up` is the altitude AMSL to hold there. The survey
+/// task's own type ([`vigna_domain::task::Waypoint`]), so a task's waypoints are flown as given.
+pub use vigna_domain::task::Waypoint;
 
 /// Margin on the bank-limit turn radius for planned survey turns.
 const SURVEY_TURN_MARGIN: f64 = 1.25;
@@ -182,7 +178,7 @@ impl GuidanceConfig {
 
 /// Guidance phase.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Phase {
+pub enum GuidancePhase {
     Approach,
     Turn,
     Straight,
@@ -191,7 +187,7 @@ pub enum Phase {
 
 /// The guidance output: the references the controller tracks.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Reference {
+pub struct GuidanceReference {
     /// V_ref, m/s
     pub airspeed: f64,
     /// ψ_ref (rate limited), rad clockwise from north
@@ -204,7 +200,7 @@ pub struct Reference {
     pub altitude: f64,
     /// filtered rate of h_ref, m/s
     pub altitude_rate: f64,
-    pub phase: Phase,
+    pub phase: GuidancePhase,
     /// active leg: from waypoint `leg` to `leg + 1` (None before the first waypoint)
     pub leg: Option<usize>,
     /// waypoint being approached
@@ -248,6 +244,9 @@ pub fn bearing(a: (f64, f64), b: (f64, f64)) -> f64 {
     (b.0 - a.0).atan2(b.1 - a.1)
 }
 
+/// Distance between `(east, north)` pairs as √(Δe² + Δn²). Not
+/// [`vigna_domain::geometry::dist`] (`hypot`): on legs that are not along an axis the two differ
+/// in the last bit, and the survey flights (the demo's survey figures) are kept bit-identical.
 fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
     ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt()
 }
@@ -263,7 +262,7 @@ pub struct Guidance {
     through: Vec<bool>,
     // for each leg, the waypoint that ends its straight line
     line_end: Vec<usize>,
-    phase: Phase,
+    phase: GuidancePhase,
     leg: Option<usize>,
     target: usize,
     heading_ref: Option<f64>,
@@ -325,7 +324,7 @@ impl Guidance {
             acceptance,
             through,
             line_end,
-            phase: Phase::Approach,
+            phase: GuidancePhase::Approach,
             leg: None,
             target: 0,
             heading_ref: None,
@@ -433,7 +432,7 @@ impl Guidance {
     }
 
     /// Update with the current time and aircraft state and return the reference.
-    pub fn update(&mut self, now_s: f64, ac: &AircraftState) -> Reference {
+    pub fn update(&mut self, now_s: f64, ac: &AircraftState) -> GuidanceReference {
         let p = (ac.east, ac.north);
         let last = self.wps.len() - 1;
         let dt = match self.last_time {
@@ -442,12 +441,41 @@ impl Guidance {
         };
         self.last_time = Some(now_s);
         self.update_wind(now_s, ac, dt);
-        let mut cte = 0.0;
-        let mut bound = 0.0;
-        // phase transitions (at most a few per call)
+        self.advance_phase(p, ac, last);
+        let (course, cte, bound) = self.course(p, last);
+        let desired = self.crab(course, ac.airspeed);
+        let (heading, heading_rate) = self.limit_heading(desired, ac, dt);
+        let altitude = self.altitude_ramp(p, last);
+        if let Some(prev_alt) = self.last_alt
+            && dt > 0.0
+        {
+            let raw = (altitude - prev_alt) / dt;
+            let k = dt / (self.cfg.altitude_rate_filter_s + dt);
+            self.alt_rate += k * (raw - self.alt_rate);
+        }
+        self.last_alt = Some(altitude);
+        GuidanceReference {
+            airspeed: self.cfg.airspeed_mps,
+            heading,
+            heading_rate,
+            heading_target: wrap_pi(desired),
+            altitude,
+            altitude_rate: self.alt_rate,
+            phase: self.phase,
+            leg: self.leg,
+            target: self.target,
+            cte_m: cte,
+            cte_bound_m: bound,
+            done: self.phase == GuidancePhase::Done,
+        }
+    }
+
+    /// The phase transitions at position `p` (at most a few per call): approach → turn at a
+    /// waypoint, turn → straight on the leg's heading, on to the next leg or the next approach.
+    fn advance_phase(&mut self, p: (f64, f64), ac: &AircraftState, last: usize) {
         for _ in 0..4 {
             match self.phase {
-                Phase::Approach => {
+                GuidancePhase::Approach => {
                     let i = self.target;
                     // inside the acceptance circle, or past the perpendicular through the
                     // waypoint at the end of the leg flown (an overshoot: a waypoint left
@@ -457,9 +485,9 @@ impl Guidance {
                         .is_some_and(|l| l + 1 == i && self.past_leg_end(l, p));
                     if passed || dist(p, self.wp(i)) < self.acceptance[i] {
                         if i == last {
-                            self.phase = Phase::Done;
+                            self.phase = GuidancePhase::Done;
                         } else {
-                            self.phase = Phase::Turn;
+                            self.phase = GuidancePhase::Turn;
                             self.leg = Some(i);
                             self.target = i + 1;
                         }
@@ -467,17 +495,17 @@ impl Guidance {
                         break;
                     }
                 }
-                Phase::Turn | Phase::Straight => {
+                GuidancePhase::Turn | GuidancePhase::Straight => {
                     let Some(i) = self.leg else { break };
                     let seg = self.crab(bearing(self.wp(i), self.wp(i + 1)), ac.airspeed);
-                    if self.phase == Phase::Turn
+                    if self.phase == GuidancePhase::Turn
                         && wrap_pi(ac.heading - seg).abs() < self.cfg.heading_tolerance_rad
                     {
-                        self.phase = Phase::Straight;
+                        self.phase = GuidancePhase::Straight;
                         continue;
                     }
                     let dn = dist(p, self.wp(i + 1));
-                    if self.phase == Phase::Straight && self.through[i + 1] {
+                    if self.phase == GuidancePhase::Straight && self.through[i + 1] {
                         // on a straight line: the next leg begins where this one ends
                         if self.past_leg_end(i, p) {
                             self.leg = Some(i + 1);
@@ -488,39 +516,46 @@ impl Guidance {
                     }
                     if dn < self.acceptance[i + 1] {
                         // reached the end of the leg (also from a turn on a short leg)
-                        self.phase = Phase::Approach;
+                        self.phase = GuidancePhase::Approach;
                         continue;
                     }
                     // flown past the end of the leg (its perpendicular through the next
                     // waypoint) without coming within the acceptance radius, as after a wide
                     // turn onto a short leg: take the next leg rather than fly on for ever
-                    if self.phase == Phase::Straight && self.past_leg_end(i, p) {
+                    if self.phase == GuidancePhase::Straight && self.past_leg_end(i, p) {
                         if i + 1 == last {
-                            self.phase = Phase::Done;
+                            self.phase = GuidancePhase::Done;
                         } else {
-                            self.phase = Phase::Turn;
+                            self.phase = GuidancePhase::Turn;
                             self.leg = Some(i + 1);
                             self.target = i + 2;
                         }
                         continue;
                     }
-                    if self.phase == Phase::Straight
+                    if self.phase == GuidancePhase::Straight
                         && dn < self.cfg.approach_factor * self.acceptance[i + 1]
                     {
-                        self.phase = Phase::Approach;
+                        self.phase = GuidancePhase::Approach;
                     }
                     break;
                 }
-                Phase::Done => break,
+                GuidancePhase::Done => break,
             }
         }
+    }
+
+    /// The course to fly in the current phase, with the cross-track error and its bound on a
+    /// straight leg (eqs. 1–5; zero elsewhere).
+    fn course(&self, p: (f64, f64), last: usize) -> (f64, f64, f64) {
+        let mut cte = 0.0;
+        let mut bound = 0.0;
         let course = match self.phase {
-            Phase::Approach => bearing(p, self.wp(self.target)),
-            Phase::Turn => {
+            GuidancePhase::Approach => bearing(p, self.wp(self.target)),
+            GuidancePhase::Turn => {
                 let i = self.leg.unwrap_or(0);
                 bearing(self.wp(i), self.wp(i + 1))
             }
-            Phase::Straight => {
+            GuidancePhase::Straight => {
                 // the straight line this leg is part of, from the leg's start to the line's
                 // end: the cross-track error, its bound and the correction refer to it
                 let i = self.leg.unwrap_or(0);
@@ -532,14 +567,18 @@ impl Guidance {
                 bound = (eps_max * self.cfg.cte_scale_m).max(self.cfg.cte_floor_m);
                 if cte > bound { bearing(p, b) } else { seg }
             }
-            Phase::Done => {
+            GuidancePhase::Done => {
                 let i = last - 1;
                 bearing(self.wp(i), self.wp(last))
             }
         };
-        let desired = self.crab(course, ac.airspeed);
-        // reference heading limited in rate (bank limit) and in rate change (roll rate):
-        // the turn rate ramps up, holds ψ̇_max and ramps down to stop on the target heading
+        (course, cte, bound)
+    }
+
+    /// The reference heading towards `desired`, limited in rate (bank limit) and in rate change
+    /// (roll rate): the turn rate ramps up, holds ψ̇_max and ramps down to stop on the target
+    /// heading. Returns the heading and its rate.
+    fn limit_heading(&mut self, desired: f64, ac: &AircraftState, dt: f64) -> (f64, f64) {
         let prev = self.heading_ref.unwrap_or(ac.heading);
         let err = wrap_pi(desired - prev);
         let rmax = self.cfg.max_turn_rate();
@@ -555,10 +594,13 @@ impl Guidance {
         let heading = wrap_pi(prev + step);
         self.heading_ref = Some(heading);
         self.heading_rate = rate;
-        let heading_rate = rate;
-        // altitude ramp (eqs. 6-7)
-        let altitude = match (self.phase, self.leg) {
-            (Phase::Done, _) => self.wps[last].up,
+        (heading, rate)
+    }
+
+    /// The altitude ramp along the leg (eqs. 6–7).
+    fn altitude_ramp(&self, p: (f64, f64), last: usize) -> f64 {
+        match (self.phase, self.leg) {
+            (GuidancePhase::Done, _) => self.wps[last].up,
             (_, None) => self.wps[0].up,
             (_, Some(i)) => {
                 let (a, b) = (self.wp(i), self.wp(i + 1));
@@ -569,299 +611,9 @@ impl Guidance {
                 let d = self.along_leg(i, p).clamp(0.0, len);
                 (self.wps[i + 1].up - self.wps[i].up) / len * d + self.wps[i].up
             }
-        };
-        if let Some(prev_alt) = self.last_alt
-            && dt > 0.0
-        {
-            let raw = (altitude - prev_alt) / dt;
-            let k = dt / (self.cfg.altitude_rate_filter_s + dt);
-            self.alt_rate += k * (raw - self.alt_rate);
-        }
-        self.last_alt = Some(altitude);
-        Reference {
-            airspeed: self.cfg.airspeed_mps,
-            heading,
-            heading_rate,
-            heading_target: wrap_pi(desired),
-            altitude,
-            altitude_rate: self.alt_rate,
-            phase: self.phase,
-            leg: self.leg,
-            target: self.target,
-            cte_m: cte,
-            cte_bound_m: bound,
-            done: self.phase == Phase::Done,
         }
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use proptest::prelude::*;
-
-    fn ac(e: f64, n: f64, up: f64, heading: f64) -> AircraftState {
-        AircraftState {
-            east: e,
-            north: n,
-            up,
-            airspeed: 12.0,
-            heading,
-            ..Default::default()
-        }
-    }
-
-    /// the paper's literal guidance (no wind correction): these tests hold the aircraft still
-    fn literal() -> GuidanceConfig {
-        GuidanceConfig {
-            wind_correction: false,
-            ..GuidanceConfig::default()
-        }
-    }
-
-    #[test]
-    fn crosswind_is_estimated_and_crabbed_into() {
-        // flying north over the ground at 12 m/s air speed in a 4 m/s wind towards east: the
-        // aircraft holds heading ψ with V sin ψ + 4 = 0, so the ground track is north
-        let wps = [
-            Waypoint {
-                east: 0.0,
-                north: 0.0,
-                up: 100.0,
-            },
-            Waypoint {
-                east: 0.0,
-                north: 2000.0,
-                up: 100.0,
-            },
-        ];
-        let mut g = Guidance::new(&wps, &GuidanceConfig::default()).expect("g");
-        let psi = -(4.0f64 / 12.0).asin();
-        let ground_speed = 12.0 * psi.cos();
-        let mut r = None;
-        for k in 0..300 {
-            let t = k as f64 * 0.1;
-            r = Some(g.update(t, &ac(0.0, ground_speed * t, 100.0, psi)));
-        }
-        let (we, wn) = g.wind_estimate().expect("estimate");
-        assert!((we - 4.0).abs() < 1e-6 && wn.abs() < 1e-6, "{we} {wn}");
-        let r = r.expect("ref");
-        assert!(
-            (r.heading_target - psi).abs() < 1e-6,
-            "{} vs {psi}",
-            r.heading_target
-        );
-        assert_eq!(
-            r.phase,
-            Phase::Straight,
-            "the turn ended on the crabbed heading"
-        );
-    }
-
-    proptest! {
-        #[test]
-        fn cte_equals_eq1_where_m_is_finite(
-            pe in -500.0..500.0f64, pn in -500.0..500.0f64,
-            ae in -500.0..500.0f64, an in -500.0..500.0f64,
-            be in -500.0..500.0f64, bn in -500.0..500.0f64,
-        ) {
-            prop_assume!((bn - an).abs() > 1.0);
-            let m = (be - ae) / (bn - an); // eq. 2
-            let eq1 = (pe - m * pn - (ae - m * an)).abs() / (m * m + 1.0).sqrt();
-            let ours = cross_track_error((pe, pn), (ae, an), (be, bn));
-            prop_assert!((eq1 - ours).abs() < 1e-6 * (1.0 + eq1.abs()));
-        }
-    }
-
-    #[test]
-    fn eq3_is_the_remaining_fraction_on_the_line() {
-        // on the line (cte = 0) P_ref is the aircraft itself
-        let r = cte_bound_eq3((0.0, 25.0), (0.0, 0.0), (0.0, 100.0), 0.0, 0.0);
-        assert!((r - 0.75).abs() < 1e-12);
-    }
-
-    #[test]
-    fn altitude_ramps_linearly_between_waypoints() {
-        let wps = [
-            Waypoint {
-                east: 0.0,
-                north: 0.0,
-                up: 100.0,
-            },
-            Waypoint {
-                east: 0.0,
-                north: 200.0,
-                up: 120.0,
-            },
-            Waypoint {
-                east: 100.0,
-                north: 200.0,
-                up: 120.0,
-            },
-        ];
-        let mut g = Guidance::new(&wps, &literal()).expect("g");
-        // start on WP0: enters the turn phase of leg 0 at once
-        let r = g.update(0.0, &ac(0.0, 0.0, 100.0, 0.0));
-        assert_eq!(r.leg, Some(0));
-        assert!((r.altitude - 100.0).abs() < 1e-9);
-        let r = g.update(0.1, &ac(0.0, 50.0, 105.0, 0.0));
-        assert_eq!(r.phase, Phase::Straight);
-        assert!((r.altitude - 105.0).abs() < 1e-9, "{}", r.altitude);
-        let r = g.update(0.2, &ac(3.0, 100.0, 110.0, 0.0));
-        // d is the distance flown along the leg: 3 m off it, the reference does not run ahead
-        assert!(
-            (r.altitude - (100.0 + 0.1 * 100.0)).abs() < 1e-9,
-            "{}",
-            r.altitude
-        );
-    }
-
-    #[test]
-    fn straight_flight_corrects_only_beyond_the_bound() {
-        let wps = [
-            Waypoint {
-                east: 0.0,
-                north: 0.0,
-                up: 100.0,
-            },
-            Waypoint {
-                east: 0.0,
-                north: 1000.0,
-                up: 100.0,
-            },
-        ];
-        let mut g = Guidance::new(&wps, &literal()).expect("g");
-        g.update(0.0, &ac(0.0, 0.0, 100.0, 0.0));
-        // small offset: heading reference is the segment's (north)
-        let mut t = 0.1;
-        let mut r = g.update(t, &ac(0.5, 100.0, 100.0, 0.0));
-        assert_eq!(r.phase, Phase::Straight);
-        assert!(r.heading_target.abs() < 1e-12);
-        // large offset to the east: the target heading points back at WP1 (west of north)
-        for _ in 0..100 {
-            t += 0.1;
-            r = g.update(t, &ac(30.0, 100.0, 100.0, 0.0));
-        }
-        assert!(r.cte_m > r.cte_bound_m);
-        let expect = bearing((30.0, 100.0), (0.0, 1000.0));
-        assert!((r.heading_target - expect).abs() < 1e-12);
-        assert!((r.heading - expect).abs() < 1e-9, "rate limiter converged");
-    }
-
-    #[test]
-    fn turn_is_rate_limited_and_ends_within_5_degrees() {
-        let wps = [
-            Waypoint {
-                east: 0.0,
-                north: 0.0,
-                up: 100.0,
-            },
-            Waypoint {
-                east: 0.0,
-                north: 300.0,
-                up: 100.0,
-            },
-            Waypoint {
-                east: 300.0,
-                north: 300.0,
-                up: 100.0,
-            },
-        ];
-        let cfg = literal();
-        let mut g = Guidance::new(&wps, &cfg).expect("g");
-        // a 90° turn: R_acc = the planned turn radius
-        assert!((g.acceptance_radii()[1] - cfg.survey_turn_radius_m()).abs() < 1e-9);
-        g.update(0.0, &ac(0.0, 0.0, 100.0, 0.0));
-        let r = g.update(
-            0.1,
-            &ac(0.0, 300.0 - cfg.survey_turn_radius_m() + 1.0, 100.0, 0.0),
-        );
-        assert_eq!(r.phase, Phase::Turn);
-        assert_eq!(r.leg, Some(1));
-        // the turn rate ramps up at the roll-rate limit: one step of acceleration
-        let a = cfg.max_turn_accel();
-        assert!((r.heading_rate - a * 0.1).abs() < 1e-12);
-        assert!((r.heading - a * 0.1 * 0.1).abs() < 1e-12);
-        // aircraft heading 4° off the new segment (east): straight flight
-        let r = g.update(0.2, &ac(30.0, 300.0, 100.0, 86f64.to_radians()));
-        assert_eq!(r.phase, Phase::Straight);
-        let r = g.update(0.3, &ac(295.0, 300.0, 100.0, 90f64.to_radians()));
-        assert!(r.done);
-    }
-
-    #[test]
-    fn reference_heading_ramps_holds_and_stops_without_overshoot() {
-        let wps = [
-            Waypoint {
-                east: 0.0,
-                north: 0.0,
-                up: 100.0,
-            },
-            Waypoint {
-                east: 0.0,
-                north: 300.0,
-                up: 100.0,
-            },
-            Waypoint {
-                east: -300.0,
-                north: 300.0,
-                up: 100.0,
-            },
-        ];
-        let cfg = literal();
-        let mut g = Guidance::new(&wps, &cfg).expect("g");
-        g.update(0.0, &ac(0.0, 0.0, 100.0, 0.0));
-        // inside the circle of WP1 with the aircraft heading north: a left turn to west
-        let p = ac(0.0, 300.0 - cfg.turn_radius_m() + 1.0, 100.0, 0.0);
-        let mut prev: f64 = 0.0;
-        let mut max_rate: f64 = 0.0;
-        let mut t = 0.0;
-        for _ in 0..200 {
-            t += 0.1;
-            let r = g.update(t, &p);
-            let step = wrap_pi(r.heading - prev);
-            assert!(step <= 1e-12, "turns left only");
-            assert!(step.abs() <= cfg.max_turn_rate() * 0.1 + 1e-12);
-            max_rate = max_rate.max(r.heading_rate.abs());
-            assert!(
-                r.heading >= -std::f64::consts::FRAC_PI_2 - 1e-12,
-                "no overshoot"
-            );
-            prev = r.heading;
-        }
-        assert!((max_rate - cfg.max_turn_rate()).abs() < 1e-9, "holds ψ̇_max");
-        assert!(
-            (prev + std::f64::consts::FRAC_PI_2).abs() < 1e-9,
-            "stops on the target"
-        );
-    }
-
-    #[test]
-    fn bad_waypoints_are_errors() {
-        let cfg = GuidanceConfig::default();
-        let w = Waypoint {
-            east: 0.0,
-            north: 0.0,
-            up: 0.0,
-        };
-        assert!(matches!(
-            Guidance::new(&[w], &cfg),
-            Err(GuidanceError::TooFewWaypoints(1))
-        ));
-        assert!(matches!(
-            Guidance::new(&[w, w], &cfg),
-            Err(GuidanceError::DuplicateWaypoint(1))
-        ));
-        let bad = Waypoint {
-            east: f64::NAN,
-            ..w
-        };
-        assert!(Guidance::new(&[w, bad], &cfg).is_err());
-        let bad_cfg = GuidanceConfig {
-            max_bank_rad: -1.0,
-            ..GuidanceConfig::default()
-        };
-        let w2 = Waypoint { east: 10.0, ..w };
-        assert!(Guidance::new(&[w, w2], &bad_cfg).is_err());
-    }
-}
+mod tests;

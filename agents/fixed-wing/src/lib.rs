@@ -6,8 +6,9 @@
 //! - [`model`]: flying-wing point-mass model with bank-to-turn, short-period and roll
 //!   dynamics, first-order actuators, trim and linearisation/ZOH discretisation (the plant of
 //!   eq. 8; the paper gives no aerodynamic data, the coefficients are ours and documented);
-//! - [`wind`]: mean wind plus fixed-direction Dryden-like turbulence (and optional discrete
-//!   gusts), and the disturbance box W of eq. 8;
+//! - [`wind`]: the survey's wind settings (mean wind, fixed-direction Dryden turbulence,
+//!   optional discrete gusts) for the workspace's wind model, `vigna_domain::wind`, and the
+//!   disturbance box W of eq. 8;
 //! - [`guidance`]: waypoint approach, turn, straight flight with cross-track correction
 //!   (eqs. 1–5) and the altitude ramp (eqs. 6–7);
 //! - [`tube_mpc`]: LQR gain K and terminal cost P, the Raković outer approximation of the mRPI
@@ -16,18 +17,18 @@
 //!   `vigna-qp` (clarabel on the sparse form as reference and fallback); u = v* + K(x − z)
 //!   (eq. 12);
 //! - [`control`]: the controller (guidance + tube MPC) behind a small boundary from the plant
-//!   ([`control::Plant`], [`control::SimPlant`]);
+//!   ([`control::FixedWingPlant`], [`control::FixedWingSim`]);
 //! - [`sim`]: closed-loop survey flight with camera triggers and footprints, log and metrics;
 //! - [`bench`]: tube-MPC step time in the closed loop (both solvers, with a replay through
 //!   clarabel) and offline tube computation time.
 //!
 //! Using it from an agent runtime: build a [`FlightController`] once per mission
-//! (`FlightController::new(&waypoints, &ControllerConfig::default())`, which does the offline
+//! (`FlightController::new(&waypoints, &FlightControllerConfig::default())`, which does the offline
 //! design), then every `control_dt_s` (0.1 s) call `step(now_s, &measured_state)` and send the
 //! returned [`Commands`] to the plant; [`FlightController::last_step`] gives the reference,
 //! feasibility and the commands, [`FlightController::stats`] the counters,
 //! [`FlightController::mission_done`] the end. [`sim::fly_mission`] does all of this against
-//! [`SimPlant`] and also logs camera captures and the report metrics.
+//! [`FixedWingSim`] and also logs camera captures and the report metrics.
 //!
 //! Readings of the paper that are ours (documented where they are used): the aerodynamic
 //! coefficients; "±20 % of trim" for the actuators read as ±20 % of each actuator's span about
@@ -49,16 +50,17 @@ pub mod tube_mpc;
 pub mod wind;
 
 pub use control::{
-    ControllerConfig, ControllerStats, FlightController, Plant, SensorNoise, SimPlant, StepInfo,
+    ControllerStats, FixedWingPlant, FixedWingSensorNoise, FixedWingSim, FlightController,
+    FlightControllerConfig, StepInfo,
 };
-pub use guidance::{Guidance, GuidanceConfig, Phase, Reference, Waypoint};
-pub use model::{Actuators, AircraftState, Airframe, Commands, State, Trim};
+pub use guidance::{Guidance, GuidanceConfig, GuidancePhase, GuidanceReference, Waypoint};
+pub use model::{Actuators, AircraftState, Commands, FixedWingAirframe, State, Trim};
 pub use sim::{
-    CameraConfig, Capture, FlightConfig, FlightLog, FlightMetrics, FlightStep, fly_mission,
+    CameraConfig, Capture, FlightConfig, FlightMetrics, FlightStep, SurveyFlightLog, fly_mission,
     fly_mission_paced,
 };
 pub use tube_mpc::{TubeFigures, TubeMpcConfig};
-pub use wind::WindConfig;
+pub use wind::SurveyWindConfig;
 
 /// Errors of the vehicle model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -137,7 +139,7 @@ pub enum ControlError {
 
 /// Errors of the simulated plant.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PlantError {
+pub enum FixedWingSimError {
     #[error("plant setting: {0}")]
     BadConfig(&'static str),
     #[error("the simulated aircraft left its flight envelope at t = {time_s:.2} s")]
@@ -152,7 +154,7 @@ pub enum FlightError {
     #[error(transparent)]
     Control(#[from] ControlError),
     #[error(transparent)]
-    Plant(#[from] PlantError),
+    FixedWingPlant(#[from] FixedWingSimError),
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error("terrain height is not finite at east {east:.1} m, north {north:.1} m")]

@@ -70,10 +70,10 @@ impl LinIdx {
     pub const AIL: usize = 10;
 }
 
-/// Airframe parameters. [`Airframe::mh900`] gives the documented MH900-class values.
+/// Airframe parameters. [`FixedWingAirframe::mh900`] gives the documented MH900-class values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Airframe {
+pub struct FixedWingAirframe {
     /// mass, kg (paper: about 1.2 kg with 250 g payload)
     pub mass_kg: f64,
     /// wing span, m (paper: 0.9 m)
@@ -117,7 +117,7 @@ pub struct Airframe {
     pub alpha_stall_rad: f64,
 }
 
-impl Airframe {
+impl FixedWingAirframe {
     /// MH900-class flying wing (our choice; the paper gives mass, span and speeds only).
     ///
     /// S = 0.25 m², c = 0.28 m (aspect ratio 3.24), CLα = 3.5/rad (finite low-aspect-ratio wing),
@@ -276,7 +276,7 @@ impl Actuators {
         }
     }
     /// Saturate at the physical travel of the airframe.
-    pub fn saturate(self, af: &Airframe) -> Self {
+    pub fn saturate(self, af: &FixedWingAirframe) -> Self {
         let d = af.max_deflection_rad;
         Self {
             throttle: finite_or(self.throttle, 0.0).clamp(0.0, 1.0),
@@ -314,7 +314,7 @@ pub struct Trim {
 }
 
 /// Time derivatives of the full state for the given commands and a constant wind.
-pub fn derivatives(af: &Airframe, s: &State, cmd: &Commands, wind_enu: [f64; 3]) -> State {
+pub fn derivatives(af: &FixedWingAirframe, s: &State, cmd: &Commands, wind_enu: [f64; 3]) -> State {
     let a = &s.aircraft;
     let act = &s.actuators;
     let v = a.airspeed.max(1.0);
@@ -406,7 +406,13 @@ fn from_vec(v: &[f64; 13]) -> State {
 }
 
 /// One classical Runge–Kutta step of `dt` seconds with constant commands and wind.
-pub fn rk4_step(af: &Airframe, s: &State, cmd: &Commands, wind_enu: [f64; 3], dt: f64) -> State {
+pub fn rk4_step(
+    af: &FixedWingAirframe,
+    s: &State,
+    cmd: &Commands,
+    wind_enu: [f64; 3],
+    dt: f64,
+) -> State {
     let x0 = to_vec(s);
     let f = |x: &[f64; 13]| to_vec(&derivatives(af, &from_vec(x), cmd, wind_enu));
     let add = |x: &[f64; 13], k: &[f64; 13], h: f64| {
@@ -474,14 +480,14 @@ pub fn wrap_pi(a: f64) -> f64 {
 }
 
 /// Straight and level trim at `airspeed` (m/s).
-pub fn trim(af: &Airframe, airspeed: f64) -> Result<Trim, ModelError> {
+pub fn trim(af: &FixedWingAirframe, airspeed: f64) -> Result<Trim, ModelError> {
     trim_general(af, airspeed, 0.0, 0.0)
 }
 
 /// Trim for a steady climbing turn: airspeed (m/s), flight-path angle γ (rad), turn rate ψ̇
 /// (rad/s). Newton's method on (α, q, φ, δe, δT) with a finite-difference Jacobian.
 pub fn trim_general(
-    af: &Airframe,
+    af: &FixedWingAirframe,
     airspeed: f64,
     gamma: f64,
     turn_rate: f64,
@@ -624,7 +630,7 @@ impl Trim {
 /// Linearised model about a trim: continuous (`a_c`, `b_c`) and discretised with a zero-order
 /// hold at `dt_s` (`a`, `b`). State order [`LinIdx`], inputs the three commands.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LinearModel {
+pub struct TrimLinearModel {
     pub trim: Trim,
     pub dt_s: f64,
     pub a_c: DMatrix<f64>,
@@ -675,7 +681,7 @@ fn lin_to_state(x: &[f64; NX], trim: &Trim) -> State {
     }
 }
 
-fn lin_derivative(af: &Airframe, trim: &Trim, x: &[f64; NX], u: &[f64; NU]) -> [f64; NX] {
+fn lin_derivative(af: &FixedWingAirframe, trim: &Trim, x: &[f64; NX], u: &[f64; NU]) -> [f64; NX] {
     let s = lin_to_state(x, trim);
     let cmd = Actuators {
         throttle: trim.actuators.throttle + u[0],
@@ -702,7 +708,11 @@ fn lin_derivative(af: &Airframe, trim: &Trim, x: &[f64; NX], u: &[f64; NU]) -> [
 
 /// Linearise about `trim` by central finite differences and discretise at `dt_s` with a
 /// zero-order hold (matrix exponential of the augmented matrix).
-pub fn linearise(af: &Airframe, trim: &Trim, dt_s: f64) -> Result<LinearModel, ModelError> {
+pub fn linearise(
+    af: &FixedWingAirframe,
+    trim: &Trim,
+    dt_s: f64,
+) -> Result<TrimLinearModel, ModelError> {
     af.validate()?;
     if !(dt_s.is_finite() && dt_s > 0.0 && dt_s <= 1.0) {
         return Err(ModelError::BadInput("control step must be in (0, 1] s"));
@@ -753,7 +763,7 @@ pub fn linearise(af: &Airframe, trim: &Trim, dt_s: f64) -> Result<LinearModel, M
     let e = m.exp();
     let a = e.view((0, 0), (NX, NX)).into_owned();
     let b = e.view((0, NX), (NX, NU)).into_owned();
-    Ok(LinearModel {
+    Ok(TrimLinearModel {
         trim: *trim,
         dt_s,
         a_c,
@@ -764,135 +774,4 @@ pub fn linearise(af: &Airframe, trim: &Trim, dt_s: f64) -> Result<LinearModel, M
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn level_trim_is_plausible_and_steady() {
-        let af = Airframe::mh900();
-        let t = trim(&af, 12.0).expect("trim");
-        assert!(
-            t.alpha > 2f64.to_radians() && t.alpha < 10f64.to_radians(),
-            "{t:?}"
-        );
-        assert!(
-            t.actuators.throttle > 0.3 && t.actuators.throttle < 0.7,
-            "{t:?}"
-        );
-        assert!(t.actuators.elevator.abs() < 5f64.to_radians(), "{t:?}");
-        assert!(t.roll.abs() < 1e-9);
-        // the nonlinear model stays put for 10 s from trim
-        let mut s = t.state_at(0.0, 0.0, 100.0, 0.3);
-        for _ in 0..1000 {
-            s = rk4_step(&af, &s, &t.actuators, [0.0; 3], 0.01);
-        }
-        assert!((s.aircraft.airspeed - 12.0).abs() < 1e-6);
-        assert!((s.aircraft.up - 100.0).abs() < 1e-5);
-        assert!((s.aircraft.heading - 0.3).abs() < 1e-9);
-        // it flew 120 m on a heading of 0.3 rad clockwise from north
-        assert!((s.aircraft.east - 120.0 * 0.3f64.sin()).abs() < 1e-3);
-        assert!((s.aircraft.north - 120.0 * 0.3f64.cos()).abs() < 1e-3);
-    }
-
-    #[test]
-    fn turn_trim_matches_coordinated_turn_kinematics() {
-        let af = Airframe::mh900();
-        let rate = 0.3;
-        let t = trim_general(&af, 12.0, 0.0, rate).expect("trim");
-        // coordinated turn: tan φ = V ψ̇ / g (thrust tilts the lift vector only slightly)
-        let expect = (12.0 * rate / af.g).atan();
-        assert!((t.roll - expect).abs() < 0.01, "{} vs {}", t.roll, expect);
-        // more lift and more drag than level flight
-        let l = trim(&af, 12.0).expect("trim");
-        assert!(t.alpha > l.alpha);
-        assert!(t.actuators.throttle > l.actuators.throttle);
-        // the nonlinear model turns at the trimmed rate
-        let mut s = t.state_at(0.0, 0.0, 100.0, 0.0);
-        for _ in 0..100 {
-            s = rk4_step(&af, &s, &t.actuators, [0.0; 3], 0.01);
-        }
-        assert!(
-            (s.aircraft.heading - rate).abs() < 1e-4,
-            "{}",
-            s.aircraft.heading
-        );
-    }
-
-    #[test]
-    fn climb_needs_more_throttle() {
-        let af = Airframe::mh900();
-        let l = trim(&af, 12.0).expect("trim");
-        let c = trim_general(&af, 12.0, 0.03, 0.0).expect("trim");
-        assert!(c.actuators.throttle > l.actuators.throttle);
-    }
-
-    #[test]
-    fn bad_trim_inputs_are_errors() {
-        let af = Airframe::mh900();
-        assert!(trim(&af, f64::NAN).is_err());
-        assert!(trim(&af, 0.5).is_err());
-        // far beyond stall speed: no trim within the stall angle
-        assert!(trim(&af, 5.0).is_err());
-        let mut bad = Airframe::mh900();
-        bad.mass_kg = -1.0;
-        assert!(trim(&bad, 12.0).is_err());
-    }
-
-    #[test]
-    fn linearisation_matches_known_structure() {
-        let af = Airframe::mh900();
-        let t = trim(&af, 12.0).expect("trim");
-        let lm = linearise(&af, &t, 0.1).expect("lin");
-        // ψ̇ = (g/V) φ in level flight (Fn = mg)
-        let g_over_v = af.g / 12.0;
-        assert!((lm.a_c[(LinIdx::PSI, LinIdx::PHI)] - g_over_v).abs() < 1e-3);
-        // ḣ = V γ
-        assert!((lm.a_c[(LinIdx::H, LinIdx::GAMMA)] - 12.0).abs() < 1e-4);
-        // actuator lag
-        assert!((lm.a_c[(LinIdx::THR, LinIdx::THR)] + 1.0 / af.tau_throttle_s).abs() < 1e-4);
-        assert!((lm.b_c[(LinIdx::ELE, 1)] - 1.0 / af.tau_elevator_s).abs() < 1e-4);
-        // the discrete model reproduces the nonlinear response to a small aileron pulse
-        let mut s = t.state_at(0.0, 0.0, 0.0, 0.0);
-        let cmd = Actuators {
-            aileron: 0.005,
-            ..t.actuators
-        };
-        for _ in 0..10 {
-            s = rk4_step(&af, &s, &cmd, [0.0; 3], 0.01);
-        }
-        let mut x = DVector::<f64>::zeros(NX);
-        let u = DVector::from_vec(vec![0.0, 0.0, 0.005]);
-        x = &lm.a * x + &lm.b * u;
-        let xn = linear_state(&s, &t, 0.0, 0.0);
-        for i in 0..NX {
-            assert!(
-                (x[i] - xn[i]).abs() < 1e-4 + 0.02 * xn[i].abs(),
-                "state {i}: {} vs {}",
-                x[i],
-                xn[i]
-            );
-        }
-    }
-
-    #[test]
-    fn gust_changes_airspeed_not_ground_velocity() {
-        let af = Airframe::mh900();
-        let t = trim(&af, 12.0).expect("trim");
-        let mut s = t.state_at(0.0, 0.0, 0.0, 0.0);
-        // a 1 m/s head-wind increase (wind blowing towards south, the aircraft flies north)
-        apply_gust(&mut s, [0.0, -1.0, 0.0]);
-        assert!((s.aircraft.airspeed - 13.0).abs() < 0.01);
-        // an updraft raises the angle of attack
-        let mut s2 = t.state_at(0.0, 0.0, 0.0, 0.0);
-        apply_gust(&mut s2, [0.0, 0.0, 1.0]);
-        assert!(s2.aircraft.alpha > t.alpha + 0.05);
-    }
-
-    #[test]
-    fn wrap_is_in_range() {
-        for k in -20..20 {
-            let a = wrap_pi(k as f64 * 0.7);
-            assert!(a > -std::f64::consts::PI - 1e-12 && a <= std::f64::consts::PI + 1e-12);
-        }
-    }
-}
+mod tests;

@@ -72,75 +72,101 @@ fn dot_from(a: &[f64], b: &[f64], from: usize) -> f64 {
     a[from..].iter().zip(&b[from..]).map(|(p, q)| p * q).sum()
 }
 
+/// Checks the dimensions, finiteness and settings of a problem.
+/// Checks the dimensions and values of the problem data and the settings.
+fn validate_problem(
+    h: &DMatrix<f64>,
+    a: &DMatrix<f64>,
+    settings: &QpSettings,
+) -> Result<(), QpError> {
+    let n = h.nrows();
+    let m = a.nrows();
+    if h.ncols() != n {
+        return Err(QpError::Dimension {
+            what: "hessian columns",
+            expected: n,
+            got: h.ncols(),
+        });
+    }
+    if n == 0 {
+        return Err(QpError::Dimension {
+            what: "variables",
+            expected: 1,
+            got: 0,
+        });
+    }
+    if m > 0 && a.ncols() != n {
+        return Err(QpError::Dimension {
+            what: "constraint matrix columns",
+            expected: n,
+            got: a.ncols(),
+        });
+    }
+    if !h.iter().all(|v| v.is_finite()) {
+        return Err(QpError::NonFinite("hessian"));
+    }
+    if !a.iter().all(|v| v.is_finite()) {
+        return Err(QpError::NonFinite("constraint matrix"));
+    }
+    if !(settings.max_iter > 0
+        && settings.primal_tol > 0.0
+        && settings.dual_tol > 0.0
+        && settings.pivot_tol > 0.0)
+    {
+        return Err(QpError::NonFinite("settings"));
+    }
+    Ok(())
+}
+
+/// The Cholesky factor `H = L Lᵀ`, row-major lower (only the lower triangle of `h` is read).
+fn cholesky(h: &DMatrix<f64>) -> Result<Vec<f64>, QpError> {
+    let n = h.nrows();
+    // Cholesky H = L Lᵀ (row-major lower)
+    let mut chol = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let mut s = h[(i, j)];
+            for k in 0..j {
+                s -= chol[i * n + k] * chol[j * n + k];
+            }
+            if i == j {
+                if !(s > 0.0 && s.is_finite()) {
+                    return Err(QpError::NotPositiveDefinite);
+                }
+                chol[i * n + i] = s.sqrt();
+            } else {
+                chol[i * n + j] = s / chol[j * n + j];
+            }
+        }
+    }
+    Ok(chol)
+}
+
+/// `L⁻¹` (lower, row-major) of the Cholesky factor.
+fn lower_inverse(chol: &[f64], n: usize) -> Vec<f64> {
+    // L⁻¹ (lower): its column i, transposed, is row i of L⁻ᵀ = M's bound row i
+    let mut linv = vec![0.0; n * n];
+    for c in 0..n {
+        for i in c..n {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for k in c..i {
+                s -= chol[i * n + k] * linv[k * n + c];
+            }
+            linv[i * n + c] = s / chol[i * n + i];
+        }
+    }
+    linv
+}
+
 impl DenseQp {
     /// Set up the QP with Hessian `h` (n × n, symmetric positive definite; only its lower
     /// triangle is read) and general rows `a` (m × n; m may be 0).
     pub fn new(h: &DMatrix<f64>, a: &DMatrix<f64>, settings: QpSettings) -> Result<Self, QpError> {
         let n = h.nrows();
-        if h.ncols() != n {
-            return Err(QpError::Dimension {
-                what: "hessian columns",
-                expected: n,
-                got: h.ncols(),
-            });
-        }
-        if n == 0 {
-            return Err(QpError::Dimension {
-                what: "variables",
-                expected: 1,
-                got: 0,
-            });
-        }
         let m = a.nrows();
-        if m > 0 && a.ncols() != n {
-            return Err(QpError::Dimension {
-                what: "constraint matrix columns",
-                expected: n,
-                got: a.ncols(),
-            });
-        }
-        if !h.iter().all(|v| v.is_finite()) {
-            return Err(QpError::NonFinite("hessian"));
-        }
-        if !a.iter().all(|v| v.is_finite()) {
-            return Err(QpError::NonFinite("constraint matrix"));
-        }
-        if !(settings.max_iter > 0
-            && settings.primal_tol > 0.0
-            && settings.dual_tol > 0.0
-            && settings.pivot_tol > 0.0)
-        {
-            return Err(QpError::NonFinite("settings"));
-        }
-        // Cholesky H = L Lᵀ (row-major lower)
-        let mut chol = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..=i {
-                let mut s = h[(i, j)];
-                for k in 0..j {
-                    s -= chol[i * n + k] * chol[j * n + k];
-                }
-                if i == j {
-                    if !(s > 0.0 && s.is_finite()) {
-                        return Err(QpError::NotPositiveDefinite);
-                    }
-                    chol[i * n + i] = s.sqrt();
-                } else {
-                    chol[i * n + j] = s / chol[j * n + j];
-                }
-            }
-        }
-        // L⁻¹ (lower): its column i, transposed, is row i of L⁻ᵀ = M's bound row i
-        let mut linv = vec![0.0; n * n];
-        for c in 0..n {
-            for i in c..n {
-                let mut s = if i == c { 1.0 } else { 0.0 };
-                for k in c..i {
-                    s -= chol[i * n + k] * linv[k * n + c];
-                }
-                linv[i * n + c] = s / chol[i * n + i];
-            }
-        }
+        validate_problem(h, a, &settings)?;
+        let chol = cholesky(h)?;
+        let linv = lower_inverse(&chol, n);
         let nr = n + m;
         let mut mrow = vec![0.0; nr * n];
         for i in 0..n {
@@ -260,65 +286,11 @@ impl DenseQp {
         upper: &[f64],
         warm: &ActiveSet,
     ) -> Result<SolveInfo, QpError> {
-        let (n, nr) = (self.n, self.n + self.m);
-        for (what, len, expected) in [
-            ("linear term", f.len(), n),
-            ("lower bounds", lower.len(), nr),
-            ("upper bounds", upper.len(), nr),
-        ] {
-            if len != expected {
-                return Err(QpError::Dimension {
-                    what,
-                    expected,
-                    got: len,
-                });
-            }
-        }
-        if !f.iter().all(|v| v.is_finite()) {
-            return Err(QpError::NonFinite("linear term"));
-        }
-        for i in 0..nr {
-            let (l, u) = (lower[i], upper[i]);
-            if l.is_nan() || u.is_nan() {
-                return Err(QpError::NonFinite("bounds"));
-            }
-            if l > u || l == f64::INFINITY || u == f64::NEG_INFINITY {
-                return Err(QpError::Infeasible);
-            }
-        }
+        self.check_problem(f, lower, upper)?;
         self.lower.copy_from_slice(lower);
         self.upper.copy_from_slice(upper);
         self.unconstrained(f);
-        // reset the working set
-        for &r in &self.ws_row {
-            self.pos[r] = NONE;
-        }
-        self.ws_row.clear();
-        self.ws_side.clear();
-        self.ws_eq.clear();
-        self.ws_b.clear();
-        self.lam.clear();
-        // equality rows first, then the warm start
-        for i in 0..nr {
-            if self.lower[i] == self.upper[i] && !self.add(i, Side::Upper, true) {
-                self.pop_last();
-            }
-        }
-        for &(r, side) in warm.rows() {
-            if r >= nr || self.pos[r] != NONE {
-                continue;
-            }
-            let b = match side {
-                Side::Upper => self.upper[r],
-                Side::Lower => self.lower[r],
-            };
-            if !b.is_finite() || self.ws_row.len() >= n {
-                continue;
-            }
-            if !self.add(r, side, false) {
-                self.pop_last();
-            }
-        }
+        self.load_working_set(warm);
         let mut iterations = 0usize;
         loop {
             self.solve_lam_star()?;
@@ -333,32 +305,7 @@ impl DenseQp {
                     && self.ws_side[k].sign() * self.lam_star[k] < -self.settings.dual_tol * scale
             });
             if wrong_sign {
-                // step from λ towards λ* until the first multiplier reaches zero, drop it
-                let mut best = NONE;
-                let (mut alpha, mut worst) = (f64::INFINITY, 0.0);
-                for k in 0..self.ws_row.len() {
-                    if self.ws_eq[k] {
-                        continue;
-                    }
-                    let s = self.ws_side[k].sign();
-                    let p = self.lam_star[k] - self.lam[k];
-                    if s * p < 0.0 && s * self.lam_star[k] < -self.settings.dual_tol * scale {
-                        let ratio = (s * self.lam[k]).max(0.0) / (-s * p);
-                        if ratio < alpha || (ratio == alpha && s * p < worst) {
-                            alpha = ratio;
-                            worst = s * p;
-                            best = k;
-                        }
-                    }
-                }
-                if best == NONE {
-                    return Err(QpError::Numerical("no blocking multiplier"));
-                }
-                let alpha = alpha.min(1.0);
-                for k in 0..self.ws_row.len() {
-                    self.lam[k] += alpha * (self.lam_star[k] - self.lam[k]);
-                }
-                self.remove(best);
+                self.drop_blocking(scale)?;
                 iterations += 1;
                 if iterations > self.settings.max_iter {
                     return Err(QpError::IterationLimit(self.settings.max_iter));
@@ -391,43 +338,149 @@ impl DenseQp {
                 // row j depends on W: move λ along the null-space direction of M_W M_Wᵀ
                 // (y is unchanged, the dual objective decreases) until a multiplier of W
                 // reaches zero, and drop that row
-                self.null_direction();
-                let mut best = NONE;
-                let (mut alpha, mut size) = (f64::INFINITY, 0.0);
-                let last = self.ws_row.len() - 1;
-                // components at round-off level are zeros: removing such a row would leave
-                // the set dependent
-                let pmax = self.dir[..=last].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                for k in 0..last {
-                    if self.ws_eq[k] {
-                        continue;
-                    }
-                    let s = self.ws_side[k].sign();
-                    let p = self.dir[k];
-                    if s * p < -1e-9 * pmax {
-                        // ties (degenerate rows with zero multipliers): the largest component,
-                        // whose removal leaves the best-conditioned set
-                        let ratio = (s * self.lam[k]).max(0.0) / (-s * p);
-                        if ratio < alpha || (ratio == alpha && p.abs() > size) {
-                            alpha = ratio;
-                            size = p.abs();
-                            best = k;
-                        }
-                    }
-                }
-                if best == NONE {
-                    return Err(QpError::Infeasible);
-                }
-                for k in 0..=last {
-                    self.lam[k] += alpha * self.dir[k];
-                }
-                self.remove(best);
+                self.drop_dependent()?;
                 iterations += 1;
                 if iterations > self.settings.max_iter {
                     return Err(QpError::IterationLimit(self.settings.max_iter));
                 }
             }
         }
+    }
+
+    /// Checks the lengths and values of a step's data: a bound pair that no point satisfies
+    /// is infeasible.
+    fn check_problem(&self, f: &[f64], lower: &[f64], upper: &[f64]) -> Result<(), QpError> {
+        let (n, nr) = (self.n, self.n + self.m);
+        for (what, len, expected) in [
+            ("linear term", f.len(), n),
+            ("lower bounds", lower.len(), nr),
+            ("upper bounds", upper.len(), nr),
+        ] {
+            if len != expected {
+                return Err(QpError::Dimension {
+                    what,
+                    expected,
+                    got: len,
+                });
+            }
+        }
+        if !f.iter().all(|v| v.is_finite()) {
+            return Err(QpError::NonFinite("linear term"));
+        }
+        for i in 0..nr {
+            let (l, u) = (lower[i], upper[i]);
+            if l.is_nan() || u.is_nan() {
+                return Err(QpError::NonFinite("bounds"));
+            }
+            if l > u || l == f64::INFINITY || u == f64::NEG_INFINITY {
+                return Err(QpError::Infeasible);
+            }
+        }
+        Ok(())
+    }
+
+    /// Resets the working set and loads the equality rows, then the warm start (rows now
+    /// dependent, or without a finite bound on that side, are skipped).
+    fn load_working_set(&mut self, warm: &ActiveSet) {
+        let (n, nr) = (self.n, self.n + self.m);
+        for &r in &self.ws_row {
+            self.pos[r] = NONE;
+        }
+        self.ws_row.clear();
+        self.ws_side.clear();
+        self.ws_eq.clear();
+        self.ws_b.clear();
+        self.lam.clear();
+        // equality rows first, then the warm start
+        for i in 0..nr {
+            if self.lower[i] == self.upper[i] && !self.add(i, Side::Upper, true) {
+                self.pop_last();
+            }
+        }
+        for &(r, side) in warm.rows() {
+            if r >= nr || self.pos[r] != NONE {
+                continue;
+            }
+            let b = match side {
+                Side::Upper => self.upper[r],
+                Side::Lower => self.lower[r],
+            };
+            if !b.is_finite() || self.ws_row.len() >= n {
+                continue;
+            }
+            if !self.add(r, side, false) {
+                self.pop_last();
+            }
+        }
+    }
+
+    /// Steps λ towards λ* until the first multiplier of the wrong sign reaches zero, and drops
+    /// that row (ties: the most negative).
+    fn drop_blocking(&mut self, scale: f64) -> Result<(), QpError> {
+        let mut best = NONE;
+        let (mut alpha, mut worst) = (f64::INFINITY, 0.0);
+        for k in 0..self.ws_row.len() {
+            if self.ws_eq[k] {
+                continue;
+            }
+            let s = self.ws_side[k].sign();
+            let p = self.lam_star[k] - self.lam[k];
+            if s * p < 0.0 && s * self.lam_star[k] < -self.settings.dual_tol * scale {
+                let ratio = (s * self.lam[k]).max(0.0) / (-s * p);
+                if ratio < alpha || (ratio == alpha && s * p < worst) {
+                    alpha = ratio;
+                    worst = s * p;
+                    best = k;
+                }
+            }
+        }
+        if best == NONE {
+            return Err(QpError::Numerical("no blocking multiplier"));
+        }
+        let alpha = alpha.min(1.0);
+        for k in 0..self.ws_row.len() {
+            self.lam[k] += alpha * (self.lam_star[k] - self.lam[k]);
+        }
+        self.remove(best);
+        Ok(())
+    }
+
+    /// Moves λ along the null-space direction of `M_W M_Wᵀ` (after a dependent row was
+    /// appended) until a multiplier of W reaches zero and drops that row; no blocking
+    /// multiplier means the dual is unbounded, the QP infeasible.
+    fn drop_dependent(&mut self) -> Result<(), QpError> {
+        self.null_direction();
+        let mut best = NONE;
+        let (mut alpha, mut size) = (f64::INFINITY, 0.0);
+        let last = self.ws_row.len() - 1;
+        // components at round-off level are zeros: removing such a row would leave
+        // the set dependent
+        let pmax = self.dir[..=last].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for k in 0..last {
+            if self.ws_eq[k] {
+                continue;
+            }
+            let s = self.ws_side[k].sign();
+            let p = self.dir[k];
+            if s * p < -1e-9 * pmax {
+                // ties (degenerate rows with zero multipliers): the largest component,
+                // whose removal leaves the best-conditioned set
+                let ratio = (s * self.lam[k]).max(0.0) / (-s * p);
+                if ratio < alpha || (ratio == alpha && p.abs() > size) {
+                    alpha = ratio;
+                    size = p.abs();
+                    best = k;
+                }
+            }
+        }
+        if best == NONE {
+            return Err(QpError::Infeasible);
+        }
+        for k in 0..=last {
+            self.lam[k] += alpha * self.dir[k];
+        }
+        self.remove(best);
+        Ok(())
     }
 
     /// `w = L⁻¹ f`, `x_u = −L⁻ᵀ w`, `C x_u`.
@@ -733,169 +786,4 @@ impl DenseQp {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::kkt_residuals;
-
-    const INF: f64 = f64::INFINITY;
-
-    fn qp(h: &[f64], n: usize, a: &[f64], m: usize) -> (DMatrix<f64>, DMatrix<f64>, DenseQp) {
-        let h = DMatrix::from_row_slice(n, n, h);
-        let a = DMatrix::from_row_slice(m, n, a);
-        let q = DenseQp::new(&h, &a, QpSettings::default()).expect("setup");
-        (h, a, q)
-    }
-
-    fn certify(h: &DMatrix<f64>, a: &DMatrix<f64>, q: &DenseQp, f: &[f64], l: &[f64], u: &[f64]) {
-        let k = kkt_residuals(h, f, a, l, u, q.x(), q.multipliers());
-        assert!(k.max() <= 1e-9, "{k:?}");
-    }
-
-    #[test]
-    fn one_variable_upper_and_lower_bounds() {
-        // min ½x² − 3x, x ≤ 1  →  x = 1, λ = 2
-        let (h, a, mut q) = qp(&[1.0], 1, &[], 0);
-        let f = [-3.0];
-        let info = q
-            .solve(&f, &[-INF], &[1.0], &ActiveSet::new())
-            .expect("solve");
-        assert!((q.x()[0] - 1.0).abs() < 1e-14);
-        assert!((q.multipliers()[0] - 2.0).abs() < 1e-14);
-        assert_eq!((info.iterations, info.active), (1, 1));
-        assert!((info.objective - (0.5 - 3.0)).abs() < 1e-14);
-        certify(&h, &a, &q, &f, &[-INF], &[1.0]);
-        // lower bound active: x ≥ 2 with f = 0 → λ = −2
-        q.solve(&[0.0], &[2.0], &[INF], &ActiveSet::new())
-            .expect("solve");
-        assert!((q.x()[0] - 2.0).abs() < 1e-14);
-        assert!((q.multipliers()[0] + 2.0).abs() < 1e-14);
-        assert_eq!(q.active_set().rows(), &[(0, Side::Lower)]);
-    }
-
-    #[test]
-    fn dependent_and_degenerate_rows() {
-        // min ½‖x − (2, 2)‖², rows x₁ + x₂ ≤ 1 three times (identical, so dependent), plus
-        // 2x₁ + 2x₂ ≤ 2 (the same hyperplane scaled) and x₁ ≤ 0.5 through the same vertex
-        let h = [1.0, 0.0, 0.0, 1.0];
-        let a = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 1.0, 0.0];
-        let (hm, am, mut q) = qp(&h, 2, &a, 5);
-        let f = [-2.0, -2.0];
-        let l = [-INF; 7];
-        let u = [INF, INF, 1.0, 1.0, 1.0, 2.0, 0.5];
-        q.solve(&f, &l, &u, &ActiveSet::new()).expect("solve");
-        assert!((q.x()[0] - 0.5).abs() < 1e-12 && (q.x()[1] - 0.5).abs() < 1e-12);
-        certify(&hm, &am, &q, &f, &l, &u);
-        // warm-started from every row at once (dependent ones are skipped)
-        let mut warm = ActiveSet::new();
-        for r in 0..7 {
-            warm.push(r, Side::Upper);
-        }
-        q.solve(&f, &l, &u, &warm).expect("warm");
-        assert!((q.x()[0] - 0.5).abs() < 1e-12 && (q.x()[1] - 0.5).abs() < 1e-12);
-        certify(&hm, &am, &q, &f, &l, &u);
-        // a vertex where more rows pass than there are variables: x ≤ 0, y ≤ 0, x + y ≤ 0
-        let (hm, am, mut q) = qp(&h, 2, &[1.0, 1.0], 1);
-        let (l, u) = ([-INF; 3], [0.0, 0.0, 0.0]);
-        let f = [-1.0, -3.0];
-        q.solve(&f, &l, &u, &ActiveSet::new()).expect("solve");
-        assert!(q.x()[0].abs() < 1e-12 && q.x()[1].abs() < 1e-12);
-        certify(&hm, &am, &q, &f, &l, &u);
-    }
-
-    #[test]
-    fn equality_rows_hold_and_have_free_sign() {
-        // min ½‖x‖² − x₁ s.t. x₁ + x₂ = 1, x₁ − x₂ = 0.2: unique point (0.6, 0.4)
-        let (h, a, mut q) = qp(&[1.0, 0.0, 0.0, 1.0], 2, &[1.0, 1.0, 1.0, -1.0], 2);
-        let f = [-1.0, 0.0];
-        let l = [-INF, -INF, 1.0, 0.2];
-        let u = [INF, INF, 1.0, 0.2];
-        q.solve(&f, &l, &u, &ActiveSet::new()).expect("solve");
-        assert!((q.x()[0] - 0.6).abs() < 1e-12 && (q.x()[1] - 0.4).abs() < 1e-12);
-        certify(&h, &a, &q, &f, &l, &u);
-    }
-
-    #[test]
-    fn infeasible_problems_are_reported() {
-        // x₁ + x₂ ≥ 2 and x₁ + x₂ ≤ 1 (as two rows), the dual is unbounded
-        let (_, _, mut q) = qp(&[2.0, 0.5, 0.5, 1.0], 2, &[1.0, 1.0, 1.0, 1.0], 2);
-        let l = [-INF, -INF, 2.0, -INF];
-        let u = [INF, INF, INF, 1.0];
-        assert_eq!(
-            q.solve(&[0.3, -0.1], &l, &u, &ActiveSet::new()),
-            Err(QpError::Infeasible)
-        );
-        // bounds that cross, and a zero row asked to be ≥ 1
-        assert_eq!(
-            q.solve(
-                &[0.0, 0.0],
-                &[-INF, 3.0, -INF, -INF],
-                &[INF, 2.0, INF, INF],
-                &ActiveSet::new()
-            ),
-            Err(QpError::Infeasible)
-        );
-        let (_, _, mut z) = qp(&[1.0], 1, &[0.0], 1);
-        assert_eq!(
-            z.solve(&[0.0], &[-INF, 1.0], &[INF, INF], &ActiveSet::new()),
-            Err(QpError::Infeasible)
-        );
-        // and the solver still works afterwards
-        assert!(
-            z.solve(&[0.0], &[-INF, -1.0], &[INF, INF], &ActiveSet::new())
-                .is_ok()
-        );
-    }
-
-    #[test]
-    fn bad_input_and_the_iteration_cap_are_errors() {
-        let h = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
-        assert_eq!(
-            DenseQp::new(&h, &DMatrix::zeros(0, 2), QpSettings::default()).err(),
-            Some(QpError::NotPositiveDefinite)
-        );
-        let (_, _, mut q) = qp(&[1.0, 0.0, 0.0, 1.0], 2, &[1.0, 1.0], 1);
-        assert!(matches!(
-            q.solve(&[0.0], &[0.0; 3], &[1.0; 3], &ActiveSet::new()),
-            Err(QpError::Dimension { .. })
-        ));
-        assert!(matches!(
-            q.solve(&[f64::NAN, 0.0], &[0.0; 3], &[1.0; 3], &ActiveSet::new()),
-            Err(QpError::NonFinite(_))
-        ));
-        q.set_settings(QpSettings {
-            max_iter: 1,
-            ..QpSettings::default()
-        });
-        // needs two additions (both bounds) from a cold start
-        assert_eq!(
-            q.solve(
-                &[-5.0, -5.0],
-                &[-INF; 3],
-                &[1.0, 1.0, INF],
-                &ActiveSet::new()
-            ),
-            Err(QpError::IterationLimit(1))
-        );
-    }
-
-    #[test]
-    fn a_wrong_warm_start_is_repaired() {
-        // box 0 ≤ x ≤ 1 in 3-D, the unconstrained optimum (0.3, 2, −1): active x₂ ≤ 1, x₃ ≥ 0
-        let (h, a, mut q) = qp(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], 3, &[], 0);
-        let f = [-0.3, -2.0, 1.0];
-        let (l, u) = ([0.0; 3], [1.0; 3]);
-        let mut warm = ActiveSet::new();
-        warm.push(0, Side::Lower);
-        warm.push(1, Side::Lower);
-        warm.push(2, Side::Upper);
-        warm.push(17, Side::Upper); // out of range: ignored
-        q.solve(&f, &l, &u, &warm).expect("solve");
-        let x = q.x();
-        assert!((x[0] - 0.3).abs() < 1e-14 && (x[1] - 1.0).abs() < 1e-14 && x[2].abs() < 1e-14);
-        certify(&h, &a, &q, &f, &l, &u);
-        // the right warm start needs no iteration
-        let right = q.active_set().clone();
-        let info = q.solve(&f, &l, &u, &right).expect("solve");
-        assert_eq!(info.iterations, 0);
-    }
-}
+mod tests;

@@ -1,10 +1,10 @@
 //! The MPC step-time benchmark (`vigna bench mpc --json`): 12 states, 4 inputs, horizon 20,
 //! box limits on the inputs and on eight states, in the loop the controller really runs in.
 //!
-//! Scenarios ([`Scenario`]): [`crate::sim::Flight`] (the runtime's loop: measure,
+//! Scenarios ([`BenchScenario`]): [`crate::sim::Flight`] (the runtime's loop: measure,
 //! [`crate::control::QuadController::step`], apply) flies the synthetic 4-row block (30 m rows,
 //! 2.8 m apart, 12 % slope; and a 10 m-row block flown hard) at full take-off mass on the
-//! nonlinear plant ([`crate::sim::SimPlant`]: rigid body, rotor lags,
+//! nonlinear plant ([`crate::sim::QuadrotorSim`]: rigid body, rotor lags,
 //! sensor noise) in a gusty 3 m/s wind ([`crate::wind`]: Dryden turbulence plus discrete
 //! gusts). Missions are flown back to back (seeds `seed`, `seed + 1`, …) until `steps` MPC
 //! steps have been solved. The MPC solve ([`crate::mpc::Mpc::solve`]: vector update and QP
@@ -28,11 +28,11 @@ use serde::Serialize;
 use vigna_qp::QpSolver;
 
 use crate::error::QuadError;
-use crate::model::{Airframe, AirframeConfig, State12};
+use crate::model::{QuadAirframe, QuadAirframeConfig, State12};
 use crate::mpc::{Formulation, Mpc, MpcConfig};
 use crate::scenario::{synthetic_block, synthetic_terrain};
 use crate::sim::{Flight, QuadConfig, QuadMetrics};
-use crate::wind::WindConfig;
+use crate::wind::QuadWindConfig;
 
 /// Identical replays of each episode (the per-step minimum filters pre-emption).
 pub const RUNS: usize = 3;
@@ -105,7 +105,7 @@ pub struct ReplayFigures {
 #[derive(Debug, Clone, Serialize)]
 pub struct ScenarioFigures {
     /// The scenario.
-    pub scenario: Scenario,
+    pub scenario: BenchScenario,
     /// The active-set solver in its own closed loop.
     pub active_set: SolverFigures,
     /// clarabel alone in its own closed loop.
@@ -175,18 +175,19 @@ struct Episode {
     problems: Vec<Problem>,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[k.min(sorted.len() - 1)]
+/// Percentile `q` of the sorted samples of a run; a run that measured nothing is an error.
+fn percentile(sorted: &[f64], q: f64) -> Result<f64, QuadError> {
+    vigna_domain::stats::percentile(sorted, q).ok_or(QuadError::InvalidParameter {
+        name: "steps",
+        value: 0.0,
+        why: "the benchmark measured no steps",
+    })
 }
 
 /// The two benchmark flights.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Scenario {
+pub enum BenchScenario {
     /// The survey as flown: 3 m/s in the rows, full take-off mass, gusty 3 m/s wind. The
     /// constraints are rarely active.
     Survey,
@@ -198,18 +199,18 @@ pub enum Scenario {
 }
 
 /// The benchmark flight's configuration for a scenario.
-pub fn bench_flight_config(mpc: &MpcConfig, scenario: Scenario) -> QuadConfig {
+pub fn bench_flight_config(mpc: &MpcConfig, scenario: BenchScenario) -> QuadConfig {
     let mut cfg = QuadConfig {
-        airframe: AirframeConfig {
+        airframe: QuadAirframeConfig {
             payload_kg: 3.0,
             ..Default::default()
         },
-        wind: WindConfig::gusty(3.0, 2.0),
+        wind: QuadWindConfig::gusty(3.0, 2.0),
         mpc: mpc.clone(),
         ..Default::default()
     };
-    if scenario == Scenario::Aggressive {
-        cfg.wind = WindConfig::gusty(5.0, 2.0);
+    if scenario == BenchScenario::Aggressive {
+        cfg.wind = QuadWindConfig::gusty(5.0, 2.0);
         let r = &mut cfg.reference;
         r.cruise_speed_mps = 7.0;
         r.overflight_speed_mps = 7.0;
@@ -225,15 +226,15 @@ pub fn bench_flight_config(mpc: &MpcConfig, scenario: Scenario) -> QuadConfig {
 /// problem for the replay.
 fn episode(
     mpc: &MpcConfig,
-    scenario: Scenario,
+    scenario: BenchScenario,
     steps: usize,
     seed: u64,
     record: bool,
 ) -> Result<Episode, QuadError> {
     let block = match scenario {
-        Scenario::Survey => synthetic_block(30.0, 2.8, 0.4),
+        BenchScenario::Survey => synthetic_block(30.0, 2.8, 0.4),
         // short rows: most of the flight is spent braking, turning and accelerating
-        Scenario::Aggressive => synthetic_block(10.0, 2.8, 0.4),
+        BenchScenario::Aggressive => synthetic_block(10.0, 2.8, 0.4),
     };
     let cfg = bench_flight_config(mpc, scenario);
     let mut ep = Episode {
@@ -289,7 +290,7 @@ fn episode(
     Ok(ep)
 }
 
-fn figures(solver: QpSolver, runs: &[Episode]) -> SolverFigures {
+fn figures(solver: QpSolver, runs: &[Episode]) -> Result<SolverFigures, QuadError> {
     let first = &runs[0];
     let n = first.times.len();
     let mut t = first.times.clone();
@@ -312,19 +313,19 @@ fn figures(solver: QpSolver, runs: &[Episode]) -> SolverFigures {
             c + x.flight_time_s,
         )
     });
-    SolverFigures {
+    Ok(SolverFigures {
         solver,
         steps: n,
         missions: m.len(),
-        step_p50_us: percentile(&t, 0.5),
-        step_p99_us: percentile(&t, 0.99),
+        step_p50_us: percentile(&t, 0.5)?,
+        step_p99_us: percentile(&t, 0.99)?,
         step_max_us: t.last().copied().unwrap_or(f64::NAN),
         step_mean_us: t.iter().sum::<f64>() / n.max(1) as f64,
-        step_min_of_runs_p50_us: percentile(&best, 0.5),
-        step_min_of_runs_p99_us: percentile(&best, 0.99),
+        step_min_of_runs_p50_us: percentile(&best, 0.5)?,
+        step_min_of_runs_p99_us: percentile(&best, 0.99)?,
         step_min_of_runs_max_us: best.last().copied().unwrap_or(f64::NAN),
-        iterations_p50: percentile(&it, 0.5),
-        iterations_p99: percentile(&it, 0.99),
+        iterations_p50: percentile(&it, 0.5)?,
+        iterations_p99: percentile(&it, 0.99)?,
         iterations_max: first.iterations.iter().copied().max().unwrap_or(0),
         iterations_mean: it.iter().sum::<f64>() / it.len().max(1) as f64,
         steps_with_active_constraint: first.active.iter().filter(|&&a| a > 0).count(),
@@ -343,14 +344,14 @@ fn figures(solver: QpSolver, runs: &[Episode]) -> SolverFigures {
         passes_total: m.iter().map(|x| x.passes_total).sum(),
         all_landed: m.iter().all(|x| x.landed),
         landing_error_max_m: m.iter().map(|x| x.landing_error_m).fold(0.0, f64::max),
-    }
+    })
 }
 
 /// Replay every recorded problem through clarabel (controller settings, and condensed at
 /// 1e-10) and a fresh
 /// active-set solver (same order, so the same warm starts).
 fn replay(cfg: &MpcConfig, problems: &[Problem]) -> Result<ReplayFigures, QuadError> {
-    let af = Airframe::new(&bench_flight_config(cfg, Scenario::Survey).airframe)?;
+    let af = QuadAirframe::new(&bench_flight_config(cfg, BenchScenario::Survey).airframe)?;
     let mut asq = Mpc::new(
         &af,
         &MpcConfig {
@@ -425,7 +426,7 @@ pub fn bench_mpc(steps: usize, seed: u64) -> Result<MpcBenchReport, QuadError> {
 /// Both solvers and the replay on one scenario.
 pub fn bench_scenario(
     cfg: &MpcConfig,
-    scenario: Scenario,
+    scenario: BenchScenario,
     steps: usize,
     seed: u64,
 ) -> Result<ScenarioFigures, QuadError> {
@@ -448,8 +449,8 @@ pub fn bench_scenario(
     Ok(ScenarioFigures {
         scenario,
         replay: replay(cfg, &as_runs[0].problems)?,
-        active_set: figures(QpSolver::ActiveSet, &as_runs),
-        clarabel: figures(QpSolver::Clarabel, &cl_runs),
+        active_set: figures(QpSolver::ActiveSet, &as_runs)?,
+        clarabel: figures(QpSolver::Clarabel, &cl_runs)?,
     })
 }
 
@@ -459,7 +460,7 @@ pub fn bench_mpc_with(
     steps: usize,
     seed: u64,
 ) -> Result<MpcBenchReport, QuadError> {
-    let af = Airframe::new(&bench_flight_config(cfg, Scenario::Survey).airframe)?;
+    let af = QuadAirframe::new(&bench_flight_config(cfg, BenchScenario::Survey).airframe)?;
     let t0 = Instant::now();
     let probe = Mpc::new(
         &af,
@@ -471,8 +472,8 @@ pub fn bench_mpc_with(
     )?;
     let setup_us = t0.elapsed().as_secs_f64() * 1e6;
     let scenarios = vec![
-        bench_scenario(cfg, Scenario::Survey, steps, seed)?,
-        bench_scenario(cfg, Scenario::Aggressive, steps, seed)?,
+        bench_scenario(cfg, BenchScenario::Survey, steps, seed)?,
+        bench_scenario(cfg, BenchScenario::Aggressive, steps, seed)?,
     ];
     let worst = |f: fn(&SolverFigures) -> f64| {
         scenarios

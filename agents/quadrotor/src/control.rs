@@ -1,6 +1,6 @@
 //! The on-board controller (reference + MPC: measured state and time in, thrust and torques
 //! out) and the plant interface it drives. The controller never sees the simulator: the
-//! [`Plant`] trait is all it needs, so an autopilot bridge can replace [`crate::sim::SimPlant`].
+//! [`QuadrotorPlant`] trait is all it needs, so an autopilot bridge can replace [`crate::sim::QuadrotorSim`].
 //!
 //! Per step: the reference is sampled over the horizon (positions, velocities, and the
 //! hover-model-consistent attitude feed-forward `θ_ref = a_x/g`, `φ_ref = −a_y/g`,
@@ -15,22 +15,22 @@ use nalgebra::{Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{MpcFailure, QuadError};
-use crate::model::{Airframe, Command, G, State12, idx};
+use crate::model::{G, QuadAirframe, QuadCommand, State12, idx};
 use crate::mpc::{Mpc, MpcConfig, MpcSolution};
-use crate::reference::{Phase, RefPoint, Reference};
+use crate::reference::{FlightPhase, RefPoint, TrajectoryReference};
 
 /// The plant the controller drives: a simulation or, later, a real autopilot bridge.
-pub trait Plant {
+pub trait QuadrotorPlant {
     /// The current measured (estimated) state `[x y z vx vy vz φ θ ψ p q r]`.
     fn measure(&mut self) -> Result<State12, QuadError>;
     /// Apply a thrust/torque command for `dt_s` seconds.
-    fn apply(&mut self, cmd: &Command, dt_s: f64) -> Result<(), QuadError>;
+    fn apply(&mut self, cmd: &QuadCommand, dt_s: f64) -> Result<(), QuadError>;
 }
 
 /// Controller tuning beyond the MPC itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct ControllerConfig {
+pub struct QuadControllerConfig {
     /// Gain of the acceleration-disturbance observer per step (0 disables it).
     pub observer_gain: f64,
     /// Bound on the disturbance estimate, m/s².
@@ -43,7 +43,7 @@ pub struct ControllerConfig {
     pub touchdown_agl_m: f64,
 }
 
-impl Default for ControllerConfig {
+impl Default for QuadControllerConfig {
     fn default() -> Self {
         Self {
             observer_gain: 0.06,
@@ -76,9 +76,9 @@ pub enum ControlMode {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ControlOutput {
     /// The command to apply (always inside the input box).
-    pub cmd: Command,
+    pub cmd: QuadCommand,
     /// The command the law produced before the final clip to the box.
-    pub raw_cmd: Command,
+    pub raw_cmd: QuadCommand,
     /// The reference at this instant (in fallback: the fallback target).
     pub reference: RefPoint,
     /// Mode after this step.
@@ -117,10 +117,10 @@ pub type MpcSolveFn<'a> = dyn FnMut(
 /// Reference + MPC controller.
 #[derive(Debug)]
 pub struct QuadController {
-    af: Airframe,
+    af: QuadAirframe,
     mpc: Mpc,
-    reference: Reference,
-    cfg: ControllerConfig,
+    reference: TrajectoryReference,
+    cfg: QuadControllerConfig,
     dist: Vector3<f64>,
     last: Option<(State12, Vector4<f64>)>,
     fallback: Option<FallbackState>,
@@ -145,10 +145,10 @@ fn ref_state(r: &RefPoint) -> State12 {
 impl QuadController {
     /// Build the controller (sets up the MPC solver once).
     pub fn new(
-        af: &Airframe,
+        af: &QuadAirframe,
         mpc_cfg: &MpcConfig,
-        cfg: &ControllerConfig,
-        reference: Reference,
+        cfg: &QuadControllerConfig,
+        reference: TrajectoryReference,
     ) -> Result<Self, QuadError> {
         let checks: [(&'static str, f64, bool); 5] = [
             (
@@ -205,7 +205,7 @@ impl QuadController {
     }
 
     /// The reference being tracked.
-    pub fn reference(&self) -> &Reference {
+    pub fn reference(&self) -> &TrajectoryReference {
         &self.reference
     }
     /// Controller sample time, s.
@@ -252,17 +252,17 @@ impl QuadController {
             ],
             a: [0.0; 3],
             phase: if dt > 0.0 {
-                Phase::Landing
+                FlightPhase::Landing
             } else {
-                Phase::Cruise
+                FlightPhase::Cruise
             },
             ground_z: f.ground,
             pass: None,
         }
     }
 
-    fn idle(&self) -> Command {
-        Command {
+    fn idle(&self) -> QuadCommand {
+        QuadCommand {
             thrust_n: self.af.limits.thrust_min_n,
             torque_nm: [0.0; 3],
         }
@@ -288,26 +288,7 @@ impl QuadController {
             None => self.reference.at(t),
         };
         let agl = x[idx::Z] - r_now.ground_z;
-        // touchdown at the end of the landing (or of a fallback descent)
-        let final_descent = matches!(r_now.phase, Phase::Landing | Phase::Landed)
-            && r_now.p[2] - r_now.ground_z < self.cfg.touchdown_agl_m + 0.05;
-        if !self.landed && finite && final_descent {
-            if agl < self.cfg.touchdown_agl_m && x[idx::VZ].abs() < 0.3 {
-                self.landed = true;
-            }
-            // the ground under the vehicle may be higher than the reference's: a descent that
-            // has stopped while the reference is below the vehicle is a touchdown too
-            let a = (self.dt_s() / 0.3).min(1.0);
-            self.vz_filt += a * (x[idx::VZ] - self.vz_filt);
-            if self.vz_filt.abs() < 0.08 && x[idx::Z] > r_now.p[2] + 0.02 {
-                self.stall_s += self.dt_s();
-            } else {
-                self.stall_s = 0.0;
-            }
-            if self.stall_s >= 1.0 {
-                self.landed = true;
-            }
-        }
+        self.detect_touchdown(x, &r_now, agl, finite);
         if self.landed {
             let c = self.idle();
             return ControlOutput {
@@ -322,70 +303,13 @@ impl QuadController {
             };
         }
         if !finite {
-            let failure = MpcFailure::NonFiniteInput;
-            if self.fallback.is_none() {
-                self.fallback = Some(FallbackState {
-                    reason: failure.to_string(),
-                    since: t,
-                    hold: r_now.p,
-                    ground: r_now.ground_z,
-                });
-            }
-            // no trustworthy state: hold hover thrust, level
-            let c = Command {
-                thrust_n: hover,
-                torque_nm: [0.0; 3],
-            };
-            let c = self.af.limits.clip(&c);
-            return ControlOutput {
-                cmd: c,
-                raw_cmd: c,
-                reference: r_now,
-                mode: self.mode(),
-                iterations: 0,
-                mpc: None,
-                failure: Some(failure),
-                disturbance_mps2: [self.dist[0], self.dist[1], self.dist[2]],
-            };
+            return self.hold_without_state(t, r_now);
         }
-        // disturbance observer (frozen near the ground, where contact forces act)
-        if let Some((xp, up)) = &self.last
-            && agl > 0.3
-            && self.cfg.observer_gain > 0.0
-        {
-            let pred = self.mpc.model.a * xp + self.mpc.model.b * up + self.mpc.model.e * self.dist;
-            let res = Vector3::new(x[3] - pred[3], x[4] - pred[4], x[5] - pred[5]) / dt;
-            // a residual no disturbance explains (a measurement glitch) is ignored
-            if res.norm() < 10.0 * self.cfg.observer_limit_mps2.max(1.0) {
-                self.dist += self.cfg.observer_gain * res;
-            }
-            let lim = self.cfg.observer_limit_mps2;
-            self.dist.iter_mut().for_each(|d| *d = d.clamp(-lim, lim));
-        }
-        let n = self.mpc.horizon();
-        let m = self.af.mass_kg;
+        self.observe_disturbance(x, agl, dt);
         let mut failure = None;
         let mut iterations = 0;
         let u_dev: Vector4<f64>;
-        // the horizon reference: the mission's, or the fallback's (hover, then descend)
-        let fb = self.fallback.clone();
-        let sample = |this: &Self, tt: f64| match &fb {
-            Some(f) => this.fallback_ref(f, tt),
-            None => this.reference.at(tt),
-        };
-        let r0 = ref_state(&sample(self, t));
-        let mut prev = r0;
-        for i in 0..n {
-            let ri = sample(self, t + (i + 1) as f64 * dt);
-            let mut s = ref_state(&ri);
-            // angular-rate feed-forward from the attitude feed-forward
-            s[idx::P] = (s[idx::PHI] - prev[idx::PHI]) / dt;
-            s[idx::Q] = (s[idx::THETA] - prev[idx::THETA]) / dt;
-            prev = s;
-            self.refs[i] = s;
-            let ra = sample(self, t + i as f64 * dt);
-            self.uff[i] = Vector4::new(m * ra.a[2], 0.0, 0.0, 0.0);
-        }
+        self.fill_horizon(t, dt);
         let mut solution = None;
         match solve(&mut self.mpc, x, &self.refs, &self.uff, &self.dist) {
             Ok(sol) => {
@@ -413,7 +337,7 @@ impl QuadController {
                 u_dev = self.mpc.lqr_fallback(x, &ref_state(&rp), &Vector4::zeros());
             }
         }
-        let raw = Command {
+        let raw = QuadCommand {
             thrust_n: hover + u_dev[0],
             torque_nm: [u_dev[1], u_dev[2], u_dev[3]],
         };
@@ -440,15 +364,113 @@ impl QuadController {
             disturbance_mps2: [self.dist[0], self.dist[1], self.dist[2]],
         }
     }
+
+    /// Touchdown at the end of the landing (or of a fallback descent): low and slow, or a
+    /// descent that has stopped above the reference.
+    fn detect_touchdown(&mut self, x: &State12, r_now: &RefPoint, agl: f64, finite: bool) {
+        let final_descent = matches!(r_now.phase, FlightPhase::Landing | FlightPhase::Landed)
+            && r_now.p[2] - r_now.ground_z < self.cfg.touchdown_agl_m + 0.05;
+        if !self.landed && finite && final_descent {
+            if agl < self.cfg.touchdown_agl_m && x[idx::VZ].abs() < 0.3 {
+                self.landed = true;
+            }
+            // the ground under the vehicle may be higher than the reference's: a descent that
+            // has stopped while the reference is below the vehicle is a touchdown too
+            let a = (self.dt_s() / 0.3).min(1.0);
+            self.vz_filt += a * (x[idx::VZ] - self.vz_filt);
+            if self.vz_filt.abs() < 0.08 && x[idx::Z] > r_now.p[2] + 0.02 {
+                self.stall_s += self.dt_s();
+            } else {
+                self.stall_s = 0.0;
+            }
+            if self.stall_s >= 1.0 {
+                self.landed = true;
+            }
+        }
+    }
+
+    /// No trustworthy state: enter the fallback and hold hover thrust, level.
+    fn hold_without_state(&mut self, t: f64, r_now: RefPoint) -> ControlOutput {
+        let hover = self.af.hover_thrust_n();
+        let failure = MpcFailure::NonFiniteInput;
+        if self.fallback.is_none() {
+            self.fallback = Some(FallbackState {
+                reason: failure.to_string(),
+                since: t,
+                hold: r_now.p,
+                ground: r_now.ground_z,
+            });
+        }
+        // no trustworthy state: hold hover thrust, level
+        let c = QuadCommand {
+            thrust_n: hover,
+            torque_nm: [0.0; 3],
+        };
+        let c = self.af.limits.clip(&c);
+        ControlOutput {
+            cmd: c,
+            raw_cmd: c,
+            reference: r_now,
+            mode: self.mode(),
+            iterations: 0,
+            mpc: None,
+            failure: Some(failure),
+            disturbance_mps2: [self.dist[0], self.dist[1], self.dist[2]],
+        }
+    }
+
+    /// The disturbance observer on the velocity residual of the model's prediction (frozen
+    /// near the ground, where contact forces act).
+    fn observe_disturbance(&mut self, x: &State12, agl: f64, dt: f64) {
+        if let Some((xp, up)) = &self.last
+            && agl > 0.3
+            && self.cfg.observer_gain > 0.0
+        {
+            let pred = self.mpc.model.a * xp + self.mpc.model.b * up + self.mpc.model.e * self.dist;
+            let res = Vector3::new(x[3] - pred[3], x[4] - pred[4], x[5] - pred[5]) / dt;
+            // a residual no disturbance explains (a measurement glitch) is ignored
+            if res.norm() < 10.0 * self.cfg.observer_limit_mps2.max(1.0) {
+                self.dist += self.cfg.observer_gain * res;
+            }
+            let lim = self.cfg.observer_limit_mps2;
+            self.dist.iter_mut().for_each(|d| *d = d.clamp(-lim, lim));
+        }
+    }
+
+    /// The horizon reference: the mission's, or the fallback's (hover, then descend), with the
+    /// angular-rate and thrust feed-forward.
+    fn fill_horizon(&mut self, t: f64, dt: f64) {
+        let n = self.mpc.horizon();
+        let m = self.af.mass_kg;
+        // the horizon reference: the mission's, or the fallback's (hover, then descend)
+        let fb = self.fallback.clone();
+        let sample = |this: &Self, tt: f64| match &fb {
+            Some(f) => this.fallback_ref(f, tt),
+            None => this.reference.at(tt),
+        };
+        let r0 = ref_state(&sample(self, t));
+        let mut prev = r0;
+        for i in 0..n {
+            let ri = sample(self, t + (i + 1) as f64 * dt);
+            let mut s = ref_state(&ri);
+            // angular-rate feed-forward from the attitude feed-forward
+            s[idx::P] = (s[idx::PHI] - prev[idx::PHI]) / dt;
+            s[idx::Q] = (s[idx::THETA] - prev[idx::THETA]) / dt;
+            prev = s;
+            self.refs[i] = s;
+            let ra = sample(self, t + i as f64 * dt);
+            self.uff[i] = Vector4::new(m * ra.a[2], 0.0, 0.0, 0.0);
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::AirframeConfig;
+    use crate::model::QuadAirframeConfig;
     use crate::reference::{InterRowPath, MapBounds, ReferenceConfig};
-    use crate::sim::{SensorNoise, SimPlant};
-    use crate::wind::WindConfig;
+    use crate::sim::{QuadSensorNoise, QuadrotorSim};
+    use crate::wind::QuadWindConfig;
 
     fn flat(_x: f64, _y: f64) -> f64 {
         0.0
@@ -457,7 +479,7 @@ mod tests {
     #[test]
     fn steady_wind_is_rejected_without_offset() {
         // hover over one point (a one-point path) in a steady 3 m/s wind, no turbulence
-        let af = Airframe::new(&AirframeConfig::default()).expect("af");
+        let af = QuadAirframe::new(&QuadAirframeConfig::default()).expect("af");
         let path = InterRowPath {
             points: vec![[0.0, 0.0]],
             passes: vec![],
@@ -470,27 +492,27 @@ mod tests {
             hover_pause_s: 20.0,
             ..Default::default()
         };
-        let reference = Reference::build(&path, [0.0, 0.0], &rcfg, &flat).expect("ref");
+        let reference = TrajectoryReference::build(&path, [0.0, 0.0], &rcfg, &flat).expect("ref");
         let mut ctrl = QuadController::new(
             &af,
             &MpcConfig::default(),
-            &ControllerConfig::default(),
+            &QuadControllerConfig::default(),
             reference,
         )
         .expect("ctrl");
-        let wind = WindConfig {
+        let wind = QuadWindConfig {
             mean_speed_mps: 3.0,
             toward_rad: 0.0,
-            ..WindConfig::calm()
+            ..QuadWindConfig::calm()
         };
-        let noise = SensorNoise {
+        let noise = QuadSensorNoise {
             pos_m: 0.0,
             vel_mps: 0.0,
             att_rad: 0.0,
             rate_radps: 0.0,
         };
-        let mut plant =
-            SimPlant::new(af.clone(), [0.0, 0.0], &wind, &noise, &flat, 0.005, 1).expect("plant");
+        let mut plant = QuadrotorSim::new(af.clone(), [0.0, 0.0], &wind, &noise, &flat, 0.005, 1)
+            .expect("plant");
         let dt = ctrl.dt_s();
         let mut t = 0.0;
         let mut out = None;
@@ -523,7 +545,7 @@ mod tests {
 
     #[test]
     fn nan_measurement_gives_fallback_not_panic() {
-        let af = Airframe::new(&AirframeConfig::default()).expect("af");
+        let af = QuadAirframe::new(&QuadAirframeConfig::default()).expect("af");
         let path = InterRowPath {
             points: vec![[0.0, 0.0], [5.0, 0.0]],
             passes: vec![],
@@ -533,11 +555,12 @@ mod tests {
             },
         };
         let reference =
-            Reference::build(&path, [0.0, 0.0], &ReferenceConfig::default(), &flat).expect("ref");
+            TrajectoryReference::build(&path, [0.0, 0.0], &ReferenceConfig::default(), &flat)
+                .expect("ref");
         let mut ctrl = QuadController::new(
             &af,
             &MpcConfig::default(),
-            &ControllerConfig::default(),
+            &QuadControllerConfig::default(),
             reference,
         )
         .expect("ctrl");

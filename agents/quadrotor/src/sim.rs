@@ -9,20 +9,22 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::control::{
-    ControlMode, ControlOutput, ControllerConfig, MpcSolveFn, Plant, QuadController,
+    ControlMode, ControlOutput, MpcSolveFn, QuadController, QuadControllerConfig, QuadrotorPlant,
 };
 use crate::error::QuadError;
 use crate::model::{
-    Airframe, AirframeConfig, Command, InputLimits, PlantState, QuadModel, State12, idx,
+    InputLimits, QuadAirframe, QuadAirframeConfig, QuadCommand, QuadModel, QuadPlantState, State12,
+    idx,
 };
 use crate::mpc::MpcConfig;
-use crate::reference::{InterRowPath, Phase, Reference, ReferenceConfig};
-use crate::wind::{WindConfig, WindModel};
+use crate::reference::{FlightPhase, InterRowPath, ReferenceConfig, TrajectoryReference};
+use crate::wind::QuadWindConfig;
+use vigna_domain::wind::DrydenWind;
 
 /// Standard deviations of the simulated navigation errors (RTK GNSS + IMU class).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct SensorNoise {
+pub struct QuadSensorNoise {
     /// Position, m.
     pub pos_m: f64,
     /// Velocity, m/s.
@@ -33,7 +35,7 @@ pub struct SensorNoise {
     pub rate_radps: f64,
 }
 
-impl Default for SensorNoise {
+impl Default for QuadSensorNoise {
     fn default() -> Self {
         Self {
             pos_m: 0.02,
@@ -49,17 +51,17 @@ impl Default for SensorNoise {
 #[serde(deny_unknown_fields, default)]
 pub struct QuadConfig {
     /// Airframe and payload.
-    pub airframe: AirframeConfig,
+    pub airframe: QuadAirframeConfig,
     /// MPC tuning.
     pub mpc: MpcConfig,
     /// Controller (observer, fallback).
-    pub controller: ControllerConfig,
+    pub controller: QuadControllerConfig,
     /// Reference generation.
     pub reference: ReferenceConfig,
     /// Wind (simulation).
-    pub wind: WindConfig,
+    pub wind: QuadWindConfig,
     /// Sensor noise (simulation).
-    pub noise: SensorNoise,
+    pub noise: QuadSensorNoise,
     /// Simulation options.
     pub sim: SimOptions,
 }
@@ -94,12 +96,12 @@ impl Default for SimOptions {
 }
 
 /// The simulated plant.
-pub struct SimPlant<'a> {
+pub struct QuadrotorSim<'a> {
     model: QuadModel,
-    state: PlantState,
-    wind: WindModel,
+    state: QuadPlantState,
+    wind: DrydenWind,
     rng: ChaCha8Rng,
-    noise: SensorNoise,
+    noise: QuadSensorNoise,
     terrain: &'a dyn Fn(f64, f64) -> f64,
     dt: f64,
     t: f64,
@@ -108,22 +110,22 @@ pub struct SimPlant<'a> {
     pub rotor_saturation_steps: u64,
 }
 
-impl std::fmt::Debug for SimPlant<'_> {
+impl std::fmt::Debug for QuadrotorSim<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SimPlant")
+        f.debug_struct("QuadrotorSim")
             .field("t", &self.t)
             .field("state", &self.state)
             .finish()
     }
 }
 
-impl<'a> SimPlant<'a> {
+impl<'a> QuadrotorSim<'a> {
     /// A vehicle resting on the ground at `(x, y)`, motors at idle.
     pub fn new(
-        af: Airframe,
+        af: QuadAirframe,
         start: [f64; 2],
-        wind: &WindConfig,
-        noise: &SensorNoise,
+        wind: &QuadWindConfig,
+        noise: &QuadSensorNoise,
         terrain: &'a dyn Fn(f64, f64) -> f64,
         plant_dt_s: f64,
         seed: u64,
@@ -163,11 +165,18 @@ impl<'a> SimPlant<'a> {
         let idle = af.cfg.rotor_min_thrust_n;
         Ok(Self {
             model: QuadModel::new(af),
-            state: PlantState {
+            state: QuadPlantState {
                 x,
                 rotors: [idle; 4],
             },
-            wind: WindModel::new(wind, seed)?,
+            wind: {
+                wind.validate()?;
+                DrydenWind::new(&wind.dryden(), seed).map_err(|_| QuadError::InvalidParameter {
+                    name: "wind",
+                    value: f64::NAN,
+                    why: "rejected by the wind model",
+                })?
+            },
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x004e_4f49_5345),
             noise: noise.clone(),
             terrain,
@@ -195,7 +204,7 @@ impl<'a> SimPlant<'a> {
     }
 }
 
-impl Plant for SimPlant<'_> {
+impl QuadrotorPlant for QuadrotorSim<'_> {
     fn measure(&mut self) -> Result<State12, QuadError> {
         let mut m = self.state.x;
         let sig = [
@@ -211,7 +220,7 @@ impl Plant for SimPlant<'_> {
         Ok(m)
     }
 
-    fn apply(&mut self, cmd: &Command, dt_s: f64) -> Result<(), QuadError> {
+    fn apply(&mut self, cmd: &QuadCommand, dt_s: f64) -> Result<(), QuadError> {
         if !cmd.is_finite() {
             return Err(QuadError::NonFinite("command"));
         }
@@ -230,7 +239,10 @@ impl Plant for SimPlant<'_> {
             let x = &self.state.x;
             let g = self.ground(x[idx::X], x[idx::Y]);
             let v = Vector3::new(x[idx::VX], x[idx::VY], x[idx::VZ]);
-            self.last_wind = self.wind.step(h, (x[idx::Z] - g).max(0.0), &v);
+            // the turbulence filters run at the airspeed relative to the mean wind
+            let m = self.wind.config().mean_enu_mps;
+            let air = (v - Vector3::new(m[0], m[1], m[2])).norm();
+            self.last_wind = Vector3::from(self.wind.step(h, (x[idx::Z] - g).max(0.0), air));
             // no wind below 0.1 m (sheltered on the ground)
             let w = if x[idx::Z] - g < 0.1 {
                 Vector3::zeros()
@@ -299,7 +311,7 @@ pub struct LogRow {
     /// Time, s.
     pub t: f64,
     /// Reference phase.
-    pub phase: Phase,
+    pub phase: FlightPhase,
     /// Reference position, m.
     pub ref_p: [f64; 3],
     /// Reference velocity, m/s.
@@ -307,7 +319,7 @@ pub struct LogRow {
     /// True state `[x y z vx vy vz φ θ ψ p q r]`.
     pub x: [f64; 12],
     /// Applied command.
-    pub cmd: Command,
+    pub cmd: QuadCommand,
     /// Terrain height under the vehicle, m.
     pub ground_z: f64,
     /// Wind, m/s.
@@ -327,7 +339,7 @@ pub struct FallbackEvent {
 
 /// The result of a flight.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct FlightLog {
+pub struct QuadFlightLog {
     /// Metrics.
     pub metrics: QuadMetrics,
     /// Decimated log.
@@ -376,7 +388,7 @@ pub fn point_polygon_distance(p: [f64; 2], poly: &[[f64; 2]]) -> f64 {
 /// A flight in progress, advanced one control period at a time (for the agent runtime).
 pub struct Flight<'a> {
     ctrl: QuadController,
-    plant: SimPlant<'a>,
+    plant: QuadrotorSim<'a>,
     terrain: &'a dyn Fn(f64, f64) -> f64,
     rows_fp: &'a [Vec<[f64; 2]>],
     cfg: QuadConfig,
@@ -437,8 +449,8 @@ impl<'a> Flight<'a> {
         row_footprints: &'a [Vec<[f64; 2]>],
         seed: u64,
     ) -> Result<Self, QuadError> {
-        let af = Airframe::new(&cfg.airframe)?;
-        let reference = Reference::build(path, home, &cfg.reference, terrain)?;
+        let af = QuadAirframe::new(&cfg.airframe)?;
+        let reference = TrajectoryReference::build(path, home, &cfg.reference, terrain)?;
         let o = &cfg.sim;
         for (name, v) in [
             ("sim.log_every_s", o.log_every_s),
@@ -456,7 +468,7 @@ impl<'a> Flight<'a> {
         }
         let n_pass = path.passes.len();
         let ctrl = QuadController::new(&af, &cfg.mpc, &cfg.controller, reference)?;
-        let plant = SimPlant::new(
+        let plant = QuadrotorSim::new(
             af.clone(),
             home,
             &cfg.wind,
@@ -599,7 +611,7 @@ impl<'a> Flight<'a> {
                 }
             }
         }
-        if r.phase == Phase::Cruise && airborne {
+        if r.phase == FlightPhase::Cruise && airborne {
             for fp in self.rows_fp {
                 let d = point_polygon_distance([x[0], x[1]], fp);
                 self.clearance_min = self.clearance_min.min(d);
@@ -636,7 +648,7 @@ impl<'a> Flight<'a> {
     }
 
     /// Finish and compute the metrics.
-    pub fn finish(self) -> FlightLog {
+    pub fn finish(self) -> QuadFlightLog {
         let windows = self.ctrl.reference().pass_windows().to_vec();
         let passes_done = windows
             .iter()
@@ -678,7 +690,7 @@ impl<'a> Flight<'a> {
             rotor_saturation_steps: self.plant.rotor_saturation_steps,
             max_tilt_deg: self.max_tilt,
         };
-        FlightLog {
+        QuadFlightLog {
             metrics,
             rows: self.rows,
             fallbacks: self.fallbacks,
@@ -697,7 +709,7 @@ pub fn fly_passes(
     terrain: &dyn Fn(f64, f64) -> f64,
     row_footprints: &[Vec<[f64; 2]>],
     seed: u64,
-) -> Result<FlightLog, QuadError> {
+) -> Result<QuadFlightLog, QuadError> {
     let mut f = Flight::new(path, home, cfg, terrain, row_footprints, seed)?;
     while !f.is_done() {
         f.step()?;
