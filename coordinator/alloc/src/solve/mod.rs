@@ -1,0 +1,412 @@
+//! The allocation heuristic (makespan first, then total distance):
+//! - construction: greedy insertion as a sequential single-item auction: each pass, in
+//!   most-constrained-then-longest order, goes to the capable vehicle whose bid (its completion time
+//!   after the cheapest feasible insertion, any position and direction) keeps the makespan lowest,
+//!   ties broken by the added distance; on large instances only the 20 vehicles nearest to the
+//!   pass bid first;
+//! - local search on the critical (latest) route: intra-route direction choice (an exact
+//!   two-state programme for the order), or-opt and 2-opt (O(1) per candidate); relocation of
+//!   blocks of up to 8 consecutive passes to another route; 2-opt* tail exchange; swap; accepted
+//!   when the larger of the two routes' times falls below the current makespan;
+//! - then relocations that cut the total distance without raising either route above its former
+//!   maximum;
+//! - small instances: several restarts (different orders) with seeded ruin-and-recreate
+//!   perturbations and threshold acceptance.
+//!
+//! Deterministic: the only randomness is a ChaCha8 generator seeded from the config, and the
+//! effort is bounded by counts of travel-time evaluations, never by the clock.
+
+mod critical;
+mod search;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::bound;
+use crate::cost::TravelCost;
+use crate::energy::EnergyInput;
+use crate::error::AllocError;
+use crate::lns::{Lns, LnsStats, StopRule};
+use crate::model::{Task, Vehicle, validate};
+use crate::plan::{Plan, UnassignedReason, UnassignedTask};
+use crate::problem::{EPS, Problem, Visit};
+use search::classic_search;
+
+/// How hard the search tries.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Effort {
+    /// Chosen from the instance size: many restarts and perturbations for tens of tasks, a single
+    /// constructive run plus local search for thousands.
+    Auto,
+    /// `restarts` constructive runs (different orders), each followed by `perturbations`
+    /// ruin-and-recreate rounds.
+    Fixed { restarts: u32, perturbations: u32 },
+}
+
+/// Allocation settings. Time never enters: the search is bounded by counts, so it is
+/// deterministic for a given seed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AllocConfig {
+    pub seed: u64,
+    /// Routes end back at the vehicle's start (it must get home within its endurance).
+    pub return_to_start: bool,
+    pub effort: Effort,
+    /// Cap on travel-time evaluations of the whole search.
+    pub max_evaluations: u64,
+    /// Compute the lower bound and the gap into the plan.
+    pub compute_bound: bool,
+    /// Which search runs.
+    #[serde(default)]
+    pub strategy: Strategy,
+}
+
+/// The search used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Strategy {
+    /// The classic search up to 300 tasks, the target-driven ruin and recreate
+    /// ([`crate::lns`]) above.
+    #[default]
+    Auto,
+    /// Construction plus local search on the critical route (restarts on small instances).
+    Classic,
+    /// Target-driven ruin and recreate, whatever the size.
+    Lns,
+}
+
+impl Default for AllocConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0x5EED_0A11,
+            return_to_start: true,
+            effort: Effort::Auto,
+            max_evaluations: 400_000_000,
+            compute_bound: true,
+            strategy: Strategy::Auto,
+        }
+    }
+}
+
+/// A clock the caller provides (the library never reads the wall clock itself): seconds since
+/// any fixed origin, non-decreasing.
+pub trait Clock {
+    fn now_s(&self) -> f64;
+}
+
+/// A search time budget, measured on the caller's clock from the call's start.
+#[derive(Clone, Copy)]
+pub struct TimeBudget<'a> {
+    pub clock: &'a dyn Clock,
+    pub limit_s: f64,
+}
+
+/// Optional inputs of [`allocate_with`] (and [`crate::repair`]).
+#[derive(Clone, Copy, Default)]
+pub struct SolveOptions<'a> {
+    /// Plan with this energy model: each route must fit in its vehicle's remaining energy.
+    pub energy: Option<&'a EnergyInput>,
+    /// Stop the search when this budget is spent (it also stops at
+    /// [`AllocConfig::max_evaluations`]); the result then depends on the machine's speed.
+    pub budget: Option<TimeBudget<'a>>,
+}
+
+/// What stops a search: an evaluation count and, optionally, a deadline on the caller's clock.
+pub(crate) struct Limits<'a> {
+    pub max_evals: u64,
+    pub deadline: Option<(&'a dyn Clock, f64)>,
+}
+
+impl<'a> Limits<'a> {
+    pub fn new(p: &Problem<'_>, max_evals: u64, budget: Option<TimeBudget<'a>>) -> Self {
+        Self {
+            max_evals: p.evals.get().saturating_add(max_evals),
+            deadline: budget.map(|b| (b.clock, b.clock.now_s() + b.limit_s.max(0.0))),
+        }
+    }
+    pub fn expired(&self) -> bool {
+        self.deadline.is_some_and(|(c, end)| c.now_s() >= end)
+    }
+}
+
+impl StopRule for Limits<'_> {
+    fn stop(&self, p: &Problem<'_>) -> bool {
+        p.evals.get() >= self.max_evals || self.expired()
+    }
+}
+
+/// Allocate `tasks` to `vehicles`, minimising the makespan, then the total distance, under
+/// capabilities, requirements and endurance. Tasks that cannot be assigned are listed in
+/// [`Plan::unassigned`] with the reason. Deterministic for a given [`AllocConfig::seed`].
+pub fn allocate(
+    tasks: &[Task],
+    vehicles: &[Vehicle],
+    cost: &dyn TravelCost,
+    cfg: &AllocConfig,
+) -> Result<Plan, AllocError> {
+    allocate_with(tasks, vehicles, cost, cfg, &SolveOptions::default())
+}
+
+/// [`allocate`] with an energy model and/or a time budget.
+pub fn allocate_with(
+    tasks: &[Task],
+    vehicles: &[Vehicle],
+    cost: &dyn TravelCost,
+    cfg: &AllocConfig,
+    opts: &SolveOptions<'_>,
+) -> Result<Plan, AllocError> {
+    allocate_traced(tasks, vehicles, cost, cfg, opts).map(|x| x.0)
+}
+
+/// Figures of the large-instance search (for the benchmarks).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct SearchTrace {
+    /// Makespan after the construction, s.
+    pub construct_makespan_s: f64,
+    /// Ruin-and-recreate iterations, accepted ones, and new bests among them.
+    pub iterations: u64,
+    pub accepted: u64,
+    pub improvements: u64,
+}
+
+/// [`allocate_with`], also returning the large-instance search's figures (`None` for the
+/// classic search).
+pub fn allocate_traced(
+    tasks: &[Task],
+    vehicles: &[Vehicle],
+    cost: &dyn TravelCost,
+    cfg: &AllocConfig,
+    opts: &SolveOptions<'_>,
+) -> Result<(Plan, Option<SearchTrace>), AllocError> {
+    validate(tasks, vehicles)?;
+    cost.check(tasks)?;
+    let all: Vec<usize> = (0..tasks.len()).collect();
+    let (p, pre) = Problem::new_with_energy(
+        tasks,
+        vehicles,
+        cost,
+        cfg.return_to_start,
+        &all,
+        opts.energy,
+    )?;
+    let init = Sol::empty(&p);
+    let limits = Limits::new(&p, effort_cap(&p, cfg), opts.budget);
+    let out = search(&p, init, cfg, Some(tasks), &limits);
+    let trace = out.stats.map(|s| SearchTrace {
+        construct_makespan_s: s.construct_makespan,
+        iterations: s.iterations,
+        accepted: s.accepted,
+        improvements: s.improvements,
+    });
+    Ok((finish(&p, tasks, out.sol, pre, cfg, out.bound), trace))
+}
+
+/// The evaluation cap of a search.
+pub(crate) fn effort_cap(p: &Problem<'_>, cfg: &AllocConfig) -> u64 {
+    match cfg.effort {
+        Effort::Auto if p.n() > LARGE => cfg.max_evaluations.min(AUTO_LARGE_EVALS),
+        _ => cfg.max_evaluations,
+    }
+}
+
+pub(crate) fn finish(
+    p: &Problem<'_>,
+    tasks: &[Task],
+    sol: Sol,
+    mut unassigned: Vec<UnassignedTask>,
+    cfg: &AllocConfig,
+    known_bound: Option<f64>,
+) -> Plan {
+    for &t in &sol.unassigned {
+        unassigned.push(UnassignedTask {
+            task_id: tasks[p.tasks[t as usize].orig].id.clone(),
+            reason: UnassignedReason::FleetCapacityExhausted,
+        });
+    }
+    let evals = p.evals.get();
+    let mut plan = p.to_plan(tasks, &sol.routes, unassigned, evals);
+    if cfg.compute_bound {
+        let lb = match known_bound {
+            Some(lb) if sol.unassigned.is_empty() => lb,
+            _ => {
+                let assigned: Vec<u32> = sol.routes.iter().flatten().map(|&(t, _)| t).collect();
+                bound::bound_for(p, &assigned).value_s
+            }
+        };
+        plan.lower_bound_s = Some(lb);
+        plan.gap = (lb > 0.0).then(|| (plan.makespan_s - lb) / lb);
+    }
+    plan
+}
+
+/// An internal solution.
+#[derive(Debug, Clone)]
+pub(crate) struct Sol {
+    pub routes: Vec<Vec<Visit>>,
+    pub time: Vec<f64>,
+    /// Leading visits of each route that the search must not move (tasks in hand).
+    pub pinned: Vec<usize>,
+    /// Tasks the search could not fit (capacity).
+    pub unassigned: Vec<u32>,
+}
+
+impl Sol {
+    pub fn empty(p: &Problem<'_>) -> Self {
+        Self {
+            routes: vec![Vec::new(); p.m()],
+            time: vec![0.0; p.m()],
+            pinned: vec![0; p.m()],
+            unassigned: (0..p.n() as u32).collect(),
+        }
+    }
+    fn makespan(&self) -> f64 {
+        self.time.iter().copied().fold(0.0, f64::max)
+    }
+    fn dist(&self, p: &Problem<'_>) -> f64 {
+        self.time
+            .iter()
+            .zip(p.vehicles)
+            .map(|(t, v)| t * v.speed_mps)
+            .sum()
+    }
+    fn key(&self, p: &Problem<'_>) -> (usize, f64, f64) {
+        (self.unassigned.len(), self.makespan(), self.dist(p))
+    }
+    fn refresh(&mut self, p: &Problem<'_>, v: usize) {
+        self.time[v] = p.route_time(v, &self.routes[v]);
+    }
+}
+
+fn better(a: (usize, f64, f64), b: (usize, f64, f64)) -> bool {
+    if a.0 != b.0 {
+        return a.0 < b.0;
+    }
+    let tol = EPS * (1.0 + a.1.abs().max(b.1.abs()));
+    if a.1 < b.1 - tol {
+        return true;
+    }
+    if a.1 > b.1 + tol {
+        return false;
+    }
+    a.2 < b.2 - EPS * (1.0 + b.2.abs())
+}
+
+/// Evaluation budget of `Effort::Auto` on large instances: the classic start, then ruin and
+/// recreate (about 0.7 s of one free core in all on the 2000 x 100 bench).
+const AUTO_LARGE_EVALS: u64 = 24_000_000;
+/// Of which the classic construction and local search that start the large search.
+const CLASSIC_START_EVALS: u64 = 12_000_000;
+
+/// Longest block of consecutive passes moved between routes at once.
+const MAX_BLOCK: usize = 8;
+
+/// Above this many tasks the search uses candidate lists (nearest bidders, neighbour owners).
+const LARGE: usize = 300;
+
+/// A search's result: the solution, the lower bound when the search computed it (for all the
+/// tasks), and the large-instance search's figures.
+pub(crate) struct SearchOut {
+    pub sol: Sol,
+    pub bound: Option<f64>,
+    pub stats: Option<LnsStats>,
+    /// The time budget ran out with tasks unplaced, and the greedy completion placed them.
+    pub fallback_used: bool,
+}
+
+/// The greedy repair: each unplaced task appended to the capable vehicle that would finish it
+/// earliest within its endurance and energy (no search, `O(tasks × vehicles)`). Returns whether
+/// it placed any.
+pub(crate) fn greedy_complete(p: &Problem<'_>, s: &mut Sol) -> bool {
+    let mut left = Vec::new();
+    let mut any = false;
+    for t in std::mem::take(&mut s.unassigned) {
+        let mut best: Option<(f64, usize, bool)> = None;
+        for &v in &p.tasks[t as usize].eligible {
+            let v = v as usize;
+            let end = s.routes[v].len().max(s.pinned[v]);
+            if let Some((_, r, nt)) = p.best_insert(v, &s.routes[v], s.time[v], end, t)
+                && best.is_none_or(|b| nt < b.0)
+            {
+                best = Some((nt, v, r));
+            }
+        }
+        match best {
+            Some((_, v, r)) => {
+                s.routes[v].push((t, r));
+                s.refresh(p, v);
+                any = true;
+            }
+            None => left.push(t),
+        }
+    }
+    s.unassigned = left;
+    any
+}
+
+/// Run the whole search from `init` (which may already hold pinned visits and a warm start:
+/// its `unassigned` tasks are inserted first). `tasks` (the caller's slice) enables the
+/// neighbour lists on large instances.
+pub(crate) fn search(
+    p: &Problem<'_>,
+    init: Sol,
+    cfg: &AllocConfig,
+    tasks: Option<&[Task]>,
+    limits: &Limits<'_>,
+) -> SearchOut {
+    let large = match cfg.strategy {
+        Strategy::Auto => p.n() > LARGE,
+        Strategy::Classic => false,
+        Strategy::Lns => true,
+    };
+    match tasks {
+        Some(ts) if large => {
+            let all: Vec<u32> = (0..p.n() as u32).collect();
+            let lb = bound::bound_for(p, &all).value_s;
+            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+            let mut lns = Lns::new(p, ts);
+            let mut s = init;
+            for v in 0..p.m() {
+                s.refresh(p, v);
+            }
+            // Start from the classic construction and local search (measured: 299 s after it
+            // on the 2000 x 100 bench, against 413 s from the LNS's own far-first
+            // construction), then ruin and recreate with what is left.
+            let lim = Limits {
+                max_evals: p
+                    .evals
+                    .get()
+                    .saturating_add(CLASSIC_START_EVALS)
+                    .min(limits.max_evals),
+                deadline: limits.deadline,
+            };
+            s = classic_search(p, s, cfg, tasks, &lim);
+            // Whatever the classic search could not place is inserted by the LNS construction
+            // (cheap insertion, no search: the greedy repair when the budget cut the start).
+            let cut = limits.expired() && !s.unassigned.is_empty();
+            lns.construct(&mut s, lb * 1.05, &mut rng);
+            let mut stats = LnsStats {
+                construct_makespan: s.makespan(),
+                ..Default::default()
+            };
+            let mut sol = lns.improve(s, lb, &mut rng, limits, &mut stats);
+            let fallback_used = cut || (limits.expired() && greedy_complete(p, &mut sol));
+            SearchOut {
+                sol,
+                bound: Some(lb),
+                stats: Some(stats),
+                fallback_used,
+            }
+        }
+        _ => {
+            let mut sol = classic_search(p, init, cfg, tasks, limits);
+            let fallback_used = limits.expired() && greedy_complete(p, &mut sol);
+            SearchOut {
+                sol,
+                bound: None,
+                stats: None,
+                fallback_used,
+            }
+        }
+    }
+}
