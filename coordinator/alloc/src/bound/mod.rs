@@ -346,7 +346,9 @@ mod tests {
         let cfg = AllocConfig::default();
         let fast = lower_bound(&tasks, &vs, &h, &cfg).unwrap();
         let slow = lower_bound(&tasks, &vs, &Hidden(h.clone()), &cfg).unwrap();
-        assert!((fast.value_s - slow.value_s).abs() < 1e-9);
+        // The hidden model has no corridors: compare the bounds both compute.
+        assert!((fast.longest_single_s - slow.longest_single_s).abs() < 1e-9);
         assert!((fast.class_load_s - slow.class_load_s).abs() < 1e-9);
+        assert!(fast.value_s >= slow.value_s);
     }
 }
