@@ -55,6 +55,7 @@ pub mod ortools;
 pub mod plan;
 mod problem;
 pub mod realloc;
+mod rows;
 pub mod solve;
 
 pub use bound::{LowerBound, lower_bound};

@@ -31,6 +31,7 @@ use crate::lns::{Lns, LnsStats, StopRule};
 use crate::model::{Task, Vehicle, validate};
 use crate::plan::{Plan, UnassignedReason, UnassignedTask};
 use crate::problem::{EPS, Problem, Visit};
+use crate::rows::RowField;
 use search::classic_search;
 
 /// How hard the search tries.
@@ -369,18 +370,31 @@ pub(crate) fn search(
             for v in 0..p.m() {
                 s.refresh(p, v);
             }
-            // Start from the classic construction and local search (measured: 299 s after it
-            // on the 2000 x 100 bench, against 413 s from the LNS's own far-first
-            // construction), then ruin and recreate with what is left.
-            let lim = Limits {
-                max_evals: p
-                    .evals
-                    .get()
-                    .saturating_add(CLASSIC_START_EVALS)
-                    .min(limits.max_evals),
-                deadline: limits.deadline,
+            // Start from the construction by rows when the model has corridors and nothing is
+            // pinned (measured on the 2000 x 100 bench: see `crate::rows`), else from the
+            // classic construction and local search (299 s after it on the bench, against
+            // 413 s from the LNS's own far-first construction); then ruin and recreate with
+            // what is left.
+            let fresh = s.routes.iter().all(Vec::is_empty);
+            let field = p
+                .cost
+                .corridors()
+                .filter(|_| fresh)
+                .and_then(|lines| RowField::new(p, lines));
+            s = match field {
+                Some(f) => f.construct(),
+                None => {
+                    let lim = Limits {
+                        max_evals: p
+                            .evals
+                            .get()
+                            .saturating_add(CLASSIC_START_EVALS)
+                            .min(limits.max_evals),
+                        deadline: limits.deadline,
+                    };
+                    classic_search(p, s, cfg, tasks, &lim)
+                }
             };
-            s = classic_search(p, s, cfg, tasks, &lim);
             // Whatever the classic search could not place is inserted by the LNS construction
             // (cheap insertion, no search: the greedy repair when the budget cut the start).
             let cut = limits.expired() && !s.unassigned.is_empty();
