@@ -27,7 +27,7 @@ use crate::error::AllocError;
 use crate::exact::solve_exact;
 use crate::export::export_instance;
 use crate::model::{PassDirection, Point, Requirement, Task, Vehicle, VehicleKind, WorkKind};
-use crate::ortools::{OrToolsReport, run_ortools};
+use crate::ortools::{OrToolsOptions, OrToolsReport, run_ortools_with};
 use crate::plan::Plan;
 use crate::realloc::{Progress, RepairRequest, VehicleState, repair};
 use crate::solve::{
@@ -261,8 +261,55 @@ pub struct LargeBench {
     pub classic_cpu_s: Option<f64>,
     /// OR-Tools on the same instance (or why not).
     pub ortools: OrToolsReport,
+    /// Ours beside each OR-Tools run (empty without `--ortools`).
+    pub comparison: Vec<Comparison>,
     /// Where the instance was written, when asked.
     pub exported_to: Option<String>,
+}
+
+/// One OR-Tools run beside our search (the plan of the large bench's last run).
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    pub time_limit_s: f64,
+    /// OR-Tools started from our routes.
+    pub hinted: bool,
+    pub ortools_status: String,
+    /// OR-Tools' routes under our cost model (only when it placed every pass).
+    pub ortools_makespan_s: Option<f64>,
+    pub ortools_feasible: Option<bool>,
+    /// OR-Tools' wall time for the solve (its limit is on the wall clock), s.
+    pub ortools_wall_s: Option<f64>,
+    pub ours_makespan_s: f64,
+    /// Our CPU time per run and our budget, s.
+    pub ours_cpu_s: Option<f64>,
+    /// `ortools / ours − 1` when both have a makespan.
+    pub ortools_excess: Option<f64>,
+}
+
+/// How the benchmarks run OR-Tools (beyond [`BenchOptions`]): the script's options, with our
+/// plan as the hint of the hinted runs.
+#[derive(Debug, Clone)]
+pub struct OrToolsBench {
+    /// Also solve each limit from our plan's routes.
+    pub hint: bool,
+    /// See [`OrToolsOptions`].
+    pub model: Option<String>,
+    pub first_solution: Option<String>,
+    /// Route-time ceiling as a multiple of our lower bound.
+    pub horizon_bounds: Option<f64>,
+    pub drop_penalty_s: Option<f64>,
+}
+
+impl Default for OrToolsBench {
+    fn default() -> Self {
+        Self {
+            hint: true,
+            model: None,
+            first_solution: None,
+            horizon_bounds: None,
+            drop_penalty_s: None,
+        }
+    }
 }
 
 /// A repair on the large instance: the plan after 60 s, 10 vehicles lost.
@@ -363,6 +410,15 @@ pub fn bench_large(runs: usize) -> Result<LargeBench, AllocError> {
 
 /// The 2000-task benchmark with the export and the OR-Tools comparison when asked.
 pub fn bench_large_with(runs: usize, opts: &BenchOptions) -> Result<LargeBench, AllocError> {
+    bench_large_ortools(runs, opts, &OrToolsBench::default())
+}
+
+/// [`bench_large_with`] with OR-Tools' options.
+pub fn bench_large_ortools(
+    runs: usize,
+    opts: &BenchOptions,
+    ort: &OrToolsBench,
+) -> Result<LargeBench, AllocError> {
     let inst = large_instance(2000);
     let cfg = AllocConfig {
         max_evaluations: u64::MAX,
@@ -407,7 +463,46 @@ pub fn bench_large_with(runs: usize, opts: &BenchOptions) -> Result<LargeBench, 
     let c0 = process_cpu_s();
     let classic = allocate(&inst.tasks, &inst.vehicles, &inst.cost, &classic_cfg)?;
     let classic_cpu_s = c0.zip(process_cpu_s()).map(|(a, b)| b - a);
-    // Export and OR-Tools.
+    let (exported_to, ortools) = export_and_ortools(&inst, &cfg, &plan, lbv, opts, ort)?;
+    let gap = plan.gap.unwrap_or(f64::NAN);
+    let comparison = comparisons(&ortools, &plan, cpu_mean_us.map(|u| u * 1e-6));
+    Ok(LargeBench {
+        tasks: inst.tasks.len(),
+        vehicles: inst.vehicles.len(),
+        runs: times.len(),
+        p50_us: percentile(&times, 0.5),
+        p99_us: p99,
+        cpu_mean_us,
+        budget_cpu_s: LARGE_BUDGET_CPU_S,
+        bound_us,
+        makespan_s: plan.makespan_s,
+        lower_bound_s: lbv,
+        bound: lb,
+        gap,
+        unassigned: plan.unassigned.len(),
+        within_1_s,
+        gap_within_0_15: gap <= 0.15,
+        total_distance_m: plan.total_distance_m,
+        trace,
+        classic_makespan_s: classic.makespan_s,
+        classic_cpu_s,
+        ortools,
+        comparison,
+        exported_to,
+    })
+}
+
+/// Write the large instance when asked and run OR-Tools on it when asked (our `plan` as the
+/// hint of the hinted runs, `bound` for the route-time ceiling): where it was written and
+/// OR-Tools' report.
+fn export_and_ortools(
+    inst: &Instance,
+    cfg: &AllocConfig,
+    plan: &Plan,
+    bound: f64,
+    opts: &BenchOptions,
+    ort: &OrToolsBench,
+) -> Result<(Option<String>, OrToolsReport), AllocError> {
     let mut exported_to = None;
     let mut ortools = OrToolsReport::not_requested();
     if opts.export.is_some() || opts.ortools {
@@ -434,36 +529,42 @@ pub fn bench_large_with(runs: usize, opts: &BenchOptions) -> Result<LargeBench, 
             } else {
                 opts.ortools_limits_s.clone()
             };
-            ortools = run_ortools(&ex, &path, &limits);
+            let oo = OrToolsOptions {
+                hint: ort.hint.then_some(plan),
+                model: ort.model.clone(),
+                first_solution: ort.first_solution.clone(),
+                horizon_s: ort.horizon_bounds.map(|k| k * bound),
+                drop_penalty_s: ort.drop_penalty_s,
+            };
+            ortools = run_ortools_with(&ex, &path, &limits, &oo);
         }
         if opts.export.is_none() {
             let _ = std::fs::remove_file(&path);
         }
     }
-    let gap = plan.gap.unwrap_or(f64::NAN);
-    Ok(LargeBench {
-        tasks: inst.tasks.len(),
-        vehicles: inst.vehicles.len(),
-        runs: times.len(),
-        p50_us: percentile(&times, 0.5),
-        p99_us: p99,
-        cpu_mean_us,
-        budget_cpu_s: LARGE_BUDGET_CPU_S,
-        bound_us,
-        makespan_s: plan.makespan_s,
-        lower_bound_s: lbv,
-        bound: lb,
-        gap,
-        unassigned: plan.unassigned.len(),
-        within_1_s,
-        gap_within_0_15: gap <= 0.15,
-        total_distance_m: plan.total_distance_m,
-        trace,
-        classic_makespan_s: classic.makespan_s,
-        classic_cpu_s,
-        ortools,
-        exported_to,
-    })
+    Ok((exported_to, ortools))
+}
+
+/// Ours beside each OR-Tools run.
+fn comparisons(ortools: &OrToolsReport, plan: &Plan, ours_cpu_s: Option<f64>) -> Vec<Comparison> {
+    ortools
+        .runs
+        .iter()
+        .map(|r| {
+            let mk = r.makespan_s.filter(|_| r.status == "solution");
+            Comparison {
+                time_limit_s: r.time_limit_s,
+                hinted: r.hinted,
+                ortools_status: r.status.clone(),
+                ortools_makespan_s: mk,
+                ortools_feasible: r.feasible,
+                ortools_wall_s: r.solve_wall_s,
+                ours_makespan_s: plan.makespan_s,
+                ours_cpu_s,
+                ortools_excess: mk.map(|m| m / plan.makespan_s - 1.0),
+            }
+        })
+        .collect()
 }
 
 /// The repair benchmark: the large instance's plan, 60 s later, with every tenth vehicle lost.
@@ -557,9 +658,14 @@ pub fn run() -> Result<AllocBench, AllocError> {
 
 /// All benchmarks, with the export and the OR-Tools comparison when `opts` asks.
 pub fn run_with(opts: &BenchOptions) -> Result<AllocBench, AllocError> {
+    run_with_ortools(opts, &OrToolsBench::default())
+}
+
+/// [`run_with`] with OR-Tools' options.
+pub fn run_with_ortools(opts: &BenchOptions, ort: &OrToolsBench) -> Result<AllocBench, AllocError> {
     Ok(AllocBench {
         small: bench_small(500)?,
-        large: bench_large_with(3, opts)?,
+        large: bench_large_ortools(3, opts, ort)?,
         repair: bench_repair()?,
     })
 }

@@ -372,43 +372,8 @@ impl<'p, 'a> Lns<'p, 'a> {
         let mut touched: Vec<usize> = Vec::new();
         while !stop.stop(p) {
             stats.iterations += 1;
-            // Seed: a route above the target (most of the time), else any non-empty one.
-            let over: Vec<usize> = (0..p.m())
-                .filter(|&v| s.time[v] > self.tau && s.routes[v].len() > s.pinned[v])
-                .collect();
-            let seed_route = if !over.is_empty() && rng.random::<f64>() < 0.9 {
-                over[rng.random_range(0..over.len())]
-            } else {
-                let movable: Vec<usize> = (0..p.m())
-                    .filter(|&v| s.routes[v].len() > s.pinned[v])
-                    .collect();
-                if movable.is_empty() {
-                    break;
-                }
-                movable[rng.random_range(0..movable.len())]
-            };
-            let at = rng.random_range(s.pinned[seed_route]..s.routes[seed_route].len());
-            let seed = s.routes[seed_route][at].0;
-            backup.clear();
-            removed.clear();
-            touched.clear();
-            let nroutes = rng.random_range(1..=MAX_ROUTES);
-            let mut targets: Vec<(usize, u32)> = vec![(seed_route, seed)];
-            for &u in &self.neigh[seed as usize] {
-                if targets.len() >= nroutes {
-                    break;
-                }
-                let o = self.owner[u as usize];
-                if o != NONE && targets.iter().all(|x| x.0 != o as usize) {
-                    targets.push((o as usize, u));
-                }
-            }
-            for &(v, u) in &targets {
-                backup.push((v, s.routes[v].clone(), s.time[v]));
-                touched.push(v);
-                let len = rng.random_range(1..=MAX_STRING);
-                let at = self.pos[u as usize] as usize;
-                self.remove_string(&mut s, v, at, len, rng, &mut removed);
+            if !self.ruin(&mut s, rng, &mut backup, &mut removed, &mut touched) {
+                break;
             }
             let un_before = s.unassigned.len();
             let mut order: Vec<u32> = removed.clone();
@@ -459,32 +424,96 @@ impl<'p, 'a> Lns<'p, 'a> {
                     cur_obj = self.objective(&s);
                 }
             } else {
-                // Revert every touched route (in reverse so the first backup of each wins).
-                for (v, r, t) in backup.drain(..).rev() {
-                    s.routes[v] = r;
-                    s.time[v] = t;
-                }
-                for &v in &touched {
-                    self.reindex(&s, v);
-                }
-                // Whatever is in no route is unassigned (the pool before this iteration).
-                let mut inroute = vec![false; p.n()];
-                for r in &s.routes {
-                    for &(t, _) in r {
-                        inroute[t as usize] = true;
-                    }
-                }
-                for (t, &inr) in inroute.iter().enumerate() {
-                    if !inr {
-                        self.owner[t] = NONE;
-                    }
-                }
-                s.unassigned = (0..p.n() as u32)
-                    .filter(|&t| !inroute[t as usize])
-                    .collect();
+                self.revert(&mut s, &mut backup, &touched);
             }
         }
         best
+    }
+
+    /// Remove strings around a seed pass (from a route above the target most of the time) and
+    /// around its nearest tasks in up to [`MAX_ROUTES`] routes, backing up each route touched.
+    /// `false` when no route has a movable pass.
+    fn ruin(
+        &mut self,
+        s: &mut Sol,
+        rng: &mut ChaCha8Rng,
+        backup: &mut Vec<(usize, Vec<Visit>, f64)>,
+        removed: &mut Vec<u32>,
+        touched: &mut Vec<usize>,
+    ) -> bool {
+        let p = self.p;
+        // Seed: a route above the target (most of the time), else any non-empty one.
+        let over: Vec<usize> = (0..p.m())
+            .filter(|&v| s.time[v] > self.tau && s.routes[v].len() > s.pinned[v])
+            .collect();
+        let seed_route = if !over.is_empty() && rng.random::<f64>() < 0.9 {
+            over[rng.random_range(0..over.len())]
+        } else {
+            let movable: Vec<usize> = (0..p.m())
+                .filter(|&v| s.routes[v].len() > s.pinned[v])
+                .collect();
+            if movable.is_empty() {
+                return false;
+            }
+            movable[rng.random_range(0..movable.len())]
+        };
+        let at = rng.random_range(s.pinned[seed_route]..s.routes[seed_route].len());
+        let seed = s.routes[seed_route][at].0;
+        backup.clear();
+        removed.clear();
+        touched.clear();
+        let nroutes = rng.random_range(1..=MAX_ROUTES);
+        let mut targets: Vec<(usize, u32)> = vec![(seed_route, seed)];
+        for &u in &self.neigh[seed as usize] {
+            if targets.len() >= nroutes {
+                break;
+            }
+            let o = self.owner[u as usize];
+            if o != NONE && targets.iter().all(|x| x.0 != o as usize) {
+                targets.push((o as usize, u));
+            }
+        }
+        for &(v, u) in &targets {
+            backup.push((v, s.routes[v].clone(), s.time[v]));
+            touched.push(v);
+            let len = rng.random_range(1..=MAX_STRING);
+            let at = self.pos[u as usize] as usize;
+            self.remove_string(s, v, at, len, rng, removed);
+        }
+        true
+    }
+
+    /// Put back every touched route; whatever is then in no route is unassigned.
+    fn revert(
+        &mut self,
+        s: &mut Sol,
+        backup: &mut Vec<(usize, Vec<Visit>, f64)>,
+        touched: &[usize],
+    ) {
+        let p = self.p;
+        // Revert every touched route (in reverse so the first backup of each wins).
+        for (v, r, t) in backup.drain(..).rev() {
+            s.routes[v] = r;
+            s.time[v] = t;
+        }
+        for &v in touched {
+            self.reindex(s, v);
+        }
+        // Whatever is in no route is unassigned (the pool before this iteration).
+        let mut inroute = vec![false; p.n()];
+        for r in &s.routes {
+            for &(t, _) in r {
+                inroute[t as usize] = true;
+            }
+        }
+        for (t, &inr) in inroute.iter().enumerate() {
+            if !inr {
+                self.owner[t] = NONE;
+            }
+        }
+        s.unassigned = (0..p.n() as u32)
+            .filter(|&t| !inroute[t as usize])
+            .collect();
     }
 }
 

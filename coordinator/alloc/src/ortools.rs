@@ -4,6 +4,10 @@
 //! ([`crate::export::evaluate_routes`]), so the makespan reported beside ours is the one our
 //! model gives OR-Tools' routes. When python3 or the `ortools` package is missing the report
 //! says so; it never carries a made-up number.
+//!
+//! [`run_ortools_with`] also passes our plan as a hint ([`OrToolsOptions::hint`]): each limit is
+//! then solved twice, from scratch and from our routes (`SolveFromAssignmentWithParameters`), so
+//! the 1 s comparison does not only measure OR-Tools' first-solution heuristic.
 
 use std::io::Write;
 use std::path::Path;
@@ -12,16 +16,51 @@ use std::process::{Command, Stdio};
 use serde::{Deserialize, Serialize};
 
 use crate::cost::HeadlandCost;
-use crate::export::{ExportedInstance, ForeignRoute, evaluate_routes};
+use crate::export::{ExportedInstance, ForeignLeg, ForeignRoute, evaluate_routes};
+use crate::plan::Plan;
 
 /// The solver script (also at `coordinator/alloc/tools/ortools_alloc.py`).
 pub const SCRIPT: &str = include_str!("../tools/ortools_alloc.py");
+
+/// How the script models and starts the problem (its command-line options).
+#[derive(Debug, Clone, Default)]
+pub struct OrToolsOptions<'a> {
+    /// Also solve each limit from these routes.
+    pub hint: Option<&'a Plan>,
+    /// `"pair"` (a node per pass and direction, the two in a disjunction: the exact model) or
+    /// `"single"` (a node per pass at its cheaper directions, re-directed exactly per route
+    /// afterwards); `None` = the script's default, `"pair"`.
+    pub model: Option<String>,
+    /// The first-solution strategy (an OR-Tools `FirstSolutionStrategy` name).
+    pub first_solution: Option<String>,
+    /// A route-time ceiling, s (a restriction: any solution found is one of the instance), so
+    /// that the first solution spreads the passes over the vehicles.
+    pub horizon_s: Option<f64>,
+    /// Make every pass optional at this penalty, s (a first solution then always exists; one
+    /// that still drops passes is reported as "incomplete", never as a makespan).
+    pub drop_penalty_s: Option<f64>,
+}
 
 /// One OR-Tools solve.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OrToolsRun {
     pub time_limit_s: f64,
-    /// "solution" or why not (for example "no_solution": none found within the limit).
+    /// Started from our plan's routes.
+    #[serde(default)]
+    pub hinted: bool,
+    /// The script's model ("pair" or "single") and first-solution strategy.
+    #[serde(default)]
+    pub model: Option<String>,
+    #[serde(default)]
+    pub first_solution: Option<String>,
+    /// Time OR-Tools took to close the model before the search, s (outside the limit).
+    #[serde(default)]
+    pub close_s: Option<f64>,
+    /// Passes the solution leaves out (at their penalty), when they are optional.
+    #[serde(default)]
+    pub dropped: Option<usize>,
+    /// "solution", "incomplete" (some passes dropped at their penalty) or why not (for
+    /// example "no_solution": none found within the limit).
     pub status: String,
     /// Wall time of the solve, s (as the script measured it).
     pub solve_wall_s: Option<f64>,
@@ -90,6 +129,16 @@ struct ScriptRun {
     time_limit_s: f64,
     status: String,
     #[serde(default)]
+    hinted: bool,
+    #[serde(default)]
+    model: Option<String>,
+    #[serde(default)]
+    first_solution: Option<String>,
+    #[serde(default)]
+    close_s: Option<f64>,
+    #[serde(default)]
+    dropped: Option<usize>,
+    #[serde(default)]
     solve_wall_s: Option<f64>,
     #[serde(default)]
     reported_makespan_s: Option<f64>,
@@ -99,11 +148,78 @@ struct ScriptRun {
 
 /// Solve `inst` (already written to `json_path`) with OR-Tools at each of `limits` seconds.
 pub fn run_ortools(inst: &ExportedInstance, json_path: &Path, limits: &[f64]) -> OrToolsReport {
+    run_ortools_with(inst, json_path, limits, &OrToolsOptions::default())
+}
+
+/// A plan's routes in the exported form (task ids and directions per vehicle).
+pub fn plan_routes(plan: &Plan) -> Vec<ForeignRoute> {
+    plan.routes
+        .iter()
+        .map(|r| ForeignRoute {
+            vehicle_id: r.vehicle_id.clone(),
+            legs: r
+                .legs
+                .iter()
+                .map(|l| ForeignLeg {
+                    task_id: l.task_id.clone(),
+                    direction: l.direction,
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+#[derive(Serialize)]
+struct HintFile {
+    routes: Vec<ForeignRoute>,
+}
+
+/// [`run_ortools`] with the script's options; the hint is written beside `json_path`.
+pub fn run_ortools_with(
+    inst: &ExportedInstance,
+    json_path: &Path,
+    limits: &[f64],
+    opts: &OrToolsOptions<'_>,
+) -> OrToolsReport {
     let mut cmd = Command::new("python3");
     cmd.arg("-").arg(json_path).arg("--limits");
     for l in limits {
         cmd.arg(format!("{l}"));
     }
+    let hint_path = json_path.with_extension("hint.json");
+    if let Some(plan) = opts.hint {
+        let text = match serde_json::to_string(&HintFile {
+            routes: plan_routes(plan),
+        }) {
+            Ok(t) => t,
+            Err(e) => return OrToolsReport::status("failed", Some(format!("hint: {e}"))),
+        };
+        if let Err(e) = std::fs::write(&hint_path, text) {
+            return OrToolsReport::status("failed", Some(format!("writing the hint: {e}")));
+        }
+        cmd.arg("--hint").arg(&hint_path);
+    }
+    if let Some(m) = &opts.model {
+        cmd.arg("--model").arg(m);
+    }
+    if let Some(f) = &opts.first_solution {
+        cmd.arg("--first-solution").arg(f);
+    }
+    if let Some(h) = opts.horizon_s {
+        cmd.arg("--horizon").arg(format!("{h}"));
+    }
+    if let Some(d) = opts.drop_penalty_s {
+        cmd.arg("--drop-penalty").arg(format!("{d}"));
+    }
+    let report = run_script(cmd, inst);
+    if opts.hint.is_some() {
+        let _ = std::fs::remove_file(&hint_path);
+    }
+    report
+}
+
+/// Run the script and re-evaluate its routes.
+fn run_script(mut cmd: Command, inst: &ExportedInstance) -> OrToolsReport {
     let child = cmd
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -143,6 +259,11 @@ pub fn run_ortools(inst: &ExportedInstance, json_path: &Path, limits: &[f64]) ->
         .map(|r| {
             let mut run = OrToolsRun {
                 time_limit_s: r.time_limit_s,
+                hinted: r.hinted,
+                model: r.model,
+                first_solution: r.first_solution,
+                close_s: r.close_s,
+                dropped: r.dropped,
                 status: r.status,
                 solve_wall_s: r.solve_wall_s,
                 reported_makespan_s: r.reported_makespan_s,
@@ -150,7 +271,7 @@ pub fn run_ortools(inst: &ExportedInstance, json_path: &Path, limits: &[f64]) ->
                 feasible: None,
                 problems: Vec::new(),
             };
-            if run.status == "solution" {
+            if run.status == "solution" || run.status == "incomplete" {
                 match evaluate_routes(
                     &inst.tasks,
                     &inst.vehicles,

@@ -245,102 +245,8 @@ fn reallocate_inner(
     opts: &SolveOptions<'_>,
 ) -> Result<(Reallocation, bool), AllocError> {
     validate(req.tasks, req.vehicles)?;
-    let task_ix: BTreeMap<&str, usize> = req
-        .tasks
-        .iter()
-        .enumerate()
-        .map(|(i, t)| (t.id.as_str(), i))
-        .collect();
-    let veh_ids: BTreeSet<&str> = req.vehicles.iter().map(|v| v.id.as_str()).collect();
-    for id in req.done {
-        if !task_ix.contains_key(id.as_str()) {
-            return Err(AllocError::UnknownTask(id.clone()));
-        }
-    }
-    for id in req.offline {
-        if !veh_ids.contains(id.as_str()) {
-            return Err(AllocError::UnknownVehicle(id.clone()));
-        }
-    }
-    let mut progress: BTreeMap<&str, &Progress> = BTreeMap::new();
-    for pr in req.in_progress {
-        if !task_ix.contains_key(pr.task_id.as_str()) {
-            return Err(AllocError::UnknownTask(pr.task_id.clone()));
-        }
-        if !veh_ids.contains(pr.vehicle_id.as_str()) {
-            return Err(AllocError::UnknownVehicle(pr.vehicle_id.clone()));
-        }
-        if !pr.done_m.is_finite() || pr.done_m < 0.0 {
-            return Err(AllocError::InvalidInput(format!(
-                "progress of task {} must be finite and non-negative, got {}",
-                pr.task_id, pr.done_m
-            )));
-        }
-        if progress.insert(pr.task_id.as_str(), pr).is_some() {
-            return Err(AllocError::InvalidInput(format!(
-                "two progress reports for task {}",
-                pr.task_id
-            )));
-        }
-    }
-    for r in &req.previous.routes {
-        if !veh_ids.contains(r.vehicle_id.as_str()) {
-            return Err(AllocError::UnknownVehicle(r.vehicle_id.clone()));
-        }
-        for l in &r.legs {
-            if !task_ix.contains_key(l.task_id.as_str()) {
-                return Err(AllocError::UnknownTask(l.task_id.clone()));
-            }
-        }
-    }
-    let prev_leg = |id: &str| {
-        req.previous.routes.iter().find_map(|r| {
-            r.legs
-                .iter()
-                .find(|l| l.task_id == id)
-                .map(|l| (r.vehicle_id.as_str(), l.direction))
-        })
-    };
-
-    // The remaining work (and the grade of each remaining task, for the energy model).
-    let mut remaining: Vec<Task> = Vec::new();
-    let mut grades: Vec<f64> = Vec::new();
-    for (k, t) in req.tasks.iter().enumerate() {
-        let g = opts
-            .energy
-            .and_then(|e| e.task_grade.get(k).copied())
-            .unwrap_or(0.0);
-        if !req.done.contains(&t.id) {
-            grades.push(g);
-        }
-        if req.done.contains(&t.id) {
-            continue;
-        }
-        match progress.get(t.id.as_str()) {
-            Some(pr) => {
-                let dir = pr
-                    .direction
-                    .or_else(|| prev_leg(&t.id).map(|x| x.1))
-                    .unwrap_or(if t.direction.allows(Direction::Forward) {
-                        Direction::Forward
-                    } else {
-                        Direction::Reverse
-                    });
-                // Progress at or past the end leaves a zero-length task: its completion is
-                // still allocated and reported, never dropped.
-                let mut cut = remainder(t, pr.done_m.min(t.length_m), dir);
-                if !req.offline.contains(&pr.vehicle_id) {
-                    // The vehicle carries on in the direction it is driving.
-                    cut.direction = match dir {
-                        Direction::Forward => PassDirection::Forward,
-                        Direction::Reverse => PassDirection::Reverse,
-                    };
-                }
-                remaining.push(cut);
-            }
-            None => remaining.push(t.clone()),
-        }
-    }
+    let progress = checked_progress(req)?;
+    let (remaining, grades) = remaining_work(req, opts, &progress);
     cost.check(&remaining)?;
     let online: Vec<Vehicle> = req
         .vehicles
@@ -368,15 +274,149 @@ fn reallocate_inner(
         &all,
         energy.as_ref(),
     )?;
+    let init = warm_start(&p, req, &online, &remaining);
+    let limits = Limits::new(&p, effort_cap(&p, cfg), opts.budget);
+    let out = search(&p, init, cfg, Some(&remaining), &limits);
+    let plan = finish(&p, &remaining, out.sol, pre, cfg, out.bound);
+    let mut reassigned = Vec::new();
+    for r in &plan.routes {
+        for l in &r.legs {
+            if previous_leg(req, &l.task_id).map(|x| x.0) != Some(r.vehicle_id.as_str()) {
+                reassigned.push(l.task_id.clone());
+            }
+        }
+    }
+    reassigned.sort();
+    Ok((
+        Reallocation {
+            plan,
+            tasks: remaining,
+            reassigned,
+        },
+        out.fallback_used,
+    ))
+}
+
+/// The previous plan's vehicle and direction for a task.
+fn previous_leg<'r>(req: &'r ReallocRequest<'_>, id: &str) -> Option<(&'r str, Direction)> {
+    req.previous.routes.iter().find_map(|r| {
+        r.legs
+            .iter()
+            .find(|l| l.task_id == id)
+            .map(|l| (r.vehicle_id.as_str(), l.direction))
+    })
+}
+
+/// Check that every id in the request is known and every progress report sane; the progress
+/// reports by task id.
+fn checked_progress<'r>(
+    req: &'r ReallocRequest<'_>,
+) -> Result<BTreeMap<&'r str, &'r Progress>, AllocError> {
+    let task_ix: BTreeSet<&str> = req.tasks.iter().map(|t| t.id.as_str()).collect();
+    let veh_ids: BTreeSet<&str> = req.vehicles.iter().map(|v| v.id.as_str()).collect();
+    if let Some(id) = req.done.iter().find(|id| !task_ix.contains(id.as_str())) {
+        return Err(AllocError::UnknownTask(id.clone()));
+    }
+    if let Some(id) = req.offline.iter().find(|id| !veh_ids.contains(id.as_str())) {
+        return Err(AllocError::UnknownVehicle(id.clone()));
+    }
+    let mut progress: BTreeMap<&str, &Progress> = BTreeMap::new();
+    for pr in req.in_progress {
+        if !task_ix.contains(pr.task_id.as_str()) {
+            return Err(AllocError::UnknownTask(pr.task_id.clone()));
+        }
+        if !veh_ids.contains(pr.vehicle_id.as_str()) {
+            return Err(AllocError::UnknownVehicle(pr.vehicle_id.clone()));
+        }
+        if !pr.done_m.is_finite() || pr.done_m < 0.0 {
+            return Err(AllocError::InvalidInput(format!(
+                "progress of task {} must be finite and non-negative, got {}",
+                pr.task_id, pr.done_m
+            )));
+        }
+        if progress.insert(pr.task_id.as_str(), pr).is_some() {
+            return Err(AllocError::InvalidInput(format!(
+                "two progress reports for task {}",
+                pr.task_id
+            )));
+        }
+    }
+    for r in &req.previous.routes {
+        if !veh_ids.contains(r.vehicle_id.as_str()) {
+            return Err(AllocError::UnknownVehicle(r.vehicle_id.clone()));
+        }
+        if let Some(l) = r
+            .legs
+            .iter()
+            .find(|l| !task_ix.contains(l.task_id.as_str()))
+        {
+            return Err(AllocError::UnknownTask(l.task_id.clone()));
+        }
+    }
+    Ok(progress)
+}
+
+/// The remaining work (tasks in progress cut to what is left), and the grade of each remaining
+/// task for the energy model.
+fn remaining_work(
+    req: &ReallocRequest<'_>,
+    opts: &SolveOptions<'_>,
+    progress: &BTreeMap<&str, &Progress>,
+) -> (Vec<Task>, Vec<f64>) {
+    let mut remaining: Vec<Task> = Vec::new();
+    let mut grades: Vec<f64> = Vec::new();
+    for (k, t) in req.tasks.iter().enumerate() {
+        if req.done.contains(&t.id) {
+            continue;
+        }
+        grades.push(
+            opts.energy
+                .and_then(|e| e.task_grade.get(k).copied())
+                .unwrap_or(0.0),
+        );
+        match progress.get(t.id.as_str()) {
+            Some(pr) => {
+                let dir = pr
+                    .direction
+                    .or_else(|| previous_leg(req, &t.id).map(|x| x.1))
+                    .unwrap_or(if t.direction.allows(Direction::Forward) {
+                        Direction::Forward
+                    } else {
+                        Direction::Reverse
+                    });
+                // Progress at or past the end leaves a zero-length task: its completion is
+                // still allocated and reported, never dropped.
+                let mut cut = remainder(t, pr.done_m.min(t.length_m), dir);
+                if !req.offline.contains(&pr.vehicle_id) {
+                    // The vehicle carries on in the direction it is driving.
+                    cut.direction = match dir {
+                        Direction::Forward => PassDirection::Forward,
+                        Direction::Reverse => PassDirection::Reverse,
+                    };
+                }
+                remaining.push(cut);
+            }
+            None => remaining.push(t.clone()),
+        }
+    }
+    (remaining, grades)
+}
+
+/// The warm start: each online vehicle's task in hand pinned first, then its previous route's
+/// remaining tasks, trimmed to its endurance; everything else unassigned.
+fn warm_start(
+    p: &Problem<'_>,
+    req: &ReallocRequest<'_>,
+    online: &[Vehicle],
+    remaining: &[Task],
+) -> Sol {
     let internal: BTreeMap<&str, u32> = p
         .tasks
         .iter()
         .enumerate()
         .map(|(k, d)| (remaining[d.orig].id.as_str(), k as u32))
         .collect();
-
-    // Warm start.
-    let mut init = Sol::empty(&p);
+    let mut init = Sol::empty(p);
     let mut claimed = vec![false; p.n()];
     let visit = |k: u32, d: Direction| -> Visit {
         let rev = d == Direction::Reverse;
@@ -384,17 +424,14 @@ fn reallocate_inner(
         (k, if ok { rev } else { !rev })
     };
     for (v, veh) in online.iter().enumerate() {
-        for pr in req.in_progress {
-            if pr.vehicle_id != veh.id {
-                continue;
-            }
+        for pr in req.in_progress.iter().filter(|pr| pr.vehicle_id == veh.id) {
             if let Some(&k) = internal.get(pr.task_id.as_str())
                 && p.can(v, k)
                 && !claimed[k as usize]
             {
                 let d = pr
                     .direction
-                    .or_else(|| prev_leg(&pr.task_id).map(|x| x.1))
+                    .or_else(|| previous_leg(req, &pr.task_id).map(|x| x.1))
                     .unwrap_or(Direction::Forward);
                 init.routes[v].push(visit(k, d));
                 init.pinned[v] = init.routes[v].len();
@@ -428,24 +465,5 @@ fn reallocate_inner(
     init.unassigned = (0..p.n() as u32)
         .filter(|&k| !claimed[k as usize])
         .collect();
-    let limits = Limits::new(&p, effort_cap(&p, cfg), opts.budget);
-    let out = search(&p, init, cfg, Some(&remaining), &limits);
-    let plan = finish(&p, &remaining, out.sol, pre, cfg, out.bound);
-    let mut reassigned = Vec::new();
-    for r in &plan.routes {
-        for l in &r.legs {
-            if prev_leg(&l.task_id).map(|x| x.0) != Some(r.vehicle_id.as_str()) {
-                reassigned.push(l.task_id.clone());
-            }
-        }
-    }
-    reassigned.sort();
-    Ok((
-        Reallocation {
-            plan,
-            tasks: remaining,
-            reassigned,
-        },
-        out.fallback_used,
-    ))
+    init
 }

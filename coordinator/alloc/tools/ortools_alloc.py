@@ -54,6 +54,9 @@ except ImportError as e:  # pragma: no cover
 
 SCALE = 1000.0  # integer milliseconds
 FIRST_SOLUTION = "PATH_CHEAPEST_ARC"  # --first-solution
+HORIZON = None  # --horizon, s
+DROP_PENALTY = None  # --drop-penalty, s per pass left out
+METAHEURISTIC = "GUIDED_LOCAL_SEARCH"  # --metaheuristic
 
 
 def u_turn(r, d):
@@ -210,10 +213,9 @@ def check_samples(h, inst):
     return worst
 
 
-def solve(inst, limits, span_coefficient):
+def solve(inst, limits, span_coefficient, hint, model):
     t0 = time.monotonic()
     tasks, vehicles = inst["tasks"], inst["vehicles"]
-    allowed = inst["allowed_vehicles"]
     h, nodes, ntn, entries, exits = build(inst)
     err = check_samples(h, inst)
     if not err <= 1e-6:
@@ -229,18 +231,21 @@ def solve(inst, limits, span_coefficient):
         if key not in classes:
             classes.append(key)
         class_of.append(classes.index(key))
-    time_mats, energy_mats = [], []
+    travel_s, time_mats, energy_mats = [], [], []
     for ci, (kind, speed) in enumerate(classes):
         tm = travel_matrix(h, kind, speed, entries, exits)
+        if not ret:
+            tm[:, ntn:] = 0.0  # free end at the depot node: no trip home
+        travel_s.append(tm)
         service = np.zeros(n)
         for i, (k, _rev) in enumerate(nodes):
             service[i] = tasks[k]["length_m"] / speed
-        if not ret:
-            tm[:, ntn:] = 0.0  # free end at the depot node: no trip home
         transit = tm + service[:, None]
         np.fill_diagonal(transit, 0.0)
+        if model == "single":
+            transit = single_node(transit, nodes, ntn)
         time_mats.append(np.rint(transit * SCALE).astype(np.int64).tolist())
-        if energy is not None:
+        if energy is not None and model == "pair":
             ec = energy["classes"][ci]
             work_j = np.zeros(n)
             for i, (k, rev) in enumerate(nodes):
@@ -249,15 +254,30 @@ def solve(inst, limits, span_coefficient):
             np.fill_diagonal(ej, 0.0)
             energy_mats.append(np.ceil(ej).astype(np.int64).tolist())
     build_s = time.monotonic() - t0
+    if model == "single":
+        task_ids = sorted({k for k, _ in nodes})
+        snodes = [(k, None) for k in task_ids]
+    else:
+        snodes = nodes
     runs = []
     for limit in limits:
-        runs.append(
-            solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_coefficient)
-        )
+        for hinted in ([False, True] if hint is not None else [False]):
+            run = solve_once(
+                inst, snodes, len(snodes), class_of, time_mats, energy_mats, limit,
+                span_coefficient, hint if hinted else None,
+            )
+            run["hinted"] = hinted
+            run["model"] = model
+            run["first_solution"] = FIRST_SOLUTION
+            run["horizon_s"] = HORIZON
+            run["metaheuristic"] = METAHEURISTIC
+            if model == "single" and run["status"] in ("solution", "incomplete"):
+                orient(run, nodes, ntn, class_of, travel_s, tasks, vehicles, ret)
+            runs.append(run)
     return {
         "status": "ok",
         "ortools_version": ortools.__version__,
-        "nodes": n,
+        "nodes": len(snodes) + nv,
         "matrix_max_abs_err_s": err,
         "build_s": build_s,
         "span_coefficient": span_coefficient,
@@ -265,7 +285,56 @@ def solve(inst, limits, span_coefficient):
     }
 
 
-def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_coefficient):
+def single_node(transit, nodes, ntn):
+    """One node per pass: the transit between two passes is the least over their directions
+    (an optimistic cost; `orient` then picks the directions exactly for each route's order)."""
+    ids = sorted({k for k, _ in nodes})
+    pos = {k: i for i, k in enumerate(ids)}
+    m = len(ids)
+    nn = transit.shape[0]
+    n = m + (nn - ntn)
+    out = np.full((n, n), np.inf)
+    group = np.array([pos[k] for k, _ in nodes] + list(range(m, n)))
+    for a in range(nn):
+        ga = group[a]
+        np.minimum.at(out[ga], group, transit[a])
+    np.fill_diagonal(out, 0.0)
+    return out
+
+
+def orient(run, nodes, ntn, class_of, travel_s, tasks, vehicles, ret):
+    """Directions of each single-model route, exact for its order (a two-state programme over
+    the pair model's travel times), written into its legs."""
+    index = {(k, rev): i for i, (k, rev) in enumerate(nodes)}
+    by_id = {t["id"]: k for k, t in enumerate(tasks)}
+    for v, r in enumerate(run["routes"]):
+        legs = r["legs"]
+        if not legs:
+            continue
+        tm = travel_s[class_of[v]]
+        depot = ntn + v
+        ks = [by_id[leg["task_id"]] for leg in legs]
+        opts = [[(rev, index[(k, rev)]) for rev in (False, True) if (k, rev) in index] for k in ks]
+        # f[node] = least travel to have done the route so far ending at that node
+        f = {i: tm[depot, i] for _, i in opts[0]}
+        back = [dict() for _ in ks]
+        for q in range(1, len(ks)):
+            g = {}
+            for _, j in opts[q]:
+                best = min(f, key=lambda i: f[i] + tm[i, j])
+                g[j] = f[best] + tm[best, j]
+                back[q][j] = best
+            f = g
+        last = min(f, key=lambda i: f[i] + (tm[i, depot] if ret else 0.0))
+        chosen = [last]
+        for q in range(len(ks) - 1, 0, -1):
+            chosen.append(back[q][chosen[-1]])
+        chosen.reverse()
+        for leg, i in zip(legs, chosen):
+            leg["direction"] = "reverse" if nodes[i][1] else "forward"
+
+
+def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_coefficient, hint):
     tasks, vehicles = inst["tasks"], inst["vehicles"]
     allowed = inst["allowed_vehicles"]
     nv = len(vehicles)
@@ -284,6 +353,10 @@ def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_c
     if energy_mats:
         # with an energy model the endurance is energy, not time (as in the allocator)
         cap = [2**62] * nv
+    if HORIZON is not None:
+        # a route-time ceiling (a restriction: any solution is one of the instance) so that the
+        # first solution spreads the passes instead of chaining them on the first vehicles
+        cap = [min(c, int(HORIZON * SCALE)) for c in cap]
     routing.AddDimensionWithVehicleTransitAndCapacity(per_vehicle, 0, cap, True, "time")
     tdim = routing.GetDimensionOrDie("time")
     tdim.SetGlobalSpanCostCoefficient(span_coefficient)
@@ -302,23 +375,38 @@ def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_c
             for ix in idx:
                 # the vehicles allowed (-1: the inactive direction of the disjunction); this
                 # ortools build's SetAllowedVehiclesForIndex binding rejects Python lists
-                routing.VehicleVar(ix).SetValues([-1] + [int(v) for v in allowed[k]])
-        if len(idx) > 1:
+                values = [int(v) for v in allowed[k]]
+                routing.VehicleVar(ix).SetValues(([-1] if len(idx) > 1 else []) + values)
+        if DROP_PENALTY is not None:
+            # optional with a penalty (both directions of a pass in one disjunction): a first
+            # solution always exists, the search then inserts what it dropped
+            routing.AddDisjunction(idx, int(DROP_PENALTY * SCALE))
+        elif len(idx) > 1:
             routing.AddDisjunction(idx)  # mandatory: exactly one direction
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = getattr(
         routing_enums_pb2.FirstSolutionStrategy, FIRST_SOLUTION
     )
-    params.local_search_metaheuristic = (
-        routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    params.local_search_metaheuristic = getattr(
+        routing_enums_pb2.LocalSearchMetaheuristic, METAHEURISTIC
     )
     params.time_limit.FromMilliseconds(int(limit * 1000))
     t0 = time.monotonic()
-    sol = routing.SolveWithParameters(params)
+    routing.CloseModelWithParameters(params)
+    close_s = time.monotonic() - t0
+    t0 = time.monotonic()
+    if hint is not None:
+        start = routing.ReadAssignmentFromRoutes(hint_routes(hint, nodes, tasks, vehicles), True)
+        sol = None
+        if start is not None:
+            sol = routing.SolveFromAssignmentWithParameters(start, params)
+    else:
+        sol = routing.SolveWithParameters(params)
     wall = time.monotonic() - t0
     out = {
         "time_limit_s": limit,
         "solve_wall_s": wall,
+        "close_s": close_s,
         "solver_status": int(routing.status()),
     }
     if sol is None:
@@ -338,10 +426,35 @@ def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_c
             idx = sol.Value(routing.NextVar(idx))
         makespan = max(makespan, sol.Value(tdim.CumulVar(idx)))
         routes.append({"vehicle_id": vehicles[v]["id"], "legs": legs})
-    out["status"] = "solution"
+    # a pass is dropped when none of its nodes is visited
+    visited = set()
+    for r in routes:
+        for leg in r["legs"]:
+            visited.add(leg["task_id"])
+    out["dropped"] = len({tasks[k]["id"] for k, _ in nodes} - visited)
+    out["status"] = "solution" if out["dropped"] == 0 else "incomplete"
     out["objective"] = sol.ObjectiveValue()
     out["reported_makespan_s"] = makespan / SCALE
     out["routes"] = routes
+    return out
+
+
+def hint_routes(hint, nodes, tasks, vehicles):
+    """The hint's routes (vehicle id, task ids and directions) as node lists of this model."""
+    index = {}
+    for i, (k, rev) in enumerate(nodes):
+        index[(tasks[k]["id"], rev)] = i
+        index.setdefault((tasks[k]["id"], None), i)
+    by_vehicle = {r["vehicle_id"]: r["legs"] for r in hint["routes"]}
+    out = []
+    for veh in vehicles:
+        route = []
+        for leg in by_vehicle.get(veh["id"], []):
+            rev = leg["direction"] == "reverse"
+            i = index.get((leg["task_id"], rev), index.get((leg["task_id"], None)))
+            if i is not None:
+                route.append(i)
+        out.append(route)
     return out
 
 
@@ -351,15 +464,27 @@ def main():
     ap.add_argument("--limits", type=float, nargs="+", default=[1.0, 10.0])
     ap.add_argument("--span-coefficient", type=int, default=100)
     ap.add_argument("--first-solution", default=FIRST_SOLUTION)
+    ap.add_argument("--hint", default=None, help="JSON routes to start from (also solved without)")
+    ap.add_argument("--model", choices=["pair", "single"], default="pair")
+    ap.add_argument("--horizon", type=float, default=None, help="route-time ceiling, s")
+    ap.add_argument("--drop-penalty", type=float, default=None, help="passes optional at this cost, s")
+    ap.add_argument("--metaheuristic", default=METAHEURISTIC)
     a = ap.parse_args()
+    globals()["DROP_PENALTY"] = a.drop_penalty
+    globals()["METAHEURISTIC"] = a.metaheuristic
     globals()["FIRST_SOLUTION"] = a.first_solution
+    globals()["HORIZON"] = a.horizon
     with open(a.instance) as f:
         inst = json.load(f)
     if inst.get("format") != "vigna-alloc-instance/1":
         fail("bad_format", f"unknown format {inst.get('format')!r}")
     if inst.get("cost", {}).get("model", "headland") != "headland":
         fail("bad_format", "only the headland cost model is supported")
-    print(json.dumps(solve(inst, a.limits, a.span_coefficient)))
+    hint = None
+    if a.hint:
+        with open(a.hint) as f:
+            hint = json.load(f)
+    print(json.dumps(solve(inst, a.limits, a.span_coefficient, hint, a.model)))
 
 
 if __name__ == "__main__":

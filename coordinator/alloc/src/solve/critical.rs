@@ -3,7 +3,7 @@
 
 use super::search::{Search, argmax};
 use super::{LARGE, MAX_BLOCK, Sol};
-use crate::problem::{EPS, Visit};
+use crate::problem::{EPS, Problem, Visit};
 
 impl Search<'_, '_, '_> {
     /// Move or swap passes out of the latest route while that lowers the pair's maximum.
@@ -137,44 +137,8 @@ impl Search<'_, '_, '_> {
             let (t, r) = s.routes[v][k];
             p.ends(t, r)
         };
-        // Time on leaving position k−1 of route v (0 at the start), and the node.
-        let prefix = |v: usize| {
-            let mut pre = Vec::with_capacity(s.routes[v].len() + 1);
-            let mut nodes = Vec::with_capacity(s.routes[v].len() + 1);
-            let mut at = p.start(v);
-            let mut time = 0.0;
-            pre.push(0.0);
-            nodes.push(at);
-            for k in 0..s.routes[v].len() {
-                let (i, o) = ends(v, k);
-                time += p.travel(v, at, i) + p.work(v, s.routes[v][k].0);
-                at = o;
-                pre.push(time);
-                nodes.push(at);
-            }
-            (pre, nodes)
-        };
-        // Time for vehicle `w` to do route `v` from position k on (from its entry), without the
-        // return, and whether `w` can do all of it.
-        let tails = |v: usize, w: usize| {
-            let l = s.routes[v].len();
-            let mut inner = vec![0.0; l + 1];
-            let mut ok = vec![true; l + 1];
-            let mut extra = vec![0.0; l + 1];
-            for k in (0..l).rev() {
-                let (t, r) = s.routes[v][k];
-                let link = if k + 1 < l {
-                    p.travel(w, ends(v, k).1, ends(v, k + 1).0)
-                } else {
-                    0.0
-                };
-                inner[k] = p.work(w, t) + link + inner[k + 1];
-                ok[k] = ok[k + 1] && p.can(w, t);
-                extra[k] = extra[k + 1] + if ok[k] { p.extra(w, t, r) } else { 0.0 };
-            }
-            (inner, ok, extra)
-        };
-        // Σ extra of route v's first k visits, for v itself.
+        let prefix = |v: usize| route_prefix(p, &s.routes[v], v);
+        let tails = |v: usize, w: usize| route_tails(p, &s.routes[v], w);
         let head_extra = |v: usize| {
             let mut out = Vec::with_capacity(s.routes[v].len() + 1);
             out.push(0.0);
@@ -345,4 +309,45 @@ impl Search<'_, '_, '_> {
         }
         false
     }
+}
+
+/// Time on leaving position k−1 of `route` for vehicle `v` (0 at the start), and the node.
+fn route_prefix(p: &Problem<'_>, route: &[Visit], v: usize) -> (Vec<f64>, Vec<usize>) {
+    let mut pre = Vec::with_capacity(route.len() + 1);
+    let mut nodes = Vec::with_capacity(route.len() + 1);
+    let mut at = p.start(v);
+    let mut time = 0.0;
+    pre.push(0.0);
+    nodes.push(at);
+    for &(t, r) in route {
+        let (i, o) = p.ends(t, r);
+        time += p.travel(v, at, i) + p.work(v, t);
+        at = o;
+        pre.push(time);
+        nodes.push(at);
+    }
+    (pre, nodes)
+}
+
+/// For vehicle `w` doing `route` from position k on (from its entry, without the return): the
+/// time, whether `w` may do all of it, and its extra energy-seconds.
+fn route_tails(p: &Problem<'_>, route: &[Visit], w: usize) -> (Vec<f64>, Vec<bool>, Vec<f64>) {
+    let l = route.len();
+    let mut inner = vec![0.0; l + 1];
+    let mut ok = vec![true; l + 1];
+    let mut extra = vec![0.0; l + 1];
+    for k in (0..l).rev() {
+        let (t, r) = route[k];
+        let link = if k + 1 < l {
+            let (_, o) = p.ends(t, r);
+            let (nt, nr) = route[k + 1];
+            p.travel(w, o, p.ends(nt, nr).0)
+        } else {
+            0.0
+        };
+        inner[k] = p.work(w, t) + link + inner[k + 1];
+        ok[k] = ok[k + 1] && p.can(w, t);
+        extra[k] = extra[k + 1] + if ok[k] { p.extra(w, t, r) } else { 0.0 };
+    }
+    (inner, ok, extra)
 }

@@ -293,10 +293,11 @@ fn better(a: (usize, f64, f64), b: (usize, f64, f64)) -> bool {
     a.2 < b.2 - EPS * (1.0 + b.2.abs())
 }
 
-/// Evaluation budget of `Effort::Auto` on large instances: the classic start, then ruin and
-/// recreate (about 0.7 s of one free core in all on the 2000 x 100 bench).
-const AUTO_LARGE_EVALS: u64 = 24_000_000;
-/// Of which the classic construction and local search that start the large search.
+/// Evaluation budget of `Effort::Auto` on large instances: the start (by rows, or the classic
+/// search), then ruin and recreate (about 1 s of one free core in all on the 2000 x 100 bench,
+/// so that the bench's 0.85 s CPU budget, not this cap, ends its search: 262.6 s at 24 M).
+const AUTO_LARGE_EVALS: u64 = 48_000_000;
+/// Of which the classic construction and local search, when they start the large search.
 const CLASSIC_START_EVALS: u64 = 12_000_000;
 
 /// Longest block of consecutive passes moved between routes at once.
