@@ -1,5 +1,5 @@
-//! The row-cover bound: a known value, and never above the exact optimum on random segment
-//! instances with both kinds.
+//! The row-cover bound (a known value; never above the exact optimum on random segment instances
+//! with both kinds), the construction by rows on the large bench, and the OR-Tools hint routes.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -170,4 +170,86 @@ fn row_cover_never_exceeds_the_optimum() {
     }
     // The bound is not vacuous: it is above the corridor cover on a good share of them.
     assert!(above_corridor >= 75, "{above_corridor}");
+}
+
+#[test]
+fn rows_start_beats_the_classic_search_on_the_large_bench() {
+    // Deterministic (no clock): the construction by rows alone against the classic
+    // construction and local search, on the 2000 x 100 bench instance.
+    let inst = bench::large_instance(2000);
+    let cfg = AllocConfig {
+        max_evaluations: 1,
+        ..AllocConfig::default()
+    };
+    let (plan, trace) = allocate_traced(
+        &inst.tasks,
+        &inst.vehicles,
+        &inst.cost,
+        &cfg,
+        &SolveOptions::default(),
+    )
+    .unwrap();
+    let rows = trace.unwrap().construct_makespan_s;
+    assert!(plan.unassigned.is_empty());
+    assert!(plan.makespan_s <= rows + 1e-9);
+    let classic = allocate(
+        &inst.tasks,
+        &inst.vehicles,
+        &inst.cost,
+        &AllocConfig {
+            strategy: Strategy::Classic,
+            ..AllocConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(
+        rows < classic.makespan_s,
+        "rows {rows} vs classic {}",
+        classic.makespan_s
+    );
+    // And the row cover is the binding bound there, above the corridor cover.
+    let lb = plan.lower_bound_s.unwrap();
+    let parts = lower_bound(&inst.tasks, &inst.vehicles, &inst.cost, &AllocConfig::default())
+        .unwrap();
+    assert!((lb - parts.row_cover_s).abs() < 1e-9 && parts.row_cover_s > parts.corridor_s);
+}
+
+#[test]
+fn hint_routes_re_evaluate_to_the_plan() {
+    // The routes handed to OR-Tools as a hint are the plan: our re-evaluation of them gives
+    // its makespan and finds them feasible.
+    let inst = bench::small_instance(17);
+    let cfg = AllocConfig::default();
+    let plan = allocate(&inst.tasks, &inst.vehicles, &inst.cost, &cfg).unwrap();
+    let routes = ortools::plan_routes(&plan);
+    let ev = evaluate_routes(
+        &inst.tasks,
+        &inst.vehicles,
+        &inst.cost,
+        cfg.return_to_start,
+        None,
+        &routes,
+    )
+    .unwrap();
+    assert!(ev.feasible, "{:?}", ev.problems);
+    assert!((ev.makespan_s - plan.makespan_s).abs() < 1e-9);
+    // A leg moved to a vehicle that may not do it is caught.
+    let mut bad = routes.clone();
+    if let Some(r) = bad.iter_mut().find(|r| {
+        r.legs
+            .iter()
+            .any(|l| l.task_id == "pass-01" || l.task_id == "pass-06")
+    }) {
+        r.vehicle_id = "q4t-1".into();
+    }
+    let ev = evaluate_routes(
+        &inst.tasks,
+        &inst.vehicles,
+        &inst.cost,
+        cfg.return_to_start,
+        None,
+        &bad,
+    )
+    .unwrap();
+    assert!(!ev.feasible);
 }
