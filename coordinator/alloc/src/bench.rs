@@ -8,7 +8,9 @@
 //!   with the gap to the lower bound, the search given a budget of 0.85 s of process CPU time
 //!   (the machine is shared: CPU time is what the search gets; the wall time is reported too),
 //!   the classic search's result beside it, and, when asked ([`BenchOptions::ortools`]),
-//!   OR-Tools' routing solver on the same instance at 1 s and 10 s;
+//!   OR-Tools' routing solver on the same instance at 1 s and 10 s, each limit solved from
+//!   scratch and from our plan (the hint, [`OrToolsBench::hint`]), with ours beside each run
+//!   in [`LargeBench::comparison`];
 //! - `repair`: the large plan after 60 s of work with 10 vehicles lost, repaired through
 //!   [`crate::repair`] within 0.3 s of CPU.
 //!

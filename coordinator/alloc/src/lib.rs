@@ -17,16 +17,21 @@
 //!   ruin-and-recreate restarts on small instances);
 //! - [`exact`]: Held–Karp per vehicle plus a subset-partition programme, exact for ≤ 18 tasks;
 //! - [`bound`]: lower bound (longest single task; per-class load with inbound travel; corridor
-//!   cover: passes only one class can do must be reached from a row end) and gap;
+//!   cover: passes only one class can do must be reached from a row end; row cover: both kinds
+//!   at once, every row entry paying a headland turn, a multiplier trading their metres) and gap;
+//! - `rows`: above 300 tasks in a corridor model, the construction by rows: bands of inter-rows
+//!   per vehicle worked in near sweeps and paired-traversal loops, UGVs first, quadrotors on the
+//!   rest;
 //! - `lns`: above 300 tasks, ruin and recreate against a makespan target, started from the
-//!   classic search. Measured on the 2000 x 100 bench (shared 2-core machine, CPU budget
-//!   0.85 s): classic search alone 288 s, LNS from its own construction 311 s, LNS from the
-//!   classic search 281 s; bound 180.2 -> 182.3 s with the corridor cover; gap 0.66 -> 0.54
-//!   (target 0.15 not reached: the bound, not only the search, is weak on this instance);
+//!   construction by rows (the classic search when the model has no corridors or a repair pins
+//!   passes). Measured on the 2000 x 100 bench (shared 2-core machine, CPU budget 0.85 s): from
+//!   the classic search 280.5 s, from the rows 256–258 s; bound 182.3 -> 200.1 s with the row
+//!   cover; gap 0.54 -> 0.28 (target 0.15 not reached: see `bound/rows.rs` for what the bound
+//!   cannot see);
 //! - [`energy`]: per-kind energy model (quadrotor thrust, UGV traction on the slope, fixed-wing
 //!   cruise), used by [`allocate_with`] and [`repair`] through [`EnergyInput`];
-//! - [`export`] / [`ortools`]: the instance as JSON, `tools/ortools_alloc.py`, and OR-Tools'
-//!   routes re-evaluated with our model;
+//! - [`export`] / [`ortools`]: the instance as JSON, `tools/ortools_alloc.py`, OR-Tools' routes
+//!   re-evaluated with our model, and our plan as OR-Tools' hint;
 //! - [`realloc`]: re-allocation of the remaining work after progress and vehicles going offline;
 //!   [`repair`] pins each vehicle's pass in hand, position and energy, searches within a time
 //!   budget and says when the greedy fallback placed passes;

@@ -6,27 +6,38 @@ travel-time matrix of the headland model exactly as `HeadlandCost::path_length` 
 (checked against the travel times the Rust side sampled into the file), and solves the
 minimum-makespan vehicle routing problem:
 
-- one node per (pass, allowed direction); the two directions of a pass form a mandatory
-  disjunction (exactly one is visited);
+- `--model pair` (default, the exact model): one node per (pass, allowed direction), the two
+  directions of a pass in a mandatory disjunction (exactly one is visited); `--model single`:
+  one node per pass, the transit between two passes the least over their directions (an
+  optimistic cost), each route then re-directed exactly for its order (a two-state programme
+  over the pair model's times) before it is written out;
 - one depot node per vehicle (routes start and end at the vehicle's start when the instance says
   `return_to_start`, else they end at a free dummy end);
 - capability: each node's vehicle variable restricted to the vehicles the allocator allows for
   the pass (what `SetAllowedVehiclesForIndex` does);
 - transit = service time (pass length / vehicle speed) of the node left + travel time, per vehicle
   class (kind, speed), in milliseconds;
-- a "time" dimension whose per-vehicle capacity is the vehicle's endurance, with a global span
-  cost (makespan minimisation) of `--span-coefficient` per millisecond on top of the arc costs
-  (the transit times, so the total time is the secondary objective);
-- an "energy" dimension when the instance has an energy model (work and transit joules,
-  capacity = remaining joules).
+- a "time" dimension whose per-vehicle capacity is the vehicle's endurance (or `--horizon`, a
+  route-time ceiling, when lower), with a global span cost (makespan minimisation) of
+  `--span-coefficient` per millisecond on top of the arc costs (the transit times, so the total
+  time is the secondary objective);
+- an "energy" dimension when the instance has an energy model (pair model only);
+- `--drop-penalty S`: every pass optional at S seconds (a first solution always exists; a
+  solution that still drops passes is reported as "incomplete").
 
 Each time limit (`--limits 1 10`) is a separate solve from scratch (first solution
-`--first-solution`, PATH_CHEAPEST_ARC by default, then guided local search until the limit). Prints one JSON object on stdout:
-the routes of every run (task ids and directions), the makespan OR-Tools reports (from its own
-integer milliseconds) and the wall time of the solve. The Rust side re-evaluates the routes with
+`--first-solution`, PATH_CHEAPEST_ARC by default, then `--metaheuristic`, guided local search
+by default, until the limit) and, with `--hint ROUTES.json` (our plan's routes: vehicle ids,
+task ids and directions), a second solve that starts from those routes
+(`ReadAssignmentFromRoutes` + `SolveFromAssignmentWithParameters`). Prints one JSON object on
+stdout: the routes of every run, the makespan OR-Tools reports (from its own integer
+milliseconds), the time it took to close the model and the wall time of the solve (the limit
+is on OR-Tools' own clock and it may overrun it). The Rust side re-evaluates the routes with
 its own cost model; this script's numbers are only reported beside.
 
-Usage: ortools_alloc.py INSTANCE.json [--limits 1 10] [--span-coefficient 100]
+Usage: ortools_alloc.py INSTANCE.json [--limits 1 10] [--hint ROUTES.json] [--model pair|single]
+       [--first-solution NAME] [--metaheuristic NAME] [--horizon S] [--drop-penalty S]
+       [--span-coefficient 100]
 Exit status 3 with {"status": "ortools_missing"} when the ortools package is not installed.
 """
 
@@ -376,7 +387,9 @@ def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_c
                 # the vehicles allowed (-1: the inactive direction of the disjunction); this
                 # ortools build's SetAllowedVehiclesForIndex binding rejects Python lists
                 values = [int(v) for v in allowed[k]]
-                routing.VehicleVar(ix).SetValues(([-1] if len(idx) > 1 else []) + values)
+                routing.VehicleVar(ix).SetValues(
+                    ([-1] if len(idx) > 1 or DROP_PENALTY is not None else []) + values
+                )
         if DROP_PENALTY is not None:
             # optional with a penalty (both directions of a pass in one disjunction): a first
             # solution always exists, the search then inserts what it dropped

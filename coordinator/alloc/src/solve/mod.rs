@@ -11,10 +11,17 @@
 //! - then relocations that cut the total distance without raising either route above its former
 //!   maximum;
 //! - small instances: several restarts (different orders) with seeded ruin-and-recreate
-//!   perturbations and threshold acceptance.
+//!   perturbations and threshold acceptance;
+//! - large instances (above 300 tasks): the construction by rows (`rows.rs`) when the
+//!   model has corridors and nothing is pinned, else the classic construction and local search
+//!   above, then the target-driven ruin and recreate (`lns.rs`).
 //!
 //! Deterministic: the only randomness is a ChaCha8 generator seeded from the config, and the
-//! effort is bounded by counts of travel-time evaluations, never by the clock.
+//! effort is bounded by counts of travel-time evaluations, never by the clock (unless the
+//! caller passes a [`TimeBudget`] on its own clock).
+//!
+//! Submodules: `search` (the classic construction, intra-route moves, distance relocations,
+//! restarts) and `critical` (moves off the critical route).
 
 mod critical;
 mod search;
