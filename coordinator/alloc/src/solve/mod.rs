@@ -39,7 +39,7 @@ use crate::model::{Task, Vehicle, validate};
 use crate::plan::{Plan, UnassignedReason, UnassignedTask};
 use crate::problem::{EPS, Problem, Visit};
 use crate::rows::RowField;
-use search::classic_search;
+use search::{classic_search, polish};
 
 /// How hard the search tries.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -304,6 +304,8 @@ fn better(a: (usize, f64, f64), b: (usize, f64, f64)) -> bool {
 /// search), then ruin and recreate (about 1 s of one free core in all on the 2000 x 100 bench,
 /// so that the bench's 0.85 s CPU budget, not this cap, ends its search: 262.6 s at 24 M).
 const AUTO_LARGE_EVALS: u64 = 48_000_000;
+/// Of the large search, the classic local search that polishes the construction by rows.
+const POLISH_EVALS: u64 = 8_000_000;
 /// Of which the classic construction and local search, when they start the large search.
 const CLASSIC_START_EVALS: u64 = 12_000_000;
 
@@ -390,7 +392,19 @@ pub(crate) fn search(
                 .filter(|_| fresh)
                 .and_then(|lines| RowField::new(p, lines));
             s = match field {
-                Some(f) => f.construct(),
+                Some(f) => {
+                    let mut s = f.construct();
+                    let lim = Limits {
+                        max_evals: p
+                            .evals
+                            .get()
+                            .saturating_add(POLISH_EVALS)
+                            .min(limits.max_evals),
+                        deadline: limits.deadline,
+                    };
+                    polish(p, &mut s, ts, &lim);
+                    s
+                }
                 None => {
                     let lim = Limits {
                         max_evals: p

@@ -466,3 +466,18 @@ pub(super) fn classic_search(
     }
     best.unwrap_or(init)
 }
+
+/// The classic local search (critical-route moves, distance relocations) from a given
+/// solution, without construction or restarts.
+pub(super) fn polish(p: &Problem<'_>, s: &mut Sol, tasks: &[Task], limits: &Limits<'_>) {
+    let n = p.n();
+    let neighbours = (n > LARGE).then(|| neighbour_lists(p, tasks, 12));
+    let mut se = Search {
+        p,
+        budget: limits.max_evals,
+        limits,
+        near: None,
+        bidders: (n > LARGE).then(|| nearest_bidders(p, 20)),
+    };
+    se.local_search(s, &neighbours);
+}
