@@ -68,6 +68,7 @@ FIRST_SOLUTION = "PATH_CHEAPEST_ARC"  # --first-solution
 HORIZON = None  # --horizon, s
 DROP_PENALTY = None  # --drop-penalty, s per pass left out
 METAHEURISTIC = "GUIDED_LOCAL_SEARCH"  # --metaheuristic
+FORBIDDEN_S = 1.0e6  # transit into a pass the class may not do, s (above every capacity)
 
 
 def u_turn(r, d):
@@ -242,6 +243,14 @@ def solve(inst, limits, span_coefficient, hint, model):
         if key not in classes:
             classes.append(key)
         class_of.append(classes.index(key))
+    # Is each pass's allowed set a union of whole classes? Then capability goes into the
+    # classes' transit matrices instead of the vehicle variables (which slows every move).
+    allowed = inst["allowed_vehicles"]
+    class_ok = [{class_of[v] for v in allowed[k]} for k in range(len(tasks))]
+    by_class = all(
+        set(allowed[k]) == {v for v in range(nv) if class_of[v] in class_ok[k]}
+        for k in range(len(tasks))
+    )
     travel_s, time_mats, energy_mats = [], [], []
     for ci, (kind, speed) in enumerate(classes):
         tm = travel_matrix(h, kind, speed, entries, exits)
@@ -253,6 +262,13 @@ def solve(inst, limits, span_coefficient, hint, model):
             service[i] = tasks[k]["length_m"] / speed
         transit = tm + service[:, None]
         np.fill_diagonal(transit, 0.0)
+        if by_class:
+            # capability by class: entering a pass this class may not do costs more than any
+            # vehicle's capacity, so the time dimension's fast filter forbids it
+            banned = np.array(
+                [ci not in class_ok[k] for k, _ in nodes] + [False] * nv, dtype=bool
+            )
+            transit[:, banned] = FORBIDDEN_S
         if model == "single":
             transit = single_node(transit, nodes, ntn)
         time_mats.append(np.rint(transit * SCALE).astype(np.int64).tolist())
@@ -275,7 +291,7 @@ def solve(inst, limits, span_coefficient, hint, model):
         for hinted in ([False, True] if hint is not None else [False]):
             run = solve_once(
                 inst, snodes, len(snodes), class_of, time_mats, energy_mats, limit,
-                span_coefficient, hint if hinted else None,
+                span_coefficient, hint if hinted else None, by_class,
             )
             run["hinted"] = hinted
             run["model"] = model
@@ -345,7 +361,9 @@ def orient(run, nodes, ntn, class_of, travel_s, tasks, vehicles, ret):
             leg["direction"] = "reverse" if nodes[i][1] else "forward"
 
 
-def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_coefficient, hint):
+def solve_once(
+    inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_coefficient, hint, by_class
+):
     tasks, vehicles = inst["tasks"], inst["vehicles"]
     allowed = inst["allowed_vehicles"]
     nv = len(vehicles)
@@ -364,6 +382,9 @@ def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_c
     if energy_mats:
         # with an energy model the endurance is energy, not time (as in the allocator)
         cap = [2**62] * nv
+    if by_class:
+        # below the forbidden transit, so that it is never feasible
+        cap = [min(c, int(0.5 * FORBIDDEN_S * SCALE)) for c in cap]
     if HORIZON is not None:
         # a route-time ceiling (a restriction: any solution is one of the instance) so that the
         # first solution spreads the passes instead of chaining them on the first vehicles
@@ -382,7 +403,7 @@ def solve_once(inst, nodes, ntn, class_of, time_mats, energy_mats, limit, span_c
         by_task.setdefault(k, []).append(i)
     for k, ids in by_task.items():
         idx = [manager.NodeToIndex(i) for i in ids]
-        if len(allowed[k]) < nv:
+        if len(allowed[k]) < nv and not by_class:
             for ix in idx:
                 # the vehicles allowed (-1: the inactive direction of the disjunction); this
                 # ortools build's SetAllowedVehiclesForIndex binding rejects Python lists
