@@ -25,7 +25,7 @@
 //! - `lns`: above 300 tasks, ruin and recreate against a makespan target, started from the
 //!   construction by rows (the classic search when the model has no corridors or a repair pins
 //!   passes). Measured on the 2000 x 100 bench (shared 2-core machine, CPU budget 0.85 s): from
-//!   the classic search 280.5 s, from the rows 256–258 s; bound 182.3 -> 200.1 s with the row
+//!   the classic search 280.5 s, from the rows 255.9 s; bound 182.3 -> 200.1 s with the row
 //!   cover; gap 0.54 -> 0.28 (target 0.15 not reached: see `bound/rows.rs` for what the bound
 //!   cannot see);
 //! - [`energy`]: per-kind energy model (quadrotor thrust, UGV traction on the slope, fixed-wing

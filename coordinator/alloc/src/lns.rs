@@ -356,6 +356,11 @@ impl<'p, 'a> Lns<'p, 'a> {
         stats: &mut LnsStats,
     ) -> Sol {
         let p = self.p;
+        // The solution may come from elsewhere (the classic search between rounds).
+        self.owner.iter_mut().for_each(|o| *o = NONE);
+        for v in 0..p.m() {
+            self.reindex(&s, v);
+        }
         let key = |s: &Sol| {
             (
                 s.unassigned.len(),

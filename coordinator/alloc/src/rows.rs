@@ -19,8 +19,10 @@
 //! Every route is re-directed exactly for its order ([`Problem::best_directions`]). Passes a
 //! vehicle may not do (capabilities) are left unassigned for the caller's insertion.
 //!
-//! Measured on the 2000 x 100 bench: UGV bands 274.9 s (the whole construction), after the
-//! LNS 262.6 s at 0.85 s of CPU, against 299 s and 280.5 s from the classic construction.
+//! Measured on the 2000 x 100 bench: the UGVs' bands 274.9 s (the quadrotors' 256.1 s), the
+//! classic critical-route search on top 269.3 s, then the LNS 255.9 s at 0.85 s of CPU;
+//! from the classic construction and local search instead, 287.8 s and 280.5 s. The LNS then
+//! stalls on the quadrotors' serpentines (a whole row moves between routes only pass by pass).
 
 use std::collections::HashMap;
 

@@ -20,9 +20,21 @@
 //! when `max_μ Σ_i min_o (u_o + μ q_o) − μ F_Q(M) > F_U(M)`. The bound is the least `M` that
 //! passes this test, found by bisection; the inner maximum is a sweep over the rows' lower hulls.
 //!
-//! On the 2000 x 100 bench this is 199.0 s against the corridor cover's 182.3 s: the corridor
+//! On the 2000 x 100 bench this is 200.1 s against the corridor cover's 182.3 s: the corridor
 //! cover sees each kind alone and no turns, while here the passes either kind may do must still
-//! be covered by one of them, and every entry into a row costs a turn.
+//! be covered by one of them, and every entry into a row costs a turn. It is the exact value of
+//! this relaxation: an LP of the same options solved with GLOP gives 200.137 s.
+//!
+//! What it cannot see, measured on the bench (prototypes, not in this crate): a vehicle that
+//! works on the far side must switch sides at least twice (traversals or trips to the far
+//! ends), so far-side work is at most half a vehicle's capacity per switch; added as a
+//! constraint of the LP it moves the bound to 200.5 s (the UGV-only part alone: 191.0 ->
+//! 197.2 s). Whole routes per vehicle (a column-generation LP whose pricing is the
+//! single-vehicle knapsack over rows with that side rule, but no lateral travel) fit the
+//! UGV-only passes into 43.4 of the 60 UGVs at 200 s. So neither the turns, the sides nor the
+//! packing hold the gap: it is which rows one vehicle can combine across the field (lateral
+//! travel along the headland), which no bound here models. The UGV-only part alone, searched
+//! for 10 s, ends at 248.2 s against its bound of 191.9 s.
 
 use std::collections::BTreeMap;
 

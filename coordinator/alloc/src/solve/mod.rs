@@ -304,6 +304,12 @@ fn better(a: (usize, f64, f64), b: (usize, f64, f64)) -> bool {
 /// search), then ruin and recreate (about 1 s of one free core in all on the 2000 x 100 bench,
 /// so that the bench's 0.85 s CPU budget, not this cap, ends its search: 262.6 s at 24 M).
 const AUTO_LARGE_EVALS: u64 = 48_000_000;
+/// Of each round of the large search, the share of the time budget left to the classic local
+/// search.
+const FINAL_POLISH_SHARE: f64 = 0.15;
+/// Rounds of LNS then classic search (measured over 4 seeds at 0.85 s: one round 254.2 s,
+/// two 255.2 s, none 255.9 s).
+const POLISH_ROUNDS: usize = 1;
 /// Of the large search, the classic local search that polishes the construction by rows.
 const POLISH_EVALS: u64 = 8_000_000;
 /// Of which the classic construction and local search, when they start the large search.
@@ -371,69 +377,7 @@ pub(crate) fn search(
         Strategy::Lns => true,
     };
     match tasks {
-        Some(ts) if large => {
-            let all: Vec<u32> = (0..p.n() as u32).collect();
-            let lb = bound::bound_for(p, &all).value_s;
-            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-            let mut lns = Lns::new(p, ts);
-            let mut s = init;
-            for v in 0..p.m() {
-                s.refresh(p, v);
-            }
-            // Start from the construction by rows when the model has corridors and nothing is
-            // pinned (measured on the 2000 x 100 bench: see `crate::rows`), else from the
-            // classic construction and local search (299 s after it on the bench, against
-            // 413 s from the LNS's own far-first construction); then ruin and recreate with
-            // what is left.
-            let fresh = s.routes.iter().all(Vec::is_empty);
-            let field = p
-                .cost
-                .corridors()
-                .filter(|_| fresh)
-                .and_then(|lines| RowField::new(p, lines));
-            s = match field {
-                Some(f) => {
-                    let mut s = f.construct();
-                    let lim = Limits {
-                        max_evals: p
-                            .evals
-                            .get()
-                            .saturating_add(POLISH_EVALS)
-                            .min(limits.max_evals),
-                        deadline: limits.deadline,
-                    };
-                    polish(p, &mut s, ts, &lim);
-                    s
-                }
-                None => {
-                    let lim = Limits {
-                        max_evals: p
-                            .evals
-                            .get()
-                            .saturating_add(CLASSIC_START_EVALS)
-                            .min(limits.max_evals),
-                        deadline: limits.deadline,
-                    };
-                    classic_search(p, s, cfg, tasks, &lim)
-                }
-            };
-            // Whatever the classic search could not place is inserted by the LNS construction
-            // (cheap insertion, no search: the greedy repair when the budget cut the start).
-            let cut = limits.expired() && !s.unassigned.is_empty();
-            lns.construct(&mut s, lb * 1.05, &mut rng);
-            let mut stats = LnsStats {
-                construct_makespan: s.makespan(),
-                ..Default::default()
-            };
-            let mut sol = lns.improve(s, lb, &mut rng, limits, &mut stats);
-            let fallback_used = cut || (limits.expired() && greedy_complete(p, &mut sol));
-            SearchOut {
-                sol,
-                bound: Some(lb),
-                stats: Some(stats),
-                fallback_used,
-            }
-        }
+        Some(ts) if large => large_search(p, init, cfg, ts, limits),
         _ => {
             let mut sol = classic_search(p, init, cfg, tasks, limits);
             let fallback_used = limits.expired() && greedy_complete(p, &mut sol);
@@ -444,5 +388,112 @@ pub(crate) fn search(
                 fallback_used,
             }
         }
+    }
+}
+
+/// The large-instance search: the start (by rows, else the classic search), ruin and recreate
+/// for most of the budget, then the classic critical-route search.
+fn large_search(
+    p: &Problem<'_>,
+    init: Sol,
+    cfg: &AllocConfig,
+    ts: &[Task],
+    limits: &Limits<'_>,
+) -> SearchOut {
+    let tasks = Some(ts);
+    let all: Vec<u32> = (0..p.n() as u32).collect();
+    let lb = bound::bound_for(p, &all).value_s;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut lns = Lns::new(p, ts);
+    let mut s = init;
+    for v in 0..p.m() {
+        s.refresh(p, v);
+    }
+    // Start from the construction by rows when the model has corridors and nothing is
+    // pinned (measured on the 2000 x 100 bench: see `crate::rows`), else from the
+    // classic construction and local search (299 s after it on the bench, against
+    // 413 s from the LNS's own far-first construction); then ruin and recreate with
+    // what is left.
+    let fresh = s.routes.iter().all(Vec::is_empty);
+    let field = p
+        .cost
+        .corridors()
+        .filter(|_| fresh)
+        .and_then(|lines| RowField::new(p, lines));
+    s = match field {
+        Some(f) => {
+            let mut s = f.construct();
+            let lim = Limits {
+                max_evals: p
+                    .evals
+                    .get()
+                    .saturating_add(POLISH_EVALS)
+                    .min(limits.max_evals),
+                deadline: limits.deadline,
+            };
+            polish(p, &mut s, ts, &lim);
+            s
+        }
+        None => {
+            let lim = Limits {
+                max_evals: p
+                    .evals
+                    .get()
+                    .saturating_add(CLASSIC_START_EVALS)
+                    .min(limits.max_evals),
+                deadline: limits.deadline,
+            };
+            classic_search(p, s, cfg, tasks, &lim)
+        }
+    };
+    // Whatever the classic search could not place is inserted by the LNS construction
+    // (cheap insertion, no search: the greedy repair when the budget cut the start).
+    let cut = limits.expired() && !s.unassigned.is_empty();
+    lns.construct(&mut s, lb * 1.05, &mut rng);
+    let mut stats = LnsStats {
+        construct_makespan: s.makespan(),
+        ..Default::default()
+    };
+    // The LNS and the classic critical-route search take turns: the latter's block
+    // relocation moves a whole row between routes, which the LNS can only do pass by
+    // pass. Each round leaves a share of what is left to the classic search.
+    let mut sol = s;
+    for round in 0..POLISH_ROUNDS {
+        let left = POLISH_ROUNDS - round;
+        let lns_limits = Limits {
+            max_evals: p
+                .evals
+                .get()
+                .saturating_add(limits.max_evals.saturating_sub(p.evals.get()) / left as u64),
+            deadline: limits.deadline.map(|(c, end)| {
+                let now = c.now_s();
+                (
+                    c,
+                    now + (end - now) / left as f64 * (1.0 - FINAL_POLISH_SHARE),
+                )
+            }),
+        };
+        sol = lns.improve(sol, lb, &mut rng, &lns_limits, &mut stats);
+        let polish_limits = Limits {
+            max_evals: p
+                .evals
+                .get()
+                .saturating_add(limits.max_evals.saturating_sub(p.evals.get()) / left as u64),
+            deadline: limits.deadline.map(|(c, end)| {
+                let now = c.now_s();
+                (c, now + (end - now) / left as f64)
+            }),
+        };
+        polish(p, &mut sol, ts, &polish_limits);
+        if limits.expired() {
+            break;
+        }
+    }
+    let fallback_used = cut || (limits.expired() && greedy_complete(p, &mut sol));
+    SearchOut {
+        sol,
+        bound: Some(lb),
+        stats: Some(stats),
+        fallback_used,
     }
 }
