@@ -209,8 +209,13 @@ fn rows_start_beats_the_classic_search_on_the_large_bench() {
     );
     // And the row cover is the binding bound there, above the corridor cover.
     let lb = plan.lower_bound_s.unwrap();
-    let parts = lower_bound(&inst.tasks, &inst.vehicles, &inst.cost, &AllocConfig::default())
-        .unwrap();
+    let parts = lower_bound(
+        &inst.tasks,
+        &inst.vehicles,
+        &inst.cost,
+        &AllocConfig::default(),
+    )
+    .unwrap();
     assert!((lb - parts.row_cover_s).abs() < 1e-9 && parts.row_cover_s > parts.corridor_s);
 }
 

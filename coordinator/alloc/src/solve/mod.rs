@@ -39,7 +39,7 @@ use crate::model::{Task, Vehicle, validate};
 use crate::plan::{Plan, UnassignedReason, UnassignedTask};
 use crate::problem::{EPS, Problem, Visit};
 use crate::rows::RowField;
-use search::{classic_search, polish};
+use search::{Candidates, classic_search, polish};
 
 /// How hard the search tries.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -405,6 +405,7 @@ fn large_search(
     let lb = bound::bound_for(p, &all).value_s;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut lns = Lns::new(p, ts);
+    let cands = Candidates::new(p, ts);
     let mut s = init;
     for v in 0..p.m() {
         s.refresh(p, v);
@@ -431,7 +432,7 @@ fn large_search(
                     .min(limits.max_evals),
                 deadline: limits.deadline,
             };
-            polish(p, &mut s, ts, &lim);
+            polish(p, &mut s, &cands, &lim);
             s
         }
         None => {
@@ -484,7 +485,7 @@ fn large_search(
                 (c, now + (end - now) / left as f64)
             }),
         };
-        polish(p, &mut sol, ts, &polish_limits);
+        polish(p, &mut sol, &cands, &polish_limits);
         if limits.expired() {
             break;
         }

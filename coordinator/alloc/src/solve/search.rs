@@ -467,17 +467,32 @@ pub(super) fn classic_search(
     best.unwrap_or(init)
 }
 
+/// The candidate lists of the classic search on a large instance (nearest tasks by midpoint,
+/// nearest-start bidders), built once for every polish of one search.
+pub(super) struct Candidates {
+    neighbours: Option<Vec<Vec<u32>>>,
+    bidders: Option<Vec<Vec<u32>>>,
+}
+
+impl Candidates {
+    pub(super) fn new(p: &Problem<'_>, tasks: &[Task]) -> Self {
+        let large = p.n() > LARGE;
+        Self {
+            neighbours: large.then(|| neighbour_lists(p, tasks, 12)),
+            bidders: large.then(|| nearest_bidders(p, 20)),
+        }
+    }
+}
+
 /// The classic local search (critical-route moves, distance relocations) from a given
 /// solution, without construction or restarts.
-pub(super) fn polish(p: &Problem<'_>, s: &mut Sol, tasks: &[Task], limits: &Limits<'_>) {
-    let n = p.n();
-    let neighbours = (n > LARGE).then(|| neighbour_lists(p, tasks, 12));
+pub(super) fn polish(p: &Problem<'_>, s: &mut Sol, cands: &Candidates, limits: &Limits<'_>) {
     let mut se = Search {
         p,
         budget: limits.max_evals,
         limits,
         near: None,
-        bidders: (n > LARGE).then(|| nearest_bidders(p, 20)),
+        bidders: cands.bidders.clone(),
     };
-    se.local_search(s, &neighbours);
+    se.local_search(s, &cands.neighbours);
 }
