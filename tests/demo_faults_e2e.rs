@@ -216,5 +216,12 @@ fn the_fault_suite_s_faults_injected_on_a_schedule() {
         "{f}"
     );
     assert_eq!(f["ledger_check"]["holds"], true, "{f}\n{out}");
+    // a frozen or cut-off vehicle goes on with the sortie in hand while its work is handed on:
+    // such a pass is worked twice, counted and said, but not a double assignment
+    let again = f["ledger_check"]["worked_again_after_handover"]
+        .as_u64()
+        .unwrap();
+    let once = f["ledger_check"]["worked_once"].as_u64().unwrap();
+    assert_eq!(once + again, 15, "{f}");
     assert_eq!(r["in_field"]["state"], "done", "{}", r["in_field"]);
 }

@@ -166,6 +166,14 @@ fn the_map_fetch_benchmark_prints_its_figures() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["map_version"], 2, "{v}");
     assert!(v["map_bytes"].as_u64().unwrap() > 10_000, "{v}");
-    assert_eq!(v["one_agent_verified"]["n"], 3, "{v}");
+    assert_eq!(v["each_agent_verified_in_a_round"]["n"], 3, "{v}");
     assert_eq!(v["all_agents_verified"]["n"], 1, "{v}");
+    assert_eq!(v["one_agent_alone_verified"]["n"], 1, "{v}");
+    assert!(
+        v["breakdown"]["hash_of_received_bytes_us"]
+            .as_f64()
+            .unwrap()
+            > 0.0,
+        "{v}"
+    );
 }

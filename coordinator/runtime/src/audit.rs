@@ -7,7 +7,11 @@
 //! The exactly-once check counts the work *reported done*, not only what the ledger credited:
 //! the ledger credits a task once by construction (it refuses a second completion), so a check
 //! on credits alone could never see a pass worked by two vehicles. A pass reported done by two
-//! vehicles (the second report refused) was worked twice, and the check says so.
+//! vehicles was worked twice, and the audit says so. When the refused reporter is a vehicle the
+//! pass had been taken from (it was lost, frozen or cut off, its work was handed on, and it went
+//! on working), the second working is the price of the fault: counted
+//! (`worked_again_after_handover`), not a violation. Any other second report (a vehicle that
+//! never held the pass, or held it while another did) is a double assignment: a violation.
 
 use std::collections::BTreeMap;
 
@@ -41,6 +45,8 @@ pub struct CompletionReport {
     pub agent: AgentId,
     pub epoch: u64,
     pub credited: bool,
+    /// Refused, from a vehicle the task had been taken from.
+    pub after_handover: bool,
 }
 
 /// What a journal holds, replayed.
@@ -65,6 +71,9 @@ pub struct ExactlyOnce {
     pub credited_once: usize,
     /// Passes reported done by exactly one vehicle.
     pub worked_once: usize,
+    /// Passes also reported done by a vehicle they had been taken from (work handed on after a
+    /// fault while the earlier holder went on): worked twice, not a violation.
+    pub worked_again_after_handover: usize,
     /// What is wrong, one line each (empty when the check holds).
     pub violations: Vec<String>,
 }
@@ -140,6 +149,7 @@ pub fn audit(records: &[Record]) -> LedgerAudit {
                     agent: c.agent.clone(),
                     epoch: c.epoch,
                     credited: c.credited,
+                    after_handover: c.after_handover,
                 })
                 .collect(),
         })
@@ -180,12 +190,15 @@ impl LedgerAudit {
             } else if t.state == TaskState::Done && t.credited == 0 {
                 violations.push(format!("{} done but never credited", t.task));
             }
-            let by = workers(t);
-            if by.len() > 1 {
+            if !double_assignment(t).is_empty() {
                 violations.push(format!(
                     "{} worked twice: reported done by {}",
                     t.task,
-                    by.iter().map(|a| a.as_str()).collect::<Vec<_>>().join(" and ")
+                    workers(t)
+                        .iter()
+                        .map(|a| a.as_str())
+                        .collect::<Vec<_>>()
+                        .join(" and ")
                 ));
             }
         }
@@ -194,9 +207,33 @@ impl LedgerAudit {
             done: passes.iter().filter(|t| t.state == TaskState::Done).count(),
             credited_once: passes.iter().filter(|t| t.credited == 1).count(),
             worked_once: passes.iter().filter(|t| workers(t).len() == 1).count(),
+            worked_again_after_handover: passes
+                .iter()
+                .filter(|t| workers(t).len() > 1 && double_assignment(t).is_empty())
+                .count(),
             violations,
         }
     }
+}
+
+/// The vehicles whose report of `t` done was refused though the pass had not been taken from
+/// them, other than a vehicle credited with it: each a second assignment of the same work.
+fn double_assignment(t: &TaskAudit) -> Vec<&AgentId> {
+    let credited: Vec<&AgentId> = t
+        .reported_done
+        .iter()
+        .filter(|c| c.credited)
+        .map(|c| &c.agent)
+        .collect();
+    let mut by: Vec<&AgentId> = t
+        .reported_done
+        .iter()
+        .filter(|c| !c.credited && !c.after_handover && !credited.contains(&&c.agent))
+        .map(|c| &c.agent)
+        .collect();
+    by.sort();
+    by.dedup();
+    by
 }
 
 /// The vehicles that reported `t` done, each once.
@@ -248,10 +285,19 @@ mod tests {
         })
     }
 
+    /// What else reports pass-01 done in [`journal`].
+    #[derive(Clone, Copy, PartialEq)]
+    enum Second {
+        Nobody,
+        /// ugv-1, under its old route: it went on working after its work was handed on.
+        FormerHolder,
+        /// ugv-2, which never held pass-01 (the same work given to two vehicles at once).
+        NeverHeld,
+    }
+
     /// Two passes: pass-00 done by ugv-1; pass-01 given to ugv-1, handed to quad-1 (ugv-1 was
-    /// lost), done by quad-1 — and, with `doubled`, also reported done by ugv-1 under its old
-    /// route, as a vehicle that went on working after its work was handed on would.
-    fn journal(doubled: bool) -> Vec<Record> {
+    /// lost), done by quad-1 — and a second report of pass-01 done, by `second`.
+    fn journal(second: Second) -> Vec<Record> {
         let (p0, p1) = (pass(0), pass(1));
         let mut r = vec![
             Record::Started { at_ms: 0 },
@@ -276,19 +322,22 @@ mod tests {
             },
             done("quad-1", 1, &p1.id, 11),
         ];
-        if doubled {
-            r.push(done("ugv-1", 2, &p1.id, 10));
+        match second {
+            Second::Nobody => {}
+            Second::FormerHolder => r.push(done("ugv-1", 2, &p1.id, 10)),
+            Second::NeverHeld => r.push(done("ugv-2", 1, &p1.id, 10)),
         }
         r
     }
 
     #[test]
     fn a_pass_worked_by_two_vehicles_fails_the_check_that_credits_alone_would_pass() {
-        let clean = audit(&journal(false)).exactly_once();
+        let clean = audit(&journal(Second::Nobody)).exactly_once();
         assert!(clean.holds(), "{clean:?}");
         assert_eq!((clean.passes, clean.done, clean.worked_once), (2, 2, 2));
+        assert_eq!(clean.worked_again_after_handover, 0);
 
-        let a = audit(&journal(true));
+        let a = audit(&journal(Second::NeverHeld));
         // the ledger credits pass-01 once either way: the old check would pass
         assert!(a.tasks.iter().all(|t| t.credited == 1), "{:?}", a.tasks);
         assert_eq!(a.reports_refused, 1);
@@ -297,13 +346,25 @@ mod tests {
         assert_eq!(check.credited_once, 2);
         assert_eq!(check.worked_once, 1);
         assert!(
-            check.violations[0].contains("pass-01 worked twice: reported done by quad-1 and ugv-1"),
+            check.violations[0].contains("pass-01 worked twice: reported done by quad-1 and ugv-2"),
             "{:?}",
             check.violations
         );
         let p1 = &a.tasks[1];
         assert_eq!(p1.reported_done.len(), 2);
         assert!(p1.reported_done[0].credited && !p1.reported_done[1].credited);
+        assert!(!p1.reported_done[1].after_handover);
         assert_eq!(p1.reported_done[1].epoch, 10);
+    }
+
+    #[test]
+    fn a_pass_its_former_holder_went_on_working_is_counted_not_a_violation() {
+        let a = audit(&journal(Second::FormerHolder));
+        let check = a.exactly_once();
+        assert!(check.holds(), "{check:?}");
+        assert_eq!(check.worked_once, 1);
+        assert_eq!(check.worked_again_after_handover, 1);
+        let p1 = &a.tasks[1];
+        assert!(!p1.reported_done[1].credited && p1.reported_done[1].after_handover);
     }
 }

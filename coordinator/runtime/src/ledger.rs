@@ -59,6 +59,10 @@ pub struct Completion {
     /// Whether the ledger credited it (the first report of the task's holder under its
     /// current assignment); a refused report is work done by a vehicle that did not hold it.
     pub credited: bool,
+    /// A refused report from a vehicle the task had been taken from (its work was handed on
+    /// while it went on, cut off or frozen): work a fault made redundant, not a double
+    /// assignment.
+    pub after_handover: bool,
 }
 
 /// The length of each inter-row's forward line in `map` (m), by inter-row.
@@ -413,6 +417,7 @@ impl Ledger {
             }
         };
         if matches!(body, EventBody::TaskDone { .. }) {
+            let after_handover = refused && self.was_taken_from(id, agent);
             self.completions
                 .entry(id.clone())
                 .or_default()
@@ -420,6 +425,7 @@ impl Ledger {
                     agent: agent.clone(),
                     epoch,
                     credited: !refused,
+                    after_handover,
                 });
         }
         if refused {

@@ -105,7 +105,10 @@ pub fn build_map_phase(
                 ));
                 "whole parcel (no usable survey footprint)".to_string()
             } else {
-                format!("simulated inside the survey's {} image footprints", used.len())
+                format!(
+                    "simulated inside the survey's {} image footprints",
+                    used.len()
+                )
             };
             simulate_cloud(scenario, &used, &sim).map_err(|e| format!("simulated cloud: {e}"))?
         }

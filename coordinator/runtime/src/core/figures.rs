@@ -30,7 +30,10 @@ impl Coordinator {
                 f.insert(format!("{agent}.{k}"), *v);
             }
             // and sortie by sortie, as `ID.sortie-N.figure`
-            let sorties = self.sortie_figures.get(agent).map_or(&[][..], Vec::as_slice);
+            let sorties = self
+                .sortie_figures
+                .get(agent)
+                .map_or(&[][..], Vec::as_slice);
             f.insert(format!("{agent}.sorties"), sorties.len() as f64);
             for (n, figs) in sorties.iter().enumerate() {
                 for (k, v) in figs {

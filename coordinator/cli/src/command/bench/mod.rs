@@ -471,4 +471,3 @@ fn sim_status(id: &AgentId, seq: u64) -> AgentStatus {
         envelope: None,
     }
 }
-

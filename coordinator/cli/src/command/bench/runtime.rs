@@ -10,7 +10,6 @@ pub struct RuntimeBench {
     pub seconds: f64,
 }
 
-
 pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
     let vigna = vigna_exe()?;
     let logs = std::env::temp_dir().join(format!("vigna-bench-{}", std::process::id()));

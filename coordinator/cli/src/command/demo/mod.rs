@@ -642,11 +642,17 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     };
     match &check {
         Ok(c) if c.holds() => println!(
-            "{} ledger check: {} of {} passes done, each credited exactly once and worked by one \
-             vehicle",
+            "{} ledger check: {} of {} passes done, each credited exactly once and assigned to one \
+             vehicle at a time{}",
             elapsed(t0),
             c.done,
-            c.passes
+            c.passes,
+            match c.worked_again_after_handover {
+                0 => String::new(),
+                n => format!(
+                    "; {n} also worked by the vehicle they had been taken from (after a fault)"
+                ),
+            }
         ),
         Ok(c) => println!(
             "{} ledger check FAILED: {}",
@@ -732,6 +738,7 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
                     "done": c.done,
                     "credited_once": c.credited_once,
                     "worked_once": c.worked_once,
+                    "worked_again_after_handover": c.worked_again_after_handover,
                     "holds": c.holds(),
                     "violations": c.violations,
                 }),

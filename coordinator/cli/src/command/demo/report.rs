@@ -126,6 +126,9 @@ pub fn faults_section(
 /// are in the vehicle sections' `sorties` lists.
 pub fn drop_sortie_figures(sections: &mut serde_json::Map<String, serde_json::Value>) {
     if let Some(serde_json::Value::Object(f)) = sections.get_mut("in_field") {
-        f.retain(|k, _| !k.split_once('.').is_some_and(|(_, n)| n.starts_with("sortie-")));
+        f.retain(|k, _| {
+            !k.split_once('.')
+                .is_some_and(|(_, n)| n.starts_with("sortie-"))
+        });
     }
 }
