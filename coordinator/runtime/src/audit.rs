@@ -260,7 +260,7 @@ mod tests {
 
     fn pass(n: u32) -> Task {
         Task {
-            id: TaskId::new(&format!("pass-{n:02}")).unwrap(),
+            id: TaskId::new(format!("pass-{n:02}")).unwrap(),
             kind: TaskKind::Pass {
                 inter_row: n,
                 direction: Direction::Forward,

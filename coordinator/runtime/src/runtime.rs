@@ -192,7 +192,7 @@ pub async fn run(
                 key: s.key_expr().as_str().to_owned(),
                 present: s.kind() == SampleKind::Put,
             },
-            Event::MapBuilt(r) => Input::MapBuilt(r),
+            Event::MapBuilt(r) => Input::MapBuilt(r.map(Box::new)),
             Event::Tick => Input::Tick,
             Event::Shutdown => break,
         };

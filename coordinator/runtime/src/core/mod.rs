@@ -71,7 +71,7 @@ pub enum Input {
     /// An agent's liveliness token appeared (`present`) or went.
     Presence { key: String, present: bool },
     /// A map build the coordinator asked for ([`Effect::BuildMap`]) ended.
-    MapBuilt(Result<BuiltMap, String>),
+    MapBuilt(Result<Box<BuiltMap>, String>),
     /// Time passed (the shell ticks every 100 ms).
     Tick,
 }

@@ -198,10 +198,11 @@ impl Coordinator {
         }
     }
 
-    pub(super) fn on_map_built(&mut self, result: Result<BuiltMap, String>, now_ms: u64) {
+    pub(super) fn on_map_built(&mut self, result: Result<Box<BuiltMap>, String>, now_ms: u64) {
         self.map_build_running = false;
         match result {
             Ok(built) => {
+                let built = *built;
                 if let Some(dir) = &self.plot_dir
                     && !built.plots.is_empty()
                 {

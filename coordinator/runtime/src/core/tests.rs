@@ -204,7 +204,7 @@ impl Drive {
     }
 
     /// Joins the fleet, flies the survey, builds the map: in-field work starts.
-    fn to_in_field(&mut self) {
+    fn reach_in_field(&mut self) {
         self.join("uav-1", VehicleKind::FixedWing);
         self.join("ugv-1", VehicleKind::Ugv4ws);
         self.join("quad-1", VehicleKind::Quadrotor);
@@ -226,7 +226,7 @@ impl Drive {
             panic!("no map build asked for");
         };
         let built = build_map_phase(&scenario, &source, plots);
-        self.run(Input::MapBuilt(built));
+        self.run(Input::MapBuilt(built.map(Box::new)));
         assert_eq!(self.phase_state(Phase::Allocation), PhaseState::Done);
         assert_eq!(self.phase_state(Phase::InField), PhaseState::Running);
     }
@@ -238,7 +238,7 @@ fn the_phases_run_in_order_and_the_mission_finishes() {
     // nobody online yet: nothing starts before the fleet or its deadline
     d.tick(100);
     assert!(!d.core.mission.started());
-    d.to_in_field();
+    d.reach_in_field();
     for agent in ["ugv-1", "quad-1"] {
         let route: Vec<TaskId> = d
             .last_route(agent)
@@ -283,7 +283,7 @@ fn the_phases_run_in_order_and_the_mission_finishes() {
 #[test]
 fn a_lost_vehicles_work_goes_to_the_other_and_its_late_reports_are_refused() {
     let mut d = Drive::new(FLEET);
-    d.to_in_field();
+    d.reach_in_field();
     let ugv: Vec<TaskId> = d
         .last_route("ugv-1")
         .unwrap()
@@ -319,7 +319,7 @@ fn a_lost_vehicles_work_goes_to_the_other_and_its_late_reports_are_refused() {
 #[test]
 fn a_stale_epoch_is_refused_even_from_the_vehicle_that_holds_the_task() {
     let mut d = Drive::new(FLEET);
-    d.to_in_field();
+    d.reach_in_field();
     let task = d.last_route("quad-1").unwrap().route[0].id.clone();
     let epoch = d.epoch[&id("quad-1")];
     // ugv-1 lost: quad-1 gets a new route (a higher epoch) that still holds `task`
@@ -343,7 +343,7 @@ fn a_stale_epoch_is_refused_even_from_the_vehicle_that_holds_the_task() {
 #[test]
 fn a_restart_on_the_journal_restores_the_same_mission() {
     let mut d = Drive::new(FLEET);
-    d.to_in_field();
+    d.reach_in_field();
     let first = d.last_route("ugv-1").unwrap().route[0].id.clone();
     d.work("ugv-1", &first);
     d.tick(100);

@@ -348,7 +348,8 @@ fn a_plan_qgroundcontrol_would_refuse_is_refused_with_its_field() {
             .expect_err("refused")
             .to_string()
     };
-    let cases: [(&str, &dyn Fn(&mut Value)); 12] = [
+    type Edit<'a> = &'a dyn Fn(&mut Value);
+    let cases: [(&str, Edit); 12] = [
         ("fileType", &|v| v["fileType"] = "Mission".into()),
         ("groundStation", &|v| {
             v.as_object_mut().map(|o| o.remove("groundStation"));

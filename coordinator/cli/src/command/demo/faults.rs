@@ -275,7 +275,7 @@ impl Injector {
                 None => Err("no link relay (internal error)".into()),
             },
             FaultAction::Garbage(id) => {
-                run.dropped_before = status.map_or(0, |s| dropped_total(s));
+                run.dropped_before = status.map_or(0, dropped_total);
                 let replays: Vec<Vec<u8>> = self
                     .events_seen
                     .get(id)
@@ -480,7 +480,7 @@ async fn put_garbage(
     // one real event under another agent's name, on this agent's key: refused as forged
     if let Some(first) = replays.last()
         && let Ok(mut ev) = vigna_wire::decode::<vigna_wire::messages::AgentEvent>(first)
-        && let Ok(other) = AgentId::new(&format!("{}-forged", id.as_str()))
+        && let Ok(other) = AgentId::new(format!("{}-forged", id.as_str()))
     {
         ev.agent = other;
         if let Ok(bytes) = vigna_wire::encode(&ev) {
