@@ -17,19 +17,46 @@ impl Coordinator {
     /// Moves the mission on: waits for the fleet (or its deadline), then runs the phases in
     /// order; a running phase is supervised until it ends or times out.
     pub(super) fn tick(&mut self, now_ms: u64) {
-        if !self.mission.started() {
-            let (on, all) = self.book.expected_online();
-            let waited = now_ms.saturating_sub(self.started_ms);
-            if on < all && waited < self.wait_ms {
+        if !self.mission.started() && !self.fleet_ready(now_ms) {
+            return;
+        }
+        self.supervise_vehicles(now_ms);
+        if !self.running_phase_ended(now_ms) {
+            return;
+        }
+        while let Some(phase) = self.mission.next_pending() {
+            self.phase_started_ms = now_ms;
+            if self.start_phase(phase, now_ms) {
                 return;
             }
-            if on < all {
-                warn!("starting the mission with {on} of {all} vehicles online after {waited} ms");
-            } else {
-                info!("all {all} vehicles online: mission starts");
-            }
-            self.mission.start(now_ms);
         }
+        if self.mission.finish_if_concluded(now_ms)
+            && self.published_revision != Some(self.mission.revision())
+        {
+            info!("mission finished");
+        }
+    }
+
+    /// Starts the mission once the fleet file's vehicles are online or the wait is over; false
+    /// while it still waits.
+    fn fleet_ready(&mut self, now_ms: u64) -> bool {
+        let (on, all) = self.book.expected_online();
+        let waited = now_ms.saturating_sub(self.started_ms);
+        if on < all && waited < self.wait_ms {
+            return false;
+        }
+        if on < all {
+            warn!("starting the mission with {on} of {all} vehicles online after {waited} ms");
+        } else {
+            info!("all {all} vehicles online: mission starts");
+        }
+        self.mission.start(now_ms);
+        true
+    }
+
+    /// What every tick does for the vehicles: routes re-sent, events given up waiting for,
+    /// lost vehicles' work handed on, the routes rebalanced when due, failed passes offered again.
+    fn supervise_vehicles(&mut self, now_ms: u64) {
         self.resend_unacknowledged(now_ms);
         for ev in self.inbox.expire(now_ms) {
             warn!(agent = %ev.agent, seq = ev.seq, "gave up waiting for earlier events");
@@ -42,160 +69,179 @@ impl Coordinator {
             self.rebalance(now_ms);
         }
         self.offer_failed_again(now_ms);
+    }
+
+    /// Supervises the running phase; true when it has ended (or none runs) and the next may
+    /// start.
+    fn running_phase_ended(&mut self, now_ms: u64) -> bool {
         let timed_out = now_ms.saturating_sub(self.phase_started_ms) > self.phase_timeout_ms;
         match self.mission.status().phase {
-            Some(Phase::MapBuild) => return,
-            Some(Phase::Survey) => {
-                let Some(run) = &self.survey else { return };
-                let task = run.task.clone();
-                if let Some(e) = self.ledger.entry(&task) {
-                    let p = e.progress;
-                    self.mission.set_progress(Phase::Survey, p);
-                }
-                let lost_for = self.survey_lost_at_ms.map(|t| now_ms.saturating_sub(t));
-                if self.ledger.is_finished(&task) {
-                    self.finish_survey(now_ms, None);
-                } else if lost_for.is_some_and(|d| d >= SURVEY_RETURN_GRACE_MS) {
-                    let agent = run.agent.clone();
-                    self.finish_survey(
-                        now_ms,
-                        Some(format!(
-                            "{agent} was lost during the flight and not back within {} s",
-                            SURVEY_RETURN_GRACE_MS / 1000
-                        )),
-                    );
-                } else if timed_out {
-                    self.finish_survey(
-                        now_ms,
-                        Some(format!(
-                            "no end of flight after {} s",
-                            self.phase_timeout_ms / 1000
-                        )),
-                    );
-                } else {
-                    return;
-                }
-            }
-            Some(Phase::InField) => {
-                let open = self
-                    .field_tasks
-                    .iter()
-                    .filter(|t| !self.ledger.is_finished(t))
-                    .count();
-                let n = self.field_tasks.len().max(1);
-                let progress: f32 = self
-                    .field_tasks
-                    .iter()
-                    .filter_map(|t| self.ledger.entry(t))
-                    .map(|e| e.progress)
-                    .sum::<f32>()
-                    / n as f32;
-                self.mission.set_progress(Phase::InField, progress);
-                if open == 0 || timed_out {
-                    let figures = self.in_field_figures();
-                    self.mission.set_figures(Phase::InField, figures);
-                    let state = if open == 0 {
-                        info!("in-field work done");
-                        PhaseState::Done
-                    } else {
-                        PhaseState::Failed(format!(
-                            "{open} passes not finished after {} s",
-                            self.phase_timeout_ms / 1000
-                        ))
-                    };
-                    self.mission.set_phase(Phase::InField, state, 1.0);
-                } else {
-                    return;
-                }
-            }
-            Some(Phase::Allocation) | None => {}
+            Some(Phase::MapBuild) => false,
+            Some(Phase::Survey) => self.survey_ended(now_ms, timed_out),
+            Some(Phase::InField) => self.in_field_ended(timed_out),
+            Some(Phase::Allocation) | None => true,
         }
-        while let Some(phase) = self.mission.next_pending() {
-            self.phase_started_ms = now_ms;
-            match phase {
-                Phase::Survey if self.field_cloud.is_some() && !self.fly_survey => {
-                    let why = format!(
-                        "the map comes from the field's own cloud {}; the survey is flown only \
-                         when asked for its report (fly_survey = true, --fly-survey)",
-                        self.field_cloud
-                            .as_ref()
-                            .map_or(String::new(), |p| p.display().to_string())
-                    );
-                    info!(phase = phase.as_str(), "phase not run: {why}");
-                    self.mission.set_phase(phase, PhaseState::NotRun(why), 0.0);
+    }
+
+    /// The survey's progress; it ends when the flight is done, its aircraft has been lost past
+    /// the grace period, or the phase timed out.
+    fn survey_ended(&mut self, now_ms: u64, timed_out: bool) -> bool {
+        let Some(run) = &self.survey else {
+            return false;
+        };
+        let task = run.task.clone();
+        if let Some(e) = self.ledger.entry(&task) {
+            let p = e.progress;
+            self.mission.set_progress(Phase::Survey, p);
+        }
+        let lost_for = self.survey_lost_at_ms.map(|t| now_ms.saturating_sub(t));
+        if self.ledger.is_finished(&task) {
+            self.finish_survey(now_ms, None);
+        } else if lost_for.is_some_and(|d| d >= SURVEY_RETURN_GRACE_MS) {
+            let agent = run.agent.clone();
+            self.finish_survey(
+                now_ms,
+                Some(format!(
+                    "{agent} was lost during the flight and not back within {} s",
+                    SURVEY_RETURN_GRACE_MS / 1000
+                )),
+            );
+        } else if timed_out {
+            self.finish_survey(
+                now_ms,
+                Some(format!(
+                    "no end of flight after {} s",
+                    self.phase_timeout_ms / 1000
+                )),
+            );
+        } else {
+            return false;
+        }
+        true
+    }
+
+    /// The in-field progress; it ends, with its figures, when every pass is finished or the
+    /// phase timed out.
+    fn in_field_ended(&mut self, timed_out: bool) -> bool {
+        let open = self
+            .field_tasks
+            .iter()
+            .filter(|t| !self.ledger.is_finished(t))
+            .count();
+        let n = self.field_tasks.len().max(1);
+        let progress: f32 = self
+            .field_tasks
+            .iter()
+            .filter_map(|t| self.ledger.entry(t))
+            .map(|e| e.progress)
+            .sum::<f32>()
+            / n as f32;
+        self.mission.set_progress(Phase::InField, progress);
+        if open > 0 && !timed_out {
+            return false;
+        }
+        let figures = self.in_field_figures();
+        self.mission.set_figures(Phase::InField, figures);
+        let state = if open == 0 {
+            info!("in-field work done");
+            PhaseState::Done
+        } else {
+            PhaseState::Failed(format!(
+                "{open} passes not finished after {} s",
+                self.phase_timeout_ms / 1000
+            ))
+        };
+        self.mission.set_phase(Phase::InField, state, 1.0);
+        true
+    }
+
+    /// Starts `phase`, or records why it is not run; true when it is running (the next waits).
+    fn start_phase(&mut self, phase: Phase, now_ms: u64) -> bool {
+        match phase {
+            Phase::Survey if self.field_cloud.is_some() && !self.fly_survey => {
+                let why = format!(
+                    "the map comes from the field's own cloud {}; the survey is flown only \
+                     when asked for its report (fly_survey = true, --fly-survey)",
+                    self.field_cloud
+                        .as_ref()
+                        .map_or(String::new(), |p| p.display().to_string())
+                );
+                info!(phase = phase.as_str(), "phase not run: {why}");
+                self.mission.set_phase(phase, PhaseState::NotRun(why), 0.0);
+                false
+            }
+            Phase::Survey => match self.start_survey(now_ms) {
+                Ok(true) => {
+                    self.mission.set_phase(phase, PhaseState::Running, 0.0);
+                    true
                 }
-                Phase::Survey => match self.start_survey(now_ms) {
-                    Ok(true) => {
-                        self.mission.set_phase(phase, PhaseState::Running, 0.0);
-                        return;
-                    }
-                    Ok(false) => return,
-                    Err(state) => {
-                        info!(phase = phase.as_str(), "phase not run: {state:?}");
-                        self.mission.set_phase(phase, state, 0.0);
-                    }
-                },
-                Phase::MapBuild if self.map_density > 0.0 || self.field_cloud.is_some() => {
-                    if !self.map_build_running {
-                        self.map_build_running = true;
-                        let source = self.cloud_source();
-                        match &source {
-                            CloudSource::File(p) => {
-                                info!(cloud = %p.display(), "map build: the field's own cloud");
-                            }
-                            CloudSource::Simulated { footprints, .. } if footprints.is_empty() => {
-                                info!(
-                                    density = self.map_density,
-                                    "map build: simulated cloud of the whole parcel (no survey images)"
-                                );
-                            }
-                            CloudSource::Simulated { footprints, .. } => info!(
-                                density = self.map_density,
-                                images = footprints.len(),
-                                "map build: simulated cloud inside the survey's image footprints"
-                            ),
-                        }
-                        self.mission.set_phase(phase, PhaseState::Running, 0.0);
-                        self.effects.push(Effect::BuildMap {
-                            scenario: self.scenario.clone(),
-                            source,
-                            plots: self.plot_dir.is_some(),
-                        });
-                    }
-                    return;
+                Ok(false) => true,
+                Err(state) => {
+                    info!(phase = phase.as_str(), "phase not run: {state:?}");
+                    self.mission.set_phase(phase, state, 0.0);
+                    false
                 }
-                Phase::MapBuild => {
-                    info!("phase map-build not run: {MAP_BUILD_SKIPPED}");
-                    self.mission.set_phase(
-                        phase,
-                        PhaseState::NotRun(MAP_BUILD_SKIPPED.into()),
-                        0.0,
-                    );
+            },
+            Phase::MapBuild if self.map_density > 0.0 || self.field_cloud.is_some() => {
+                if !self.map_build_running {
+                    self.start_map_build();
                 }
-                Phase::Allocation => {
-                    let state = self.run_allocation(now_ms);
-                    if state != PhaseState::Done {
-                        info!(phase = phase.as_str(), "phase not run: {state:?}");
-                    }
-                    self.mission.set_phase(phase, state, 1.0);
+                true
+            }
+            Phase::MapBuild => {
+                info!("phase map-build not run: {MAP_BUILD_SKIPPED}");
+                self.mission
+                    .set_phase(phase, PhaseState::NotRun(MAP_BUILD_SKIPPED.into()), 0.0);
+                false
+            }
+            Phase::Allocation => {
+                let state = self.run_allocation(now_ms);
+                if state != PhaseState::Done {
+                    info!(phase = phase.as_str(), "phase not run: {state:?}");
                 }
-                Phase::InField => {
-                    if self.field_tasks.is_empty() {
-                        let why = "no passes were allocated".to_string();
-                        self.mission.set_phase(phase, PhaseState::NotRun(why), 0.0);
-                    } else {
-                        info!(passes = self.field_tasks.len(), "in-field work starts");
-                        self.mission.set_phase(phase, PhaseState::Running, 0.0);
-                        return;
-                    }
-                }
+                self.mission.set_phase(phase, state, 1.0);
+                false
+            }
+            Phase::InField if self.field_tasks.is_empty() => {
+                let why = "no passes were allocated".to_string();
+                self.mission.set_phase(phase, PhaseState::NotRun(why), 0.0);
+                false
+            }
+            Phase::InField => {
+                info!(passes = self.field_tasks.len(), "in-field work starts");
+                self.mission.set_phase(phase, PhaseState::Running, 0.0);
+                true
             }
         }
-        if self.mission.finish_if_concluded(now_ms)
-            && self.published_revision != Some(self.mission.revision())
-        {
-            info!("mission finished");
+    }
+
+    /// Asks the shell for the map build on the cloud this mission has.
+    fn start_map_build(&mut self) {
+        self.map_build_running = true;
+        let source = self.cloud_source();
+        match &source {
+            CloudSource::File(p) => {
+                info!(cloud = %p.display(), "map build: the field's own cloud");
+            }
+            CloudSource::Simulated { footprints, .. } if footprints.is_empty() => {
+                info!(
+                    density = self.map_density,
+                    "map build: simulated cloud of the whole parcel (no survey images)"
+                );
+            }
+            CloudSource::Simulated { footprints, .. } => info!(
+                density = self.map_density,
+                images = footprints.len(),
+                "map build: simulated cloud inside the survey's image footprints"
+            ),
         }
+        self.mission
+            .set_phase(Phase::MapBuild, PhaseState::Running, 0.0);
+        self.effects.push(Effect::BuildMap {
+            scenario: self.scenario.clone(),
+            source,
+            plots: self.plot_dir.is_some(),
+        });
     }
 
     pub(super) fn on_map_built(&mut self, result: Result<Box<BuiltMap>, String>, now_ms: u64) {
