@@ -9,12 +9,10 @@
 //! suite's faults on a schedule ([`fault_spec`], [`faults`]). At the end the ledger is replayed
 //! and checked (every pass done, each credited once), and everything lands in `report.json`.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use serde_json::json;
-use vigna_net::{SessionSpec, build_config, get_one, open, profiles};
+use vigna_net::{SessionSpec, build_config, open, profiles};
 use vigna_wire::FleetKeys;
 use vigna_wire::messages::{FleetStatus, PhaseState};
 
@@ -26,9 +24,12 @@ pub mod fault_spec;
 pub mod faults;
 pub mod processes;
 pub mod report;
+mod watch;
 
 use fault_spec::{FaultAction, FaultSpec};
 use processes::DemoProcesses;
+use vigna_coordinator::audit::ExactlyOnce;
+use watch::Watch;
 
 /// How often a coordinator that dies on its own is started again before the demo gives up.
 const COORDINATOR_RESTARTS_MAX: u32 = 3;
@@ -207,16 +208,6 @@ fn elapsed_s(t0: Instant) -> f64 {
     t0.elapsed().as_secs_f64()
 }
 
-/// A process exit the demo saw, for `report.json` → `faults.process_exits`.
-struct ProcessExit {
-    process: String,
-    at_s: f64,
-    status: String,
-    /// Killed by a `--fault`.
-    injected: bool,
-    restarted_s: Option<f64>,
-}
-
 /// The port of a `tcp/HOST:PORT` or `tls/HOST:PORT` endpoint.
 fn endpoint_port(endpoint: &str) -> Option<(&str, u16)> {
     let (proto, addr) = endpoint.split_once('/')?;
@@ -233,47 +224,9 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     };
     args.field.apply(&mut fleet)?;
     let scenario = fleet.scenario()?;
-    for f in &args.faults {
-        if let FaultAction::KillAgent(id) | FaultAction::Freeze(id) | FaultAction::Garbage(id) =
-            &f.action
-            && !fleet.vehicles.iter().any(|v| &v.id == id)
-        {
-            anyhow::bail!(
-                "--fault {f}: {id} is not in the fleet ({})",
-                fleet
-                    .vehicles
-                    .iter()
-                    .map(|v| v.id.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
-        }
-    }
+    check_fault_targets(&args.faults, &fleet)?;
     let exe = vigna_exe()?;
-    let mut args = args;
-    if args.secure
-        && let Some(addr) = args.listen.strip_prefix("tcp/")
-    {
-        args.listen = format!("tls/{addr}");
-    }
-    vigna_net::check_endpoint(&args.listen)?;
-    if args.secure && !args.listen.starts_with("tls/") {
-        anyhow::bail!(
-            "--listen {}: the secure demo listens on tls/HOST:PORT",
-            args.listen
-        );
-    }
-    if let Some(addr) = args
-        .listen
-        .strip_prefix("tcp/")
-        .or_else(|| args.listen.strip_prefix("tls/"))
-        && std::net::TcpListener::bind(addr).is_err()
-    {
-        anyhow::bail!(
-            "{} is already in use: is another coordinator running? choose another with --listen",
-            args.listen
-        );
-    }
+    let args = check_listen(args)?;
     let secure = if args.secure {
         let p = make_secure_profile(&args.out.join("secure"), &fleet, &args.listen)?;
         println!(
@@ -285,51 +238,13 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let logs = args.out.join("logs");
-    let cache = args.out.join("cache");
-    std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
-    // A demo starts from nothing: an old cache would hide the map distribution, and the old
-    // logs would be mistaken for this run's
-    let _ = std::fs::remove_dir_all(&cache);
-    if let Ok(dir) = std::fs::read_dir(&logs) {
-        for e in dir.flatten() {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
-    // nor does the last demo's mission ledger carry over: the demo is its output's only user
-    let ledger = args.out.join("ledger.redb");
-    let _ = std::fs::remove_file(&ledger);
-
-    let mut procs = DemoProcesses::new(exe, logs.clone());
-    // started again (after a crash or a --fault) on its ledger, so without --new-mission
-    let mut coord_args = vec![
-        "coordinator".to_string(),
-        "--listen".into(),
-        args.listen.clone(),
-        "--http".into(),
-        args.http.clone(),
-        "--ledger".into(),
-        ledger.display().to_string(),
-        "--plot-dir".into(),
-        args.out.join("plots").display().to_string(),
-    ];
-    if let Some(f) = &args.fleet_file {
-        coord_args.extend(["--fleet-file".into(), f.display().to_string()]);
-    }
-    if let (Some(_), Some(f)) = (&args.field.cloud, &fleet.field) {
-        coord_args.extend(field_flags(f));
-    }
-    if let Some(p) = &secure {
-        coord_args.extend([
-            "--zenoh-config".into(),
-            p.coordinator().display().to_string(),
-        ]);
-    }
+    let out = OutDirs::fresh(&args.out)?;
+    let mut procs = DemoProcesses::new(exe, out.logs.clone());
+    let coord_args = coordinator_args(&args, &fleet, &out.ledger, secure.as_ref());
     // The agents work in the coordinator's scenario (its frame and home): the fleet file's
     // scenario, the user's field, or the built-in parcel, handed over as a file.
-    let scenario_file = args.out.join("scenario.toml");
-    std::fs::write(&scenario_file, scenario.spec.to_toml())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", scenario_file.display()))?;
+    std::fs::write(&out.scenario, scenario.spec.to_toml())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", out.scenario.display()))?;
     let mut first = coord_args.clone();
     first.push("--new-mission".into());
     procs.start("coordinator", first)?;
@@ -350,69 +265,10 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
             p.observer().display()
         );
     }
-    // A link that --fault cut-link can cut: the agents connect through a relay.
-    let relay = if args.faults.iter().any(|f| f.action == FaultAction::CutLink) {
-        let (_, port) = endpoint_port(&args.listen).ok_or_else(|| {
-            anyhow::anyhow!("--fault cut-link needs a tcp/ or tls/ --listen endpoint")
-        })?;
-        Some(
-            crate::link_relay::LinkRelay::start(port)
-                .map_err(|e| anyhow::anyhow!("the link relay for --fault cut-link: {e}"))?,
-        )
-    } else {
-        None
-    };
-    let agent_connect = match (&relay, endpoint_port(&args.listen)) {
-        (Some(r), Some((proto, _))) => format!("{proto}/127.0.0.1:{}", r.port()),
-        _ => args.listen.clone(),
-    };
-
-    // With the secure profile the demo watches as an observer: it may only get the status.
-    let spec = SessionSpec {
-        config_file: secure.as_ref().map(SecureProfile::observer),
-        connect: vec![args.listen.clone()],
-        ..Default::default()
-    };
-    let mut config = build_config(profiles::CLIENT, &spec)?;
-    config
-        .insert_json5("connect/timeout_ms", "{ client: -1 }")
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let session = tokio::time::timeout(Duration::from_secs(15), open(config))
-        .await
-        .map_err(|_| {
-            anyhow::anyhow!(
-                "the coordinator did not come up within 15 s; see {}",
-                procs.log("coordinator").display()
-            )
-        })??;
-
+    let (relay, agent_connect) = link_relay(&args)?;
+    let session = observer_session(&args, secure.as_ref(), &procs).await?;
     for (slot, v) in fleet.vehicles.iter().enumerate() {
-        let mut a = vec![
-            "agent".to_string(),
-            "--kind".into(),
-            v.kind.to_string(),
-            "--id".into(),
-            v.id.to_string(),
-            "--fleet".into(),
-            fleet.fleet.to_string(),
-            "--connect".into(),
-            agent_connect.clone(),
-            "--rate".into(),
-            fleet.status_rate_hz.to_string(),
-            "--lease-ms".into(),
-            fleet.lease_ms.to_string(),
-            "--cache-dir".into(),
-            cache.display().to_string(),
-            "--slot".into(),
-            slot.to_string(),
-            "--time-scale".into(),
-            args.time_scale.to_string(),
-            "--plot-dir".into(),
-            args.out.join("plots").display().to_string(),
-            "--scenario".into(),
-            scenario_file.display().to_string(),
-            format!("--mean-wind={},{}", args.mean_wind[0], args.mean_wind[1]),
-        ];
+        let mut a = agent_args(&args, &fleet, v, slot, &agent_connect, &out);
         if let Some(p) = &secure {
             a.extend([
                 "--zenoh-config".into(),
@@ -436,185 +292,18 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         println!("{} fault scheduled: {f}", elapsed(t0));
     }
 
-    let keys = FleetKeys::new(&fleet.fleet);
     let mut injector =
         faults::Injector::new(&args.faults, coord_args.clone(), relay, fleet.fleet.clone());
-    let events_sub = if injector.wants_events() {
-        Some(
-            session
-                .declare_subscriber(keys.every_agent(vigna_wire::AgentKey::Events))
-                .await
-                .map_err(|e| anyhow::anyhow!("{e}"))?,
+    let mut watch = Watch::new(t0, &args, fleet.vehicles.len());
+    let outcome = watch
+        .until_the_end(
+            &session,
+            &FleetKeys::new(&fleet.fleet),
+            &mut procs,
+            &mut injector,
+            &coord_args,
         )
-    } else {
-        None
-    };
-    let key = keys.status();
-    let deadline = Instant::now() + Duration::from_secs(args.timeout_s);
-    let mut last_line = String::new();
-    let (mut all_online_s, mut all_mapped_s) = (None, None);
-    let mut exits: Vec<ProcessExit> = vec![];
-    let mut restarts_due: Vec<(f64, String)> = vec![];
-    let mut coordinator_answered = false;
-    let mut coordinator_restarts = 0u32;
-    let mut ctrl_c = std::pin::pin!(tokio::signal::ctrl_c());
-    let outcome: anyhow::Result<FleetStatus> = 'watch: loop {
-        let t = elapsed_s(t0);
-        for (name, status) in procs.new_exits() {
-            let injected =
-                injector.killed(&name) && !exits.iter().any(|e| e.process == name && e.injected);
-            if !injected {
-                println!(
-                    "{} {name} exited ({status}){}; see {}",
-                    elapsed(t0),
-                    if name == "coordinator" {
-                        ""
-                    } else {
-                        ": the coordinator hands its work on"
-                    },
-                    procs.log(&name).display()
-                );
-            }
-            exits.push(ProcessExit {
-                process: name.clone(),
-                at_s: t,
-                status: status.to_string(),
-                injected,
-                restarted_s: None,
-            });
-            if name == "coordinator" {
-                if injected {
-                    continue; // the injector starts it again
-                }
-                if !coordinator_answered || coordinator_restarts >= COORDINATOR_RESTARTS_MAX {
-                    break 'watch Err(anyhow::anyhow!(
-                        "the coordinator exited ({status}){}; see {}",
-                        if coordinator_answered {
-                            format!(", {COORDINATOR_RESTARTS_MAX} times")
-                        } else {
-                            " before it answered".into()
-                        },
-                        procs.log("coordinator").display()
-                    ));
-                }
-                coordinator_restarts += 1;
-                restarts_due.push((t, name));
-            } else if args.restart_agents {
-                restarts_due.push((t + args.restart_delay_s, name));
-            }
-        }
-        let (due, later): (Vec<_>, Vec<_>) = restarts_due.drain(..).partition(|(at, _)| *at <= t);
-        restarts_due = later;
-        for (_, name) in due {
-            let result = if name == "coordinator" {
-                procs.respawn(&name, coord_args.clone())
-            } else {
-                procs.restart(&name)
-            };
-            match result {
-                Ok(()) => {
-                    println!(
-                        "{} {name} started again{}",
-                        elapsed(t0),
-                        if name == "coordinator" {
-                            " on its ledger"
-                        } else {
-                            ""
-                        }
-                    );
-                    if let Some(e) = exits
-                        .iter_mut()
-                        .rev()
-                        .find(|e| e.process == name && e.restarted_s.is_none())
-                    {
-                        e.restarted_s = Some(t);
-                    }
-                }
-                Err(e) => println!("{} {name} could not be started again: {e}", elapsed(t0)),
-            }
-        }
-        if Instant::now() > deadline {
-            break Err(anyhow::anyhow!(
-                "the mission did not finish within {} s",
-                args.timeout_s
-            ));
-        }
-        let status = match get_one::<FleetStatus>(&session, &key, Duration::from_secs(1)).await {
-            Ok(s) => s,
-            Err(e) => break Err(anyhow::anyhow!("bad status reply: {e}")),
-        };
-        coordinator_answered |= status.is_some();
-        for line in injector
-            .step(t, status.as_ref(), &mut procs, &session)
-            .await
-        {
-            println!("{} {line}", elapsed(t0));
-        }
-        if let Some(sub) = &events_sub {
-            while let Ok(Some(sample)) = sub.try_recv() {
-                if let Some((agent, _)) = keys.parse_agent_key(sample.key_expr().as_str()) {
-                    injector.saw_event(agent, sample.payload().to_bytes().to_vec());
-                }
-            }
-        }
-        let Some(status) = status else {
-            let line = format!("waiting for the coordinator to answer on {key}");
-            if line != last_line {
-                println!("{} {line}", elapsed(t0));
-                last_line = line;
-            }
-            tokio::time::sleep(Duration::from_millis(200)).await;
-            continue;
-        };
-        let n = fleet.vehicles.len();
-        let online = status.agents.iter().filter(|a| a.online).count();
-        let mapped = status
-            .agents
-            .iter()
-            .filter(|a| {
-                a.online
-                    && a.last_status.as_ref().is_some_and(|s| {
-                        s.map_version.is_some() && s.map_version == status.mission.map_version
-                    })
-            })
-            .count();
-        if online == n && all_online_s.is_none() {
-            all_online_s = Some(t0.elapsed().as_secs_f64());
-        }
-        // Time until every agent holds the *current* map version (reset when a new one is announced).
-        if all_mapped_s.is_some_and(|(v, _)| Some(v) != status.mission.map_version) {
-            all_mapped_s = None;
-        }
-        if mapped == n && all_mapped_s.is_none() {
-            all_mapped_s = status
-                .mission
-                .map_version
-                .map(|v| (v, t0.elapsed().as_secs_f64()));
-        }
-        let line = progress_line(&status, n, online, mapped);
-        if line != last_line {
-            println!("{} {line}", elapsed(t0));
-            last_line = line;
-        }
-        // the end: the mission finished, every agent still there holds the map, and every
-        // fault injected has run its course
-        let faults_quiet = injector
-            .runs
-            .iter()
-            .all(|r| r.injected_s.is_none() || r.spec.duration_s.is_none() || r.ended_s.is_some());
-        if status.mission.finished && mapped == online && faults_quiet {
-            break Ok(status);
-        }
-        tokio::select! {
-            _ = tokio::time::sleep(Duration::from_millis(250)) => {}
-            _ = &mut ctrl_c => {
-                println!("{} interrupted: stopping every process", elapsed(t0));
-                let _ = session.close().await;
-                procs.stop_all(Duration::from_secs(5));
-                std::process::exit(130);
-            }
-        }
-    };
+        .await;
     let _ = session.close().await;
     let killed = procs.stop_all(Duration::from_secs(5));
     let status = outcome?;
@@ -632,15 +321,241 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
             r.spec
         );
     }
-    // the ledger on disk, replayed: every pass done, each credited exactly once
-    let check = match vigna_coordinator::journal::read_file(&ledger) {
-        Ok((_, records)) => {
-            let records: Vec<_> = records.into_iter().map(|(_, r)| r).collect();
-            Ok(vigna_coordinator::audit::audit(&records).exactly_once())
+    let check = ledger_check(&out.ledger);
+    print_ledger_check(t0, &check);
+
+    let svg = args.out.join("scenario.svg");
+    crate::plots::scenario_svg(&scenario, &svg).map_err(|e| anyhow::anyhow!(e))?;
+    let report_path = args.out.join("report.json");
+    let report = report::demo_report(&report::DemoOutcome {
+        fleet: &fleet,
+        scenario: &scenario,
+        status: &status,
+        watch: &watch,
+        killed: &killed,
+        injector: &injector,
+        restarts: &procs.restarts,
+        check: &check,
+    })?;
+    std::fs::write(&report_path, vigna_wire::json::to_string_pretty(&report)?)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", report_path.display()))?;
+    print_phase_outcomes(t0, &status);
+    println!(
+        "{} done: report {}, plots {} and {}, logs {}",
+        elapsed(t0),
+        report_path.display(),
+        svg.display(),
+        args.out.join("plots").display(),
+        out.logs.display()
+    );
+    verdict(&status, check, &out.ledger)
+}
+
+/// A `--fault` aimed at a vehicle names one of the fleet's.
+fn check_fault_targets(faults: &[FaultSpec], fleet: &FleetConfig) -> anyhow::Result<()> {
+    for f in faults {
+        if let FaultAction::KillAgent(id) | FaultAction::Freeze(id) | FaultAction::Garbage(id) =
+            &f.action
+            && !fleet.vehicles.iter().any(|v| &v.id == id)
+        {
+            anyhow::bail!(
+                "--fault {f}: {id} is not in the fleet ({})",
+                fleet
+                    .vehicles
+                    .iter()
+                    .map(|v| v.id.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
         }
-        Err(e) => Err(e.to_string()),
+    }
+    Ok(())
+}
+
+/// The endpoint the coordinator will listen on: `tls/` for the secure demo, well formed, and
+/// free.
+fn check_listen(mut args: DemoArgs) -> anyhow::Result<DemoArgs> {
+    if args.secure
+        && let Some(addr) = args.listen.strip_prefix("tcp/")
+    {
+        args.listen = format!("tls/{addr}");
+    }
+    vigna_net::check_endpoint(&args.listen)?;
+    if args.secure && !args.listen.starts_with("tls/") {
+        anyhow::bail!(
+            "--listen {}: the secure demo listens on tls/HOST:PORT",
+            args.listen
+        );
+    }
+    if let Some(addr) = args
+        .listen
+        .strip_prefix("tcp/")
+        .or_else(|| args.listen.strip_prefix("tls/"))
+        && std::net::TcpListener::bind(addr).is_err()
+    {
+        anyhow::bail!(
+            "{} is already in use: is another coordinator running? choose another with --listen",
+            args.listen
+        );
+    }
+    Ok(args)
+}
+
+/// Where one demo run writes, in its output directory.
+struct OutDirs {
+    logs: PathBuf,
+    cache: PathBuf,
+    ledger: PathBuf,
+    scenario: PathBuf,
+}
+
+impl OutDirs {
+    /// A demo starts from nothing: an old cache would hide the map distribution, old logs would
+    /// be mistaken for this run's, and the last demo's mission ledger does not carry over (the
+    /// demo is its output's only user).
+    fn fresh(out: &Path) -> anyhow::Result<Self> {
+        let dirs = Self {
+            logs: out.join("logs"),
+            cache: out.join("cache"),
+            ledger: out.join("ledger.redb"),
+            scenario: out.join("scenario.toml"),
+        };
+        std::fs::create_dir_all(&dirs.logs)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", dirs.logs.display()))?;
+        let _ = std::fs::remove_dir_all(&dirs.cache);
+        if let Ok(dir) = std::fs::read_dir(&dirs.logs) {
+            for e in dir.flatten() {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+        let _ = std::fs::remove_file(&dirs.ledger);
+        Ok(dirs)
+    }
+}
+
+/// The coordinator's command line; it is started again (after a crash or a `--fault`) on its
+/// ledger with the same arguments, so without `--new-mission`.
+fn coordinator_args(
+    args: &DemoArgs,
+    fleet: &FleetConfig,
+    ledger: &Path,
+    secure: Option<&SecureProfile>,
+) -> Vec<String> {
+    let mut coord_args = vec![
+        "coordinator".to_string(),
+        "--listen".into(),
+        args.listen.clone(),
+        "--http".into(),
+        args.http.clone(),
+        "--ledger".into(),
+        ledger.display().to_string(),
+        "--plot-dir".into(),
+        args.out.join("plots").display().to_string(),
+    ];
+    if let Some(f) = &args.fleet_file {
+        coord_args.extend(["--fleet-file".into(), f.display().to_string()]);
+    }
+    if let (Some(_), Some(f)) = (&args.field.cloud, &fleet.field) {
+        coord_args.extend(field_flags(f));
+    }
+    if let Some(p) = secure {
+        coord_args.extend([
+            "--zenoh-config".into(),
+            p.coordinator().display().to_string(),
+        ]);
+    }
+    coord_args
+}
+
+/// With `--fault cut-link`, a relay the agents connect through so that their link can be cut;
+/// returns it and the endpoint the agents connect to.
+fn link_relay(args: &DemoArgs) -> anyhow::Result<(Option<crate::link_relay::LinkRelay>, String)> {
+    if !args.faults.iter().any(|f| f.action == FaultAction::CutLink) {
+        return Ok((None, args.listen.clone()));
+    }
+    let (proto, port) = endpoint_port(&args.listen).ok_or_else(|| {
+        anyhow::anyhow!("--fault cut-link needs a tcp/ or tls/ --listen endpoint")
+    })?;
+    let relay = crate::link_relay::LinkRelay::start(port)
+        .map_err(|e| anyhow::anyhow!("the link relay for --fault cut-link: {e}"))?;
+    let connect = format!("{proto}/127.0.0.1:{}", relay.port());
+    Ok((Some(relay), connect))
+}
+
+/// The demo's own session, which follows the status; with the secure profile it is an observer
+/// and may only get the status.
+async fn observer_session(
+    args: &DemoArgs,
+    secure: Option<&SecureProfile>,
+    procs: &DemoProcesses,
+) -> anyhow::Result<zenoh::Session> {
+    let spec = SessionSpec {
+        config_file: secure.map(SecureProfile::observer),
+        connect: vec![args.listen.clone()],
+        ..Default::default()
     };
-    match &check {
+    let mut config = build_config(profiles::CLIENT, &spec)?;
+    config
+        .insert_json5("connect/timeout_ms", "{ client: -1 }")
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let session = tokio::time::timeout(Duration::from_secs(15), open(config))
+        .await
+        .map_err(|_| {
+            anyhow::anyhow!(
+                "the coordinator did not come up within 15 s; see {}",
+                procs.log("coordinator").display()
+            )
+        })??;
+    Ok(session)
+}
+
+/// One agent's command line (`vigna agent ...`), without the secure profile's config.
+fn agent_args(
+    args: &DemoArgs,
+    fleet: &FleetConfig,
+    v: &vigna_coordinator::config::VehicleEntry,
+    slot: usize,
+    connect: &str,
+    out: &OutDirs,
+) -> Vec<String> {
+    vec![
+        "agent".to_string(),
+        "--kind".into(),
+        v.kind.to_string(),
+        "--id".into(),
+        v.id.to_string(),
+        "--fleet".into(),
+        fleet.fleet.to_string(),
+        "--connect".into(),
+        connect.to_string(),
+        "--rate".into(),
+        fleet.status_rate_hz.to_string(),
+        "--lease-ms".into(),
+        fleet.lease_ms.to_string(),
+        "--cache-dir".into(),
+        out.cache.display().to_string(),
+        "--slot".into(),
+        slot.to_string(),
+        "--time-scale".into(),
+        args.time_scale.to_string(),
+        "--plot-dir".into(),
+        args.out.join("plots").display().to_string(),
+        "--scenario".into(),
+        out.scenario.display().to_string(),
+        format!("--mean-wind={},{}", args.mean_wind[0], args.mean_wind[1]),
+    ]
+}
+
+/// The ledger on disk, replayed: every pass done, each credited exactly once, none assigned to
+/// two vehicles at a time.
+fn ledger_check(ledger: &Path) -> Result<ExactlyOnce, String> {
+    let (_, records) = vigna_coordinator::journal::read_file(ledger).map_err(|e| e.to_string())?;
+    let records: Vec<_> = records.into_iter().map(|(_, r)| r).collect();
+    Ok(vigna_coordinator::audit::audit(&records).exactly_once())
+}
+
+fn print_ledger_check(t0: Instant, check: &Result<ExactlyOnce, String>) {
+    match check {
         Ok(c) if c.holds() => println!(
             "{} ledger check: {} of {} passes done, each credited exactly once and assigned to one \
              vehicle at a time{}",
@@ -661,101 +576,10 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         ),
         Err(e) => println!("{} ledger check: cannot read the ledger: {e}", elapsed(t0)),
     }
+}
 
-    let svg = args.out.join("scenario.svg");
-    crate::plots::scenario_svg(&scenario, &svg).map_err(|e| anyhow::anyhow!(e))?;
-    let mut report = serde_json::Map::new();
-    report.insert(
-        "scenario".into(),
-        if let Some(f) = fleet.field.as_ref().filter(|_| !scenario.has_ground_truth()) {
-            // a field of the user's own: what is known of it is in the `map` section
-            json!({
-                "name": scenario.spec.name,
-                "cloud": fleet.base_dir.join(&f.cloud).display().to_string(),
-                "boundary": fleet.base_dir.join(&f.boundary).display().to_string(),
-                "origin": f.origin,
-                "home": scenario.spec.home,
-            })
-        } else {
-            json!({
-                "name": scenario.spec.name,
-                "rows": scenario.rows.len(),
-                "row_length_m": scenario.rows.iter().map(|r| r.length()).sum::<f64>() / scenario.rows.len().max(1) as f64,
-                "row_spacing_m": scenario.spec.rows.spacing_m,
-            })
-        },
-    );
-    report.insert(
-        "fleet".into(),
-        json!({
-            "fleet": fleet.fleet.as_str(),
-            "vehicles": status.agents.iter().map(|a| json!({
-                "id": a.agent.as_str(),
-                "kind": a.last_status.as_ref().map(|s| s.kind.to_string()),
-                "online": a.online,
-                "map_version": a.last_status.as_ref().and_then(|s| s.map_version),
-                "battery": a.last_status.as_ref().map(|s| s.battery),
-            })).collect::<Vec<_>>(),
-            "all_online_s": all_online_s,
-            "all_holding_map_s": all_mapped_s.map(|(_, t)| t),
-            "map_version_held": all_mapped_s.map(|(v, _)| v),
-            "dropped_payloads": status.dropped,
-            "processes_killed_after_grace": killed,
-        }),
-    );
-    report.insert("mission".into(), serde_json::to_value(&status.mission)?);
-    let mut sections = report::phase_sections(&status);
-    let mut faults = report::faults_section(&mut sections);
-    if let Some(serde_json::Value::Object(f)) = faults.get_mut("faults") {
-        f.insert(
-            "injected".into(),
-            json!(injector.runs.iter().map(|r| r.report()).collect::<Vec<_>>()),
-        );
-        f.insert(
-            "process_exits".into(),
-            json!(
-                exits
-                    .iter()
-                    .map(|e| json!({
-                        "process": e.process,
-                        "at_s": e.at_s,
-                        "status": e.status,
-                        "injected": e.injected,
-                        "restarted_s": e.restarted_s,
-                    }))
-                    .collect::<Vec<_>>()
-            ),
-        );
-        f.insert(
-            "restarts".into(),
-            json!(procs.restarts.iter().collect::<BTreeMap<_, _>>()),
-        );
-        f.insert(
-            "ledger_check".into(),
-            match &check {
-                Ok(c) => json!({
-                    "passes": c.passes,
-                    "done": c.done,
-                    "credited_once": c.credited_once,
-                    "worked_once": c.worked_once,
-                    "worked_again_after_handover": c.worked_again_after_handover,
-                    "holds": c.holds(),
-                    "violations": c.violations,
-                }),
-                Err(e) => json!({ "holds": false, "error": e }),
-            },
-        );
-    }
-    report.extend(faults);
-    report.extend(report::vehicle_sections(&status, &sections));
-    report::drop_sortie_figures(&mut sections);
-    report.extend(sections);
-    let report_path = args.out.join("report.json");
-    std::fs::write(
-        &report_path,
-        vigna_wire::json::to_string_pretty(&serde_json::Value::Object(report))?,
-    )
-    .map_err(|e| anyhow::anyhow!("{}: {e}", report_path.display()))?;
+/// Says which phases were not run or failed, and why.
+fn print_phase_outcomes(t0: Instant, status: &FleetStatus) {
     for r in &status.mission.phases {
         match &r.state {
             PhaseState::NotRun(why) => println!(
@@ -771,14 +595,14 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
             _ => {}
         }
     }
-    println!(
-        "{} done: report {}, plots {} and {}, logs {}",
-        elapsed(t0),
-        report_path.display(),
-        svg.display(),
-        args.out.join("plots").display(),
-        logs.display()
-    );
+}
+
+/// The demo's exit: an error when the in-field work failed or the ledger check does not hold.
+fn verdict(
+    status: &FleetStatus,
+    check: Result<ExactlyOnce, String>,
+    ledger: &Path,
+) -> anyhow::Result<()> {
     let in_field_failed = status.mission.phases.iter().find_map(|r| match &r.state {
         PhaseState::Failed(why) if r.phase == vigna_wire::messages::Phase::InField => Some(why),
         _ => None,

@@ -1,5 +1,5 @@
 //! The sections of `report.json` made from the coordinator's last fleet status: one per phase,
-//! the vehicles' closed-loop figures by kind, and the faults.
+//! the vehicles' closed-loop figures by kind, and the faults; and the whole report of a demo.
 
 use serde_json::json;
 use vigna_wire::messages::{FleetStatus, Phase, PhaseState};
@@ -131,4 +131,112 @@ pub fn drop_sortie_figures(sections: &mut serde_json::Map<String, serde_json::Va
                 .is_some_and(|(_, n)| n.starts_with("sortie-"))
         });
     }
+}
+
+/// What `report.json` is made of, at the end of a demo.
+pub(super) struct DemoOutcome<'a> {
+    pub fleet: &'a vigna_coordinator::config::FleetConfig,
+    pub scenario: &'a vigna_domain::Scenario,
+    pub status: &'a FleetStatus,
+    pub watch: &'a super::watch::Watch,
+    pub killed: &'a [String],
+    pub injector: &'a super::faults::Injector,
+    pub restarts: &'a std::collections::BTreeMap<String, u32>,
+    pub check: &'a Result<vigna_coordinator::audit::ExactlyOnce, String>,
+}
+
+/// The whole `report.json`: scenario, fleet, mission, each phase, the faults (injected, the
+/// process exits, the restarts and the ledger check) and each vehicle kind's figures.
+pub(super) fn demo_report(o: &DemoOutcome<'_>) -> anyhow::Result<serde_json::Value> {
+    let mut report = serde_json::Map::new();
+    report.insert(
+        "scenario".into(),
+        if let Some(f) = o.fleet.field.as_ref().filter(|_| !o.scenario.has_ground_truth()) {
+            // a field of the user's own: what is known of it is in the `map` section
+            json!({
+                "name": o.scenario.spec.name,
+                "cloud": o.fleet.base_dir.join(&f.cloud).display().to_string(),
+                "boundary": o.fleet.base_dir.join(&f.boundary).display().to_string(),
+                "origin": f.origin,
+                "home": o.scenario.spec.home,
+            })
+        } else {
+            json!({
+                "name": o.scenario.spec.name,
+                "rows": o.scenario.rows.len(),
+                "row_length_m": o.scenario.rows.iter().map(|r| r.length()).sum::<f64>() / o.scenario.rows.len().max(1) as f64,
+                "row_spacing_m": o.scenario.spec.rows.spacing_m,
+            })
+        },
+    );
+    report.insert(
+        "fleet".into(),
+        json!({
+            "fleet": o.fleet.fleet.as_str(),
+            "vehicles": o.status.agents.iter().map(|a| json!({
+                "id": a.agent.as_str(),
+                "kind": a.last_status.as_ref().map(|s| s.kind.to_string()),
+                "online": a.online,
+                "map_version": a.last_status.as_ref().and_then(|s| s.map_version),
+                "battery": a.last_status.as_ref().map(|s| s.battery),
+            })).collect::<Vec<_>>(),
+            "all_online_s": o.watch.all_online_s,
+            "all_holding_map_s": o.watch.all_mapped_s.map(|(_, t)| t),
+            "map_version_held": o.watch.all_mapped_s.map(|(v, _)| v),
+            "dropped_payloads": o.status.dropped,
+            "processes_killed_after_grace": o.killed,
+        }),
+    );
+    report.insert("mission".into(), serde_json::to_value(&o.status.mission)?);
+    let mut sections = phase_sections(o.status);
+    let mut faults = faults_section(&mut sections);
+    if let Some(serde_json::Value::Object(f)) = faults.get_mut("faults") {
+        f.insert(
+            "injected".into(),
+            json!(
+                o.injector
+                    .runs
+                    .iter()
+                    .map(|r| r.report())
+                    .collect::<Vec<_>>()
+            ),
+        );
+        f.insert(
+            "process_exits".into(),
+            json!(
+                o.watch
+                    .exits
+                    .iter()
+                    .map(|e| json!({
+                        "process": e.process,
+                        "at_s": e.at_s,
+                        "status": e.status,
+                        "injected": e.injected,
+                        "restarted_s": e.restarted_s,
+                    }))
+                    .collect::<Vec<_>>()
+            ),
+        );
+        f.insert("restarts".into(), json!(o.restarts));
+        f.insert(
+            "ledger_check".into(),
+            match o.check {
+                Ok(c) => json!({
+                    "passes": c.passes,
+                    "done": c.done,
+                    "credited_once": c.credited_once,
+                    "worked_once": c.worked_once,
+                    "worked_again_after_handover": c.worked_again_after_handover,
+                    "holds": c.holds(),
+                    "violations": c.violations,
+                }),
+                Err(e) => json!({ "holds": false, "error": e }),
+            },
+        );
+    }
+    report.extend(faults);
+    report.extend(vehicle_sections(o.status, &sections));
+    drop_sortie_figures(&mut sections);
+    report.extend(sections);
+    Ok(serde_json::Value::Object(report))
 }
