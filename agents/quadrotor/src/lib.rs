@@ -47,5 +47,8 @@ pub use mpc::{Formulation, Mpc, MpcConfig};
 pub use reference::{
     FlightPhase, InterRowPath, MapBounds, PassSpan, RefPoint, ReferenceConfig, TrajectoryReference,
 };
-pub use sim::{Flight, QuadConfig, QuadFlightLog, QuadMetrics, QuadrotorSim, fly_passes};
+pub use sim::{
+    Flight, FlightWorld, QuadConfig, QuadFlightLog, QuadMetrics, QuadrotorSim, fly_passes,
+    fly_passes_in,
+};
 pub use wind::QuadWindConfig;

@@ -106,6 +106,7 @@ pub struct QuadrotorSim<'a> {
     dt: f64,
     t: f64,
     last_wind: Vector3<f64>,
+    delivered: QuadCommand,
     /// Plant steps where a rotor command had to be saturated.
     pub rotor_saturation_steps: u64,
 }
@@ -183,6 +184,10 @@ impl<'a> QuadrotorSim<'a> {
             dt: plant_dt_s,
             t: 0.0,
             last_wind: Vector3::zeros(),
+            delivered: QuadCommand {
+                thrust_n: 4.0 * idle,
+                torque_nm: [0.0; 3],
+            },
             rotor_saturation_steps: 0,
         })
     }
@@ -197,6 +202,12 @@ impl<'a> QuadrotorSim<'a> {
     /// Wind at the last plant step, m/s.
     pub fn wind(&self) -> [f64; 3] {
         [self.last_wind[0], self.last_wind[1], self.last_wind[2]]
+    }
+    /// The thrust and torques the rotors were commanded at the last [`QuadrotorPlant::apply`],
+    /// after each rotor's thrust was saturated to what it can give: what the plant could do
+    /// of the command it was sent (the rotors then reach it with their own lag).
+    pub fn delivered(&self) -> QuadCommand {
+        self.delivered
     }
     fn ground(&self, x: f64, y: f64) -> f64 {
         let g = (self.terrain)(x, y);
@@ -233,6 +244,7 @@ impl QuadrotorPlant for QuadrotorSim<'_> {
         }
         let f = self.model.af.mixer.to_rotors(cmd);
         let (f, sat) = self.model.saturate_rotors(&f);
+        self.delivered = self.model.af.mixer.from_rotors(&f);
         let k = (dt_s / self.dt).round().max(1.0) as usize;
         let h = dt_s / k as f64;
         for _ in 0..k {
@@ -276,15 +288,36 @@ pub struct QuadMetrics {
     pub pos_dev_rms_m: f64,
     /// `100 · pos_dev_max_m / dev_scale_m`.
     pub dev_max_pct: f64,
-    /// Maximum |height above the terrain − cruise height| inside the passes, m.
+    /// Maximum |height above the true ground − cruise height| inside the passes, m: the
+    /// ground the plant flies over ([`FlightWorld::true_terrain`]), not the one the reference
+    /// was planned on.
     pub agl_err_max_m: f64,
-    /// Minimum horizontal distance from the vehicle to a row footprint while flying the
-    /// inter-row path at cruise height, m (infinite without footprints).
+    /// The same against the terrain the reference was planned on (the map's): how well the
+    /// controller followed its own plan.
+    pub agl_err_map_max_m: f64,
+    /// Minimum horizontal distance from the vehicle to a true row canopy footprint
+    /// ([`FlightWorld::true_rows`]) while flying the inter-row path at cruise height, m
+    /// (infinite without footprints).
     pub row_clearance_min_m: f64,
-    /// Control steps whose thrust command left the thrust limits.
-    pub thrust_limit_violations: u64,
-    /// Control steps whose torque command left the torque limits.
-    pub torque_limit_violations: u64,
+    /// The same against the map's row footprints.
+    pub row_clearance_map_min_m: f64,
+    /// Control steps where the rotors gave less thrust than the controller demanded (its
+    /// command before the input box clip and the rotor saturation, against the thrust of the
+    /// saturated rotor commands), by more than 1 % of the thrust range.
+    pub thrust_shortfall_steps: u64,
+    /// Largest such thrust shortfall, N.
+    pub thrust_shortfall_max_n: f64,
+    /// Control steps where a body torque the rotors gave missed the demanded one by more than
+    /// 1 % of its limit.
+    pub torque_shortfall_steps: u64,
+    /// Largest such torque shortfall, N·m.
+    pub torque_shortfall_max_nm: f64,
+    /// Airborne control steps whose thrust command is on a bound of the input box (within
+    /// 0.1 % of the range): the controller asked for all the thrust, or as little, as the
+    /// vehicle gives (the MPC keeps its demand inside the box, so this is where it wanted more).
+    pub thrust_at_limit_steps: u64,
+    /// Airborne control steps with a body torque command on its bound (within 0.1 %).
+    pub torque_at_limit_steps: u64,
     /// Time from lift-off to touchdown, s.
     pub flight_time_s: f64,
     /// True when the vehicle landed (nominally or after a fallback).
@@ -299,7 +332,7 @@ pub struct QuadMetrics {
     pub mpc_mean_iterations: f64,
     /// MPC steps the active-set solver handed to clarabel (iteration cap, numerical trouble).
     pub mpc_solver_fallbacks: u64,
-    /// Plant steps with a rotor command saturated.
+    /// Plant steps (of `sim.plant_dt_s`) with a rotor command saturated.
     pub rotor_saturation_steps: u64,
     /// Maximum tilt angle, deg.
     pub max_tilt_deg: f64,
@@ -389,8 +422,7 @@ pub fn point_polygon_distance(p: [f64; 2], poly: &[[f64; 2]]) -> f64 {
 pub struct Flight<'a> {
     ctrl: QuadController,
     plant: QuadrotorSim<'a>,
-    terrain: &'a dyn Fn(f64, f64) -> f64,
-    rows_fp: &'a [Vec<[f64; 2]>],
+    world: FlightWorld<'a>,
     cfg: QuadConfig,
     limits: InputLimits,
     home: [f64; 2],
@@ -401,9 +433,15 @@ pub struct Flight<'a> {
     dev_sq: f64,
     dev_n: u64,
     agl_err_max: f64,
+    agl_err_map_max: f64,
     clearance_min: f64,
-    thrust_viol: u64,
-    torque_viol: u64,
+    clearance_map_min: f64,
+    thrust_short: u64,
+    thrust_short_max: f64,
+    torque_short: u64,
+    torque_short_max: f64,
+    thrust_at_limit: u64,
+    torque_at_limit: u64,
     mpc_fail: u64,
     mpc_steps: u64,
     iters: u64,
@@ -438,9 +476,46 @@ pub struct StepReport {
     pub done: bool,
 }
 
+/// What a flight is planned on and what it flies in. The controller and its reference only
+/// ever see the map (`map_terrain`); the simulated plant flies over `true_terrain`, and the
+/// AGL and clearance figures are measured against the truth, with the map's as a second
+/// figure. Where no ground truth is known the map stands in for it ([`FlightWorld::map_only`]).
+#[derive(Clone, Copy)]
+pub struct FlightWorld<'a> {
+    /// The terrain the reference is planned over (the published map's), m AMSL.
+    pub map_terrain: &'a dyn Fn(f64, f64) -> f64,
+    /// The map's row canopy footprints.
+    pub map_rows: &'a [Vec<[f64; 2]>],
+    /// The ground the simulated vehicle flies over and lands on, m AMSL.
+    pub true_terrain: &'a dyn Fn(f64, f64) -> f64,
+    /// The true row canopy footprints.
+    pub true_rows: &'a [Vec<[f64; 2]>],
+}
+
+impl<'a> FlightWorld<'a> {
+    /// The map is all there is: the plant flies over the map's terrain, the figures are
+    /// measured against the map's rows.
+    pub fn map_only(terrain: &'a dyn Fn(f64, f64) -> f64, rows: &'a [Vec<[f64; 2]>]) -> Self {
+        Self {
+            map_terrain: terrain,
+            map_rows: rows,
+            true_terrain: terrain,
+            true_rows: rows,
+        }
+    }
+}
+
+impl std::fmt::Debug for FlightWorld<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FlightWorld")
+            .field("map_rows", &self.map_rows.len())
+            .field("true_rows", &self.true_rows.len())
+            .finish()
+    }
+}
+
 impl<'a> Flight<'a> {
-    /// Prepare a flight: validates the configuration, builds the reference and the MPC and
-    /// places the vehicle on the ground at home.
+    /// Prepare a flight where the map is the truth ([`FlightWorld::map_only`]).
     pub fn new(
         path: &InterRowPath,
         home: [f64; 2],
@@ -449,8 +524,26 @@ impl<'a> Flight<'a> {
         row_footprints: &'a [Vec<[f64; 2]>],
         seed: u64,
     ) -> Result<Self, QuadError> {
+        Self::in_world(
+            path,
+            home,
+            cfg,
+            FlightWorld::map_only(terrain, row_footprints),
+            seed,
+        )
+    }
+
+    /// Prepare a flight: validates the configuration, builds the reference (over the map's
+    /// terrain) and the MPC and places the vehicle on the true ground at home.
+    pub fn in_world(
+        path: &InterRowPath,
+        home: [f64; 2],
+        cfg: &QuadConfig,
+        world: FlightWorld<'a>,
+        seed: u64,
+    ) -> Result<Self, QuadError> {
         let af = QuadAirframe::new(&cfg.airframe)?;
-        let reference = TrajectoryReference::build(path, home, &cfg.reference, terrain)?;
+        let reference = TrajectoryReference::build(path, home, &cfg.reference, world.map_terrain)?;
         let o = &cfg.sim;
         for (name, v) in [
             ("sim.log_every_s", o.log_every_s),
@@ -473,15 +566,14 @@ impl<'a> Flight<'a> {
             home,
             &cfg.wind,
             &cfg.noise,
-            terrain,
+            world.true_terrain,
             o.plant_dt_s,
             seed,
         )?;
         Ok(Self {
             ctrl,
             plant,
-            terrain,
-            rows_fp: row_footprints,
+            world,
             cfg: cfg.clone(),
             limits: af.limits,
             home,
@@ -491,9 +583,15 @@ impl<'a> Flight<'a> {
             dev_sq: 0.0,
             dev_n: 0,
             agl_err_max: 0.0,
+            agl_err_map_max: 0.0,
             clearance_min: f64::INFINITY,
-            thrust_viol: 0,
-            torque_viol: 0,
+            clearance_map_min: f64::INFINITY,
+            thrust_short: 0,
+            thrust_short_max: 0.0,
+            torque_short: 0,
+            torque_short_max: 0.0,
+            thrust_at_limit: 0,
+            torque_at_limit: 0,
             mpc_fail: 0,
             mpc_steps: 0,
             iters: 0,
@@ -541,12 +639,6 @@ impl<'a> Flight<'a> {
         let x_meas = self.plant.measure()?;
         let out = self.ctrl.step_with(self.t, &x_meas, solve);
         let dt = self.ctrl.dt_s();
-        if !self.limits.thrust_ok(&out.raw_cmd, 1e-4) {
-            self.thrust_viol += 1;
-        }
-        if !self.limits.torque_ok(&out.raw_cmd, 1e-4) {
-            self.torque_viol += 1;
-        }
         if let Some(sol) = &out.mpc {
             self.mpc_steps += 1;
             self.iters += u64::from(sol.iterations);
@@ -559,16 +651,35 @@ impl<'a> Flight<'a> {
                 reason: f.to_string(),
             });
         }
+        let flying = {
+            let x = self.plant.true_state();
+            let g = (self.world.true_terrain)(x[idx::X], x[idx::Y]);
+            !g.is_finite() || x[idx::Z] - g > 0.3
+        };
+        if flying && out.mode != ControlMode::Landed {
+            let (c, l) = (&out.cmd, &self.limits);
+            let r = 1e-3 * (l.thrust_max_n - l.thrust_min_n);
+            if c.thrust_n >= l.thrust_max_n - r || c.thrust_n <= l.thrust_min_n + r {
+                self.thrust_at_limit += 1;
+            }
+            if (0..3).any(|i| c.torque_nm[i].abs() >= l.torque_max_nm[i] * (1.0 - 1e-3)) {
+                self.torque_at_limit += 1;
+            }
+        }
         self.plant.apply(&out.cmd, dt)?;
+        self.count_shortfall(&out.raw_cmd);
         self.t += dt;
         // metrics on the true state against the reference of this step's end
         let x = *self.plant.true_state();
-        let g = (self.terrain)(x[idx::X], x[idx::Y]);
-        let g = if g.is_finite() {
-            g
-        } else {
-            out.reference.ground_z
+        let finite_or = |g: f64| {
+            if g.is_finite() {
+                g
+            } else {
+                out.reference.ground_z
+            }
         };
+        let g = finite_or((self.world.true_terrain)(x[idx::X], x[idx::Y]));
+        let g_map = finite_or((self.world.map_terrain)(x[idx::X], x[idx::Y]));
         let agl = x[idx::Z] - g;
         let airborne = agl > 0.05;
         if airborne && self.lift_off.is_none() {
@@ -596,8 +707,10 @@ impl<'a> Flight<'a> {
         if let Some(k) = r.pass
             && !in_fallback
         {
-            let e = (agl - self.cfg.reference.cruise_agl_m).abs();
-            self.agl_err_max = self.agl_err_max.max(e);
+            let cruise = self.cfg.reference.cruise_agl_m;
+            self.agl_err_max = self.agl_err_max.max((agl - cruise).abs());
+            let e_map = (x[idx::Z] - g_map - cruise).abs();
+            self.agl_err_map_max = self.agl_err_map_max.max(e_map);
             let dh = (x[0] - r.p[0]).hypot(x[1] - r.p[1]);
             if dh > self.cfg.sim.pass_tolerance_m {
                 self.pass_ok[k] = false;
@@ -612,9 +725,13 @@ impl<'a> Flight<'a> {
             }
         }
         if r.phase == FlightPhase::Cruise && airborne {
-            for fp in self.rows_fp {
+            for fp in self.world.true_rows {
                 let d = point_polygon_distance([x[0], x[1]], fp);
                 self.clearance_min = self.clearance_min.min(d);
+            }
+            for fp in self.world.map_rows {
+                let d = point_polygon_distance([x[0], x[1]], fp);
+                self.clearance_map_min = self.clearance_map_min.min(d);
             }
         }
         if self.t + 1e-9 >= self.log_next {
@@ -647,6 +764,27 @@ impl<'a> Flight<'a> {
         Ok(rep)
     }
 
+    /// Compares the controller's demand (before the box clip and the mixer) with what the
+    /// rotors could give of it.
+    fn count_shortfall(&mut self, demand: &QuadCommand) {
+        let got = self.plant.delivered();
+        let l = &self.limits;
+        let dt = (demand.thrust_n - got.thrust_n).abs();
+        if dt > 0.01 * (l.thrust_max_n - l.thrust_min_n) {
+            self.thrust_short += 1;
+        }
+        self.thrust_short_max = self.thrust_short_max.max(dt);
+        let mut short = false;
+        for i in 0..3 {
+            let d = (demand.torque_nm[i] - got.torque_nm[i]).abs();
+            short |= d > 0.01 * l.torque_max_nm[i];
+            self.torque_short_max = self.torque_short_max.max(d);
+        }
+        if short {
+            self.torque_short += 1;
+        }
+    }
+
     /// Finish and compute the metrics.
     pub fn finish(self) -> QuadFlightLog {
         let windows = self.ctrl.reference().pass_windows().to_vec();
@@ -673,9 +811,15 @@ impl<'a> Flight<'a> {
             },
             dev_max_pct: 100.0 * self.dev_max / self.cfg.sim.dev_scale_m,
             agl_err_max_m: self.agl_err_max,
+            agl_err_map_max_m: self.agl_err_map_max,
             row_clearance_min_m: self.clearance_min,
-            thrust_limit_violations: self.thrust_viol,
-            torque_limit_violations: self.torque_viol,
+            row_clearance_map_min_m: self.clearance_map_min,
+            thrust_shortfall_steps: self.thrust_short,
+            thrust_shortfall_max_n: self.thrust_short_max,
+            torque_shortfall_steps: self.torque_short,
+            torque_shortfall_max_nm: self.torque_short_max,
+            thrust_at_limit_steps: self.thrust_at_limit,
+            torque_at_limit_steps: self.torque_at_limit,
             flight_time_s: flight_time,
             landed,
             landing_error_m: (x[0] - self.home[0]).hypot(x[1] - self.home[1]),
@@ -698,6 +842,21 @@ impl<'a> Flight<'a> {
             pass_windows: windows,
         }
     }
+}
+
+/// [`fly_passes`] planned on the map and flown in `world`'s truth ([`Flight::in_world`]).
+pub fn fly_passes_in(
+    path: &InterRowPath,
+    home: [f64; 2],
+    cfg: &QuadConfig,
+    world: FlightWorld<'_>,
+    seed: u64,
+) -> Result<QuadFlightLog, QuadError> {
+    let mut f = Flight::in_world(path, home, cfg, world, seed)?;
+    while !f.is_done() {
+        f.step()?;
+    }
+    Ok(f.finish())
 }
 
 /// Fly a whole mission in closed loop: take-off at `home`, the passes of `path`, the climb,

@@ -7,7 +7,9 @@ use vigna_quadrotor::model::{QuadAirframe, QuadAirframeConfig, QuadCommand, Stat
 use vigna_quadrotor::mpc::MpcConfig;
 use vigna_quadrotor::reference::{FlightPhase, ReferenceConfig, TrajectoryReference};
 use vigna_quadrotor::scenario::{synthetic_block, synthetic_terrain};
-use vigna_quadrotor::sim::{Flight, QuadConfig, QuadSensorNoise, QuadrotorSim, fly_passes};
+use vigna_quadrotor::sim::{
+    Flight, FlightWorld, QuadConfig, QuadSensorNoise, QuadrotorSim, fly_passes, fly_passes_in,
+};
 use vigna_quadrotor::wind::QuadWindConfig;
 
 fn check_targets(name: &str, m: &vigna_quadrotor::sim::QuadMetrics) {
@@ -15,8 +17,14 @@ fn check_targets(name: &str, m: &vigna_quadrotor::sim::QuadMetrics) {
     assert!(m.dev_max_pct <= 10.0, "{name}: deviation {m:?}");
     assert!(m.agl_err_max_m <= 0.3, "{name}: agl {m:?}");
     assert!(m.row_clearance_min_m >= 1.0, "{name}: clearance {m:?}");
-    assert_eq!(m.thrust_limit_violations, 0, "{name}");
-    assert_eq!(m.torque_limit_violations, 0, "{name}");
+    assert_eq!(m.thrust_shortfall_steps, 0, "{name}: {m:?}");
+    assert_eq!(m.torque_shortfall_steps, 0, "{name}: {m:?}");
+    assert_eq!(m.rotor_saturation_steps, 0, "{name}: {m:?}");
+    assert_eq!(m.thrust_at_limit_steps, 0, "{name}: {m:?}");
+    assert_eq!(m.torque_at_limit_steps, 0, "{name}: {m:?}");
+    // the map is the truth here: the map's figures are the true ones
+    assert_eq!(m.agl_err_max_m, m.agl_err_map_max_m, "{name}");
+    assert_eq!(m.row_clearance_min_m, m.row_clearance_map_min_m, "{name}");
     assert_eq!(m.mpc_failures, 0, "{name}");
     assert!(m.landed && m.landing_error_m < 0.3, "{name}: landing {m:?}");
 }
@@ -276,4 +284,90 @@ fn glitch_then_land(solver: QpSolver) {
     // with either solver (measured over glitch times 300–500 and seeds 9–13)
     let agl = tx[idx::Z] - synthetic_terrain(tx[0], tx[1]);
     assert!(agl.abs() < 0.2, "{solver:?}: {agl}");
+}
+
+/// The plan is made on the map, the plant flies over the truth: a true ground 0.2 m higher
+/// than the map's and the rows 0.5 m off show in the truth's figures and not in the map's.
+#[test]
+fn the_figures_measure_the_truth_the_controller_never_saw() {
+    let b = synthetic_block(30.0, 2.8, 0.4);
+    let cfg = QuadConfig::default();
+    let higher = |x: f64, y: f64| synthetic_terrain(x, y) + 0.2;
+    let shifted: Vec<Vec<[f64; 2]>> = b
+        .rows
+        .iter()
+        .map(|r| r.iter().map(|p| [p[0], p[1] + 0.5]).collect())
+        .collect();
+    let world = FlightWorld {
+        map_terrain: &synthetic_terrain,
+        map_rows: &b.rows,
+        true_terrain: &higher,
+        true_rows: &shifted,
+    };
+    let m = fly_passes_in(&b.path, b.home, &cfg, world, 1)
+        .expect("flight")
+        .metrics;
+    let map = fly_passes(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 1)
+        .expect("flight")
+        .metrics;
+    eprintln!("truth {m:?}\nmap {map:?}");
+    // the controller follows its plan over the map's terrain as well as before ...
+    assert!(m.agl_err_map_max_m < 0.15, "{m:?}");
+    // ... which is 0.2 m too low over the true ground
+    assert!(m.agl_err_max_m > 0.15 && m.agl_err_max_m < 0.4, "{m:?}");
+    // the inter-rows the vehicle flies are 0.5 m closer to the true rows on one side
+    assert!(
+        m.row_clearance_min_m < m.row_clearance_map_min_m - 0.3,
+        "{m:?}"
+    );
+    assert!((m.row_clearance_map_min_m - map.row_clearance_map_min_m).abs() < 0.1);
+    assert!(m.landed, "{m:?}");
+}
+
+/// What the vehicle could not do: a heavy vehicle in a 20 m/s gusty wind asks for all the
+/// thrust and torque it has, while the nominal flights above do not (`check_targets`).
+#[test]
+fn a_heavy_vehicle_in_a_strong_wind_asks_more_than_its_rotors_give() {
+    let b = synthetic_block(30.0, 2.8, 0.4);
+    let cfg = QuadConfig {
+        airframe: QuadAirframeConfig {
+            payload_kg: 3.0,
+            ..Default::default()
+        },
+        wind: QuadWindConfig::gusty(20.0, 2.0),
+        ..Default::default()
+    };
+    let m = fly_passes(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 5)
+        .expect("flight")
+        .metrics;
+    eprintln!("{m:?}");
+    // the MPC keeps its demand inside the input box, and the box maps inside the rotors'
+    // range: what shows is the controller asking for all the box gives (measured 13 steps
+    // of thrust and 11 of torque on a bound before the MPC gives up: the vehicle cannot fly
+    // in this)
+    assert!(m.thrust_at_limit_steps > 0, "{m:?}");
+    assert!(m.torque_at_limit_steps > 0, "{m:?}");
+    assert!(m.mpc_failures > 0, "{m:?}");
+    assert_eq!(m.passes_done, 0, "{m:?}");
+}
+
+/// The case study's disturbance (turbulence of about 1 m/s with gusts): the targets hold and
+/// nothing is asked of the rotors that they cannot give.
+#[test]
+fn the_paper_s_turbulence_meets_the_targets() {
+    let b = synthetic_block(30.0, 2.8, 0.4);
+    let cfg = QuadConfig {
+        wind: QuadWindConfig::paper([0.0, 0.0]),
+        ..Default::default()
+    };
+    let log = fly_passes(&b.path, b.home, &cfg, &synthetic_terrain, &b.rows, 2).expect("flight");
+    eprintln!("{:?}", log.metrics);
+    check_targets("paper", &log.metrics);
+    assert_eq!(log.metrics.rotor_saturation_steps, 0);
+    let peak = log
+        .rows
+        .iter()
+        .map(|r| r.wind[0].hypot(r.wind[1]))
+        .fold(0.0, f64::max);
+    assert!(peak > 1.0, "the air was still: {peak}");
 }

@@ -9,11 +9,15 @@ pub use vigna_domain::map::{FieldError, polyline_length as length, resample};
 
 /// The canopy footprint of a row: its centre line widened by half the row width each side.
 pub fn row_footprint(row: &MappedRow) -> Option<Vec<[f64; 2]>> {
-    let line = &row.centerline;
+    line_footprint(&row.centerline, row.width_m)
+}
+
+/// A centre line widened by half of `width_m` each side, as one ring.
+pub fn line_footprint(line: &[[f64; 2]], width_m: f64) -> Option<Vec<[f64; 2]>> {
     if line.len() < 2 || length(line) <= 0.0 {
         return None;
     }
-    let half = row.width_m.max(0.05) / 2.0;
+    let half = width_m.max(0.05) / 2.0;
     let n = line.len();
     let normal = |k: usize| {
         let (a, b) = (line[k.saturating_sub(1)], line[(k + 1).min(n - 1)]);

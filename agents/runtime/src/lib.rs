@@ -2,7 +2,9 @@
 //! vehicle bridge later), the on-disk map cache ([`map_cache`]), the zenoh runtime ([`runtime`])
 //! the sorties that run a kind's planning and control through its tasks on a thread of their
 //! own ([`sortie`], with the map-to-planner glue in [`field`]) and the performance envelope
-//! each kind advertises to the coordinator's planning ([`envelope`]). The command line is
+//! each kind advertises to the coordinator's planning ([`envelope`]), and the scenario's ground
+//! truth the simulated plants live in and the figures are measured against ([`truth`]: never
+//! seen by planning or control). The command line is
 //! `vigna agent`, in `vigna-cli`.
 //!
 //! Planning and control for each vehicle kind live in their own pure crates (`vigna-fixedwing`,
@@ -15,3 +17,4 @@ pub mod plant;
 pub mod plots;
 pub mod runtime;
 pub mod sortie;
+pub mod truth;

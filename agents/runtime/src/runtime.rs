@@ -42,6 +42,9 @@ pub struct AgentSetup {
     pub plot_dir: Option<std::path::PathBuf>,
     /// Fault injection: inter-rows where this UGV's implement fails (see [`SortiePlan`]).
     pub fail_in_inter_rows: Vec<u32>,
+    /// The scenario's ground truth, when it has one: the simulated plants live in it and the
+    /// sorties' figures are measured against it; planning and control never see it.
+    pub truth: Option<Arc<crate::truth::GroundTruth>>,
     /// The vehicle's performance envelope, advertised in every status (see
     /// [`crate::envelope::performance_envelope`]).
     pub envelope: Option<vigna_domain::PerformanceEnvelope>,
@@ -320,6 +323,7 @@ impl Agent {
                 .as_ref()
                 .map(|d| d.join(format!("{}-sortie-{}.svg", self.setup.id, self.sorties))),
             fail_in_inter_rows: self.setup.fail_in_inter_rows.clone(),
+            truth: self.setup.truth.clone(),
         };
         let (sink, reports) = tokio::sync::mpsc::unbounded_channel();
         match crate::sortie::start(plan, sink) {

@@ -6,6 +6,22 @@
 //! them to its clock (a loop step may not run ahead of the agent's simulated time) and turns
 //! what they do into [`SortieReport`]s. A real vehicle would replace the simulated plant inside
 //! those loops by a bridge implementing the crate's `Plant` trait; nothing here changes.
+//!
+//! Truth and belief apart: planning and control get the published map only; the simulated
+//! plant and the figures get the scenario's ground truth ([`crate::truth`]) when there is one
+//! in the map's frame (`truth_available` 1), else the map stands in (`truth_available` 0).
+//! UGV: `collisions_truth` (the true body against the true canopy and the fence),
+//! `collisions_map` (against the planning world), `turning_area_exits` (the true body leaving
+//! the map's headland area its turn was planned in), the cross-track error against the map's
+//! inter-row line it tracks, the demands beyond its limits (`steer_angle_limited_steps`,
+//! `steer_rate_limited_steps`, `wheel_speed_limited_steps`) and `wheel_qp_residual_max`.
+//! Quadrotor: it flies over the true ground in the case study's turbulence;
+//! `agl_err_max_m` against the true ground, `agl_err_map_max_m` against the map's,
+//! `row_clearance_min_m` to the true canopy, `row_clearance_map_min_m` to the map's rows, and
+//! what it could not give of its controller's demand (`thrust_at_limit_steps` and
+//! `torque_at_limit_steps`: airborne steps with the command on a bound of the input box;
+//! `rotor_saturation_steps`; `thrust_shortfall_*` and `torque_shortfall_*`: the demand before
+//! the clip and the mixer against what the saturated rotors gave).
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Condvar, Mutex};
@@ -144,6 +160,24 @@ pub struct SortiePlan {
     /// Fault injection (UGV): the inter-rows where the vehicle's implement fails a third of
     /// the way along a pass, which ends the sortie there with that pass failed.
     pub fail_in_inter_rows: Vec<u32>,
+    /// The scenario's ground truth (see [`crate::truth`]), for the simulated plant and the
+    /// figures only; `None` (or a truth in another frame than the map's) lets the map stand in.
+    pub truth: Option<Arc<crate::truth::GroundTruth>>,
+}
+
+impl SortiePlan {
+    /// The ground truth when it can be compared with the map (same frame).
+    fn truth(&self) -> Option<&crate::truth::GroundTruth> {
+        let t = self.truth.as_deref()?;
+        if t.fits(&self.map) {
+            Some(t)
+        } else {
+            tracing::warn!(
+                "the scenario's ground truth is not in the map's frame: the figures are measured against the map"
+            );
+            None
+        }
+    }
 }
 
 /// Writes a sortie's plots; a failure is logged (plots are not worth stopping the vehicle).
@@ -459,7 +493,7 @@ fn passes_of(map: &VineyardMap, tasks: &[Task]) -> Result<SortiePasses, String> 
 
 /// The UGV's passes: the steering law and wheel QP along the rows, RRT* + DWA in the turns.
 fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd {
-    use vigna_ugv::drive::{DrivePhase, UgvConfig, drive_passes_paced};
+    use vigna_ugv::drive::{DrivePhase, UgvConfig, drive_passes_against};
     use vigna_ugv::world::Pose2;
     let map = &plan.map;
     let here = [plan.start.position.east, plan.start.position.north];
@@ -475,6 +509,11 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     )
     .map_err(|e| e.to_string())?;
     let (world, passes) = (&route.world, &route.passes);
+    let truth = plan.truth();
+    let true_world = match truth {
+        Some(t) => Some(t.ugv_world().map_err(|e| format!("ground truth: {e}"))?),
+        None => None,
+    };
     // the simulation's time limit (a stop for a vehicle that gets nowhere) grows with the route
     let along: f64 = passes.iter().map(|p| field::length(&p.centerline)).sum();
     cfg.max_sim_time = cfg
@@ -488,56 +527,65 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     let mut next_report = 0.0;
     let sink = tracker.sink;
     let mut injected: Option<String> = None;
-    let log = drive_passes_paced(world, passes, start, &cfg, plan.seed, &mut |st| {
-        if !pace.wait_until(st.t) {
-            return false;
-        }
-        if let DrivePhase::Row { pass } = st.phase
-            && let Some(k) = work(pass)
-            && plan.fail_in_inter_rows.contains(&tasks[k].0)
-            && measures[k].at([st.pose.x, st.pose.y]) >= 1.0 / 3.0
-        {
-            injected = Some(format!(
-                "injected fault: the implement failed a third of the way along inter-row {}",
-                tasks[k].0
-            ));
-            return false;
-        }
-        tracker.done_up_to(route.work_done(st.passes_done));
-        if st.t >= next_report {
-            next_report = st.t + MOVED_EVERY_S;
-            last = PlantState {
-                position: Enu::new(st.pose.x, st.pose.y, ground),
-                yaw_rad: st.pose.theta,
-                speed_mps: st.speed_mps,
-                battery: plan.start.battery,
-            };
-            let at = [st.pose.x, st.pose.y];
-            let in_row = match st.phase {
-                DrivePhase::Row { pass } => work(pass).map_or(0.0, |k| measures[k].at(at)),
-                _ => 0.0,
-            };
-            let overall = (route.work_done(st.passes_done) as f64 + in_row) / tasks.len() as f64;
-            let _ = sink.send(SortieReport::Moved {
-                state: last,
-                progress: overall as f32,
-            });
-            match st.phase {
-                DrivePhase::Row { pass } => {
-                    if let Some(k) = work(pass) {
-                        tracker.progress(k, in_row)
-                    }
-                }
-                DrivePhase::Turn { to, .. } => {
-                    if let Some(k) = work(to) {
-                        tracker.progress(k, 0.0)
-                    }
-                }
-                _ => {}
+    let log = drive_passes_against(
+        world,
+        true_world.as_ref(),
+        passes,
+        start,
+        &cfg,
+        plan.seed,
+        &mut |st| {
+            if !pace.wait_until(st.t) {
+                return false;
             }
-        }
-        true
-    })
+            if let DrivePhase::Row { pass } = st.phase
+                && let Some(k) = work(pass)
+                && plan.fail_in_inter_rows.contains(&tasks[k].0)
+                && measures[k].at([st.pose.x, st.pose.y]) >= 1.0 / 3.0
+            {
+                injected = Some(format!(
+                    "injected fault: the implement failed a third of the way along inter-row {}",
+                    tasks[k].0
+                ));
+                return false;
+            }
+            tracker.done_up_to(route.work_done(st.passes_done));
+            if st.t >= next_report {
+                next_report = st.t + MOVED_EVERY_S;
+                last = PlantState {
+                    position: Enu::new(st.pose.x, st.pose.y, ground),
+                    yaw_rad: st.pose.theta,
+                    speed_mps: st.speed_mps,
+                    battery: plan.start.battery,
+                };
+                let at = [st.pose.x, st.pose.y];
+                let in_row = match st.phase {
+                    DrivePhase::Row { pass } => work(pass).map_or(0.0, |k| measures[k].at(at)),
+                    _ => 0.0,
+                };
+                let overall =
+                    (route.work_done(st.passes_done) as f64 + in_row) / tasks.len() as f64;
+                let _ = sink.send(SortieReport::Moved {
+                    state: last,
+                    progress: overall as f32,
+                });
+                match st.phase {
+                    DrivePhase::Row { pass } => {
+                        if let Some(k) = work(pass) {
+                            tracker.progress(k, in_row)
+                        }
+                    }
+                    DrivePhase::Turn { to, .. } => {
+                        if let Some(k) = work(to) {
+                            tracker.progress(k, 0.0)
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            true
+        },
+    )
     .map_err(|e| format!("drive: {e}"))?;
     let lines: Vec<Vec<[f64; 2]>> = passes.iter().map(|p| p.centerline.clone()).collect();
     plot(
@@ -560,10 +608,23 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     put("distance_m", log.distance_m);
     put("cte_max_m", log.cte_max_m);
     put("cte_rms_m", log.cte_rms_m);
-    put("collisions", log.collisions as f64);
+    put("truth_available", f64::from(u8::from(truth.is_some())));
+    put("collisions_truth", log.collisions_truth as f64);
+    put("collisions_map", log.collisions_map as f64);
     put("turning_area_exits", log.turning_area_exits as f64);
-    put("slip_max", log.slip_max);
-    put("limit_violations", log.limit_violations as f64);
+    put("wheel_qp_residual_max", log.wheel_qp_residual_max);
+    put(
+        "steer_angle_limited_steps",
+        log.steer_angle_limited_steps as f64,
+    );
+    put(
+        "steer_rate_limited_steps",
+        log.steer_rate_limited_steps as f64,
+    );
+    put(
+        "wheel_speed_limited_steps",
+        log.wheel_speed_limited_steps as f64,
+    );
     put("sim_time_s", log.sim_time_s);
     put("turns", log.turns.len() as f64);
     put(
@@ -587,17 +648,30 @@ fn fly_passes(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> Sort
     let home = [plan.start.position.east, plan.start.position.north];
     let path = field::quad_path(map, &passes, home).map_err(|e| e.to_string())?;
     let footprints = field::row_footprints(map);
-    let mut cfg = vigna_quadrotor::QuadConfig::default();
-    let [we, wn, _] = plan.mean_wind_enu_mps;
-    if we.hypot(wn) > 0.0 {
-        cfg.wind.mean_speed_mps = we.hypot(wn);
-        cfg.wind.toward_rad = wn.atan2(we);
-    }
+    // the case study's disturbance: turbulence of about 1 m/s with gusts, the mean wind on top
+    let cfg = vigna_quadrotor::QuadConfig {
+        wind: vigna_quadrotor::QuadWindConfig::paper([
+            plan.mean_wind_enu_mps[0],
+            plan.mean_wind_enu_mps[1],
+        ]),
+        ..Default::default()
+    };
     let terrain = terrain_of(map);
+    let truth = plan.truth();
+    let true_rows = truth.map(|t| t.row_footprints());
+    let true_ground = |e: f64, n: f64| truth.map_or(f64::NAN, |t| t.ground(e, n));
+    let world = match &true_rows {
+        Some(rows) => vigna_quadrotor::FlightWorld {
+            map_terrain: &terrain,
+            map_rows: &footprints,
+            true_terrain: &true_ground,
+            true_rows: rows,
+        },
+        None => vigna_quadrotor::FlightWorld::map_only(&terrain, &footprints),
+    };
     let origin_alt = map.origin.alt_m;
-    let mut flight =
-        vigna_quadrotor::Flight::new(&path, home, &cfg, &terrain, &footprints, plan.seed)
-            .map_err(|e| format!("quadrotor flight: {e}"))?;
+    let mut flight = vigna_quadrotor::Flight::in_world(&path, home, &cfg, world, plan.seed)
+        .map_err(|e| format!("quadrotor flight: {e}"))?;
     let windows = flight.controller().reference().pass_windows().to_vec();
     let mut last = plan.start;
     let mut next_report = 0.0;
@@ -655,10 +729,25 @@ fn fly_passes(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> Sort
     put("pos_dev_max_m", m.pos_dev_max_m);
     put("pos_dev_rms_m", m.pos_dev_rms_m);
     put("dev_max_pct", m.dev_max_pct);
+    put("truth_available", f64::from(u8::from(truth.is_some())));
     put("agl_err_max_m", m.agl_err_max_m);
+    put("agl_err_map_max_m", m.agl_err_map_max_m);
     put("row_clearance_min_m", m.row_clearance_min_m);
-    put("thrust_limit_violations", m.thrust_limit_violations as f64);
-    put("torque_limit_violations", m.torque_limit_violations as f64);
+    put("row_clearance_map_min_m", m.row_clearance_map_min_m);
+    put("rotor_saturation_steps", m.rotor_saturation_steps as f64);
+    put("thrust_at_limit_steps", m.thrust_at_limit_steps as f64);
+    put("torque_at_limit_steps", m.torque_at_limit_steps as f64);
+    put("thrust_shortfall_steps", m.thrust_shortfall_steps as f64);
+    put("thrust_shortfall_max_n", m.thrust_shortfall_max_n);
+    put("torque_shortfall_steps", m.torque_shortfall_steps as f64);
+    put("torque_shortfall_max_nm", m.torque_shortfall_max_nm);
+    put(
+        "wind_max_mps",
+        log.rows
+            .iter()
+            .map(|r| r.wind[0].hypot(r.wind[1]))
+            .fold(0.0, f64::max),
+    );
     put("flight_time_s", m.flight_time_s);
     put("landed", f64::from(u8::from(m.landed)));
     put("landing_error_m", m.landing_error_m);

@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use vigna_agents::plant::PlantState;
 use vigna_agents::sortie::{self, SortiePlan, SortieReport};
+use vigna_agents::truth::GroundTruth;
 use vigna_domain::task::Waypoint;
 use vigna_domain::task::{Direction, Requirement, WorkKind};
 use vigna_domain::terrain::Terrain;
@@ -26,6 +27,10 @@ fn barolo_map() -> (Scenario, VineyardMap) {
     let (mut map, _) = vigna_mapping::build_map(&cloud, Some(&s.boundary), &cfg).unwrap();
     map.version = 2;
     (s, map)
+}
+
+fn truth(s: &Scenario) -> Option<Arc<GroundTruth>> {
+    Some(Arc::new(GroundTruth::of(s).unwrap()))
 }
 
 fn pass(i: u32, direction: Direction) -> Task {
@@ -101,7 +106,7 @@ fn before_inter_row_0(map: &VineyardMap) -> PlantState {
 
 #[test]
 fn a_ugv_drives_two_passes_with_a_turn_between() {
-    let (_, map) = barolo_map();
+    let (s, map) = barolo_map();
     let start = before_inter_row_0(&map);
     let reports = run(SortiePlan {
         kind: VehicleKind::Ugv4ws,
@@ -112,19 +117,22 @@ fn a_ugv_drives_two_passes_with_a_turn_between() {
         mean_wind_enu_mps: [0.0; 3],
         plot: None,
         fail_in_inter_rows: vec![],
+        truth: truth(&s),
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
     assert_eq!(done(&reports), ["pass-00", "pass-01"]);
     assert_eq!(f["passes_done"], 2.0);
-    assert_eq!(f["collisions"], 0.0, "{f:?}");
-    assert_eq!(f["limit_violations"], 0.0, "{f:?}");
+    // measured against the scenario's true rows: none touched
+    assert_eq!(f["truth_available"], 1.0, "{f:?}");
+    assert_eq!(f["collisions_truth"], 0.0, "{f:?}");
+    assert_eq!(f["collisions_map"], 0.0, "{f:?}");
     assert!(f["cte_max_m"] < 0.3, "{f:?}");
 }
 
 #[test]
 fn a_ugv_works_only_what_is_left_of_a_pass_and_stops_at_an_injected_fault() {
-    let (_, map) = barolo_map();
+    let (s, map) = barolo_map();
     let start = before_inter_row_0(&map);
     let length =
         vigna_domain::polygon::polyline_length(&map.inter_row_line(0, Direction::Forward).unwrap());
@@ -146,6 +154,7 @@ fn a_ugv_works_only_what_is_left_of_a_pass_and_stops_at_an_injected_fault() {
         mean_wind_enu_mps: [0.0; 3],
         plot: None,
         fail_in_inter_rows: vec![1],
+        truth: truth(&s),
     });
     let f = ended(&reports);
     assert_eq!(done(&reports), ["pass-00"]);
@@ -171,7 +180,7 @@ fn a_ugv_works_only_what_is_left_of_a_pass_and_stops_at_an_injected_fault() {
         "{failed:?}"
     );
     assert!(failed[1].starts_with("pass-02: not begun"), "{failed:?}");
-    assert_eq!(f["collisions"], 0.0, "{f:?}");
+    assert_eq!(f["collisions_truth"], 0.0, "{f:?}");
 }
 
 #[test]
@@ -193,11 +202,12 @@ fn a_ugv_leaves_its_parking_spot_for_its_first_pass() {
         mean_wind_enu_mps: [0.0; 3],
         plot: None,
         fail_in_inter_rows: vec![],
+        truth: truth(&s),
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
     assert_eq!(done(&reports), ["pass-00"]);
-    assert_eq!(f["collisions"], 0.0, "{f:?}");
+    assert_eq!(f["collisions_truth"], 0.0, "{f:?}");
 }
 
 #[test]
@@ -220,13 +230,18 @@ fn a_quadrotor_flies_two_passes_and_lands() {
         mean_wind_enu_mps: [0.0; 3],
         plot: Some(plots.path().join("quad.svg")),
         fail_in_inter_rows: vec![],
+        truth: truth(&s),
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
     assert_eq!(done(&reports), ["pass-04", "pass-05"]);
     assert_eq!(f["landed"], 1.0, "{f:?}");
-    assert_eq!(f["thrust_limit_violations"], 0.0, "{f:?}");
+    assert_eq!(f["truth_available"], 1.0, "{f:?}");
+    // in the case study's turbulence, against the true canopy and the true ground
+    assert!(f["wind_max_mps"] > 1.0, "{f:?}");
     assert!(f["row_clearance_min_m"] > 0.3, "{f:?}");
+    assert!(f["agl_err_max_m"] < 0.5, "{f:?}");
+    assert!(f["thrust_shortfall_max_n"].is_finite(), "{f:?}");
     let svg = std::fs::read_to_string(plots.path().join("quad.svg")).unwrap();
     assert!(svg.contains("thrust") && svg.contains("canopy"));
 }
@@ -276,6 +291,7 @@ fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
         mean_wind_enu_mps: [0.0; 3],
         plot: Some(plots.path().join("survey.svg")),
         fail_in_inter_rows: vec![],
+        truth: None,
     });
     let f = ended(&reports);
     assert_eq!(failed(&reports), Vec::<String>::new(), "{f:?}");
@@ -347,4 +363,104 @@ fn quadrotor_paths_stay_clear_of_the_canopy() {
             worst.1
         );
     }
+}
+
+/// The truth with one row 0.5 m off where the map has it, towards inter-row 3.
+fn truth_with_row_3_shifted(s: &Scenario) -> Arc<GroundTruth> {
+    let mut t = GroundTruth::of(s).unwrap();
+    let mid = |k: usize| {
+        let c = &t.rows[k].centerline;
+        c[c.len() / 2]
+    };
+    let [a, b] = t.rows[3].ends();
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let (m3, m4) = (mid(3), mid(4));
+    let left = (m4[0] - m3[0]) * -dy + (m4[1] - m3[1]) * dx > 0.0;
+    t.shift_row(3, if left { 0.5 } else { -0.5 });
+    Arc::new(t)
+}
+
+/// A map wrong on purpose: row 3 stands 0.5 m into inter-row 3 in the truth only. The UGV,
+/// planning on the map, drives the inter-row as ever and touches the true row; the quadrotor
+/// loses clearance to the true canopy; neither sees it in the map's figures.
+#[test]
+fn a_row_the_map_has_wrong_shows_in_the_truth_s_figures() {
+    let (s, map) = barolo_map();
+    let line = map.inter_row_line(3, Direction::Forward).unwrap();
+    let (a, b) = (line[0], line[1]);
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let l = dx.hypot(dy);
+    let ground = map.terrain.height(a[0], a[1]).unwrap() - map.origin.alt_m;
+    let map = Arc::new(map);
+    let ugv = |truth: Option<Arc<GroundTruth>>| {
+        run(SortiePlan {
+            kind: VehicleKind::Ugv4ws,
+            tasks: vec![pass(3, Direction::Forward)],
+            map: map.clone(),
+            start: PlantState {
+                position: Enu::new(a[0] - 2.5 * dx / l, a[1] - 2.5 * dy / l, ground),
+                yaw_rad: dy.atan2(dx),
+                speed_mps: 0.0,
+                battery: 1.0,
+            },
+            seed: 8,
+            mean_wind_enu_mps: [0.0; 3],
+            plot: None,
+            fail_in_inter_rows: vec![],
+            truth,
+        })
+    };
+    let shifted = truth_with_row_3_shifted(&s);
+    let wrong = ugv(Some(shifted.clone()));
+    let f = ended(&wrong);
+    eprintln!("ugv, row 3 shifted: {f:?}");
+    assert_eq!(f["truth_available"], 1.0);
+    assert_eq!(f["collisions_map"], 0.0, "{f:?}");
+    assert!(f["collisions_truth"] >= 1.0, "{f:?}");
+    let right = ugv(truth(&s));
+    let f = ended(&right);
+    eprintln!("ugv, true rows: {f:?}");
+    assert_eq!(f["collisions_truth"], 0.0, "{f:?}");
+    // without a ground truth the map stands in, and the figures say so
+    let none = ugv(None);
+    let f = ended(&none);
+    assert_eq!(f["truth_available"], 0.0);
+    assert_eq!(f["collisions_truth"], f["collisions_map"]);
+
+    let home = s.spec.home;
+    let ground = map.terrain.height(home[0], home[1]).unwrap() - map.origin.alt_m;
+    let quad = |truth: Option<Arc<GroundTruth>>| {
+        run(SortiePlan {
+            kind: VehicleKind::Quadrotor,
+            tasks: vec![pass(3, Direction::Forward)],
+            map: map.clone(),
+            start: PlantState {
+                position: Enu::new(home[0], home[1], ground),
+                yaw_rad: 0.0,
+                speed_mps: 0.0,
+                battery: 1.0,
+            },
+            seed: 9,
+            mean_wind_enu_mps: [0.0; 3],
+            plot: None,
+            fail_in_inter_rows: vec![],
+            truth,
+        })
+    };
+    let right = quad(truth(&s));
+    let f_right = ended(&right).clone();
+    let wrong = quad(Some(shifted));
+    let f = ended(&wrong);
+    eprintln!("quad, true rows: {f_right:?}\nquad, row 3 shifted: {f:?}");
+    assert_eq!(f["landed"], 1.0, "{f:?}");
+    // the same flight (same seed, same plan): the map's clearance is what it was, the true
+    // canopy is 0.5 m closer
+    assert!(
+        (f["row_clearance_map_min_m"] - f_right["row_clearance_map_min_m"]).abs() < 1e-9,
+        "{f:?}"
+    );
+    assert!(
+        f["row_clearance_min_m"] < f_right["row_clearance_min_m"] - 0.3,
+        "{f:?}"
+    );
 }

@@ -69,8 +69,8 @@ fn main() {
                 .collect();
             let out = json!({
                 "passes_done": log.passes_done, "passes": passes.len(), "distance_m": log.distance_m,
-                "cte_max_m": log.cte_max_m, "cte_rms_m": log.cte_rms_m, "collisions": log.collisions,
-                "turning_area_exits": log.turning_area_exits, "slip_max": log.slip_max,
+                "cte_max_m": log.cte_max_m, "cte_rms_m": log.cte_rms_m, "collisions": log.collisions_truth,
+                "turning_area_exits": log.turning_area_exits, "wheel_qp_residual_max": log.wheel_qp_residual_max,
                 "slip_end_of_step_max": log.slip_end_of_step_max, "limit_violations": log.limit_violations,
                 "sim_time_s": log.sim_time_s, "wall_time_s": t0.elapsed().as_secs_f64(),
                 "failure": log.failure, "turns": turns,

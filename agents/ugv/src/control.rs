@@ -43,6 +43,9 @@ pub struct SteeringCommand {
     pub delta_f: f64,
     /// Rear axle angle (rad, same sign convention as the front), eq. 26, clipped.
     pub delta_r: f64,
+    /// The law asked for more steering than the vehicle has: a curvature beyond its largest,
+    /// or an axle angle beyond the steering limit, before the clip.
+    pub beyond_limit: bool,
 }
 
 /// Proportional steering law of eqs. 24–26.
@@ -82,14 +85,19 @@ pub fn steering_law_ff(
     let (d_e, theta_e, beta_ff, kappa_ff) = (fin(d_e), fin(theta_e), fin(beta_ff), fin(kappa_ff));
     let gamma = (beta_ff - s * g.k_s * d_e).clamp(-g.max_gamma, g.max_gamma);
     let kmax = p.max_curvature();
-    let kappa = (kappa_ff - s * g.k_theta * theta_e).clamp(-kmax, kmax);
+    let kappa_demand = kappa_ff - s * g.k_theta * theta_e;
+    let kappa = kappa_demand.clamp(-kmax, kmax);
     let (sg, cg) = gamma.sin_cos();
     let delta_f = ((p.a * kappa + sg) / cg).atan();
     let delta_r_paper = ((p.b * kappa - sg) / cg).atan();
     let delta_r = -delta_r_paper;
+    let tol = 1e-9;
     SteeringCommand {
         gamma,
         kappa,
+        beyond_limit: kappa_demand.abs() > kmax * (1.0 + tol)
+            || delta_f.abs() > p.max_steer + tol
+            || delta_r.abs() > p.max_steer + tol,
         delta_f: delta_f.clamp(-p.max_steer, p.max_steer),
         delta_r: delta_r.clamp(-p.max_steer, p.max_steer),
     }
@@ -120,6 +128,9 @@ pub struct WheelSpeeds {
     pub slip_residual: f64,
     /// Interior-point iterations.
     pub iterations: u32,
+    /// The demanded speed needed a wheel beyond its speed limit: the no-slip speeds of the
+    /// demand were scaled down to it (the curvature kept, the speed not given).
+    pub speed_limited: bool,
     /// `true` when eq. 31 (parallel axles) was used, `false` for eq. 32.
     pub parallel: bool,
 }
@@ -358,6 +369,7 @@ impl WheelQp {
             slip_residual: slip_residual(&ws.angles, &v),
             iterations: sol.iterations,
             parallel: ws.parallel,
+            speed_limited: scale < 1.0 - 1e-9,
         })
     }
 }

@@ -64,8 +64,22 @@ pub struct AutopilotOutput {
     pub slip_residual: f64,
     /// Lateral error to the reference (m).
     pub lateral_error: f64,
+    /// Which of the vehicle's limits the demand of this step was beyond, before the command
+    /// was held to them.
+    pub limited: LimitedDemand,
     /// Events of this step.
     pub events: Vec<AutopilotEvent>,
+}
+
+/// Which actuator limits a step's demand was beyond: the steering law's demand beyond the
+/// vehicle's steering (a curvature beyond its largest, an axle angle beyond the limit), their change from the last command beyond the steering rate
+/// limit, the no-slip wheel speeds of the demanded speed beyond the wheel speed limit. The
+/// command sent is held to the limits; these say what the vehicle could not do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct LimitedDemand {
+    pub steer_angle: bool,
+    pub steer_rate: bool,
+    pub wheel_speed: bool,
 }
 
 /// The step-wise UGV autopilot: call [`UgvAutopilot::step`] once per control period with the
@@ -283,6 +297,7 @@ impl<'w> UgvAutopilot<'w> {
                     kappa: 0.0,
                     delta_f: self.last_cmd.delta_f,
                     delta_r: self.last_cmd.delta_r,
+                    beyond_limit: false,
                 },
                 0.0,
                 0.0,
@@ -293,6 +308,13 @@ impl<'w> UgvAutopilot<'w> {
         let dv = self.cfg.accel * dt;
         self.v_cmd += (v_target - self.v_cmd).clamp(-dv, dv);
         let ds = p.max_steer_rate * dt * (1.0 - 1e-9);
+        let tol = 1e-9;
+        let mut limited = LimitedDemand {
+            steer_angle: steer.beyond_limit,
+            steer_rate: (steer.delta_f - self.last_cmd.delta_f).abs() > ds + tol
+                || (steer.delta_r - self.last_cmd.delta_r).abs() > ds + tol,
+            wheel_speed: false,
+        };
         let df = (self.last_cmd.delta_f + (steer.delta_f - self.last_cmd.delta_f).clamp(-ds, ds))
             .clamp(-p.max_steer, p.max_steer);
         let dr = (self.last_cmd.delta_r + (steer.delta_r - self.last_cmd.delta_r).clamp(-ds, ds))
@@ -301,6 +323,7 @@ impl<'w> UgvAutopilot<'w> {
         let lag = (df - m.delta_f).abs().max((dr - m.delta_r).abs());
         let v_q = self.v_cmd * (1.0 - (lag / 0.3).min(0.7));
         let ws = self.qp.solve(v_q, m.delta_f, m.delta_r)?;
+        limited.wheel_speed = ws.speed_limited;
         let cmd = ActuatorCommand {
             delta_f: df,
             delta_r: dr,
@@ -316,6 +339,7 @@ impl<'w> UgvAutopilot<'w> {
             v_des: v_q,
             slip_residual: ws.slip_residual,
             lateral_error: lat,
+            limited,
             events,
         })
     }

@@ -1,6 +1,7 @@
-//! The closed loop against the simulated plant: [`drive_passes`] and [`drive_passes_paced`]
-//! run the [`UgvAutopilot`] on the [`UgvSim`] and count the report's metrics from the
-//! simulation's ground truth.
+//! The closed loop against the simulated plant: [`drive_passes`], [`drive_passes_paced`] and
+//! [`drive_passes_against`] run the [`UgvAutopilot`] on the [`UgvSim`] and count the report's
+//! metrics at the simulation's true pose, against the true world when one is given (the rows
+//! as they stand) and against the planning world (the rows as the map has them).
 
 use super::autopilot::UgvAutopilot;
 use super::log::DriveLog;
@@ -51,11 +52,26 @@ pub fn drive_passes_paced(
     seed: u64,
     on_step: &mut dyn FnMut(&DriveStep) -> bool,
 ) -> Result<DriveLog, DriveError> {
+    drive_passes_against(world, None, passes, start, cfg, seed, on_step)
+}
+
+/// [`drive_passes_paced`] planned in `world` (the map's) while the collisions that count,
+/// `collisions_truth`, are those with `truth`'s obstacles (the rows as they really stand; the
+/// planning world's when `None`). The autopilot never sees `truth`.
+pub fn drive_passes_against(
+    world: &PlanningWorld,
+    truth: Option<&PlanningWorld>,
+    passes: &[Pass],
+    start: Pose2,
+    cfg: &UgvConfig,
+    seed: u64,
+    on_step: &mut dyn FnMut(&DriveStep) -> bool,
+) -> Result<DriveLog, DriveError> {
     let mut ap = UgvAutopilot::new(world, passes, start, cfg, seed)?;
     let mut plant = UgvSim::new(cfg.vehicle, cfg.noise, start, seed ^ 0x0005_EED0_F1A7);
     let p = cfg.vehicle;
     let mut log = DriveLog::empty();
-    let mut tally = Tally::new(world, p.footprint(), start);
+    let mut tally = Tally::new(world, truth, p.footprint(), start);
     let mut step = 0usize;
     loop {
         let t = step as f64 * cfg.dt;
@@ -78,13 +94,17 @@ pub fn drive_passes_paced(
             break;
         }
         let c = out.cmd;
+        let lim = out.limited;
+        log.steer_angle_limited_steps += usize::from(lim.steer_angle);
+        log.steer_rate_limited_steps += usize::from(lim.steer_rate);
+        log.wheel_speed_limited_steps += usize::from(lim.wheel_speed);
         log.limit_violations += limit_violations(&p, &c, &tally.prev_cmd, cfg.dt);
         tally.prev_cmd = c;
         // the wheel speeds take effect at the steering the plant has now
         let speeds = c.wheel_omega.map(|w| w * p.wheel_radius);
         if let Some(before) = plant.ground_truth() {
-            log.slip_max = log
-                .slip_max
+            log.wheel_qp_residual_max = log
+                .wheel_qp_residual_max
                 .max(slip_residual(&before.wheel_angles, &speeds));
         }
         plant.apply(&c, cfg.dt)?;
@@ -153,23 +173,32 @@ fn limit_violations(
 /// previous command and pose.
 struct Tally<'w> {
     world: &'w PlanningWorld,
+    truth: Option<&'w PlanningWorld>,
     body: Footprint,
     cte_sq: f64,
     cte_n: usize,
     in_collision: bool,
+    in_true_collision: bool,
     outside: bool,
     prev_cmd: ActuatorCommand,
     prev_pose: Pose2,
 }
 
 impl<'w> Tally<'w> {
-    fn new(world: &'w PlanningWorld, body: Footprint, start: Pose2) -> Self {
+    fn new(
+        world: &'w PlanningWorld,
+        truth: Option<&'w PlanningWorld>,
+        body: Footprint,
+        start: Pose2,
+    ) -> Self {
         Self {
             world,
+            truth,
             body,
             cte_sq: 0.0,
             cte_n: 0,
             in_collision: false,
+            in_true_collision: false,
             outside: false,
             prev_cmd: ActuatorCommand::default(),
             prev_pose: start,
@@ -181,9 +210,17 @@ impl<'w> Tally<'w> {
     fn count(&mut self, log: &mut DriveLog, ap: &UgvAutopilot<'_>, pose: Pose2, phase: DrivePhase) {
         let coll = self.world.collides(&self.body, pose);
         if coll && !self.in_collision {
-            log.collisions += 1;
+            log.collisions_map += 1;
         }
         self.in_collision = coll;
+        let true_coll = match self.truth {
+            Some(t) => t.collides(&self.body, pose),
+            None => coll,
+        };
+        if true_coll && !self.in_true_collision {
+            log.collisions_truth += 1;
+        }
+        self.in_true_collision = true_coll;
         match phase {
             DrivePhase::Turn { area, .. } if area != usize::MAX => {
                 let inside = self.world.footprint_inside_area(&self.body, pose, area);

@@ -44,17 +44,32 @@ pub struct DriveLog {
     pub cte_max_m: f64,
     /// RMS cross-track error inside the rows (m).
     pub cte_rms_m: f64,
-    /// Collision events of the body footprint with any obstacle (from the simulation).
-    pub collisions: usize,
-    /// Turning-area exit events during turns (from the simulation).
+    /// Collision onsets of the true body footprint with the true world's obstacles (the rows as
+    /// they stand, the fence), or the planning world's when no truth was given.
+    pub collisions_truth: usize,
+    /// Collision onsets of the true body footprint with the planning world's obstacles (the
+    /// rows as the map has them).
+    pub collisions_map: usize,
+    /// Turning-area exit events during turns: the true body footprint leaving the headland
+    /// area the turn was planned in (the map's areas: where the vehicle may turn).
     pub turning_area_exits: usize,
     /// Largest residual of the no-slip constraints (eq. 33) of the commanded wheel speeds at the
-    /// true wheel angles at the moment they are commanded.
-    pub slip_max: f64,
+    /// true wheel angles at the moment they are commanded: how well the wheel QP held its
+    /// slip tolerance (not a measured slip).
+    pub wheel_qp_residual_max: f64,
     /// The same residual at the wheel angles reached at the end of each control period (the
     /// steering moves within a period while the wheel speeds are held): a discretisation figure.
     pub slip_end_of_step_max: f64,
-    /// Commands beyond the steering angle, steering rate or wheel speed limits.
+    /// Control steps whose steering demand (the steering law's, before it is clipped) was
+    /// beyond the vehicle's steering: a curvature beyond its largest, or an axle angle beyond
+    /// the steering angle limit.
+    pub steer_angle_limited_steps: usize,
+    /// Control steps whose steering demand changed faster than the steering rate limit.
+    pub steer_rate_limited_steps: usize,
+    /// Control steps whose demanded speed needed a wheel beyond its speed limit.
+    pub wheel_speed_limited_steps: usize,
+    /// Commands sent beyond the steering angle, steering rate or wheel speed limits (one count
+    /// for each kind a command breaks): the autopilot holds them, so this checks it does.
     pub limit_violations: usize,
     /// Simulated time (s).
     pub sim_time_s: f64,
@@ -76,10 +91,14 @@ impl DriveLog {
             distance_m: 0.0,
             cte_max_m: 0.0,
             cte_rms_m: 0.0,
-            collisions: 0,
+            collisions_truth: 0,
+            collisions_map: 0,
             turning_area_exits: 0,
-            slip_max: 0.0,
+            wheel_qp_residual_max: 0.0,
             slip_end_of_step_max: 0.0,
+            steer_angle_limited_steps: 0,
+            steer_rate_limited_steps: 0,
+            wheel_speed_limited_steps: 0,
             limit_violations: 0,
             sim_time_s: 0.0,
             turns: Vec::new(),

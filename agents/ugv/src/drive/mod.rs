@@ -34,8 +34,8 @@ pub mod reference;
 mod tracker;
 mod turn;
 
-pub use autopilot::{AutopilotEvent, AutopilotOutput, TurnInfo, UgvAutopilot};
-pub use closed_loop::{DriveStep, drive_passes, drive_passes_paced};
+pub use autopilot::{AutopilotEvent, AutopilotOutput, LimitedDemand, TurnInfo, UgvAutopilot};
+pub use closed_loop::{DriveStep, drive_passes, drive_passes_against, drive_passes_paced};
 pub use log::{CommandSample, DriveLog, DriveTrackSample};
 pub use pass::Pass;
 pub use reference::polyline_offset;

@@ -58,16 +58,19 @@ fn drives_skipping_rows_without_collision() {
     let start = Pose2::new(-cfg.headland_extension, 1.25, 0.0);
     let log = drive_passes(&world, &passes, start, &cfg, 42).expect("drive");
     eprintln!(
-        "passes {} dist {:.1} cte max {:.4} rms {:.4} coll {} exits {} slip {:.2e} (end of step {:.2e}) viol {} t {:.1}",
+        "passes {} dist {:.1} cte max {:.4} rms {:.4} coll {} exits {} slip {:.2e} (end of step {:.2e}) viol {} limited {}/{}/{} t {:.1}",
         log.passes_done,
         log.distance_m,
         log.cte_max_m,
         log.cte_rms_m,
-        log.collisions,
+        log.collisions_truth,
         log.turning_area_exits,
-        log.slip_max,
+        log.wheel_qp_residual_max,
         log.slip_end_of_step_max,
         log.limit_violations,
+        log.steer_angle_limited_steps,
+        log.steer_rate_limited_steps,
+        log.wheel_speed_limited_steps,
         log.sim_time_s
     );
     for t in &log.turns {
@@ -83,14 +86,26 @@ fn drives_skipping_rows_without_collision() {
     }
     assert_eq!(log.failure, None);
     assert_eq!(log.passes_done, 5, "turns {:?}", log.turns);
-    assert_eq!(log.collisions, 0);
+    assert_eq!(log.collisions_truth, 0);
     assert_eq!(log.turning_area_exits, 0);
     assert_eq!(log.limit_violations, 0);
-    assert!(log.slip_max <= cfg.epsilon + 1e-6, "slip {}", log.slip_max);
+    assert!(
+        log.wheel_qp_residual_max <= cfg.epsilon + 1e-6,
+        "slip {}",
+        log.wheel_qp_residual_max
+    );
     assert!(log.cte_max_m <= 0.15, "cte max {}", log.cte_max_m);
     assert!(log.cte_rms_m <= 0.05, "cte rms {}", log.cte_rms_m);
     assert!(log.distance_m > 5.0 * 30.0);
     assert_eq!(log.turns.len(), 4);
+    // what the demand asked beyond the vehicle: the turns are planned at its smallest turning
+    // radius, so the law's corrections on top of their feed-forward ask for more curvature
+    // than it has for a share of the steps (measured 633 of 5052, and 27 steps beyond the
+    // steering rate); never more wheel speed than it has
+    let steps = (log.sim_time_s / cfg.dt).round() as usize;
+    assert!(log.steer_angle_limited_steps < steps / 5, "{steps}");
+    assert!(log.steer_rate_limited_steps < steps / 50, "{steps}");
+    assert_eq!(log.wheel_speed_limited_steps, 0);
 }
 
 #[test]
@@ -149,7 +164,7 @@ fn adjacent_row_needs_a_multi_point_turn() {
     }
     eprintln!(
         "{:?} cte {} {} slip {}",
-        log.failure, log.cte_max_m, log.cte_rms_m, log.slip_max
+        log.failure, log.cte_max_m, log.cte_rms_m, log.wheel_qp_residual_max
     );
     assert_eq!(log.failure, None);
     assert_eq!(log.passes_done, 3);
@@ -162,10 +177,10 @@ fn adjacent_row_needs_a_multi_point_turn() {
             .all(|t| t.rrt_length_m
                 >= 0.99 * std::f64::consts::PI * cfg.vehicle.min_turning_radius())
     );
-    assert_eq!(log.collisions, 0);
+    assert_eq!(log.collisions_truth, 0);
     assert_eq!(log.turning_area_exits, 0);
     assert_eq!(log.limit_violations, 0);
-    assert!(log.slip_max <= cfg.epsilon + 1e-6);
+    assert!(log.wheel_qp_residual_max <= cfg.epsilon + 1e-6);
     assert!(
         log.cte_max_m <= 0.15 && log.cte_rms_m <= 0.05,
         "{} {}",
@@ -198,14 +213,14 @@ fn shallow_headland_forces_reversing() {
         log.failure,
         log.cte_max_m,
         log.cte_rms_m,
-        log.slip_max,
-        log.collisions,
+        log.wheel_qp_residual_max,
+        log.collisions_truth,
         log.turning_area_exits
     );
     assert_eq!(log.failure, None);
     assert_eq!(log.passes_done, 2);
     assert!(log.turns[0].cusps >= 1);
-    assert_eq!(log.collisions, 0);
+    assert_eq!(log.collisions_truth, 0);
     assert_eq!(log.turning_area_exits, 0);
     assert_eq!(log.limit_violations, 0);
 }
@@ -272,4 +287,97 @@ fn polyline_offset_signs() {
     assert_eq!(polyline_offset(&l, [5.0, 1.0]), Some((1.0, true)));
     assert_eq!(polyline_offset(&l, [5.0, -2.0]), Some((-2.0, true)));
     assert_eq!(polyline_offset(&l, [11.0, 0.0]).map(|x| x.1), Some(false));
+}
+
+/// The rows of [`block`] with row 1 standing 0.5 m south of where the planning world has it.
+fn block_with_row_1_shifted() -> PlanningWorld {
+    let rows: Vec<Vec<[f64; 2]>> = (0..6)
+        .map(|i| {
+            let y = 2.5 * i as f64 - if i == 1 { 0.5 } else { 0.0 };
+            vec![
+                [0.0, y - 0.3],
+                [30.0, y - 0.3],
+                [30.0, y + 0.3],
+                [0.0, y + 0.3],
+            ]
+        })
+        .collect();
+    PlanningWorld::new(&rows, &[], &[]).expect("true world")
+}
+
+#[test]
+fn collisions_count_against_the_truth_the_planner_never_saw() {
+    let (world, _) = block();
+    let truth = block_with_row_1_shifted();
+    let cfg = UgvConfig::default();
+    let start = Pose2::new(-cfg.headland_extension, 1.25, 0.0);
+    let passes = [pass(0, false)];
+    let log = drive_passes_against(&world, Some(&truth), &passes, start, &cfg, 3, &mut |_| true)
+        .expect("drive");
+    // the vehicle drove the map's inter-row as well as ever, into the true row 1
+    assert_eq!(log.failure, None);
+    assert_eq!(log.passes_done, 1);
+    assert_eq!(log.collisions_map, 0);
+    assert!(log.collisions_truth >= 1, "{}", log.collisions_truth);
+    // with the truth as the map has it, nothing is hit
+    let same = drive_passes_against(&world, Some(&world), &passes, start, &cfg, 3, &mut |_| true)
+        .expect("drive");
+    assert_eq!((same.collisions_truth, same.collisions_map), (0, 0));
+}
+
+#[test]
+fn a_too_tight_corner_asks_for_more_steering_than_the_vehicle_has() {
+    // an open world: a pass with a right-angle corner, far tighter than the turning radius
+    let open =
+        PlanningWorld::new(&[], &[[[-50.0, -50.0], [60.0, -50.0]]], &[]).expect("open world");
+    let cfg = UgvConfig {
+        max_sim_time: 120.0,
+        ..UgvConfig::default()
+    };
+    let corner = Pass {
+        centerline: vec![[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]],
+        reversed: false,
+    };
+    let log = drive_passes(&open, &[corner], Pose2::new(0.0, 0.0, 0.0), &cfg, 1).expect("drive");
+    eprintln!(
+        "limited {} {} {} viol {}",
+        log.steer_angle_limited_steps,
+        log.steer_rate_limited_steps,
+        log.wheel_speed_limited_steps,
+        log.limit_violations
+    );
+    assert!(log.steer_angle_limited_steps > 0, "{log:?}");
+    assert!(log.steer_rate_limited_steps > 0);
+    // the commands sent stayed within the limits all the same
+    assert_eq!(log.limit_violations, 0);
+    // a straight pass asks for nothing the vehicle cannot do
+    let straight = Pass {
+        centerline: vec![[0.0, 0.0], [20.0, 0.0]],
+        reversed: false,
+    };
+    let log = drive_passes(&open, &[straight], Pose2::new(0.0, 0.0, 0.0), &cfg, 1).expect("drive");
+    assert_eq!(
+        (
+            log.steer_angle_limited_steps,
+            log.steer_rate_limited_steps,
+            log.wheel_speed_limited_steps
+        ),
+        (0, 0, 0)
+    );
+}
+
+#[test]
+fn a_demand_beyond_the_wheel_speed_limit_is_counted() {
+    let open =
+        PlanningWorld::new(&[], &[[[-50.0, -50.0], [60.0, -50.0]]], &[]).expect("open world");
+    let mut cfg = UgvConfig::default();
+    // faster along the row than the wheels can turn
+    cfg.row_speed = 2.0 * cfg.vehicle.max_wheel_linear_speed();
+    let straight = Pass {
+        centerline: vec![[0.0, 0.0], [40.0, 0.0]],
+        reversed: false,
+    };
+    let log = drive_passes(&open, &[straight], Pose2::new(0.0, 0.0, 0.0), &cfg, 1).expect("drive");
+    assert!(log.wheel_speed_limited_steps > 0, "{log:?}");
+    assert_eq!(log.limit_violations, 0);
 }

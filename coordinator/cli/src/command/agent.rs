@@ -47,8 +47,9 @@ pub struct AgentArgs {
     /// Simulated seconds per wall-clock second.
     #[arg(long, default_value_t = 1.0)]
     pub time_scale: f64,
-    /// Mean wind of the simulated aerial flights, east and north components in m/s (the
-    /// turbulence of about 1 m/s comes on top), e.g. `--mean-wind 5,0`.
+    /// Mean wind of the simulated aerial flights (fixed-wing and quadrotor), east and north
+    /// components in m/s, added on top of the seeded turbulence of about 1 m/s they always fly
+    /// in (the quadrotor's with discrete gusts too), e.g. `--mean-wind 5,0`.
     #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.0], allow_negative_numbers = true)]
     pub mean_wind: Vec<f64>,
     /// Write each sortie's plots (track against reference, control signals) here as SVG.
@@ -130,6 +131,9 @@ pub fn prepare(args: AgentArgs) -> anyhow::Result<PreparedAgent> {
         None => ScenarioSpec::barolo(),
     };
     let scenario = Scenario::build(spec)?;
+    // the simulated plant lives in the scenario's ground truth (regenerated here: the
+    // generator is seeded); planning and control only ever get the published map
+    let truth = vigna_agents::truth::GroundTruth::of(&scenario).map(Arc::new);
     let session_spec = SessionSpec {
         config_file: args.zenoh_config.clone(),
         connect: args.connect.clone(),
@@ -156,6 +160,7 @@ pub fn prepare(args: AgentArgs) -> anyhow::Result<PreparedAgent> {
         mean_wind_enu_mps: [args.mean_wind[0], args.mean_wind[1], 0.0],
         plot_dir: args.plot_dir.clone(),
         fail_in_inter_rows: args.fail_in_inter_row.clone(),
+        truth,
         envelope: vigna_agents::envelope::performance_envelope(args.kind)
             .map_err(|e| anyhow::anyhow!("{} performance envelope: {e}", args.kind))?,
     };

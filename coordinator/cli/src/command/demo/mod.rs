@@ -60,7 +60,8 @@ pub struct DemoArgs {
     #[arg(long)]
     pub secure: bool,
     /// Mean wind of the simulated aerial flights (survey and quadrotors), east and north
-    /// components in m/s, on top of the seeded turbulence of about 1 m/s, e.g.
+    /// components in m/s, added on top of the seeded turbulence of about 1 m/s every aerial
+    /// flight has by default (the quadrotors' with discrete gusts too), e.g.
     /// `--mean-wind 3.5,3.5` for 5 m/s from the south-west.
     #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.0], allow_negative_numbers = true)]
     pub mean_wind: Vec<f64>,
