@@ -82,18 +82,39 @@ fn the_demo_runs_every_phase_within_the_targets() {
     let field = &report["in_field"];
     assert_eq!(field["state"], "done", "{field}");
     assert_eq!(num(field, "passes_done"), 15.0, "{field}");
-    for key in ["collisions", "turning_area_exits", "limit_violations"] {
+    // measured against the scenario's ground truth (every sortie had one: the count of
+    // sorties measured against it is at least one per vehicle), not the map the agents plan on
+    for kind in ["ugv", "quad"] {
+        let v = per_vehicle(field, kind, "truth_available");
+        assert_eq!(v.len(), 2, "truth_available: {field}");
+        assert!(v.iter().all(|(_, x)| *x >= 1.0), "truth_available: {v:?}");
+    }
+    for key in ["collisions_truth", "collisions_map", "turning_area_exits"] {
         let v = per_vehicle(field, "ugv", key);
         assert_eq!(v.len(), 2, "{key}: {field}");
         assert!(v.iter().all(|(_, x)| *x == 0.0), "{key}: {v:?}");
     }
+    // the targets (measured 0.012 and 0.008 m max, 0.0023 m RMS)
     for (id, cte) in per_vehicle(field, "ugv", "cte_max_m") {
-        assert!(cte < 0.2, "{id} cross-track {cte}");
+        assert!(cte <= 0.15, "{id} cross-track {cte}");
     }
+    for (id, cte) in per_vehicle(field, "ugv", "cte_rms_m") {
+        assert!(cte <= 0.05, "{id} cross-track RMS {cte}");
+    }
+    // the wheels were never asked for more speed than they have (the steering is, in the
+    // turns planned at the smallest turning radius: `steer_angle_limited_steps`)
+    for (id, n) in per_vehicle(field, "ugv", "wheel_speed_limited_steps") {
+        assert_eq!(n, 0.0, "{id}");
+    }
+    // in the case study's turbulence (about 1 m/s with gusts) the quadrotors never asked for
+    // all the thrust or torque they have, and their rotors gave what was asked
     for key in [
-        "thrust_limit_violations",
-        "torque_limit_violations",
         "mpc_failures",
+        "thrust_at_limit_steps",
+        "torque_at_limit_steps",
+        "rotor_saturation_steps",
+        "thrust_shortfall_steps",
+        "torque_shortfall_steps",
     ] {
         let v = per_vehicle(field, "quad", key);
         assert_eq!(v.len(), 2, "{key}: {field}");
@@ -104,6 +125,17 @@ fn the_demo_runs_every_phase_within_the_targets() {
     }
     for (id, dev) in per_vehicle(field, "quad", "dev_max_pct") {
         assert!(dev <= 10.0, "{id} deviation {dev} %");
+    }
+    // height above the true ground in the rows, clearance to the true canopy (measured
+    // 0.11 m and 0.93 m; against the map's terrain the height error is 0.014 m)
+    for (id, e) in per_vehicle(field, "quad", "agl_err_max_m") {
+        assert!(e <= 0.3, "{id} AGL error {e} m over the true ground");
+    }
+    for (id, c) in per_vehicle(field, "quad", "row_clearance_min_m") {
+        assert!(c >= 0.9, "{id} came within {c} m of the true canopy");
+    }
+    for (id, w) in per_vehicle(field, "quad", "wind_max_mps") {
+        assert!(w > 1.0, "{id} flew in still air ({w} m/s)");
     }
     // the same figures by vehicle in the `ugv` and `quadrotor` sections
     for (section, id) in [
