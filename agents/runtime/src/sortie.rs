@@ -14,7 +14,9 @@
 //! `collisions_map` (against the planning world), `turning_area_exits` (the true body leaving
 //! the map's headland area its turn was planned in), the cross-track error against the map's
 //! inter-row line it tracks, the demands beyond its limits (`steer_angle_limited_steps`,
-//! `steer_rate_limited_steps`, `wheel_speed_limited_steps`) and `wheel_qp_residual_max`.
+//! `steer_rate_limited_steps`, `wheel_speed_limited_steps`) and `wheel_qp_residual_max`; its
+//! plant feels the slope of the true ground (more wheel slip climbing, creep down cross
+//! slopes: `slip_lateral_max_mps`).
 //! Quadrotor: it flies over the true ground in the case study's turbulence;
 //! `agl_err_max_m` against the true ground, `agl_err_map_max_m` against the map's,
 //! `row_clearance_min_m` to the true canopy, `row_clearance_map_min_m` to the map's rows, and
@@ -510,6 +512,12 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     .map_err(|e| e.to_string())?;
     let (world, passes) = (&route.world, &route.passes);
     let truth = plan.truth();
+    // the slope the plant feels: the true ground's, or the map's where there is no truth
+    let map_ground = terrain_of(map);
+    let slope = |e: f64, n: f64| match truth {
+        Some(t) => t.slope(e, n),
+        None => crate::truth::slope_of(&map_ground, e, n),
+    };
     let true_world = match truth {
         Some(t) => Some(t.ugv_world().map_err(|e| format!("ground truth: {e}"))?),
         None => None,
@@ -530,6 +538,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     let log = drive_passes_against(
         world,
         true_world.as_ref(),
+        Some(&slope),
         passes,
         start,
         &cfg,
@@ -613,6 +622,7 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     put("collisions_map", log.collisions_map as f64);
     put("turning_area_exits", log.turning_area_exits as f64);
     put("wheel_qp_residual_max", log.wheel_qp_residual_max);
+    put("slip_lateral_max_mps", log.slip_lateral_max_mps);
     put(
         "steer_angle_limited_steps",
         log.steer_angle_limited_steps as f64,

@@ -43,6 +43,11 @@ impl GroundTruth {
         self.terrain.height(east, north)
     }
 
+    /// The true ground's gradient `[dz/de, dz/dn]` (central differences over ±0.5 m).
+    pub fn slope(&self, east: f64, north: f64) -> [f64; 2] {
+        slope_of(&|e, n| self.ground(e, n), east, north)
+    }
+
     /// Whether `map` is in this truth's frame (same origin), so that the two can be compared.
     pub fn fits(&self, map: &VineyardMap) -> bool {
         let (a, b) = (self.origin, map.origin);
@@ -122,6 +127,20 @@ impl GroundTruth {
     }
 }
 
+/// A height field's gradient `[dz/de, dz/dn]` by central differences over ±0.5 m (0 where
+/// it is not finite).
+pub fn slope_of(height: &dyn Fn(f64, f64) -> f64, east: f64, north: f64) -> [f64; 2] {
+    const H: f64 = 0.5;
+    let d = |a: f64, b: f64| {
+        let g = (a - b) / (2.0 * H);
+        if g.is_finite() { g } else { 0.0 }
+    };
+    [
+        d(height(east + H, north), height(east - H, north)),
+        d(height(east, north + H), height(east, north - H)),
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -138,6 +157,10 @@ mod tests {
         t.ugv_world().expect("true world");
         let [e, n] = s.spec.home;
         assert_eq!(t.ground(e, n), s.ground(e, n));
+        // Barolo's slopes: a few to 20 per cent
+        let g = t.slope(e, n);
+        let grade = g[0].hypot(g[1]);
+        assert!(grade > 0.01 && grade < 0.3, "{g:?}");
         // a row centre is inside its piece of canopy, the inter-row beside it is not
         let row = &t.rows[3];
         let mid = row.centerline[row.centerline.len() / 2];

@@ -72,6 +72,9 @@ pub struct PlantTruth {
     /// Least-squares residual of the wheel velocities against a rigid-body motion (m/s):
     /// the kinematic inconsistency the wheels force on the body, plus the simulated slip.
     pub rigid_residual: f64,
+    /// Lateral speed of the body over the last step that the wheels did not make (m/s): the
+    /// creep down a cross slope plus the seeded lateral slip; positive to the left.
+    pub lateral_slip_mps: f64,
 }
 
 /// Noise and slip figures of the simulated plant (1σ).
@@ -131,8 +134,19 @@ pub struct UgvSim {
     omega: [f64; 4],
     speed: f64,
     residual: f64,
+    slope: [f64; 2],
+    lateral_slip: f64,
     rng: ChaCha8Rng,
 }
+
+/// Extra longitudinal wheel slip per unit of grade along the heading (uphill the wheels slip
+/// back, downhill gravity pushes the vehicle ahead of them): 0.1 = 1 % more slip on a 10 %
+/// climb.
+pub const SLOPE_LONGITUDINAL_SLIP: f64 = 0.1;
+/// Lateral creep down a cross slope, m/s per m/s of travel per unit of cross grade: on
+/// Barolo's 13 % the vehicle slides about 0.03 m/s sideways at 1 m/s (the tyres' side force
+/// holding the gravity component with a slip angle that grows with it); none at rest.
+pub const SLOPE_LATERAL_CREEP: f64 = 0.25;
 
 fn normal(rng: &mut ChaCha8Rng, sigma: f64) -> f64 {
     if sigma > 0.0 && sigma.is_finite() {
@@ -154,7 +168,18 @@ impl UgvSim {
             omega: [0.0; 4],
             speed: 0.0,
             residual: 0.0,
+            slope: [0.0; 2],
+            lateral_slip: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    /// The ground's gradient under the vehicle (dz/dx, dz/dy, from the true terrain), felt
+    /// from the next step on: the wheels slip more climbing ([`SLOPE_LONGITUDINAL_SLIP`]) and
+    /// the body creeps down a cross slope ([`SLOPE_LATERAL_CREEP`]).
+    pub fn set_slope(&mut self, gradient: [f64; 2]) {
+        if gradient.iter().all(|g| g.is_finite()) {
+            self.slope = gradient;
         }
     }
 }
@@ -181,13 +206,17 @@ impl UgvPlant for UgvSim {
         }
         let ws = wheel_state(&p, 1.0, self.delta_f, self.delta_r);
         let pos = p.wheel_positions();
+        // the grade along the heading and across it (positive: the ground rises to the left)
+        let (st, ct) = self.pose.theta.sin_cos();
+        let grade = self.slope[0] * ct + self.slope[1] * st;
+        let cross = -self.slope[0] * st + self.slope[1] * ct;
         // least squares: [1 0 -y; 0 1 x] [vx vy w]^T = u [cos; sin]
         let mut ata = Matrix3::<f64>::zeros();
         let mut atb = Vector3::<f64>::zeros();
         let mut rows: Vec<([f64; 3], f64)> = Vec::with_capacity(8);
         for (k, w) in pos.iter().enumerate() {
             let slip = self.noise.wheel_slip_mean + normal(&mut self.rng, self.noise.wheel_slip);
-            let u = self.omega[k] * p.wheel_radius * (1.0 - slip);
+            let u = self.omega[k] * p.wheel_radius * (1.0 - slip - SLOPE_LONGITUDINAL_SLIP * grade);
             let (s, c) = ws.angles[k].sin_cos();
             rows.push(([1.0, 0.0, -w[1]], u * c));
             rows.push(([0.0, 1.0, w[0]], u * s));
@@ -204,7 +233,9 @@ impl UgvPlant for UgvSim {
             .sum::<f64>()
             .sqrt();
         let vx = x[0];
-        let vy = x[1] + normal(&mut self.rng, self.noise.lateral_slip);
+        let creep = -SLOPE_LATERAL_CREEP * cross * x[0].abs();
+        let vy = x[1] + normal(&mut self.rng, self.noise.lateral_slip) + creep;
+        self.lateral_slip = vy - x[1];
         let w = x[2];
         let v = vx.hypot(vy) * if vx < 0.0 { -1.0 } else { 1.0 };
         let (beta, kappa) = if v.abs() < 1e-9 {
@@ -245,6 +276,7 @@ impl UgvPlant for UgvSim {
             wheel_omega: self.omega,
             wheel_angles: ws.angles,
             rigid_residual: self.residual,
+            lateral_slip_mps: self.lateral_slip,
         })
     }
 }

@@ -52,15 +52,21 @@ pub fn drive_passes_paced(
     seed: u64,
     on_step: &mut dyn FnMut(&DriveStep) -> bool,
 ) -> Result<DriveLog, DriveError> {
-    drive_passes_against(world, None, passes, start, cfg, seed, on_step)
+    drive_passes_against(world, None, None, passes, start, cfg, seed, on_step)
 }
+
+/// The true ground's gradient at a position, `[dz/dx, dz/dy]`.
+pub type SlopeFn<'a> = &'a dyn Fn(f64, f64) -> [f64; 2];
 
 /// [`drive_passes_paced`] planned in `world` (the map's) while the collisions that count,
 /// `collisions_truth`, are those with `truth`'s obstacles (the rows as they really stand; the
-/// planning world's when `None`). The autopilot never sees `truth`.
+/// planning world's when `None`), and the plant feels the slope of the ground `slope` gives
+/// (flat when `None`). The autopilot never sees `truth` nor `slope`.
+#[allow(clippy::too_many_arguments)]
 pub fn drive_passes_against(
     world: &PlanningWorld,
     truth: Option<&PlanningWorld>,
+    slope: Option<SlopeFn<'_>>,
     passes: &[Pass],
     start: Pose2,
     cfg: &UgvConfig,
@@ -107,12 +113,16 @@ pub fn drive_passes_against(
                 .wheel_qp_residual_max
                 .max(slip_residual(&before.wheel_angles, &speeds));
         }
+        if let (Some(slope), Some(now)) = (slope, plant.ground_truth()) {
+            plant.set_slope(slope(now.pose.x, now.pose.y));
+        }
         plant.apply(&c, cfg.dt)?;
         step += 1;
         let Some(truth) = plant.ground_truth() else {
             break;
         };
         let pose = truth.pose;
+        log.slip_lateral_max_mps = log.slip_lateral_max_mps.max(truth.lateral_slip_mps.abs());
         let moved = dist(pose.xy(), tally.prev_pose.xy());
         log.distance_m += moved;
         tally.prev_pose = pose;

@@ -71,6 +71,9 @@ pub struct DriveLog {
     /// Commands sent beyond the steering angle, steering rate or wheel speed limits (one count
     /// for each kind a command breaks): the autopilot holds them, so this checks it does.
     pub limit_violations: usize,
+    /// Largest lateral speed of the body the wheels did not make (m/s): the creep down the
+    /// cross slopes of the true ground plus the seeded lateral slip.
+    pub slip_lateral_max_mps: f64,
     /// Simulated time (s).
     pub sim_time_s: f64,
     /// Turns planned.
@@ -100,6 +103,7 @@ impl DriveLog {
             steer_rate_limited_steps: 0,
             wheel_speed_limited_steps: 0,
             limit_violations: 0,
+            slip_lateral_max_mps: 0.0,
             sim_time_s: 0.0,
             turns: Vec::new(),
             track: Vec::new(),

@@ -35,7 +35,7 @@ mod tracker;
 mod turn;
 
 pub use autopilot::{AutopilotEvent, AutopilotOutput, LimitedDemand, TurnInfo, UgvAutopilot};
-pub use closed_loop::{DriveStep, drive_passes, drive_passes_against, drive_passes_paced};
+pub use closed_loop::{DriveStep, SlopeFn, drive_passes, drive_passes_against, drive_passes_paced};
 pub use log::{CommandSample, DriveLog, DriveTrackSample};
 pub use pass::Pass;
 pub use reference::polyline_offset;

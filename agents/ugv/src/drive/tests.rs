@@ -312,16 +312,34 @@ fn collisions_count_against_the_truth_the_planner_never_saw() {
     let cfg = UgvConfig::default();
     let start = Pose2::new(-cfg.headland_extension, 1.25, 0.0);
     let passes = [pass(0, false)];
-    let log = drive_passes_against(&world, Some(&truth), &passes, start, &cfg, 3, &mut |_| true)
-        .expect("drive");
+    let log = drive_passes_against(
+        &world,
+        Some(&truth),
+        None,
+        &passes,
+        start,
+        &cfg,
+        3,
+        &mut |_| true,
+    )
+    .expect("drive");
     // the vehicle drove the map's inter-row as well as ever, into the true row 1
     assert_eq!(log.failure, None);
     assert_eq!(log.passes_done, 1);
     assert_eq!(log.collisions_map, 0);
     assert!(log.collisions_truth >= 1, "{}", log.collisions_truth);
     // with the truth as the map has it, nothing is hit
-    let same = drive_passes_against(&world, Some(&world), &passes, start, &cfg, 3, &mut |_| true)
-        .expect("drive");
+    let same = drive_passes_against(
+        &world,
+        Some(&world),
+        None,
+        &passes,
+        start,
+        &cfg,
+        3,
+        &mut |_| true,
+    )
+    .expect("drive");
     assert_eq!((same.collisions_truth, same.collisions_map), (0, 0));
 }
 
@@ -380,4 +398,53 @@ fn a_demand_beyond_the_wheel_speed_limit_is_counted() {
     let log = drive_passes(&open, &[straight], Pose2::new(0.0, 0.0, 0.0), &cfg, 1).expect("drive");
     assert!(log.wheel_speed_limited_steps > 0, "{log:?}");
     assert_eq!(log.limit_violations, 0);
+}
+
+#[test]
+fn the_plant_creeps_down_a_cross_slope_and_the_figure_grows_with_it() {
+    let open =
+        PlanningWorld::new(&[], &[[[-50.0, -50.0], [60.0, -50.0]]], &[]).expect("open world");
+    let cfg = UgvConfig {
+        noise: crate::plant::PlantNoise::none(),
+        ..UgvConfig::default()
+    };
+    let straight = [Pass {
+        centerline: vec![[0.0, 0.0], [30.0, 0.0]],
+        reversed: false,
+    }];
+    let drive = |cross: f64| {
+        let slope = move |_: f64, _: f64| [0.0, cross];
+        drive_passes_against(
+            &open,
+            None,
+            Some(&slope),
+            &straight,
+            Pose2::new(0.0, 0.0, 0.0),
+            &cfg,
+            1,
+            &mut |_| true,
+        )
+        .expect("drive")
+    };
+    let (flat, gentle, steep) = (drive(0.0), drive(0.05), drive(0.15));
+    eprintln!(
+        "lateral slip {} {} {} cte {} {} {}",
+        flat.slip_lateral_max_mps,
+        gentle.slip_lateral_max_mps,
+        steep.slip_lateral_max_mps,
+        flat.cte_max_m,
+        gentle.cte_max_m,
+        steep.cte_max_m
+    );
+    assert_eq!(flat.slip_lateral_max_mps, 0.0);
+    assert!(
+        gentle.slip_lateral_max_mps > 0.005,
+        "{}",
+        gentle.slip_lateral_max_mps
+    );
+    assert!(steep.slip_lateral_max_mps > 2.5 * gentle.slip_lateral_max_mps);
+    // the steering law holds the row against the creep, with an offset that grows with it
+    assert!(steep.cte_max_m > flat.cte_max_m);
+    assert!(steep.cte_max_m < 0.15, "{}", steep.cte_max_m);
+    assert_eq!(steep.passes_done, 1);
 }
