@@ -94,12 +94,16 @@ fn the_demo_runs_every_phase_within_the_targets() {
         assert_eq!(v.len(), 2, "{key}: {field}");
         assert!(v.iter().all(|(_, x)| *x == 0.0), "{key}: {v:?}");
     }
-    // the targets (measured 0.012 and 0.008 m max, 0.0023 m RMS)
+    // the targets, on the true slopes (measured 0.038 m max, 0.029 m RMS)
     for (id, cte) in per_vehicle(field, "ugv", "cte_max_m") {
         assert!(cte <= 0.15, "{id} cross-track {cte}");
     }
     for (id, cte) in per_vehicle(field, "ugv", "cte_rms_m") {
         assert!(cte <= 0.05, "{id} cross-track RMS {cte}");
+    }
+    // the plant felt Barolo's cross slopes (a creep the steering law holds the rows against)
+    for (id, s) in per_vehicle(field, "ugv", "slip_lateral_max_mps") {
+        assert!(s > 0.01 && s < 0.2, "{id} lateral slip {s} m/s");
     }
     // the wheels were never asked for more speed than they have (the steering is, in the
     // turns planned at the smallest turning radius: `steer_angle_limited_steps`)
