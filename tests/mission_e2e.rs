@@ -87,7 +87,7 @@ fn the_demo_runs_every_phase_within_the_targets() {
     for kind in ["ugv", "quad"] {
         let v = per_vehicle(field, kind, "truth_available");
         assert_eq!(v.len(), 2, "truth_available: {field}");
-        assert!(v.iter().all(|(_, x)| *x >= 1.0), "truth_available: {v:?}");
+        assert!(v.iter().all(|(_, x)| *x == 1.0), "truth_available: {v:?}");
     }
     for key in ["collisions_truth", "collisions_map", "turning_area_exits"] {
         let v = per_vehicle(field, "ugv", key);

@@ -3,7 +3,8 @@
 //! what each figure is, not overwritten by the last sortie's. Pure.
 //!
 //! The rule comes from the figure's name:
-//! - `landed`: the smallest (every sortie must have landed for the mission's figure to be 1);
+//! - `landed`, `truth_available`: the smallest (every sortie must have landed, or been measured
+//!   against the ground truth, for the mission's figure to be 1);
 //! - a name with `max`, or `error`: the largest (`cte_max_m`, `landing_error_m`);
 //! - a name with `min`: the smallest (`row_clearance_min_m`);
 //! - a name with `rms`: the root of the time-weighted mean of the squares;
@@ -28,7 +29,7 @@ pub enum Merge {
 
 /// The rule for a figure, from its name.
 pub fn merge_rule(name: &str) -> Merge {
-    if name == "landed" {
+    if name == "landed" || name == "truth_available" {
         Merge::Min
     } else if name.contains("max") || name.contains("error") {
         Merge::Max
@@ -140,6 +141,7 @@ mod tests {
         assert_eq!(m["passes_done"], 5.0);
         assert_eq!(m["sim_time_s"], 400.0);
         assert_eq!(m["landed"], 0.0);
+        assert_eq!(merge_rule("truth_available"), Merge::Min);
         // time-weighted: sqrt((100·0.01 + 300·0.0004) / 400)
         let rms = ((100.0 * 0.01 + 300.0 * 0.0004) / 400.0f64).sqrt();
         assert!((m["cte_rms_m"] - rms).abs() < 1e-12);
