@@ -415,19 +415,7 @@ impl Harness {
     }
 
     pub fn log_tails(&self) -> String {
-        let mut out = String::new();
-        if let Ok(dir) = std::fs::read_dir(self.logs()) {
-            for e in dir.flatten() {
-                let text = std::fs::read_to_string(e.path()).unwrap_or_default();
-                let tail: Vec<&str> = text.lines().rev().take(15).collect();
-                out.push_str(&format!("--- {}\n", e.path().display()));
-                for l in tail.iter().rev() {
-                    out.push_str(l);
-                    out.push('\n');
-                }
-            }
-        }
-        out
+        log_tails_in(&self.logs())
     }
 }
 
@@ -465,4 +453,21 @@ pub fn agent<'a>(status: &'a Value, id: &str) -> Option<&'a Value> {
 /// Whether an agent entry's last status is younger than `max_ms`.
 pub fn fresh(entry: &Value, max_ms: u64) -> bool {
     entry["age_ms"].as_u64().is_some_and(|age| age <= max_ms)
+}
+
+/// The last 15 lines of every log in `dir`, each under its path: what a failed test prints.
+pub fn log_tails_in(dir: &std::path::Path) -> String {
+    let mut out = String::new();
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let text = std::fs::read_to_string(e.path()).unwrap_or_default();
+            let tail: Vec<&str> = text.lines().rev().take(15).collect();
+            out.push_str(&format!("--- {}\n", e.path().display()));
+            for l in tail.iter().rev() {
+                out.push_str(l);
+                out.push('\n');
+            }
+        }
+    }
+    out
 }

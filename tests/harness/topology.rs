@@ -335,19 +335,7 @@ impl Topology {
     }
 
     pub fn log_tails(&self) -> String {
-        let mut out = String::new();
-        if let Ok(dir) = std::fs::read_dir(self.logs()) {
-            for e in dir.flatten() {
-                let text = std::fs::read_to_string(e.path()).unwrap_or_default();
-                let tail: Vec<&str> = text.lines().rev().take(15).collect();
-                out.push_str(&format!("--- {}\n", e.path().display()));
-                for l in tail.iter().rev() {
-                    out.push_str(l);
-                    out.push('\n');
-                }
-            }
-        }
-        out
+        super::harness::log_tails_in(&self.logs())
     }
 
     pub fn log(&self, name: &str) -> String {

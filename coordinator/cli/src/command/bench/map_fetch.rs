@@ -129,34 +129,8 @@ pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
         format!("tcp/127.0.0.1:{}", free_port()?),
     );
     let mut group = ChildGroup::new();
-    group.spawn(
-        "coordinator",
-        &vigna,
-        &[
-            "coordinator".into(),
-            "--listen".into(),
-            ep.clone(),
-            "--http".into(),
-            "off".into(),
-            "--fleet-file".into(),
-            fleet_file.display().to_string(),
-            "--ledger".into(),
-            logs.join("ledger.redb").display().to_string(),
-            "--new-mission".into(),
-        ],
-        &logs,
-    )?;
-    group.spawn(
-        "echo",
-        &vigna,
-        &[
-            "bench".into(),
-            "echo-server".into(),
-            "--listen".into(),
-            echo_ep.clone(),
-        ],
-        &logs,
-    )?;
+    spawn_coordinator(&mut group, &vigna, &ep, Some(&fleet_file), &logs)?;
+    spawn_echo_server(&mut group, &vigna, &echo_ep, &logs)?;
     let watcher = client(&ep).await?;
     let keys = FleetKeys::new(&FleetId::new("bench")?);
     // wait for the built map (version 2; the prior map is version 1)

@@ -471,3 +471,46 @@ fn sim_status(id: &AgentId, seq: u64) -> AgentStatus {
         envelope: None,
     }
 }
+
+/// Starts a coordinator for a bench on `endpoint` (no dashboard, a new mission on a ledger in
+/// `logs`, the fleet file if given); returns its process id.
+fn spawn_coordinator(
+    group: &mut ChildGroup,
+    vigna: &std::path::Path,
+    endpoint: &str,
+    fleet_file: Option<&std::path::Path>,
+    logs: &std::path::Path,
+) -> anyhow::Result<u32> {
+    let mut args: Vec<String> = vec![
+        "coordinator".into(),
+        "--listen".into(),
+        endpoint.into(),
+        "--http".into(),
+        "off".into(),
+        "--ledger".into(),
+        logs.join("ledger.redb").display().to_string(),
+        "--new-mission".into(),
+    ];
+    if let Some(f) = fleet_file {
+        args.extend(["--fleet-file".into(), f.display().to_string()]);
+    }
+    Ok(group.spawn("coordinator", vigna, &args, logs)?.child.id())
+}
+
+/// Starts `vigna bench echo-server` on `endpoint`: the trivial queryable raw gets are timed
+/// against.
+fn spawn_echo_server(
+    group: &mut ChildGroup,
+    vigna: &std::path::Path,
+    endpoint: &str,
+    logs: &std::path::Path,
+) -> anyhow::Result<()> {
+    let args: Vec<String> = vec![
+        "bench".into(),
+        "echo-server".into(),
+        "--listen".into(),
+        endpoint.into(),
+    ];
+    group.spawn("echo", vigna, &args, logs)?;
+    Ok(())
+}

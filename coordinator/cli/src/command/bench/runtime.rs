@@ -16,35 +16,8 @@ pub async fn runtime(b: RuntimeBench) -> anyhow::Result<()> {
     let (p1, p2) = (free_port()?, free_port()?);
     let (coord_ep, echo_ep) = (format!("tcp/127.0.0.1:{p1}"), format!("tcp/127.0.0.1:{p2}"));
     let mut group = ChildGroup::new();
-    let coord_pid = group
-        .spawn(
-            "coordinator",
-            &vigna,
-            &[
-                "coordinator".into(),
-                "--listen".into(),
-                coord_ep.clone(),
-                "--http".into(),
-                "off".into(),
-                "--ledger".into(),
-                logs.join("ledger.redb").display().to_string(),
-                "--new-mission".into(),
-            ],
-            &logs,
-        )?
-        .child
-        .id();
-    group.spawn(
-        "echo",
-        &vigna,
-        &[
-            "bench".into(),
-            "echo-server".into(),
-            "--listen".into(),
-            echo_ep.clone(),
-        ],
-        &logs,
-    )?;
+    let coord_pid = spawn_coordinator(&mut group, &vigna, &coord_ep, None, &logs)?;
+    spawn_echo_server(&mut group, &vigna, &echo_ep, &logs)?;
     let s_coord = client(&coord_ep).await?;
     let s_echo = client(&echo_ep).await?;
     let fleet = FleetId::new("demo")?;

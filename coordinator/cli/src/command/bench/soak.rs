@@ -142,26 +142,7 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
     std::fs::write(&fleet_file, fleet)?;
     let ep = format!("tcp/127.0.0.1:{}", free_port()?);
     let mut group = ChildGroup::new();
-    let coord_pid = group
-        .spawn(
-            "coordinator",
-            &vigna,
-            &[
-                "coordinator".into(),
-                "--listen".into(),
-                ep.clone(),
-                "--http".into(),
-                "off".into(),
-                "--fleet-file".into(),
-                fleet_file.display().to_string(),
-                "--ledger".into(),
-                logs.join("ledger.redb").display().to_string(),
-                "--new-mission".into(),
-            ],
-            &logs,
-        )?
-        .child
-        .id();
+    let coord_pid = spawn_coordinator(&mut group, &vigna, &ep, Some(&fleet_file), &logs)?;
     let observer = client(&ep).await?;
     let keys = FleetKeys::new(&FleetId::new("soak")?);
     let status_key = keys.status();
