@@ -92,24 +92,7 @@ impl<'p, 'a> Lns<'p, 'a> {
                     .fold(f64::INFINITY, f64::min)
             })
             .collect();
-        let bidders = (0..n as u32)
-            .map(|t| {
-                let mut c: Vec<(f64, u32)> = p.tasks[t as usize]
-                    .eligible
-                    .iter()
-                    .map(|&v| {
-                        let go = p
-                            .dirs(t)
-                            .map(|r| p.travel(v as usize, p.start(v as usize), p.ends(t, r).0))
-                            .fold(f64::INFINITY, f64::min);
-                        (go, v)
-                    })
-                    .collect();
-                c.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                c.truncate(BIDDERS);
-                c.into_iter().map(|x| x.1).collect()
-            })
-            .collect();
+        let bidders = crate::solve::nearest_bidders(p, BIDDERS);
         let neigh = neighbours(p, tasks);
         Self {
             p,

@@ -159,20 +159,8 @@ impl NominalMpc {
         z0: &[f64; NX],
         t: &Targets,
     ) -> Result<SolveOutcome, MpcError> {
+        self.check(z0, t)?;
         let n = self.n;
-        if t.x.len() != n + 1 || t.u.len() != n + 1 || t.r.len() != n + 1 {
-            return Err(MpcError::BadTargets);
-        }
-        if z0.iter().any(|v| !v.is_finite())
-            || t.x
-                .iter()
-                .flatten()
-                .chain(t.u.iter().flatten())
-                .chain(t.r.iter().flatten())
-                .any(|v| !v.is_finite())
-        {
-            return Err(MpcError::NonFinite);
-        }
         let nv = NU * n;
         // q: −R u^t_i, −Q x^t_i (i < N), −P x^t_N
         for i in 0..n {

@@ -253,7 +253,8 @@ impl NominalMpc {
         }
     }
 
-    fn check(&self, z0: &[f64; NX], t: &Targets) -> Result<(), MpcError> {
+    /// The targets' lengths and every input finite, for either solver path.
+    pub(super) fn check(&self, z0: &[f64; NX], t: &Targets) -> Result<(), MpcError> {
         let n = self.n;
         if t.x.len() != n + 1 || t.u.len() != n + 1 || t.r.len() != n + 1 {
             return Err(MpcError::BadTargets);

@@ -39,6 +39,7 @@ use crate::model::{Task, Vehicle, validate};
 use crate::plan::{Plan, UnassignedReason, UnassignedTask};
 use crate::problem::{EPS, Problem, Visit};
 use crate::rows::RowField;
+pub(crate) use search::nearest_bidders;
 use search::{Candidates, classic_search, polish};
 
 /// How hard the search tries.

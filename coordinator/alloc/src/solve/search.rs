@@ -312,8 +312,9 @@ pub(super) fn argmax(x: &[f64]) -> Option<usize> {
     best
 }
 
-/// For each task, the `k` capable vehicles with the cheapest trip from their start to it.
-fn nearest_bidders(p: &Problem<'_>, k: usize) -> Vec<Vec<u32>> {
+/// For each task, the `k` capable vehicles with the cheapest trip from their start to it
+/// (either end), nearest first, ties by vehicle index: the large search's and the LNS's bidders.
+pub(crate) fn nearest_bidders(p: &Problem<'_>, k: usize) -> Vec<Vec<u32>> {
     (0..p.n() as u32)
         .map(|t| {
             let mut c: Vec<(f64, u32)> = p.tasks[t as usize]
