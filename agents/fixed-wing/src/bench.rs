@@ -26,7 +26,7 @@ use crate::control::{
 };
 use crate::guidance::bearing;
 use crate::model::{NX, trim};
-use crate::sim::{FlightConfig, fly_mission_with, gentle_slope, synthetic_survey};
+use crate::sim::{FlightConfig, fly_mission_with, gentle_slope, sim_aircraft, synthetic_survey};
 use crate::tube_mpc::{NominalMpc, SolveOutcome, Targets, TubeFigures, TubeMpcConfig};
 use crate::wind::SurveyWindConfig;
 
@@ -280,11 +280,13 @@ fn figures(
     let mut it: Vec<f64> = first.iterations.iter().map(|&v| f64::from(v)).collect();
     it.sort_by(f64::total_cmp);
     let stats = first.stats;
+    let survey = synthetic_survey();
+    let mut plant = sim_aircraft(&survey, cfg, seed)?;
     let log = fly_mission_with(
-        &synthetic_survey(),
+        &mut plant,
+        &survey,
         cfg,
         &gentle_slope,
-        seed,
         &mut |_| true,
         &mut |mpc, z0, t| mpc.solve(z0, t),
     )?;

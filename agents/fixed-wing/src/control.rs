@@ -556,14 +556,30 @@ pub fn design_tube(cfg: &FlightControllerConfig, trim0: &Trim) -> Result<TubeDes
     Ok(TubeDesign::new(&lm, &w, &noise, &cfg.mpc)?)
 }
 
-/// Something the controller can fly: the simulated plant or, later, an autopilot bridge.
+/// The vehicle seam: actuator commands in, the measured state and time out. The controller
+/// and the closed loop ([`crate::sim::fly_mission_on`]) fly whatever implements it and never
+/// build one: the simulated plant ([`FixedWingSim`]) or an autopilot bridge.
 pub trait FixedWingPlant {
-    /// The current measurement.
+    /// The current measurement (the autopilot's state estimate).
     fn measure(&mut self) -> AircraftState;
     /// Apply commands for `dt_s` seconds.
     fn apply(&mut self, commands: &Commands, dt_s: f64) -> Result<(), FixedWingSimError>;
-    /// Plant time, s.
+    /// Plant time, s: it advances by what [`FixedWingPlant::apply`] waited.
     fn time_s(&self) -> f64;
+    /// What only a simulation knows; `None` for a real aircraft, whose figures are then taken
+    /// on its measurements.
+    fn truth(&self) -> Option<FixedWingTruth> {
+        None
+    }
+}
+
+/// The simulated plant's truth, for the figures only.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixedWingTruth {
+    /// The true aircraft and actuator state.
+    pub state: State,
+    /// The wind at the last step, ENU m/s.
+    pub wind_mps: [f64; 3],
 }
 
 /// Standard deviations of the measurement noise. The measurement stands for the output of the
@@ -749,6 +765,13 @@ impl FixedWingPlant for FixedWingSim {
 
     fn time_s(&self) -> f64 {
         self.time_s
+    }
+
+    fn truth(&self) -> Option<FixedWingTruth> {
+        Some(FixedWingTruth {
+            state: self.state,
+            wind_mps: self.wind_now,
+        })
     }
 }
 

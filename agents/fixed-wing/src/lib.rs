@@ -50,14 +50,14 @@ pub mod tube_mpc;
 pub mod wind;
 
 pub use control::{
-    ControllerStats, FixedWingPlant, FixedWingSensorNoise, FixedWingSim, FlightController,
-    FlightControllerConfig, StepInfo,
+    ControllerStats, FixedWingPlant, FixedWingSensorNoise, FixedWingSim, FixedWingTruth,
+    FlightController, FlightControllerConfig, StepInfo,
 };
 pub use guidance::{Guidance, GuidanceConfig, GuidancePhase, GuidanceReference, Waypoint};
 pub use model::{Actuators, AircraftState, Commands, FixedWingAirframe, State, Trim};
 pub use sim::{
     CameraConfig, Capture, FlightConfig, FlightMetrics, FlightStep, SurveyFlightLog, fly_mission,
-    fly_mission_paced,
+    fly_mission_on, sim_aircraft,
 };
 pub use tube_mpc::{TubeFigures, TubeMpcConfig};
 pub use wind::SurveyWindConfig;

@@ -1,5 +1,7 @@
-//! Closed-loop survey flight: [`FlightController`] flying a [`FixedWingSim`] over a terrain, with
-//! camera triggers, a decimated log and the metrics of the report.
+//! Closed-loop survey flight: [`FlightController`] flying the plant it is handed
+//! ([`fly_mission_on`], through the [`FixedWingPlant`] seam; [`fly_mission`]: a fresh
+//! [`FixedWingSim`]) over a ground, with camera triggers, a decimated log and the metrics of
+//! the report.
 
 use serde::{Deserialize, Serialize};
 
@@ -160,6 +162,10 @@ pub struct FlightMetrics {
     pub solver_fallbacks: u64,
     pub completed: bool,
     pub flight_time_s: f64,
+    /// lowest height above the ground the flight was judged over (the true ground in the
+    /// agent's simulation), m
+    #[serde(default)]
+    pub agl_min_m: f64,
     /// cross-track error ε_r during straight flight (eq. 1): largest and mean, m
     pub cross_track_max_m: f64,
     pub cross_track_mean_m: f64,
@@ -262,7 +268,7 @@ pub fn synthetic_survey() -> Vec<Waypoint> {
     snake_grid(4, 300.0, 80.0, 150.0, &gentle_slope)
 }
 
-/// What [`fly_mission_paced`] tells its caller after each control step.
+/// What [`fly_mission_on`] tells its caller after each control step.
 #[derive(Debug, Clone, Copy)]
 pub struct FlightStep<'a> {
     /// Flight time at the start of the step, s.
@@ -278,62 +284,82 @@ pub struct FlightStep<'a> {
     pub legs: usize,
 }
 
-/// Fly `waypoints` in closed loop (controller at `controller.control_dt_s`, plant at
-/// `sim_dt_s`), starting trimmed on the first waypoint heading for the second.
-pub fn fly_mission(
+/// The simulated aircraft a flight of `waypoints` starts with in [`fly_mission`]: trimmed at
+/// the guidance airspeed on the first waypoint, heading for the second, with `cfg`'s wind and
+/// sensor noise seeded by `seed`.
+pub fn sim_aircraft(
     waypoints: &[Waypoint],
     cfg: &FlightConfig,
-    terrain: &dyn Fn(f64, f64) -> f64,
     seed: u64,
-) -> Result<SurveyFlightLog, FlightError> {
-    fly_mission_paced(waypoints, cfg, terrain, seed, &mut |_| true)
-}
-
-/// [`fly_mission`] with a hook called after every control step, before the commands are
-/// applied: an agent runtime paces the flight to its clock there and forwards captures. The
-/// flight stops early (not completed) when the hook returns `false`.
-pub fn fly_mission_paced(
-    waypoints: &[Waypoint],
-    cfg: &FlightConfig,
-    terrain: &dyn Fn(f64, f64) -> f64,
-    seed: u64,
-    on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
-) -> Result<SurveyFlightLog, FlightError> {
-    fly_mission_with(waypoints, cfg, terrain, seed, on_step, &mut |mpc, z0, t| {
-        mpc.solve(z0, t)
-    })
-}
-
-/// [`fly_mission_paced`] with the controller's nominal solve done by `solve` (see
-/// [`FlightController::step_with`]): the benchmark times the solve in this loop.
-pub fn fly_mission_with(
-    waypoints: &[Waypoint],
-    cfg: &FlightConfig,
-    terrain: &dyn Fn(f64, f64) -> f64,
-    seed: u64,
-    on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
-    solve: &mut crate::control::NominalSolveFn<'_>,
-) -> Result<SurveyFlightLog, FlightError> {
-    validate_flight(cfg)?;
-    let mut ctl = FlightController::new(waypoints, &cfg.controller)?;
+) -> Result<FixedWingSim, FlightError> {
     let ccfg = &cfg.controller;
-    let dt = ccfg.control_dt_s;
+    let [w0, w1, ..] = waypoints else {
+        let few = crate::GuidanceError::TooFewWaypoints(waypoints.len());
+        return Err(FlightError::Control(crate::ControlError::Guidance(few)));
+    };
     let t0 = trim(&ccfg.airframe, ccfg.guidance.airspeed_mps)?;
-    let w0 = waypoints[0];
-    let w1 = waypoints[1];
     let heading0 = bearing((w0.east, w0.north), (w1.east, w1.north));
     let initial = t0.state_at(w0.east, w0.north, w0.up, heading0);
-    let mut plant = FixedWingSim::new(
+    Ok(FixedWingSim::new(
         &ccfg.airframe,
         initial,
         &cfg.wind,
         &cfg.sensor_noise,
         cfg.sim_dt_s,
         seed,
-    )?;
+    )?)
+}
+
+/// Fly `waypoints` in closed loop (controller at `controller.control_dt_s`, plant at
+/// `sim_dt_s`) on a fresh simulated aircraft ([`sim_aircraft`]) over `terrain`.
+pub fn fly_mission(
+    waypoints: &[Waypoint],
+    cfg: &FlightConfig,
+    terrain: &dyn Fn(f64, f64) -> f64,
+    seed: u64,
+) -> Result<SurveyFlightLog, FlightError> {
+    let mut plant = sim_aircraft(waypoints, cfg, seed)?;
+    fly_mission_on(&mut plant, waypoints, cfg, terrain, &mut |_| true)
+}
+
+/// Fly `waypoints` on `plant` (the vehicle seam; the flight never builds one) over `terrain`
+/// (the ground the camera footprints and the height figures are taken on: the true ground in
+/// a simulation that has one), with a hook called after every control step, before the
+/// commands are applied: an agent runtime paces the flight to its clock there and forwards
+/// captures. The flight stops early (not completed) when the hook returns `false`.
+pub fn fly_mission_on(
+    plant: &mut dyn FixedWingPlant,
+    waypoints: &[Waypoint],
+    cfg: &FlightConfig,
+    terrain: &dyn Fn(f64, f64) -> f64,
+    on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
+) -> Result<SurveyFlightLog, FlightError> {
+    fly_mission_with(
+        plant,
+        waypoints,
+        cfg,
+        terrain,
+        on_step,
+        &mut |mpc, z0, t| mpc.solve(z0, t),
+    )
+}
+
+/// [`fly_mission_on`] with the controller's nominal solve done by `solve` (see
+/// [`FlightController::step_with`]): the benchmark times the solve in this loop.
+pub fn fly_mission_with(
+    plant: &mut dyn FixedWingPlant,
+    waypoints: &[Waypoint],
+    cfg: &FlightConfig,
+    terrain: &dyn Fn(f64, f64) -> f64,
+    on_step: &mut dyn FnMut(&FlightStep<'_>) -> bool,
+    solve: &mut crate::control::NominalSolveFn<'_>,
+) -> Result<SurveyFlightLog, FlightError> {
+    validate_flight(cfg)?;
+    let mut ctl = FlightController::new(waypoints, &cfg.controller)?;
+    let dt = cfg.controller.control_dt_s;
     let max_time = max_flight_time(waypoints, cfg)?;
     let band = ctl.actuator_band();
-    let bound_pct = ccfg.mpc.state_bound_frac * 100.0;
+    let bound_pct = cfg.controller.mpc.state_bound_frac * 100.0;
     let mut tally = FlightTally::default();
     let mut track = Vec::new();
     let mut controls = Vec::new();
@@ -341,8 +367,9 @@ pub fn fly_mission_with(
     let mut next_capture = 0.0;
     let mut k: u64 = 0;
     let mut completed = false;
+    let t0 = plant.time_s();
     loop {
-        let now = k as f64 * dt;
+        let now = plant.time_s() - t0;
         if now > max_time {
             break;
         }
@@ -356,8 +383,11 @@ pub fn fly_mission_with(
             completed = true;
             break;
         }
-        let truth = plant.state().aircraft;
-        let act = plant.state().actuators;
+        // the figures on the true state, or on the measured one without ground truth
+        let (truth, act, wind) = match plant.truth() {
+            Some(t) => (t.state.aircraft, t.state.actuators, t.wind_mps),
+            None => (meas, cmd, [0.0; 3]),
+        };
         let ground = terrain(truth.east, truth.north);
         if !ground.is_finite() {
             return Err(FlightError::Terrain {
@@ -368,7 +398,7 @@ pub fn fly_mission_with(
         tally.cross_track(waypoints, &r, &truth);
         tally.deviations(&r, &truth, ground, bound_pct);
         tally.actuator_band(&info.demanded.to_array(), &band);
-        let wind = plant.wind();
+        tally.agl_min = tally.agl_min.min(truth.up - ground);
         tally.wind_max = tally
             .wind_max
             .max((wind[0] * wind[0] + wind[1] * wind[1] + wind[2] * wind[2]).sqrt());
@@ -416,7 +446,7 @@ pub fn fly_mission_with(
         cfg,
         captures.len(),
         completed,
-        k as f64 * dt,
+        plant.time_s() - t0,
         max_time,
     );
     Ok(SurveyFlightLog {
@@ -470,6 +500,7 @@ fn flight_metrics(
         exc,
         viol,
         wind_max,
+        agl_min,
         cte_max,
         cte_sum,
         cte_n,
@@ -507,6 +538,7 @@ fn flight_metrics(
         },
         completed,
         flight_time_s,
+        agl_min_m: if agl_min.is_finite() { agl_min } else { 0.0 },
         cross_track_max_m: cte_max,
         cross_track_mean_m: if cte_n > 0 {
             cte_sum / cte_n as f64
@@ -549,16 +581,31 @@ fn max_flight_time(waypoints: &[Waypoint], cfg: &FlightConfig) -> Result<f64, Fl
 }
 
 /// The running figures of the metrics: deviations, exceedances, actuator-band violations, the
-/// strongest wind and the cross-track error on straight legs.
-#[derive(Default)]
+/// strongest wind, the lowest height above ground and the cross-track error on straight legs.
 struct FlightTally {
     dev: DeviationPct,
     exc: StateExceedances,
     viol: ActuatorViolations,
     wind_max: f64,
+    agl_min: f64,
     cte_max: f64,
     cte_sum: f64,
     cte_n: u64,
+}
+
+impl Default for FlightTally {
+    fn default() -> Self {
+        Self {
+            dev: DeviationPct::default(),
+            exc: StateExceedances::default(),
+            viol: ActuatorViolations::default(),
+            wind_max: 0.0,
+            agl_min: f64::INFINITY,
+            cte_max: 0.0,
+            cte_sum: 0.0,
+            cte_n: 0,
+        }
+    }
 }
 
 impl FlightTally {

@@ -1,6 +1,7 @@
 //! The on-board controller (reference + MPC: measured state and time in, thrust and torques
-//! out) and the plant interface it drives. The controller never sees the simulator: the
-//! [`QuadrotorPlant`] trait is all it needs, so an autopilot bridge can replace [`crate::sim::QuadrotorSim`].
+//! out) and the vehicle seam it drives, [`QuadrotorPlant`]. The controller never sees the
+//! simulator and never builds a plant: the step-wise [`crate::sim::Flight`] is handed one, and
+//! an autopilot bridge implementing the trait replaces [`crate::sim::QuadrotorSim`].
 //!
 //! Per step: the reference is sampled over the horizon (positions, velocities, and the
 //! hover-model-consistent attitude feed-forward `θ_ref = a_x/g`, `φ_ref = −a_y/g`,
@@ -19,12 +20,35 @@ use crate::model::{G, QuadAirframe, QuadCommand, State12, idx};
 use crate::mpc::{Mpc, MpcConfig, MpcSolution};
 use crate::reference::{FlightPhase, RefPoint, TrajectoryReference};
 
-/// The plant the controller drives: a simulation or, later, a real autopilot bridge.
+/// The vehicle seam: thrust and torque commands in, the measured state and time out. The
+/// simulated plant ([`crate::sim::QuadrotorSim`]) is one implementation; a bridge to a real
+/// autopilot is another.
 pub trait QuadrotorPlant {
     /// The current measured (estimated) state `[x y z vx vy vz φ θ ψ p q r]`.
     fn measure(&mut self) -> Result<State12, QuadError>;
     /// Apply a thrust/torque command for `dt_s` seconds.
     fn apply(&mut self, cmd: &QuadCommand, dt_s: f64) -> Result<(), QuadError>;
+    /// The vehicle's clock, s: it advances by what [`QuadrotorPlant::apply`] waited.
+    fn time_s(&self) -> f64;
+    /// What only a simulation knows; `None` for a real vehicle, whose figures are then taken
+    /// on its measured state.
+    fn truth(&self) -> Option<QuadTruth> {
+        None
+    }
+}
+
+/// The simulated plant's truth, for the figures only.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QuadTruth {
+    /// The true state.
+    pub state: State12,
+    /// The thrust and torques the rotors were commanded at the last apply, after each rotor's
+    /// thrust was saturated to what it can give.
+    pub delivered: QuadCommand,
+    /// The wind at the last plant step, ENU m/s.
+    pub wind_mps: [f64; 3],
+    /// Plant steps so far where a rotor command had to be saturated.
+    pub rotor_saturation_steps: u64,
 }
 
 /// Controller tuning beyond the MPC itself.
@@ -511,7 +535,7 @@ mod tests {
             att_rad: 0.0,
             rate_radps: 0.0,
         };
-        let mut plant = QuadrotorSim::new(af.clone(), [0.0, 0.0], &wind, &noise, &flat, 0.005, 1)
+        let mut plant = QuadrotorSim::new(af.clone(), [0.0, 0.0], &wind, &noise, flat, 0.005, 1)
             .expect("plant");
         let dt = ctrl.dt_s();
         let mut t = 0.0;

@@ -39,7 +39,7 @@ pub mod sim;
 pub mod wind;
 
 pub use control::{
-    ControlMode, ControlOutput, QuadController, QuadControllerConfig, QuadrotorPlant,
+    ControlMode, ControlOutput, QuadController, QuadControllerConfig, QuadTruth, QuadrotorPlant,
 };
 pub use error::{MpcFailure, QuadError};
 pub use model::{InputLimits, QuadAirframe, QuadAirframeConfig, QuadCommand, State12};
@@ -49,6 +49,6 @@ pub use reference::{
 };
 pub use sim::{
     Flight, FlightWorld, QuadConfig, QuadFlightLog, QuadMetrics, QuadrotorSim, fly_passes,
-    fly_passes_in,
+    fly_passes_in, sim_quadrotor,
 };
 pub use wind::QuadWindConfig;

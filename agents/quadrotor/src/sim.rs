@@ -9,7 +9,8 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::control::{
-    ControlMode, ControlOutput, MpcSolveFn, QuadController, QuadControllerConfig, QuadrotorPlant,
+    ControlMode, ControlOutput, MpcSolveFn, QuadController, QuadControllerConfig, QuadTruth,
+    QuadrotorPlant,
 };
 use crate::error::QuadError;
 use crate::model::{
@@ -102,7 +103,7 @@ pub struct QuadrotorSim<'a> {
     wind: DrydenWind,
     rng: ChaCha8Rng,
     noise: QuadSensorNoise,
-    terrain: &'a dyn Fn(f64, f64) -> f64,
+    terrain: Box<dyn Fn(f64, f64) -> f64 + 'a>,
     dt: f64,
     t: f64,
     last_wind: Vector3<f64>,
@@ -121,13 +122,13 @@ impl std::fmt::Debug for QuadrotorSim<'_> {
 }
 
 impl<'a> QuadrotorSim<'a> {
-    /// A vehicle resting on the ground at `(x, y)`, motors at idle.
+    /// A vehicle resting on the ground `terrain` (m AMSL) at `(x, y)`, motors at idle.
     pub fn new(
         af: QuadAirframe,
         start: [f64; 2],
         wind: &QuadWindConfig,
         noise: &QuadSensorNoise,
-        terrain: &'a dyn Fn(f64, f64) -> f64,
+        terrain: impl Fn(f64, f64) -> f64 + 'a,
         plant_dt_s: f64,
         seed: u64,
     ) -> Result<Self, QuadError> {
@@ -180,7 +181,7 @@ impl<'a> QuadrotorSim<'a> {
             },
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x004e_4f49_5345),
             noise: noise.clone(),
-            terrain,
+            terrain: Box::new(terrain),
             dt: plant_dt_s,
             t: 0.0,
             last_wind: Vector3::zeros(),
@@ -271,6 +272,19 @@ impl QuadrotorPlant for QuadrotorSim<'_> {
             return Err(QuadError::NonFinite("plant state"));
         }
         Ok(())
+    }
+
+    fn time_s(&self) -> f64 {
+        self.t
+    }
+
+    fn truth(&self) -> Option<QuadTruth> {
+        Some(QuadTruth {
+            state: self.state.x,
+            delivered: self.delivered,
+            wind_mps: self.wind(),
+            rotor_saturation_steps: self.rotor_saturation_steps,
+        })
     }
 }
 
@@ -421,11 +435,13 @@ pub fn point_polygon_distance(p: [f64; 2], poly: &[[f64; 2]]) -> f64 {
 /// A flight in progress, advanced one control period at a time (for the agent runtime).
 pub struct Flight<'a> {
     ctrl: QuadController,
-    plant: QuadrotorSim<'a>,
+    plant: Box<dyn QuadrotorPlant + 'a>,
     world: FlightWorld<'a>,
     cfg: QuadConfig,
     limits: InputLimits,
     home: [f64; 2],
+    /// The plant's clock when the flight began.
+    t0: f64,
     t: f64,
     log_next: f64,
     // accumulators
@@ -514,8 +530,29 @@ impl std::fmt::Debug for FlightWorld<'_> {
     }
 }
 
+/// The simulated plant of `cfg` (its airframe, wind, noise and plant step) resting on
+/// `terrain` at `home`, seeded by `seed`: what [`Flight::simulated`] flies.
+pub fn sim_quadrotor<'a>(
+    cfg: &QuadConfig,
+    home: [f64; 2],
+    terrain: impl Fn(f64, f64) -> f64 + 'a,
+    seed: u64,
+) -> Result<QuadrotorSim<'a>, QuadError> {
+    let af = QuadAirframe::new(&cfg.airframe)?;
+    QuadrotorSim::new(
+        af,
+        home,
+        &cfg.wind,
+        &cfg.noise,
+        terrain,
+        cfg.sim.plant_dt_s,
+        seed,
+    )
+}
+
 impl<'a> Flight<'a> {
-    /// Prepare a flight where the map is the truth ([`FlightWorld::map_only`]).
+    /// Prepare a flight where the map is the truth ([`FlightWorld::map_only`]), on a fresh
+    /// simulated plant.
     pub fn new(
         path: &InterRowPath,
         home: [f64; 2],
@@ -524,7 +561,7 @@ impl<'a> Flight<'a> {
         row_footprints: &'a [Vec<[f64; 2]>],
         seed: u64,
     ) -> Result<Self, QuadError> {
-        Self::in_world(
+        Self::simulated(
             path,
             home,
             cfg,
@@ -533,14 +570,28 @@ impl<'a> Flight<'a> {
         )
     }
 
-    /// Prepare a flight: validates the configuration, builds the reference (over the map's
-    /// terrain) and the MPC and places the vehicle on the true ground at home.
-    pub fn in_world(
+    /// [`Flight::in_world`] on a fresh simulated plant ([`sim_quadrotor`]) over `world`'s true
+    /// terrain.
+    pub fn simulated(
         path: &InterRowPath,
         home: [f64; 2],
         cfg: &QuadConfig,
         world: FlightWorld<'a>,
         seed: u64,
+    ) -> Result<Self, QuadError> {
+        let plant = sim_quadrotor(cfg, home, world.true_terrain, seed)?;
+        Self::in_world(path, home, cfg, world, Box::new(plant))
+    }
+
+    /// Prepare a flight on `plant` (the vehicle seam: the flight never builds one): validates
+    /// the configuration and builds the reference (over the map's terrain) and the MPC. The
+    /// vehicle is expected at rest at `home`.
+    pub fn in_world(
+        path: &InterRowPath,
+        home: [f64; 2],
+        cfg: &QuadConfig,
+        world: FlightWorld<'a>,
+        plant: Box<dyn QuadrotorPlant + 'a>,
     ) -> Result<Self, QuadError> {
         let af = QuadAirframe::new(&cfg.airframe)?;
         let reference = TrajectoryReference::build(path, home, &cfg.reference, world.map_terrain)?;
@@ -561,15 +612,7 @@ impl<'a> Flight<'a> {
         }
         let n_pass = path.passes.len();
         let ctrl = QuadController::new(&af, &cfg.mpc, &cfg.controller, reference)?;
-        let plant = QuadrotorSim::new(
-            af.clone(),
-            home,
-            &cfg.wind,
-            &cfg.noise,
-            world.true_terrain,
-            o.plant_dt_s,
-            seed,
-        )?;
+        let t0 = plant.time_s();
         Ok(Self {
             ctrl,
             plant,
@@ -577,6 +620,7 @@ impl<'a> Flight<'a> {
             cfg: cfg.clone(),
             limits: af.limits,
             home,
+            t0,
             t: 0.0,
             log_next: 0.0,
             dev_max: 0.0,
@@ -614,9 +658,12 @@ impl<'a> Flight<'a> {
     pub fn controller(&self) -> &QuadController {
         &self.ctrl
     }
-    /// True state.
-    pub fn state(&self) -> &State12 {
-        self.plant.true_state()
+    /// The true state (the measured state on a plant without ground truth).
+    pub fn state(&mut self) -> Result<State12, QuadError> {
+        match self.plant.truth() {
+            Some(t) => Ok(t.state),
+            None => self.plant.measure(),
+        }
     }
     /// The last controller output.
     pub fn last_output(&self) -> Option<&ControlOutput> {
@@ -652,7 +699,10 @@ impl<'a> Flight<'a> {
             });
         }
         let flying = {
-            let x = self.plant.true_state();
+            let x = match self.plant.truth() {
+                Some(t) => t.state,
+                None => x_meas,
+            };
             let g = (self.world.true_terrain)(x[idx::X], x[idx::Y]);
             !g.is_finite() || x[idx::Z] - g > 0.3
         };
@@ -667,10 +717,17 @@ impl<'a> Flight<'a> {
             }
         }
         self.plant.apply(&out.cmd, dt)?;
-        self.count_shortfall(&out.raw_cmd);
-        self.t += dt;
-        // metrics on the true state against the reference of this step's end
-        let x = *self.plant.true_state();
+        let truth = self.plant.truth();
+        if let Some(tr) = &truth {
+            self.count_shortfall(&out.raw_cmd, &tr.delivered);
+        }
+        self.t = self.plant.time_s() - self.t0;
+        // metrics on the true state (the measured one on a plant without ground truth)
+        // against the reference of this step's end
+        let x = match &truth {
+            Some(tr) => tr.state,
+            None => self.plant.measure()?,
+        };
         let finite_or = |g: f64| {
             if g.is_finite() {
                 g
@@ -746,7 +803,7 @@ impl<'a> Flight<'a> {
                 x: xs,
                 cmd: out.cmd,
                 ground_z: g,
-                wind: self.plant.wind(),
+                wind: truth.map_or([0.0; 3], |t| t.wind_mps),
                 mode: out.mode.clone(),
             });
         }
@@ -766,8 +823,7 @@ impl<'a> Flight<'a> {
 
     /// Compares the controller's demand (before the box clip and the mixer) with what the
     /// rotors could give of it.
-    fn count_shortfall(&mut self, demand: &QuadCommand) {
-        let got = self.plant.delivered();
+    fn count_shortfall(&mut self, demand: &QuadCommand, got: &QuadCommand) {
         let l = &self.limits;
         let dt = (demand.thrust_n - got.thrust_n).abs();
         if dt > 0.01 * (l.thrust_max_n - l.thrust_min_n) {
@@ -786,14 +842,21 @@ impl<'a> Flight<'a> {
     }
 
     /// Finish and compute the metrics.
-    pub fn finish(self) -> QuadFlightLog {
+    pub fn finish(mut self) -> QuadFlightLog {
         let windows = self.ctrl.reference().pass_windows().to_vec();
         let passes_done = windows
             .iter()
             .zip(&self.pass_ok)
             .filter(|(w, ok)| **ok && self.t >= w.1)
             .count();
-        let x = self.plant.true_state();
+        let truth = self.plant.truth();
+        let x = match truth {
+            Some(t) => t.state,
+            None => self
+                .plant
+                .measure()
+                .unwrap_or(State12::from_element(f64::NAN)),
+        };
         let landed = self.ctrl.is_landed();
         let flight_time = match (self.lift_off, self.touchdown) {
             (Some(a), Some(b)) => b - a,
@@ -831,7 +894,7 @@ impl<'a> Flight<'a> {
                 0.0
             },
             mpc_solver_fallbacks: self.solver_fallbacks,
-            rotor_saturation_steps: self.plant.rotor_saturation_steps,
+            rotor_saturation_steps: truth.map_or(0, |t| t.rotor_saturation_steps),
             max_tilt_deg: self.max_tilt,
         };
         QuadFlightLog {
@@ -844,7 +907,7 @@ impl<'a> Flight<'a> {
     }
 }
 
-/// [`fly_passes`] planned on the map and flown in `world`'s truth ([`Flight::in_world`]).
+/// [`fly_passes`] planned on the map and flown in `world`'s truth ([`Flight::simulated`]).
 pub fn fly_passes_in(
     path: &InterRowPath,
     home: [f64; 2],
@@ -852,7 +915,7 @@ pub fn fly_passes_in(
     world: FlightWorld<'_>,
     seed: u64,
 ) -> Result<QuadFlightLog, QuadError> {
-    let mut f = Flight::in_world(path, home, cfg, world, seed)?;
+    let mut f = Flight::simulated(path, home, cfg, world, seed)?;
     while !f.is_done() {
         f.step()?;
     }

@@ -186,6 +186,9 @@ impl QuadrotorPlant for Glitch<'_> {
     fn apply(&mut self, cmd: &QuadCommand, dt_s: f64) -> Result<(), QuadError> {
         self.inner.apply(cmd, dt_s)
     }
+    fn time_s(&self) -> f64 {
+        self.inner.time_s()
+    }
 }
 
 #[test]
@@ -222,7 +225,7 @@ fn glitch_then_land(solver: QpSolver) {
         b.home,
         &QuadWindConfig::calm(),
         &QuadSensorNoise::default(),
-        &synthetic_terrain,
+        synthetic_terrain,
         0.005,
         9,
     )

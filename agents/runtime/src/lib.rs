@@ -1,5 +1,6 @@
-//! The agent side of vigna: the vehicle plant interface ([`plant`]: simulated today, a real
-//! vehicle bridge later), the on-disk map cache ([`map_cache`]), the zenoh runtime ([`runtime`])
+//! The agent side of vigna: the vehicle seam ([`vehicles`]: where each sortie's plant comes
+//! from, simulated today, a real vehicle bridge later; [`plant`]: the vehicle between sorties),
+//! the on-disk map cache ([`map_cache`]), the zenoh runtime ([`runtime`])
 //! the sorties that run a kind's planning and control through its tasks on a thread of their
 //! own ([`sortie`], with the map-to-planner glue in [`field`]) and the performance envelope
 //! each kind advertises to the coordinator's planning ([`envelope`]), and the scenario's ground
@@ -18,3 +19,4 @@ pub mod plots;
 pub mod runtime;
 pub mod sortie;
 pub mod truth;
+pub mod vehicles;

@@ -45,6 +45,8 @@ pub struct AgentSetup {
     /// The scenario's ground truth, when it has one: the simulated plants live in it and the
     /// sorties' figures are measured against it; planning and control never see it.
     pub truth: Option<Arc<crate::truth::GroundTruth>>,
+    /// Where each sortie's vehicle comes from (the vehicle seam, [`crate::vehicles`]).
+    pub vehicles: Arc<dyn crate::vehicles::VehicleSource>,
     /// The vehicle's performance envelope, advertised in every status (see
     /// [`crate::envelope::performance_envelope`]).
     pub envelope: Option<vigna_domain::PerformanceEnvelope>,
@@ -324,6 +326,7 @@ impl Agent {
                 .map(|d| d.join(format!("{}-sortie-{}.svg", self.setup.id, self.sorties))),
             fail_in_inter_rows: self.setup.fail_in_inter_rows.clone(),
             truth: self.setup.truth.clone(),
+            vehicles: self.setup.vehicles.clone(),
         };
         let (sink, reports) = tokio::sync::mpsc::unbounded_channel();
         match crate::sortie::start(plan, sink) {

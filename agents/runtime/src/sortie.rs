@@ -1,11 +1,12 @@
 //! A sortie: one run of a vehicle's on-board planning and control through a list of tasks,
 //! against the simulated plant of its kind, on a thread of its own.
 //!
-//! The control loops are the phase crates' own closed loops (`vigna_fixedwing::fly_mission_paced`,
-//! `vigna_ugv::drive::drive_passes_paced`, `vigna_quadrotor::Flight`): the runtime only paces
-//! them to its clock (a loop step may not run ahead of the agent's simulated time) and turns
-//! what they do into [`SortieReport`]s. A real vehicle would replace the simulated plant inside
-//! those loops by a bridge implementing the crate's `Plant` trait; nothing here changes.
+//! The control loops are the phase crates' own closed loops (`vigna_fixedwing::fly_mission_on`,
+//! `vigna_ugv::drive::drive_passes_on`, `vigna_quadrotor::Flight`), each driving the plant the
+//! sortie hands it: the one the agent's [`VehicleSource`] gives for the sortie (the vehicle
+//! seam, see [`crate::vehicles`]). The runtime only paces the loops to its clock (a loop step
+//! may not run ahead of the agent's simulated time) and turns what they do into
+//! [`SortieReport`]s. A real vehicle is another source; nothing here changes.
 //!
 //! Truth and belief apart: planning and control get the published map only; the simulated
 //! plant and the figures get the scenario's ground truth ([`crate::truth`]) when there is one
@@ -34,6 +35,7 @@ use vigna_wire::messages::Capture;
 
 use crate::field;
 use crate::plant::PlantState;
+use crate::vehicles::{SortieContext, VehicleSource};
 
 /// What a sortie tells the runtime, in order.
 #[derive(Debug, Clone, PartialEq)]
@@ -165,9 +167,18 @@ pub struct SortiePlan {
     /// The scenario's ground truth (see [`crate::truth`]), for the simulated plant and the
     /// figures only; `None` (or a truth in another frame than the map's) lets the map stand in.
     pub truth: Option<Arc<crate::truth::GroundTruth>>,
+    /// Where the sortie's vehicle comes from.
+    pub vehicles: Arc<dyn VehicleSource>,
 }
 
 impl SortiePlan {
+    fn context(&self) -> SortieContext<'_> {
+        SortieContext {
+            map: &self.map,
+            seed: self.seed,
+        }
+    }
+
     /// The ground truth when it can be compared with the map (same frame).
     fn truth(&self) -> Option<&crate::truth::GroundTruth> {
         let t = self.truth.as_deref()?;
@@ -366,13 +377,20 @@ fn survey(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEn
     if trigger_hz.is_finite() && *trigger_hz > 0.0 {
         cfg.camera.rate_hz = *trigger_hz;
     }
-    let terrain = terrain_of(&plan.map);
+    // the camera footprints and the height figures over the true ground (the map's without one)
+    let map_ground = terrain_of(&plan.map);
+    let truth = plan.truth();
+    let ground = |e: f64, n: f64| match truth {
+        Some(t) => t.ground(e, n),
+        None => map_ground(e, n),
+    };
+    let mut plant = plan.vehicles.fixed_wing(plan.context(), &cfg, &wps)?;
     let mut next_report = 0.0;
     let mut last = plan.start;
     let mut index = 0u32;
     let sink = tracker.sink;
     tracker.start_up_to(0);
-    let log = vigna_fixedwing::fly_mission_paced(&wps, &cfg, &terrain, plan.seed, &mut |s| {
+    let log = vigna_fixedwing::fly_mission_on(&mut *plant, &wps, &cfg, &ground, &mut |s| {
         if !pace.wait_until(s.time_s) {
             return false;
         }
@@ -445,6 +463,8 @@ fn survey(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEn
     put("infeasible_steps", m.infeasible_steps as f64);
     put("tube_resets", m.tube_resets as f64);
     put("flight_time_s", m.flight_time_s);
+    put("truth_available", f64::from(u8::from(truth.is_some())));
+    put("agl_min_m", m.agl_min_m);
     put("cross_track_max_m", m.cross_track_max_m);
     put("cross_track_mean_m", m.cross_track_mean_m);
     put("unheld_constraints", m.unheld.len() as f64);
@@ -495,7 +515,7 @@ fn passes_of(map: &VineyardMap, tasks: &[Task]) -> Result<SortiePasses, String> 
 
 /// The UGV's passes: the steering law and wheel QP along the rows, RRT* + DWA in the turns.
 fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd {
-    use vigna_ugv::drive::{DrivePhase, UgvConfig, drive_passes_against};
+    use vigna_ugv::drive::{DrivePhase, DriveWorld, UgvConfig, drive_passes_on};
     use vigna_ugv::world::Pose2;
     let map = &plan.map;
     let here = [plan.start.position.east, plan.start.position.north];
@@ -512,12 +532,6 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     .map_err(|e| e.to_string())?;
     let (world, passes) = (&route.world, &route.passes);
     let truth = plan.truth();
-    // the slope the plant feels: the true ground's, or the map's where there is no truth
-    let map_ground = terrain_of(map);
-    let slope = |e: f64, n: f64| match truth {
-        Some(t) => t.slope(e, n),
-        None => crate::truth::slope_of(&map_ground, e, n),
-    };
     let true_world = match truth {
         Some(t) => Some(t.ugv_world().map_err(|e| format!("ground truth: {e}"))?),
         None => None,
@@ -535,10 +549,14 @@ fn drive(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> SortieEnd
     let mut next_report = 0.0;
     let sink = tracker.sink;
     let mut injected: Option<String> = None;
-    let log = drive_passes_against(
-        world,
-        true_world.as_ref(),
-        Some(&slope),
+    let mut plant = plan.vehicles.ugv(plan.context(), &cfg, start)?;
+    let judged = DriveWorld {
+        planning: world,
+        truth: true_world.as_ref(),
+    };
+    let log = drive_passes_on(
+        &mut *plant,
+        judged,
         passes,
         start,
         &cfg,
@@ -680,7 +698,8 @@ fn fly_passes(plan: &SortiePlan, pace: &Pace, tracker: &mut Tracker<'_>) -> Sort
         None => vigna_quadrotor::FlightWorld::map_only(&terrain, &footprints),
     };
     let origin_alt = map.origin.alt_m;
-    let mut flight = vigna_quadrotor::Flight::in_world(&path, home, &cfg, world, plan.seed)
+    let plant = plan.vehicles.quadrotor(plan.context(), &cfg, home)?;
+    let mut flight = vigna_quadrotor::Flight::in_world(&path, home, &cfg, world, plant)
         .map_err(|e| format!("quadrotor flight: {e}"))?;
     let windows = flight.controller().reference().pass_windows().to_vec();
     let mut last = plan.start;

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use vigna_agents::plant::PlantState;
 use vigna_agents::sortie::{self, SortiePlan, SortieReport};
 use vigna_agents::truth::GroundTruth;
+use vigna_agents::vehicles::SimulatedVehicles;
 use vigna_domain::task::Waypoint;
 use vigna_domain::task::{Direction, Requirement, WorkKind};
 use vigna_domain::terrain::Terrain;
@@ -117,6 +118,7 @@ fn a_ugv_drives_two_passes_with_a_turn_between() {
         mean_wind_enu_mps: [0.0; 3],
         plot: None,
         fail_in_inter_rows: vec![],
+        vehicles: Arc::new(SimulatedVehicles::new(truth(&s))),
         truth: truth(&s),
     });
     let f = ended(&reports);
@@ -154,6 +156,7 @@ fn a_ugv_works_only_what_is_left_of_a_pass_and_stops_at_an_injected_fault() {
         mean_wind_enu_mps: [0.0; 3],
         plot: None,
         fail_in_inter_rows: vec![1],
+        vehicles: Arc::new(SimulatedVehicles::new(truth(&s))),
         truth: truth(&s),
     });
     let f = ended(&reports);
@@ -202,6 +205,7 @@ fn a_ugv_leaves_its_parking_spot_for_its_first_pass() {
         mean_wind_enu_mps: [0.0; 3],
         plot: None,
         fail_in_inter_rows: vec![],
+        vehicles: Arc::new(SimulatedVehicles::new(truth(&s))),
         truth: truth(&s),
     });
     let f = ended(&reports);
@@ -230,6 +234,7 @@ fn a_quadrotor_flies_two_passes_and_lands() {
         mean_wind_enu_mps: [0.0; 3],
         plot: Some(plots.path().join("quad.svg")),
         fail_in_inter_rows: vec![],
+        vehicles: Arc::new(SimulatedVehicles::new(truth(&s))),
         truth: truth(&s),
     });
     let f = ended(&reports);
@@ -291,6 +296,7 @@ fn the_fixed_wing_flies_the_barolo_survey_and_captures() {
         mean_wind_enu_mps: [0.0; 3],
         plot: Some(plots.path().join("survey.svg")),
         fail_in_inter_rows: vec![],
+        vehicles: Arc::new(SimulatedVehicles::new(None)),
         truth: None,
     });
     let f = ended(&reports);
@@ -407,6 +413,7 @@ fn a_row_the_map_has_wrong_shows_in_the_truth_s_figures() {
             mean_wind_enu_mps: [0.0; 3],
             plot: None,
             fail_in_inter_rows: vec![],
+            vehicles: Arc::new(SimulatedVehicles::new(truth.clone())),
             truth,
         })
     };
@@ -444,6 +451,7 @@ fn a_row_the_map_has_wrong_shows_in_the_truth_s_figures() {
             mean_wind_enu_mps: [0.0; 3],
             plot: None,
             fail_in_inter_rows: vec![],
+            vehicles: Arc::new(SimulatedVehicles::new(truth.clone())),
             truth,
         })
     };

@@ -1,6 +1,11 @@
-//! The vehicle behind a small trait: a simulated 4WS plant with seeded slip and sensor noise.
-//! A real-vehicle bridge implements [`UgvPlant`] and replaces [`UgvSim`] without touching the
-//! planners or the controller.
+//! The vehicle seam of the UGV: [`UgvPlant`], actuator commands in, measurements and time
+//! out. The autopilot ([`crate::drive::UgvAutopilot`]) and the closed loop
+//! ([`crate::drive::drive_passes_on`]) talk to the vehicle through it only and never build
+//! one: the caller hands the plant in. [`UgvSim`] is the simulated implementation (a 4WS
+//! plant with seeded slip and sensor noise, on the ground's slope when it is given one); a
+//! real-vehicle bridge implements the same trait.
+
+use std::sync::Arc;
 
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
@@ -48,13 +53,19 @@ pub enum UgvPlantError {
 
 /// A vehicle the controller can drive: the simulated plant or a bridge to a real one.
 pub trait UgvPlant {
-    /// Applies the command for `dt` seconds.
+    /// Applies the command for `dt` seconds (a real vehicle: sends it and waits out `dt`).
     fn apply(&mut self, cmd: &ActuatorCommand, dt: f64) -> Result<(), UgvPlantError>;
-    /// The current measurement.
+    /// The current measurement (the vehicle's own estimate).
     fn measure(&mut self) -> Measurement;
-    /// The true state, known only to a simulation (collision and exit counting).
+    /// The vehicle's clock, s: it advances by what [`UgvPlant::apply`] waited.
+    fn time_s(&self) -> f64;
+    /// The true state, known only to a simulation (the figures measured against the truth);
+    /// `None` for a real vehicle, whose figures are then taken on its measurements.
     fn ground_truth(&self) -> Option<PlantTruth>;
 }
+
+/// The ground's gradient `[dz/dx, dz/dy]` at a position: the slope a simulated plant feels.
+pub type GroundSlope = Arc<dyn Fn(f64, f64) -> [f64; 2] + Send + Sync>;
 
 /// The simulated plant's true state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -123,8 +134,9 @@ impl PlantNoise {
 
 /// The simulated 4WS plant: rate-limited steering actuators with mechanical stops, wheel motors
 /// saturating at their speed limit, seeded wheel and lateral slip, body motion from the
-/// least-squares rigid-body fit of the four wheel velocities, noisy measurements.
-#[derive(Debug, Clone)]
+/// least-squares rigid-body fit of the four wheel velocities, noisy measurements; the ground's
+/// slope when it is given one ([`UgvSim::on_slope`]), else flat.
+#[derive(Clone)]
 pub struct UgvSim {
     params: VehicleParams,
     noise: PlantNoise,
@@ -135,8 +147,20 @@ pub struct UgvSim {
     speed: f64,
     residual: f64,
     slope: [f64; 2],
+    ground_slope: Option<GroundSlope>,
     lateral_slip: f64,
     rng: ChaCha8Rng,
+    time_s: f64,
+}
+
+impl std::fmt::Debug for UgvSim {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("UgvSim")
+            .field("pose", &self.pose)
+            .field("time_s", &self.time_s)
+            .field("on_slope", &self.ground_slope.is_some())
+            .finish()
+    }
 }
 
 /// Extra longitudinal wheel slip per unit of grade along the heading (uphill the wheels slip
@@ -169,9 +193,18 @@ impl UgvSim {
             speed: 0.0,
             residual: 0.0,
             slope: [0.0; 2],
+            ground_slope: None,
             lateral_slip: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            time_s: 0.0,
         }
+    }
+
+    /// The plant on a sloped ground: before each step it feels `slope` at its true position
+    /// (see [`UgvSim::set_slope`]).
+    pub fn on_slope(mut self, slope: GroundSlope) -> Self {
+        self.ground_slope = Some(slope);
+        self
     }
 
     /// The ground's gradient under the vehicle (dz/dx, dz/dy, from the true terrain), felt
@@ -193,6 +226,10 @@ impl UgvPlant for UgvSim {
             && dt > 0.0;
         if !finite {
             return Err(UgvPlantError::BadCommand);
+        }
+        if let Some(slope) = &self.ground_slope {
+            let g = slope(self.pose.x, self.pose.y);
+            self.set_slope(g);
         }
         let p = self.params;
         let step = p.max_steer_rate * dt;
@@ -249,7 +286,12 @@ impl UgvPlant for UgvSim {
             self.pose = integrate_twist(self.pose, v, beta, kappa, dt);
         }
         self.speed = vx;
+        self.time_s += dt;
         Ok(())
+    }
+
+    fn time_s(&self) -> f64 {
+        self.time_s
     }
 
     fn measure(&mut self) -> Measurement {

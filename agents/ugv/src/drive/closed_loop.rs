@@ -1,7 +1,9 @@
-//! The closed loop against the simulated plant: [`drive_passes`], [`drive_passes_paced`] and
-//! [`drive_passes_against`] run the [`UgvAutopilot`] on the [`UgvSim`] and count the report's
-//! metrics at the simulation's true pose, against the true world when one is given (the rows
-//! as they stand) and against the planning world (the rows as the map has them).
+//! The closed loop: [`drive_passes_on`] runs the [`UgvAutopilot`] on a plant it is handed (the
+//! vehicle seam, [`UgvPlant`]) and counts the report's metrics at the plant's true pose when
+//! it knows one (a simulation), else at its measured pose: against the true world when one is
+//! given (the rows as they stand) and against the planning world (the rows as the map has
+//! them). [`drive_passes`] does the same against a fresh seeded [`UgvSim`] on flat ground, for
+//! tests, benchmarks and examples; nothing in the autopilot builds a plant.
 
 use super::autopilot::UgvAutopilot;
 use super::log::DriveLog;
@@ -13,12 +15,12 @@ use crate::plant::{ActuatorCommand, UgvPlant, UgvSim};
 use crate::world::{Footprint, PlanningWorld, Pose2};
 use vigna_domain::geometry::dist;
 
-/// What [`drive_passes_paced`] tells its caller after each control step.
+/// What [`drive_passes_on`] tells its caller after each control step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DriveStep {
-    /// Time after the step, s.
+    /// Time after the step, s (the plant's clock, from the drive's start).
     pub t: f64,
-    /// True pose after the step.
+    /// True pose after the step (the measured pose on a plant without ground truth).
     pub pose: Pose2,
     /// Speed of the centre of gravity over the step, m/s.
     pub speed_mps: f64,
@@ -29,8 +31,35 @@ pub struct DriveStep {
     pub progress: f64,
 }
 
-/// Drives `passes` in order from `start` against the simulated plant (seeded) and returns the
-/// log with the report's metrics.
+/// The worlds a drive is planned in and judged against.
+#[derive(Debug, Clone, Copy)]
+pub struct DriveWorld<'w> {
+    /// The planning world, built from the published map: the autopilot plans in it, and
+    /// `collisions_map` and the turning-area exits are counted against it.
+    pub planning: &'w PlanningWorld,
+    /// The rows as they really stand, for `collisions_truth` (the planning world's when
+    /// `None`). The autopilot never sees it.
+    pub truth: Option<&'w PlanningWorld>,
+}
+
+impl<'w> DriveWorld<'w> {
+    /// The map is all there is.
+    pub fn map_only(planning: &'w PlanningWorld) -> Self {
+        Self {
+            planning,
+            truth: None,
+        }
+    }
+}
+
+/// The simulated plant a drive from `start` with `seed` runs against in [`drive_passes`]: the
+/// vehicle of `cfg` with its noise, seeded apart from the autopilot.
+pub fn sim_ugv(cfg: &UgvConfig, start: Pose2, seed: u64) -> UgvSim {
+    UgvSim::new(cfg.vehicle, cfg.noise, start, seed ^ 0x0005_EED0_F1A7)
+}
+
+/// Drives `passes` in order from `start` against a fresh simulated plant ([`sim_ugv`], flat
+/// ground) and returns the log with the report's metrics.
 pub fn drive_passes(
     world: &PlanningWorld,
     passes: &[Pass],
@@ -38,49 +67,40 @@ pub fn drive_passes(
     cfg: &UgvConfig,
     seed: u64,
 ) -> Result<DriveLog, DriveError> {
-    drive_passes_paced(world, passes, start, cfg, seed, &mut |_| true)
+    let mut plant = sim_ugv(cfg, start, seed);
+    drive_passes_on(
+        &mut plant,
+        DriveWorld::map_only(world),
+        passes,
+        start,
+        cfg,
+        seed,
+        &mut |_| true,
+    )
 }
 
-/// [`drive_passes`] with a hook called after every control step: an agent runtime paces the
-/// drive to its clock there and reports the vehicle. The drive stops early (with a failure in
-/// the log) when the hook returns `false`.
-pub fn drive_passes_paced(
-    world: &PlanningWorld,
+/// Drives `passes` in order from `start` (where the caller believes the vehicle is) on
+/// `plant`, planned in `world.planning` with the autopilot seeded by `seed`. `on_step` is
+/// called after every control step: an agent runtime paces the drive to its clock there and
+/// reports the vehicle; the drive stops early (with a failure in the log) when it returns
+/// `false`.
+pub fn drive_passes_on(
+    plant: &mut dyn UgvPlant,
+    world: DriveWorld<'_>,
     passes: &[Pass],
     start: Pose2,
     cfg: &UgvConfig,
     seed: u64,
     on_step: &mut dyn FnMut(&DriveStep) -> bool,
 ) -> Result<DriveLog, DriveError> {
-    drive_passes_against(world, None, None, passes, start, cfg, seed, on_step)
-}
-
-/// The true ground's gradient at a position, `[dz/dx, dz/dy]`.
-pub type SlopeFn<'a> = &'a dyn Fn(f64, f64) -> [f64; 2];
-
-/// [`drive_passes_paced`] planned in `world` (the map's) while the collisions that count,
-/// `collisions_truth`, are those with `truth`'s obstacles (the rows as they really stand; the
-/// planning world's when `None`), and the plant feels the slope of the ground `slope` gives
-/// (flat when `None`). The autopilot never sees `truth` nor `slope`.
-#[allow(clippy::too_many_arguments)]
-pub fn drive_passes_against(
-    world: &PlanningWorld,
-    truth: Option<&PlanningWorld>,
-    slope: Option<SlopeFn<'_>>,
-    passes: &[Pass],
-    start: Pose2,
-    cfg: &UgvConfig,
-    seed: u64,
-    on_step: &mut dyn FnMut(&DriveStep) -> bool,
-) -> Result<DriveLog, DriveError> {
-    let mut ap = UgvAutopilot::new(world, passes, start, cfg, seed)?;
-    let mut plant = UgvSim::new(cfg.vehicle, cfg.noise, start, seed ^ 0x0005_EED0_F1A7);
+    let mut ap = UgvAutopilot::new(world.planning, passes, start, cfg, seed)?;
     let p = cfg.vehicle;
     let mut log = DriveLog::empty();
-    let mut tally = Tally::new(world, truth, p.footprint(), start);
+    let mut tally = Tally::new(world, p.footprint(), start);
+    let t0 = plant.time_s();
     let mut step = 0usize;
     loop {
-        let t = step as f64 * cfg.dt;
+        let t = plant.time_s() - t0;
         if t > cfg.max_sim_time {
             log.failure = Some(format!(
                 "simulation time limit {} s reached",
@@ -113,21 +133,29 @@ pub fn drive_passes_against(
                 .wheel_qp_residual_max
                 .max(slip_residual(&before.wheel_angles, &speeds));
         }
-        if let (Some(slope), Some(now)) = (slope, plant.ground_truth()) {
-            plant.set_slope(slope(now.pose.x, now.pose.y));
-        }
         plant.apply(&c, cfg.dt)?;
         step += 1;
-        let Some(truth) = plant.ground_truth() else {
-            break;
+        let t = plant.time_s() - t0;
+        let truth = plant.ground_truth();
+        // without a ground truth (a real vehicle) the figures are taken on its own estimate
+        let (pose, delta_act, omega_act) = match &truth {
+            Some(tr) => (tr.pose, [tr.delta_f, tr.delta_r], tr.wheel_omega),
+            None => {
+                let m = plant.measure();
+                (m.pose, [m.delta_f, m.delta_r], m.wheel_omega)
+            }
         };
-        let pose = truth.pose;
-        log.slip_lateral_max_mps = log.slip_lateral_max_mps.max(truth.lateral_slip_mps.abs());
+        if let Some(tr) = &truth {
+            log.slip_lateral_max_mps = log.slip_lateral_max_mps.max(tr.lateral_slip_mps.abs());
+            log.slip_end_of_step_max = log
+                .slip_end_of_step_max
+                .max(slip_residual(&tr.wheel_angles, &speeds));
+        }
         let moved = dist(pose.xy(), tally.prev_pose.xy());
         log.distance_m += moved;
         tally.prev_pose = pose;
         let view = DriveStep {
-            t: step as f64 * cfg.dt,
+            t,
             pose,
             speed_mps: moved / cfg.dt,
             phase: out.phase,
@@ -138,17 +166,14 @@ pub fn drive_passes_against(
             log.failure = Some("stopped by the caller".into());
             break;
         }
-        log.slip_end_of_step_max = log
-            .slip_end_of_step_max
-            .max(slip_residual(&truth.wheel_angles, &speeds));
         tally.count(&mut log, &ap, pose, out.phase);
         if step.is_multiple_of(cfg.log_every.max(1)) {
-            log.record(step as f64 * cfg.dt, pose, out.phase, &c, &truth);
+            log.record(t, pose, out.phase, &c, delta_act, omega_act);
         }
     }
     log.passes_done = ap.passes_done();
     log.cte_rms_m = tally.cte_rms();
-    log.sim_time_s = step as f64 * cfg.dt;
+    log.sim_time_s = plant.time_s() - t0;
     log.turns = ap.turns().to_vec();
     Ok(log)
 }
@@ -195,15 +220,10 @@ struct Tally<'w> {
 }
 
 impl<'w> Tally<'w> {
-    fn new(
-        world: &'w PlanningWorld,
-        truth: Option<&'w PlanningWorld>,
-        body: Footprint,
-        start: Pose2,
-    ) -> Self {
+    fn new(world: DriveWorld<'w>, body: Footprint, start: Pose2) -> Self {
         Self {
-            world,
-            truth,
+            world: world.planning,
+            truth: world.truth,
             body,
             cte_sq: 0.0,
             cte_n: 0,

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use super::DrivePhase;
 use super::autopilot::TurnInfo;
-use crate::plant::{ActuatorCommand, PlantTruth};
+use crate::plant::ActuatorCommand;
 use crate::world::Pose2;
 
 /// A decimated track sample.
@@ -119,15 +119,16 @@ impl DriveLog {
         pose: Pose2,
         phase: DrivePhase,
         c: &ActuatorCommand,
-        truth: &PlantTruth,
+        delta_act: [f64; 2],
+        omega_act: [f64; 4],
     ) {
         self.track.push(DriveTrackSample { t, pose, phase });
         self.commands.push(CommandSample {
             t,
             delta_cmd: [c.delta_f, c.delta_r],
-            delta_act: [truth.delta_f, truth.delta_r],
+            delta_act,
             omega_cmd: c.wheel_omega,
-            omega_act: truth.wheel_omega,
+            omega_act,
         });
     }
 }

@@ -3,8 +3,9 @@
 //! area, refined by the DWA (eq. 23) into a reference, and tracked by the same controller.
 //!
 //! [`UgvAutopilot`] is the step-wise API (measurement in, actuator command out) an agent
-//! runtime calls from its own loop; [`drive_passes`] runs it against the [`UgvSim`] and counts
-//! the report's metrics from the simulation's ground truth.
+//! runtime calls from its own loop; [`drive_passes_on`] runs it against the plant it is handed
+//! (the vehicle seam, [`crate::plant::UgvPlant`]) and counts the report's metrics from the
+//! plant's ground truth when it has one.
 //!
 //! The module's files follow its concepts:
 //! - [`pass`]: a [`Pass`] (an inter-row centre line and its direction);
@@ -15,7 +16,8 @@
 //! - [`turn`]: headland turn planning (kinematic RRT*, then the DWA through its path);
 //! - [`autopilot`]: the step-wise [`UgvAutopilot`] (phases, steering law, rate limits, wheel QP);
 //! - [`log`]: the drive's log and the report's metrics ([`DriveLog`]);
-//! - [`closed_loop`]: [`drive_passes`] / [`drive_passes_paced`] against the [`UgvSim`].
+//! - [`closed_loop`]: [`drive_passes_on`] on a plant it is handed ([`drive_passes`]: on a
+//!   fresh [`UgvSim`]).
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -35,7 +37,7 @@ mod tracker;
 mod turn;
 
 pub use autopilot::{AutopilotEvent, AutopilotOutput, LimitedDemand, TurnInfo, UgvAutopilot};
-pub use closed_loop::{DriveStep, SlopeFn, drive_passes, drive_passes_against, drive_passes_paced};
+pub use closed_loop::{DriveStep, DriveWorld, drive_passes, drive_passes_on, sim_ugv};
 pub use log::{CommandSample, DriveLog, DriveTrackSample};
 pub use pass::Pass;
 pub use reference::polyline_offset;

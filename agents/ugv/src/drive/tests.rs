@@ -312,34 +312,22 @@ fn collisions_count_against_the_truth_the_planner_never_saw() {
     let cfg = UgvConfig::default();
     let start = Pose2::new(-cfg.headland_extension, 1.25, 0.0);
     let passes = [pass(0, false)];
-    let log = drive_passes_against(
-        &world,
-        Some(&truth),
-        None,
-        &passes,
-        start,
-        &cfg,
-        3,
-        &mut |_| true,
-    )
-    .expect("drive");
+    let against = |truth: &PlanningWorld| {
+        let w = DriveWorld {
+            planning: &world,
+            truth: Some(truth),
+        };
+        let mut plant = sim_ugv(&cfg, start, 3);
+        drive_passes_on(&mut plant, w, &passes, start, &cfg, 3, &mut |_| true).expect("drive")
+    };
+    let log = against(&truth);
     // the vehicle drove the map's inter-row as well as ever, into the true row 1
     assert_eq!(log.failure, None);
     assert_eq!(log.passes_done, 1);
     assert_eq!(log.collisions_map, 0);
     assert!(log.collisions_truth >= 1, "{}", log.collisions_truth);
     // with the truth as the map has it, nothing is hit
-    let same = drive_passes_against(
-        &world,
-        Some(&world),
-        None,
-        &passes,
-        start,
-        &cfg,
-        3,
-        &mut |_| true,
-    )
-    .expect("drive");
+    let same = against(&world);
     assert_eq!((same.collisions_truth, same.collisions_map), (0, 0));
 }
 
@@ -413,18 +401,11 @@ fn the_plant_creeps_down_a_cross_slope_and_the_figure_grows_with_it() {
         reversed: false,
     }];
     let drive = |cross: f64| {
-        let slope = move |_: f64, _: f64| [0.0, cross];
-        drive_passes_against(
-            &open,
-            None,
-            Some(&slope),
-            &straight,
-            Pose2::new(0.0, 0.0, 0.0),
-            &cfg,
-            1,
-            &mut |_| true,
-        )
-        .expect("drive")
+        let start = Pose2::new(0.0, 0.0, 0.0);
+        let mut plant =
+            sim_ugv(&cfg, start, 1).on_slope(std::sync::Arc::new(move |_, _| [0.0, cross]));
+        let w = DriveWorld::map_only(&open);
+        drive_passes_on(&mut plant, w, &straight, start, &cfg, 1, &mut |_| true).expect("drive")
     };
     let (flat, gentle, steep) = (drive(0.0), drive(0.05), drive(0.15));
     eprintln!(

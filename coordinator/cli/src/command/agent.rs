@@ -160,6 +160,9 @@ pub fn prepare(args: AgentArgs) -> anyhow::Result<PreparedAgent> {
         mean_wind_enu_mps: [args.mean_wind[0], args.mean_wind[1], 0.0],
         plot_dir: args.plot_dir.clone(),
         fail_in_inter_rows: args.fail_in_inter_row.clone(),
+        vehicles: Arc::new(vigna_agents::vehicles::SimulatedVehicles::new(
+            truth.clone(),
+        )),
         truth,
         envelope: vigna_agents::envelope::performance_envelope(args.kind)
             .map_err(|e| anyhow::anyhow!("{} performance envelope: {e}", args.kind))?,
