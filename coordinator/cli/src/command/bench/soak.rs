@@ -2,6 +2,7 @@
 //! while, with faults, watching memory, stream rates and liveliness.
 
 use super::*;
+use vigna_wire::messages::FleetStatus;
 
 pub struct SoakBench {
     pub agents: usize,
@@ -120,34 +121,32 @@ fn online_in(status: &vigna_wire::messages::FleetStatus, id: &str) -> Option<boo
         .map(|a| a.online)
 }
 
-/// `vigna bench soak`: see [`BenchCommand::Soak`].
-pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
-    use vigna_wire::messages::FleetStatus;
-    let vigna = vigna_exe()?;
-    let logs = std::env::temp_dir().join(format!("vigna-bench-soak-{}", std::process::id()));
-    std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
-    let run = Duration::from_secs_f64(b.minutes * 60.0);
-    // the demo's mission takes about 600 simulated seconds: stretch it over about the run
-    let time_scale = b
-        .time_scale
-        .unwrap_or_else(|| (10.0 / b.minutes).clamp(1.0, 20.0));
-    let real = [("ugv-1", "ugv4ws"), ("quad-1", "quadrotor")];
+/// The real agent processes of the soak: id and kind.
+const REAL_AGENTS: [(&str, &str); 2] = [("ugv-1", "ugv4ws"), ("quad-1", "quadrotor")];
+
+/// The soak's fleet file in `logs`: the real agents and the coordinator's settings.
+fn write_fleet_file(logs: &std::path::Path) -> anyhow::Result<std::path::PathBuf> {
     let mut fleet = "fleet = \"soak\"\nwait_for_fleet_s = 30.0\nstatus_rate_hz = 5.0\nlease_ms = 2000\nmap_density_per_m2 = 20.0\n".to_string();
-    for (id, kind) in real {
+    for (id, kind) in REAL_AGENTS {
         fleet.push_str(&format!(
             "\n[[vehicle]]\nid = \"{id}\"\nkind = \"{kind}\"\n"
         ));
     }
     let fleet_file = logs.join("fleet.toml");
     std::fs::write(&fleet_file, fleet)?;
-    let ep = format!("tcp/127.0.0.1:{}", free_port()?);
-    let mut group = ChildGroup::new();
-    let coord_pid = spawn_coordinator(&mut group, &vigna, &ep, Some(&fleet_file), &logs)?;
-    let observer = client(&ep).await?;
-    let keys = FleetKeys::new(&FleetId::new("soak")?);
-    let status_key = keys.status();
+    Ok(fleet_file)
+}
+
+/// Waits (up to 20 s) for the coordinator to answer the status query; stops the group if it
+/// does not.
+async fn wait_for_coordinator(
+    observer: &zenoh::Session,
+    status_key: &str,
+    group: &mut ChildGroup,
+    logs: &std::path::Path,
+) -> anyhow::Result<()> {
     let t_ready = Instant::now();
-    while vigna_net::get_one::<FleetStatus>(&observer, &status_key, Duration::from_secs(1))
+    while vigna_net::get_one::<FleetStatus>(observer, status_key, Duration::from_secs(1))
         .await
         .ok()
         .flatten()
@@ -162,10 +161,26 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
-    for (slot, (id, kind)) in real.iter().enumerate() {
+    Ok(())
+}
+
+/// Where the soak's processes run: the binary, the coordinator's endpoint, the logs.
+struct SoakProcs<'a> {
+    vigna: &'a std::path::Path,
+    ep: &'a str,
+    logs: &'a std::path::Path,
+}
+
+/// Starts the real agent processes, one per [`REAL_AGENTS`], at `time_scale`.
+fn spawn_real_agents(
+    group: &mut ChildGroup,
+    at: &SoakProcs,
+    time_scale: f64,
+) -> anyhow::Result<()> {
+    for (slot, (id, kind)) in REAL_AGENTS.iter().enumerate() {
         group.spawn(
             id,
-            &vigna,
+            at.vigna,
             &[
                 "agent".into(),
                 "--kind".into(),
@@ -175,22 +190,31 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
                 "--fleet".into(),
                 "soak".into(),
                 "--connect".into(),
-                ep.clone(),
+                at.ep.to_owned(),
                 "--time-scale".into(),
                 time_scale.to_string(),
                 "--cache-dir".into(),
-                logs.join("cache").display().to_string(),
+                at.logs.join("cache").display().to_string(),
                 "--slot".into(),
                 slot.to_string(),
             ],
-            &logs,
+            at.logs,
         )?;
     }
-    // the witness: every status sample on the fleet's keys, counted per agent
-    let streams = std::sync::Arc::new(std::sync::Mutex::new(BTreeMap::<String, Stream>::new()));
-    let witness = client(&ep).await?;
-    let seen = streams.clone();
-    let _sub = witness
+    Ok(())
+}
+
+/// The status streams of the simulated agents, as the witness counts them.
+type Streams = std::sync::Arc<std::sync::Mutex<BTreeMap<String, Stream>>>;
+
+/// The witness: every status sample on the fleet's keys from a simulated agent, counted per
+/// agent into `streams`.
+async fn watch_sim_streams(
+    witness: &zenoh::Session,
+    keys: &FleetKeys,
+    streams: Streams,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    witness
         .declare_subscriber(keys.every_agent(AgentKey::Status))
         .callback(move |sample| {
             let Ok(st) = vigna_wire::decode::<AgentStatus>(&sample.payload().to_bytes()) else {
@@ -199,7 +223,7 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
             if !st.agent.as_str().starts_with("sim-") {
                 return;
             }
-            let mut map = seen.lock().unwrap_or_else(|e| e.into_inner());
+            let mut map = streams.lock().unwrap_or_else(|e| e.into_inner());
             let s = map.entry(st.agent.as_str().to_owned()).or_default();
             if s.received == 0 {
                 s.first = st.seq;
@@ -211,8 +235,15 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
             s.received += 1;
         })
         .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    // the light agents, spread over processes
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// The light agents, spread over processes: each process's name and the ids of its agents.
+fn spawn_sim_agents(
+    group: &mut ChildGroup,
+    at: &SoakProcs,
+    b: &SoakBench,
+) -> anyhow::Result<Vec<(String, Vec<String>)>> {
     let per = b.agents.div_ceil(b.processes);
     let mut procs: Vec<(String, Vec<String>)> = vec![];
     for p in 0..b.processes {
@@ -224,12 +255,12 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
         let name = format!("sim-{p}");
         group.spawn(
             &name,
-            &vigna,
+            at.vigna,
             &[
                 "bench".into(),
                 "sim-agents".into(),
                 "--connect".into(),
-                ep.clone(),
+                at.ep.to_owned(),
                 "--fleet".into(),
                 "soak".into(),
                 "--first".into(),
@@ -239,7 +270,7 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
                 "--rate".into(),
                 b.rate_hz.to_string(),
             ],
-            &logs,
+            at.logs,
         )?;
         procs.push((
             name,
@@ -248,12 +279,22 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
                 .collect(),
         ));
     }
-    // all online, then the run begins
+    Ok(procs)
+}
+
+/// Waits (up to 60 s) until `expected` agents are online; stops the group if they are not.
+async fn wait_all_online(
+    observer: &zenoh::Session,
+    status_key: &str,
+    expected: usize,
+    group: &mut ChildGroup,
+    logs: &std::path::Path,
+) -> anyhow::Result<()> {
     let t_online = Instant::now();
     loop {
         if let Ok(Some(s)) =
-            vigna_net::get_one::<FleetStatus>(&observer, &status_key, Duration::from_secs(2)).await
-            && s.agents.iter().filter(|a| a.online).count() >= b.agents + real.len()
+            vigna_net::get_one::<FleetStatus>(observer, status_key, Duration::from_secs(2)).await
+            && s.agents.iter().filter(|a| a.online).count() >= expected
         {
             break;
         }
@@ -266,110 +307,178 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
         }
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
+    Ok(())
+}
 
-    let mut faults: Vec<SoakFault> = vec![];
-    let mut queries = vec![];
-    let mut series = vec![];
-    let mut mem_points = vec![];
-    let t0 = Instant::now();
-    let sample_every = run.div_f64(b.samples as f64);
-    let (mut next_sample, mut c_prev, mut t_prev) = (Duration::ZERO, cpu_seconds(coord_pid)?, t0);
-    let mut last_status: Option<FleetStatus> = None;
-    let mut failed_queries = 0u64;
-    while t0.elapsed() < run {
-        let now = t0.elapsed();
-        // SIGKILL to the first process at a third of the run, SIGSTOP to the second at a half
-        let inject = |what: &'static str, idx: usize| -> Option<SoakFault> {
-            let (name, agents) = procs.get(idx)?;
-            Some(SoakFault {
-                what,
-                proc: name.clone(),
-                agents: agents.clone(),
-                at: Instant::now(),
-                detected_ms: None,
-                resumed_at: None,
-                rejoined_ms: None,
-            })
-        };
-        if faults.is_empty() && now >= run / 3 {
-            if let Some(f) = inject("sigkill", 0)
-                && let Some(p) = group.get_mut(&f.proc)
-            {
-                let _ = p.signal(nix::sys::signal::Signal::SIGKILL);
-                faults.push(SoakFault {
-                    at: Instant::now(),
-                    ..f
-                });
-            }
-        } else if faults.len() == 1
-            && now >= run / 2
-            && let Some(f) = inject("sigstop", 1)
+/// A fault about to be injected on process `idx` of `procs`, if there is one.
+fn fault_on(procs: &[(String, Vec<String>)], what: &'static str, idx: usize) -> Option<SoakFault> {
+    let (name, agents) = procs.get(idx)?;
+    Some(SoakFault {
+        what,
+        proc: name.clone(),
+        agents: agents.clone(),
+        at: Instant::now(),
+        detected_ms: None,
+        resumed_at: None,
+        rejoined_ms: None,
+    })
+}
+
+/// SIGKILL to the first process at a third of the run, SIGSTOP to the second at a half.
+fn inject_faults(
+    faults: &mut Vec<SoakFault>,
+    procs: &[(String, Vec<String>)],
+    group: &mut ChildGroup,
+    now: Duration,
+    run: Duration,
+) {
+    if faults.is_empty() && now >= run / 3 {
+        if let Some(f) = fault_on(procs, "sigkill", 0)
             && let Some(p) = group.get_mut(&f.proc)
         {
-            let _ = p.signal(nix::sys::signal::Signal::SIGSTOP);
+            let _ = p.signal(nix::sys::signal::Signal::SIGKILL);
             faults.push(SoakFault {
                 at: Instant::now(),
                 ..f
             });
         }
+    } else if faults.len() == 1
+        && now >= run / 2
+        && let Some(f) = fault_on(procs, "sigstop", 1)
+        && let Some(p) = group.get_mut(&f.proc)
+    {
+        let _ = p.signal(nix::sys::signal::Signal::SIGSTOP);
+        faults.push(SoakFault {
+            at: Instant::now(),
+            ..f
+        });
+    }
+}
+
+/// What one status reply says of the faults: when their agents were first seen offline (a hung
+/// process is let go then) and when they were seen back.
+async fn track_faults(faults: &mut [SoakFault], s: &FleetStatus, group: &mut ChildGroup) {
+    for f in faults {
+        let all_off = f.agents.iter().all(|id| online_in(s, id) == Some(false));
+        if f.detected_ms.is_none() && all_off {
+            f.detected_ms = Some(f.at.elapsed().as_secs_f64() * 1e3);
+            // a hung process is let go again a second after it was seen offline
+            if f.what == "sigstop"
+                && let Some(p) = group.get_mut(&f.proc)
+            {
+                tokio::time::sleep(Duration::from_secs(1)).await;
+                let _ = p.signal(nix::sys::signal::Signal::SIGCONT);
+                f.resumed_at = Some(Instant::now());
+            }
+        }
+        if let Some(r) = f.resumed_at
+            && f.rejoined_ms.is_none()
+            && f.agents.iter().all(|id| online_in(s, id) == Some(true))
+        {
+            f.rejoined_ms = Some(r.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+}
+
+/// What the measured run gathered.
+struct SoakMeasured {
+    faults: Vec<SoakFault>,
+    queries: Vec<f64>,
+    series: Vec<serde_json::Value>,
+    mem_points: Vec<(f64, f64)>,
+    last_status: Option<FleetStatus>,
+    failed_queries: u64,
+    wall: f64,
+}
+
+/// The coordinator's CPU and memory, sampled every `every` over the run.
+struct Sampler {
+    coord_pid: u32,
+    t0: Instant,
+    every: Duration,
+    next: Duration,
+    c_prev: f64,
+    t_prev: Instant,
+}
+
+impl Sampler {
+    /// Takes a sample into `m` if one is due.
+    fn sample_if_due(&mut self, m: &mut SoakMeasured) -> anyhow::Result<()> {
+        if self.t0.elapsed() < self.next {
+            return Ok(());
+        }
+        let (c, tn) = (cpu_seconds(self.coord_pid)?, Instant::now());
+        let rss = rss_mib(self.coord_pid)?;
+        let at_s = self.t0.elapsed().as_secs_f64();
+        let interval = tn.duration_since(self.t_prev).as_secs_f64();
+        let last_status = &m.last_status;
+        let ms = last_status.as_ref().map(|s| &s.mission);
+        m.series.push(json!({
+            "t_s": at_s,
+            "cpu_pct_of_one_core": if interval > 0.0 { 100.0 * (c - self.c_prev) / interval } else { 0.0 },
+            "rss_mib": rss,
+            "phase": ms.and_then(|m| m.phase).map(|p| p.as_str()),
+            "tasks_done": ms.map(|m| m.tasks.done),
+            "agents_online": last_status.as_ref().map(|s| s.agents.iter().filter(|a| a.online).count()),
+        }));
+        m.mem_points.push((at_s / 60.0, rss));
+        (self.c_prev, self.t_prev) = (c, tn);
+        self.next += self.every;
+        Ok(())
+    }
+}
+
+/// The measured run: faults injected on the simulated agents' processes, the status query
+/// polled every 50 ms, the coordinator sampled `samples` times.
+async fn measure(
+    observer: &zenoh::Session,
+    status_key: &str,
+    group: &mut ChildGroup,
+    procs: &[(String, Vec<String>)],
+    coord_pid: u32,
+    b: &SoakBench,
+) -> anyhow::Result<SoakMeasured> {
+    let run = Duration::from_secs_f64(b.minutes * 60.0);
+    let mut m = SoakMeasured {
+        faults: vec![],
+        queries: vec![],
+        series: vec![],
+        mem_points: vec![],
+        last_status: None,
+        failed_queries: 0,
+        wall: 0.0,
+    };
+    let t0 = Instant::now();
+    let mut sampler = Sampler {
+        coord_pid,
+        t0,
+        every: run.div_f64(b.samples as f64),
+        next: Duration::ZERO,
+        c_prev: cpu_seconds(coord_pid)?,
+        t_prev: t0,
+    };
+    while t0.elapsed() < run {
+        inject_faults(&mut m.faults, procs, group, t0.elapsed(), run);
         let t = Instant::now();
-        match vigna_net::get_one::<FleetStatus>(&observer, &status_key, Duration::from_secs(2))
-            .await
+        match vigna_net::get_one::<FleetStatus>(observer, status_key, Duration::from_secs(2)).await
         {
             Ok(Some(s)) => {
-                queries.push(t.elapsed().as_secs_f64() * 1e6);
-                for f in &mut faults {
-                    let all_off = f.agents.iter().all(|id| online_in(&s, id) == Some(false));
-                    if f.detected_ms.is_none() && all_off {
-                        f.detected_ms = Some(f.at.elapsed().as_secs_f64() * 1e3);
-                        // a hung process is let go again a second after it was seen offline
-                        if f.what == "sigstop"
-                            && let Some(p) = group.get_mut(&f.proc)
-                        {
-                            tokio::time::sleep(Duration::from_secs(1)).await;
-                            let _ = p.signal(nix::sys::signal::Signal::SIGCONT);
-                            f.resumed_at = Some(Instant::now());
-                        }
-                    }
-                    if let Some(r) = f.resumed_at
-                        && f.rejoined_ms.is_none()
-                        && f.agents.iter().all(|id| online_in(&s, id) == Some(true))
-                    {
-                        f.rejoined_ms = Some(r.elapsed().as_secs_f64() * 1e3);
-                    }
-                }
-                last_status = Some(s);
+                m.queries.push(t.elapsed().as_secs_f64() * 1e6);
+                track_faults(&mut m.faults, &s, group).await;
+                m.last_status = Some(s);
             }
-            _ => failed_queries += 1,
+            _ => m.failed_queries += 1,
         }
-        if t0.elapsed() >= next_sample {
-            let (c, tn) = (cpu_seconds(coord_pid)?, Instant::now());
-            let rss = rss_mib(coord_pid)?;
-            let at_s = t0.elapsed().as_secs_f64();
-            let interval = tn.duration_since(t_prev).as_secs_f64();
-            let m = last_status.as_ref().map(|s| &s.mission);
-            series.push(json!({
-                "t_s": at_s,
-                "cpu_pct_of_one_core": if interval > 0.0 { 100.0 * (c - c_prev) / interval } else { 0.0 },
-                "rss_mib": rss,
-                "phase": m.and_then(|m| m.phase).map(|p| p.as_str()),
-                "tasks_done": m.map(|m| m.tasks.done),
-                "agents_online": last_status.as_ref().map(|s| s.agents.iter().filter(|a| a.online).count()),
-            }));
-            mem_points.push((at_s / 60.0, rss));
-            (c_prev, t_prev) = (c, tn);
-            next_sample += sample_every;
-        }
+        sampler.sample_if_due(&mut m)?;
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    let wall = t0.elapsed().as_secs_f64();
-    let final_status =
-        vigna_net::get_one::<FleetStatus>(&observer, &status_key, Duration::from_secs(2))
-            .await
-            .ok()
-            .flatten()
-            .or(last_status);
-    for f in &faults {
+    m.wall = t0.elapsed().as_secs_f64();
+    Ok(m)
+}
+
+/// SIGCONT to every process stopped and not let go yet.
+fn resume_stopped(faults: &[SoakFault], group: &mut ChildGroup) {
+    for f in faults {
         if f.what == "sigstop"
             && f.resumed_at.is_none()
             && let Some(p) = group.get_mut(&f.proc)
@@ -377,35 +486,78 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
             let _ = p.signal(nix::sys::signal::Signal::SIGCONT);
         }
     }
-    let streams = streams.lock().unwrap_or_else(|e| e.into_inner()).clone();
-    let _ = witness.close().await;
-    let _ = observer.close().await;
-    group.stop_all(Duration::from_secs(5));
+}
 
-    // losses on the streams of the agents no fault touched: the seq numbers not received
+/// Losses on the streams of the agents no fault touched.
+struct StreamLosses {
+    expected: u64,
+    received: u64,
+    out_of_order: u64,
+    silent: usize,
+}
+
+/// Losses on the streams of the agents no fault touched: the seq numbers not received.
+fn stream_losses(
+    procs: &[(String, Vec<String>)],
+    faults: &[SoakFault],
+    streams: &BTreeMap<String, Stream>,
+) -> StreamLosses {
     let faulted: std::collections::BTreeSet<&String> =
         faults.iter().flat_map(|f| f.agents.iter()).collect();
-    let (mut expected, mut received, mut out_of_order, mut silent) = (0u64, 0u64, 0u64, 0usize);
-    for (_, ids) in &procs {
+    let mut l = StreamLosses {
+        expected: 0,
+        received: 0,
+        out_of_order: 0,
+        silent: 0,
+    };
+    for (_, ids) in procs {
         for id in ids.iter().filter(|id| !faulted.contains(id)) {
             match streams.get(id) {
                 Some(s) => {
-                    expected += s.last - s.first + 1;
-                    received += s.received - s.out_of_order;
-                    out_of_order += s.out_of_order;
+                    l.expected += s.last - s.first + 1;
+                    l.received += s.received - s.out_of_order;
+                    l.out_of_order += s.out_of_order;
                 }
-                None => silent += 1,
+                None => l.silent += 1,
             }
         }
     }
-    // memory: the slope after the first sample (start-up), and first against last
+    l
+}
+
+/// The coordinator's part of the report: the series, CPU, and memory (the slope after the
+/// first sample, which is start-up, and first against last).
+fn coordinator_report(
+    series: &[serde_json::Value],
+    mem_points: &[(f64, f64)],
+) -> serde_json::Value {
     let steady: Vec<(f64, f64)> = mem_points.iter().skip(1).copied().collect();
     let cpu: Vec<f64> = series
         .iter()
         .skip(1)
         .filter_map(|s| s["cpu_pct_of_one_core"].as_f64())
         .collect();
-    let mission = final_status.as_ref().map(|s| {
+    json!({
+        "series": series,
+        "cpu_pct_of_one_core_mean": cpu.iter().sum::<f64>() / (cpu.len().max(1) as f64),
+        "cpu_pct_of_one_core_max": cpu.iter().copied().fold(0.0, f64::max),
+        "rss_mib_first": mem_points.first().map(|p| p.1),
+        "rss_mib_last": mem_points.last().map(|p| p.1),
+        "rss_mib_max": mem_points.iter().map(|p| p.1).fold(0.0, f64::max),
+        "rss_growth_mib_per_min_after_start": slope(&steady),
+    })
+}
+
+/// The soak's JSON report.
+fn soak_report(
+    b: &SoakBench,
+    processes: usize,
+    time_scale: f64,
+    m: SoakMeasured,
+    final_status: Option<&FleetStatus>,
+    l: &StreamLosses,
+) -> serde_json::Value {
+    let mission = final_status.map(|s| {
         json!({
             "phase": s.mission.phase.map(|p| p.as_str()),
             "finished": s.mission.finished,
@@ -413,38 +565,30 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
             "tasks_total": s.mission.tasks.total,
         })
     });
-    let out = json!({
+    json!({
         "bench": "soak",
         "light_agents": b.agents,
-        "light_agents_are": format!("zenoh client sessions (agent profile, 2 s lease) in {} processes, each with its liveliness token", procs.len()),
-        "real_agents": real.iter().map(|(id, _)| *id).collect::<Vec<_>>(),
+        "light_agents_are": format!("zenoh client sessions (agent profile, 2 s lease) in {processes} processes, each with its liveliness token"),
+        "real_agents": REAL_AGENTS.iter().map(|(id, _)| *id).collect::<Vec<_>>(),
         "rate_hz": b.rate_hz,
-        "minutes": wall / 60.0,
+        "minutes": m.wall / 60.0,
         "agents_time_scale": time_scale,
         "mission": mission,
-        "coordinator": {
-            "series": series,
-            "cpu_pct_of_one_core_mean": cpu.iter().sum::<f64>() / (cpu.len().max(1) as f64),
-            "cpu_pct_of_one_core_max": cpu.iter().copied().fold(0.0, f64::max),
-            "rss_mib_first": mem_points.first().map(|p| p.1),
-            "rss_mib_last": mem_points.last().map(|p| p.1),
-            "rss_mib_max": mem_points.iter().map(|p| p.1).fold(0.0, f64::max),
-            "rss_growth_mib_per_min_after_start": slope(&steady),
-        },
-        "status_query_under_load": summary(queries),
-        "status_queries_unanswered": failed_queries,
-        "status_reply_agents": final_status.as_ref().map(|s| s.agents.len()),
+        "coordinator": coordinator_report(&m.series, &m.mem_points),
+        "status_query_under_load": summary(m.queries),
+        "status_queries_unanswered": m.failed_queries,
+        "status_reply_agents": final_status.map(|s| s.agents.len()),
         "messages": {
-            "witness_expected": expected,
-            "witness_received": received,
-            "witness_lost": expected.saturating_sub(received),
-            "witness_out_of_order": out_of_order,
-            "agents_never_heard": silent,
-            "coordinator_refused": final_status.as_ref().map(|s| json!({
+            "witness_expected": l.expected,
+            "witness_received": l.received,
+            "witness_lost": l.expected.saturating_sub(l.received),
+            "witness_out_of_order": l.out_of_order,
+            "agents_never_heard": l.silent,
+            "coordinator_refused": final_status.map(|s| json!({
                 "status": s.dropped.status, "events": s.dropped.events, "other": s.dropped.other,
             })),
         },
-        "faults": faults.iter().map(|f| json!({
+        "faults": m.faults.iter().map(|f| json!({
             "what": f.what,
             "process": f.proc,
             "agents": f.agents.len(),
@@ -452,7 +596,62 @@ pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
             "rejoined_after_sigcont_ms": f.rejoined_ms,
             "poll_interval_ms": 50,
         })).collect::<Vec<_>>(),
-    });
+    })
+}
+
+/// `vigna bench soak`: see [`BenchCommand::Soak`].
+pub async fn soak(b: SoakBench) -> anyhow::Result<()> {
+    let vigna = vigna_exe()?;
+    let logs = std::env::temp_dir().join(format!("vigna-bench-soak-{}", std::process::id()));
+    std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
+    // the demo's mission takes about 600 simulated seconds: stretch it over about the run
+    let time_scale = b
+        .time_scale
+        .unwrap_or_else(|| (10.0 / b.minutes).clamp(1.0, 20.0));
+    let fleet_file = write_fleet_file(&logs)?;
+    let ep = format!("tcp/127.0.0.1:{}", free_port()?);
+    let at = SoakProcs {
+        vigna: &vigna,
+        ep: &ep,
+        logs: &logs,
+    };
+    let mut group = ChildGroup::new();
+    let coord_pid = spawn_coordinator(&mut group, &vigna, &ep, Some(&fleet_file), &logs)?;
+    let observer = client(&ep).await?;
+    let keys = FleetKeys::new(&FleetId::new("soak")?);
+    let status_key = keys.status();
+    wait_for_coordinator(&observer, &status_key, &mut group, &logs).await?;
+    spawn_real_agents(&mut group, &at, time_scale)?;
+    let streams: Streams = Default::default();
+    let witness = client(&ep).await?;
+    let _sub = watch_sim_streams(&witness, &keys, streams.clone()).await?;
+    let procs = spawn_sim_agents(&mut group, &at, &b)?;
+    // all online, then the run begins
+    let expected = b.agents + REAL_AGENTS.len();
+    wait_all_online(&observer, &status_key, expected, &mut group, &logs).await?;
+
+    let mut m = measure(&observer, &status_key, &mut group, &procs, coord_pid, &b).await?;
+    let final_status =
+        vigna_net::get_one::<FleetStatus>(&observer, &status_key, Duration::from_secs(2))
+            .await
+            .ok()
+            .flatten()
+            .or(m.last_status.take());
+    resume_stopped(&m.faults, &mut group);
+    let streams = streams.lock().unwrap_or_else(|e| e.into_inner()).clone();
+    let _ = witness.close().await;
+    let _ = observer.close().await;
+    group.stop_all(Duration::from_secs(5));
+
+    let losses = stream_losses(&procs, &m.faults, &streams);
+    let out = soak_report(
+        &b,
+        procs.len(),
+        time_scale,
+        m,
+        final_status.as_ref(),
+        &losses,
+    );
     println!("{}", vigna_wire::json::to_string_pretty(&out)?);
     let _ = std::fs::remove_dir_all(&logs);
     Ok(())
