@@ -73,6 +73,167 @@ fn write_plots(dir: &std::path::Path, plots: &[(&'static str, String)]) {
     }
 }
 
+/// A zenoh error as an [`anyhow::Error`].
+fn zerr(e: zenoh::Error) -> anyhow::Error {
+    anyhow::anyhow!("{e}")
+}
+
+type Queries = zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<Query>>;
+type Samples = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>;
+
+/// The queryables the coordinator serves and the subscribers it listens on (the fields in the
+/// reverse order of their declaration, so that they are dropped last declared first).
+struct Endpoints {
+    alive_sub: Samples,
+    events_sub: Samples,
+    status_sub: Samples,
+    map_q: Queries,
+    status_q: Queries,
+    mission_q: Queries,
+}
+
+impl Endpoints {
+    /// Declares them on `session`, in this order.
+    async fn declare(session: &zenoh::Session, keys: &FleetKeys) -> anyhow::Result<Self> {
+        let mission_q = session
+            .declare_queryable(keys.mission())
+            .await
+            .map_err(zerr)
+            .context("declaring the mission queryable")?;
+        let status_q = session
+            .declare_queryable(keys.status())
+            .await
+            .map_err(zerr)
+            .context("declaring the status queryable")?;
+        let map_q = session
+            .declare_queryable(keys.map_any())
+            .complete(true)
+            .await
+            .map_err(zerr)
+            .context("declaring the map queryable")?;
+        let status_sub = session
+            .declare_subscriber(keys.every_agent(AgentKey::Status))
+            .await
+            .map_err(zerr)?;
+        let events_sub = session
+            .declare_subscriber(keys.every_agent(AgentKey::Events))
+            .await
+            .map_err(zerr)?;
+        let alive_sub = session
+            .liveliness()
+            .declare_subscriber(keys.every_agent(AgentKey::Alive))
+            .history(true)
+            .await
+            .map_err(zerr)?;
+        Ok(Self {
+            mission_q,
+            status_q,
+            map_q,
+            status_sub,
+            events_sub,
+            alive_sub,
+        })
+    }
+
+    /// The next thing the loop reacts to.
+    async fn next_event<F: Future<Output = ()>>(
+        &self,
+        map_built: &mut tokio::sync::mpsc::Receiver<Result<BuiltMap, String>>,
+        ticker: &mut tokio::time::Interval,
+        shutdown: &mut std::pin::Pin<&mut F>,
+    ) -> Event {
+        tokio::select! {
+            q = self.mission_q.recv_async() => q.map(Event::MissionQuery).unwrap_or(Event::Shutdown),
+            q = self.status_q.recv_async() => q.map(Event::StatusQuery).unwrap_or(Event::Shutdown),
+            q = self.map_q.recv_async() => q.map(Event::MapQuery).unwrap_or(Event::Shutdown),
+            s = self.status_sub.recv_async() => s.map(Event::Status).unwrap_or(Event::Shutdown),
+            s = self.events_sub.recv_async() => s.map(Event::AgentReport).unwrap_or(Event::Shutdown),
+            s = self.alive_sub.recv_async() => s.map(Event::Liveliness).unwrap_or(Event::Shutdown),
+            Some(r) = map_built.recv() => Event::MapBuilt(r),
+            _ = ticker.tick() => Event::Tick,
+            () = shutdown.as_mut() => Event::Shutdown,
+        }
+    }
+}
+
+/// What became of one event.
+enum Triaged {
+    /// A query, answered from the state.
+    Answered,
+    /// An input of the core.
+    Input(Input),
+    /// The loop ends.
+    Shutdown,
+}
+
+/// Answers a query from the core's state; turns everything else into an input of the core.
+async fn triage(
+    event: Event,
+    keys: &FleetKeys,
+    core: &Coordinator,
+    map_replies: &mut vigna_net::ReplyCache,
+    now: u64,
+) -> Triaged {
+    let input = match event {
+        Event::MissionQuery(q) => {
+            reply(&q, &keys.mission(), core.mission_status()).await;
+            return Triaged::Answered;
+        }
+        Event::StatusQuery(q) => {
+            reply(&q, &keys.status(), &core.fleet_status(now)).await;
+            return Triaged::Answered;
+        }
+        Event::MapQuery(q) => {
+            let key = q.key_expr().as_str().to_owned();
+            match keys.parse_map_key(&key).and_then(|sel| core.map(sel)) {
+                // Reply on the key asked for: `map/latest` is answered on `map/latest`.
+                // Versions are immutable: each is encoded once, and the replies go out
+                // from their own tasks while the loop goes on.
+                Some(map) => {
+                    let id = format!("{}:{}", map.map.version, map.hash);
+                    map_replies.reply_in_background(q, key, &id, map);
+                }
+                None => debug!(key, "no such map"),
+            }
+            return Triaged::Answered;
+        }
+        // a deleted status (an agent's session closing) carries nothing
+        Event::Status(s) if s.kind() == SampleKind::Delete => return Triaged::Answered,
+        Event::Status(s) => Input::Status {
+            key: s.key_expr().as_str().to_owned(),
+            payload: s.payload().to_bytes().to_vec(),
+        },
+        Event::AgentReport(s) => Input::Event {
+            key: s.key_expr().as_str().to_owned(),
+            payload: s.payload().to_bytes().to_vec(),
+        },
+        Event::Liveliness(s) => Input::Presence {
+            key: s.key_expr().as_str().to_owned(),
+            present: s.kind() == SampleKind::Put,
+        },
+        Event::MapBuilt(r) => Input::MapBuilt(r.map(Box::new)),
+        Event::Tick => Input::Tick,
+        Event::Shutdown => return Triaged::Shutdown,
+    };
+    Triaged::Input(input)
+}
+
+/// Sends the dashboard the fleet's status, and the latest map when its hash changed since
+/// `sent_map_hash`.
+fn feed_dashboard(
+    d: &DashboardFeeds,
+    core: &Coordinator,
+    now: u64,
+    sent_map_hash: &mut Option<String>,
+) {
+    d.status.send_replace(Arc::new(core.fleet_status(now)));
+    let latest = core.latest_map().map(|m| m.hash.clone());
+    if latest != *sent_map_hash {
+        d.map.send_replace(core.latest_map().cloned().map(Arc::new));
+        *sent_map_hash = latest;
+    }
+}
+
 /// Runs the coordinator until `shutdown` resolves.
 pub async fn run(
     session: zenoh::Session,
@@ -81,37 +242,7 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<()> {
     let keys = FleetKeys::new(&setup.fleet.fleet);
-    let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
-    let mission_q = session
-        .declare_queryable(keys.mission())
-        .await
-        .map_err(z)
-        .context("declaring the mission queryable")?;
-    let status_q = session
-        .declare_queryable(keys.status())
-        .await
-        .map_err(z)
-        .context("declaring the status queryable")?;
-    let map_q = session
-        .declare_queryable(keys.map_any())
-        .complete(true)
-        .await
-        .map_err(z)
-        .context("declaring the map queryable")?;
-    let status_sub = session
-        .declare_subscriber(keys.every_agent(AgentKey::Status))
-        .await
-        .map_err(z)?;
-    let events_sub = session
-        .declare_subscriber(keys.every_agent(AgentKey::Events))
-        .await
-        .map_err(z)?;
-    let alive_sub = session
-        .liveliness()
-        .declare_subscriber(keys.every_agent(AgentKey::Alive))
-        .history(true)
-        .await
-        .map_err(z)?;
+    let endpoints = Endpoints::declare(&session, &keys).await?;
 
     let setup_dashboard = setup.dashboard;
     let mut dashboard_map_hash: Option<String> = None;
@@ -129,7 +260,7 @@ pub async fn run(
         .liveliness()
         .declare_token(keys.coordinator_alive())
         .await
-        .map_err(z)?;
+        .map_err(zerr)?;
     info!(
         fleet = %setup.fleet.fleet,
         vehicles = setup.fleet.vehicles.len(),
@@ -142,59 +273,15 @@ pub async fn run(
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     tokio::pin!(shutdown);
     loop {
-        let event = tokio::select! {
-            q = mission_q.recv_async() => q.map(Event::MissionQuery).unwrap_or(Event::Shutdown),
-            q = status_q.recv_async() => q.map(Event::StatusQuery).unwrap_or(Event::Shutdown),
-            q = map_q.recv_async() => q.map(Event::MapQuery).unwrap_or(Event::Shutdown),
-            s = status_sub.recv_async() => s.map(Event::Status).unwrap_or(Event::Shutdown),
-            s = events_sub.recv_async() => s.map(Event::AgentReport).unwrap_or(Event::Shutdown),
-            s = alive_sub.recv_async() => s.map(Event::Liveliness).unwrap_or(Event::Shutdown),
-            Some(r) = map_built_rx.recv() => Event::MapBuilt(r),
-            _ = ticker.tick() => Event::Tick,
-            () = &mut shutdown => Event::Shutdown,
-        };
+        let event = endpoints
+            .next_event(&mut map_built_rx, &mut ticker, &mut shutdown)
+            .await;
         let now = clock.now_ms();
         // queries are answered from the state; everything else is an input of the core
-        let input = match event {
-            Event::MissionQuery(q) => {
-                reply(&q, &keys.mission(), core.mission_status()).await;
-                continue;
-            }
-            Event::StatusQuery(q) => {
-                reply(&q, &keys.status(), &core.fleet_status(now)).await;
-                continue;
-            }
-            Event::MapQuery(q) => {
-                let key = q.key_expr().as_str().to_owned();
-                match keys.parse_map_key(&key).and_then(|sel| core.map(sel)) {
-                    // Reply on the key asked for: `map/latest` is answered on `map/latest`.
-                    // Versions are immutable: each is encoded once, and the replies go out
-                    // from their own tasks while the loop goes on.
-                    Some(map) => {
-                        let id = format!("{}:{}", map.map.version, map.hash);
-                        map_replies.reply_in_background(q, key, &id, map);
-                    }
-                    None => debug!(key, "no such map"),
-                }
-                continue;
-            }
-            // a deleted status (an agent's session closing) carries nothing
-            Event::Status(s) if s.kind() == SampleKind::Delete => continue,
-            Event::Status(s) => Input::Status {
-                key: s.key_expr().as_str().to_owned(),
-                payload: s.payload().to_bytes().to_vec(),
-            },
-            Event::AgentReport(s) => Input::Event {
-                key: s.key_expr().as_str().to_owned(),
-                payload: s.payload().to_bytes().to_vec(),
-            },
-            Event::Liveliness(s) => Input::Presence {
-                key: s.key_expr().as_str().to_owned(),
-                present: s.kind() == SampleKind::Put,
-            },
-            Event::MapBuilt(r) => Input::MapBuilt(r.map(Box::new)),
-            Event::Tick => Input::Tick,
-            Event::Shutdown => break,
+        let input = match triage(event, &keys, &core, &mut map_replies, now).await {
+            Triaged::Answered => continue,
+            Triaged::Input(input) => input,
+            Triaged::Shutdown => break,
         };
         let tick = matches!(input, Input::Tick);
         let effects = core.handle(input, now);
@@ -208,19 +295,14 @@ pub async fn run(
         )
         .await;
         if tick && let Some(d) = &setup_dashboard {
-            d.status.send_replace(Arc::new(core.fleet_status(now)));
-            let latest = core.latest_map().map(|m| m.hash.clone());
-            if latest != dashboard_map_hash {
-                d.map.send_replace(core.latest_map().cloned().map(Arc::new));
-                dashboard_map_hash = latest;
-            }
+            feed_dashboard(d, &core, now, &mut dashboard_map_hash);
         }
     }
     if let Err(e) = journal.append(&core.closing_records()) {
         warn!("{e}");
     }
     info!(captures = core.captures(), "coordinator stopping");
-    session.close().await.map_err(z)?;
+    session.close().await.map_err(zerr)?;
     Ok(())
 }
 
