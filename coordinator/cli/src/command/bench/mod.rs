@@ -185,6 +185,87 @@ pub enum BenchCommand {
     },
 }
 
+/// The soak's settings from its flags, checked.
+fn soak_bench(
+    agents: usize,
+    minutes: f64,
+    rate: f64,
+    processes: usize,
+    samples: usize,
+    time_scale: Option<f64>,
+) -> anyhow::Result<SoakBench> {
+    if !(1..=2000).contains(&agents)
+        || !(1..=64).contains(&processes)
+        || !(1..=10_000).contains(&samples)
+    {
+        anyhow::bail!(
+            "--agents takes 1..=2000, --processes 1..=64 and --samples 1..=10000, got {agents}, {processes} and {samples}"
+        );
+    }
+    if !(minutes.is_finite() && minutes > 0.0 && minutes <= 24.0 * 60.0) {
+        anyhow::bail!("--minutes takes a number in (0, 1440], got {minutes}");
+    }
+    if !(rate.is_finite() && rate > 0.0 && rate <= 100.0) {
+        anyhow::bail!("--rate takes Hz in (0, 100], got {rate}");
+    }
+    if let Some(t) = time_scale
+        && !(t.is_finite() && t > 0.0 && t <= 100.0)
+    {
+        anyhow::bail!("--time-scale takes a number in (0, 100], got {t}");
+    }
+    Ok(SoakBench {
+        agents,
+        minutes,
+        rate_hz: rate,
+        processes: processes.min(agents),
+        samples,
+        time_scale,
+    })
+}
+
+/// The map fetch's settings from its flags, checked.
+fn map_fetch_bench(
+    agents: usize,
+    rounds: usize,
+    density: f64,
+    estate_scale: f64,
+) -> anyhow::Result<MapFetchBench> {
+    if !(estate_scale.is_finite() && (0.5..=10.0).contains(&estate_scale)) {
+        anyhow::bail!("--estate-scale takes a number in [0.5, 10], got {estate_scale}");
+    }
+    if !(1..=1000).contains(&agents) || rounds == 0 || rounds > 1000 {
+        anyhow::bail!("--agents takes 1..=1000 and --rounds 1..=1000, got {agents} and {rounds}");
+    }
+    if !(density.is_finite() && density > 0.0 && density <= 5000.0) {
+        anyhow::bail!("--density takes a number in (0, 5000], got {density}");
+    }
+    Ok(MapFetchBench {
+        agents,
+        rounds,
+        density_per_m2: density,
+        estate_scale,
+    })
+}
+
+/// The allocation bench's options from its flags, checked.
+fn alloc_options(
+    export: Option<std::path::PathBuf>,
+    ortools: bool,
+    ortools_limits: Vec<f64>,
+) -> anyhow::Result<vigna_alloc::bench::BenchOptions> {
+    if ortools_limits
+        .iter()
+        .any(|t| !(t.is_finite() && *t > 0.0 && *t <= 3600.0))
+    {
+        anyhow::bail!("--ortools-limits takes seconds in (0, 3600], got {ortools_limits:?}");
+    }
+    Ok(vigna_alloc::bench::BenchOptions {
+        export,
+        ortools,
+        ortools_limits_s: ortools_limits,
+    })
+}
+
 /// Runs one benchmark.
 pub async fn run(which: BenchCommand) -> anyhow::Result<()> {
     match which {
@@ -213,33 +294,9 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<()> {
             samples,
             time_scale,
         } => {
-            if !(1..=2000).contains(&agents)
-                || !(1..=64).contains(&processes)
-                || !(1..=10_000).contains(&samples)
-            {
-                anyhow::bail!(
-                    "--agents takes 1..=2000, --processes 1..=64 and --samples 1..=10000, got {agents}, {processes} and {samples}"
-                );
-            }
-            if !(minutes.is_finite() && minutes > 0.0 && minutes <= 24.0 * 60.0) {
-                anyhow::bail!("--minutes takes a number in (0, 1440], got {minutes}");
-            }
-            if !(rate.is_finite() && rate > 0.0 && rate <= 100.0) {
-                anyhow::bail!("--rate takes Hz in (0, 100], got {rate}");
-            }
-            if let Some(t) = time_scale
-                && !(t.is_finite() && t > 0.0 && t <= 100.0)
-            {
-                anyhow::bail!("--time-scale takes a number in (0, 100], got {t}");
-            }
-            soak(SoakBench {
-                agents,
-                minutes,
-                rate_hz: rate,
-                processes: processes.min(agents),
-                samples,
-                time_scale,
-            })
+            soak(soak_bench(
+                agents, minutes, rate, processes, samples, time_scale,
+            )?)
             .await
         }
         BenchCommand::SimAgents {
@@ -255,26 +312,7 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<()> {
             rounds,
             density,
             estate_scale,
-        } => {
-            if !(estate_scale.is_finite() && (0.5..=10.0).contains(&estate_scale)) {
-                anyhow::bail!("--estate-scale takes a number in [0.5, 10], got {estate_scale}");
-            }
-            if !(1..=1000).contains(&agents) || rounds == 0 || rounds > 1000 {
-                anyhow::bail!(
-                    "--agents takes 1..=1000 and --rounds 1..=1000, got {agents} and {rounds}"
-                );
-            }
-            if !(density.is_finite() && density > 0.0 && density <= 5000.0) {
-                anyhow::bail!("--density takes a number in (0, 5000], got {density}");
-            }
-            map_fetch(MapFetchBench {
-                agents,
-                rounds,
-                density_per_m2: density,
-                estate_scale,
-            })
-            .await
-        }
+        } => map_fetch(map_fetch_bench(agents, rounds, density, estate_scale)?).await,
         BenchCommand::Survey {
             json: _,
             steps,
@@ -308,19 +346,7 @@ pub async fn run(which: BenchCommand) -> anyhow::Result<()> {
             ortools,
             ortools_limits,
         } => {
-            if ortools_limits
-                .iter()
-                .any(|t| !(t.is_finite() && *t > 0.0 && *t <= 3600.0))
-            {
-                anyhow::bail!(
-                    "--ortools-limits takes seconds in (0, 3600], got {ortools_limits:?}"
-                );
-            }
-            let opts = vigna_alloc::bench::BenchOptions {
-                export,
-                ortools,
-                ortools_limits_s: ortools_limits,
-            };
+            let opts = alloc_options(export, ortools, ortools_limits)?;
             print(&vigna_alloc::bench::run_with(&opts).map_err(|e| anyhow::anyhow!("{e}"))?)
         }
         BenchCommand::Map { json: _, density } => print(
