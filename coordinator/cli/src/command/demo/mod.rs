@@ -216,9 +216,9 @@ fn endpoint_port(endpoint: &str) -> Option<(&str, u16)> {
     Some((proto, port))
 }
 
-pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
-    args.check()?;
-    let t0 = Instant::now();
+/// The fleet (the file's or the built-in one, with the user's field) and its scenario; the
+/// faults checked against it.
+fn load_fleet(args: &DemoArgs) -> anyhow::Result<(FleetConfig, vigna_domain::Scenario)> {
     let mut fleet = match &args.fleet_file {
         Some(p) => FleetConfig::load(p)?,
         None => FleetConfig::builtin(),
@@ -226,72 +226,157 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     args.field.apply(&mut fleet)?;
     let scenario = fleet.scenario()?;
     check_fault_targets(&args.faults, &fleet)?;
+    Ok((fleet, scenario))
+}
+
+/// With `--secure`, the test CA, certificates and zenoh configs in OUT/secure.
+fn secure_profile(
+    t0: Instant,
+    args: &DemoArgs,
+    fleet: &FleetConfig,
+) -> anyhow::Result<Option<SecureProfile>> {
+    if !args.secure {
+        return Ok(None);
+    }
+    let p = make_secure_profile(&args.out.join("secure"), fleet, &args.listen)?;
+    println!(
+        "{} secure profile: test CA, certificates and zenoh configs in {}",
+        elapsed(t0),
+        p.dir.display()
+    );
+    Ok(Some(p))
+}
+
+/// What the demo's steps share once it is set up.
+struct Demo<'a> {
+    t0: Instant,
+    args: &'a DemoArgs,
+    fleet: &'a FleetConfig,
+    secure: Option<&'a SecureProfile>,
+    out: &'a OutDirs,
+}
+
+impl Demo<'_> {
+    /// Starts the coordinator on a new mission and says where to follow it.
+    fn start_coordinator(
+        &self,
+        procs: &mut DemoProcesses,
+        coord_args: &[String],
+    ) -> anyhow::Result<()> {
+        let t0 = self.t0;
+        let mut first = coord_args.to_vec();
+        first.push("--new-mission".into());
+        procs.start("coordinator", first)?;
+        println!(
+            "{} coordinator started on {} (log: {})",
+            elapsed(t0),
+            self.args.listen,
+            procs.log("coordinator").display()
+        );
+        if !self.args.http.eq_ignore_ascii_case("off") {
+            println!("{} dashboard: http://{}/", elapsed(t0), self.args.http);
+        }
+        if let Some(p) = self.secure {
+            println!(
+                "{} follow it with: vigna status --watch --fleet {} --zenoh-config {}",
+                elapsed(t0),
+                self.fleet.fleet,
+                p.observer().display()
+            );
+        }
+        Ok(())
+    }
+
+    /// Starts one agent process per vehicle, connecting to `connect`, and lists them and the
+    /// faults scheduled.
+    fn start_agents(&self, procs: &mut DemoProcesses, connect: &str) -> anyhow::Result<()> {
+        let (t0, fleet) = (self.t0, self.fleet);
+        for (slot, v) in fleet.vehicles.iter().enumerate() {
+            let mut a = agent_args(self.args, fleet, v, slot, connect, self.out);
+            if let Some(p) = self.secure {
+                a.extend([
+                    "--zenoh-config".into(),
+                    p.agent(v.id.as_str()).display().to_string(),
+                ]);
+            }
+            procs.start(v.id.as_str(), a)?;
+        }
+        println!(
+            "{} started {} agents: {}",
+            elapsed(t0),
+            fleet.vehicles.len(),
+            fleet
+                .vehicles
+                .iter()
+                .map(|v| format!("{} ({})", v.id, v.kind))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        for f in &self.args.faults {
+            println!("{} fault scheduled: {f}", elapsed(t0));
+        }
+        Ok(())
+    }
+}
+
+/// After the processes are stopped: those killed after the grace period, and the faults that
+/// were never due.
+fn print_stop_notes(t0: Instant, killed: &[String], injector: &faults::Injector) {
+    if !killed.is_empty() {
+        println!(
+            "{} had to kill {} after the grace period",
+            elapsed(t0),
+            killed.join(", ")
+        );
+    }
+    for r in injector.never_injected() {
+        println!(
+            "{} fault {} not injected: the mission ended before it was due",
+            elapsed(t0),
+            r.spec
+        );
+    }
+}
+
+/// Writes `scenario.svg` and `report.json` into `out_dir`; returns their paths.
+fn write_outputs(
+    out_dir: &Path,
+    outcome: &report::DemoOutcome<'_>,
+) -> anyhow::Result<(PathBuf, PathBuf)> {
+    let svg = out_dir.join("scenario.svg");
+    crate::plots::scenario_svg(outcome.scenario, &svg).map_err(|e| anyhow::anyhow!(e))?;
+    let report_path = out_dir.join("report.json");
+    let report = report::demo_report(outcome)?;
+    std::fs::write(&report_path, vigna_wire::json::to_string_pretty(&report)?)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", report_path.display()))?;
+    Ok((svg, report_path))
+}
+
+pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
+    args.check()?;
+    let t0 = Instant::now();
+    let (fleet, scenario) = load_fleet(&args)?;
     let exe = vigna_exe()?;
     let args = check_listen(args)?;
-    let secure = if args.secure {
-        let p = make_secure_profile(&args.out.join("secure"), &fleet, &args.listen)?;
-        println!(
-            "{} secure profile: test CA, certificates and zenoh configs in {}",
-            elapsed(t0),
-            p.dir.display()
-        );
-        Some(p)
-    } else {
-        None
-    };
+    let secure = secure_profile(t0, &args, &fleet)?;
     let out = OutDirs::fresh(&args.out)?;
+    let demo = Demo {
+        t0,
+        args: &args,
+        fleet: &fleet,
+        secure: secure.as_ref(),
+        out: &out,
+    };
     let mut procs = DemoProcesses::new(exe, out.logs.clone());
     let coord_args = coordinator_args(&args, &fleet, &out.ledger, secure.as_ref());
     // The agents work in the coordinator's scenario (its frame and home): the fleet file's
     // scenario, the user's field, or the built-in parcel, handed over as a file.
     std::fs::write(&out.scenario, scenario.spec.to_toml())
         .map_err(|e| anyhow::anyhow!("{}: {e}", out.scenario.display()))?;
-    let mut first = coord_args.clone();
-    first.push("--new-mission".into());
-    procs.start("coordinator", first)?;
-    println!(
-        "{} coordinator started on {} (log: {})",
-        elapsed(t0),
-        args.listen,
-        procs.log("coordinator").display()
-    );
-    if !args.http.eq_ignore_ascii_case("off") {
-        println!("{} dashboard: http://{}/", elapsed(t0), args.http);
-    }
-    if let Some(p) = &secure {
-        println!(
-            "{} follow it with: vigna status --watch --fleet {} --zenoh-config {}",
-            elapsed(t0),
-            fleet.fleet,
-            p.observer().display()
-        );
-    }
+    demo.start_coordinator(&mut procs, &coord_args)?;
     let (relay, agent_connect) = link_relay(&args)?;
     let session = observer_session(&args, secure.as_ref(), &procs).await?;
-    for (slot, v) in fleet.vehicles.iter().enumerate() {
-        let mut a = agent_args(&args, &fleet, v, slot, &agent_connect, &out);
-        if let Some(p) = &secure {
-            a.extend([
-                "--zenoh-config".into(),
-                p.agent(v.id.as_str()).display().to_string(),
-            ]);
-        }
-        procs.start(v.id.as_str(), a)?;
-    }
-    println!(
-        "{} started {} agents: {}",
-        elapsed(t0),
-        fleet.vehicles.len(),
-        fleet
-            .vehicles
-            .iter()
-            .map(|v| format!("{} ({})", v.id, v.kind))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    for f in &args.faults {
-        println!("{} fault scheduled: {f}", elapsed(t0));
-    }
+    demo.start_agents(&mut procs, &agent_connect)?;
 
     let mut injector =
         faults::Injector::new(&args.faults, coord_args.clone(), relay, fleet.fleet.clone());
@@ -308,38 +393,23 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let _ = session.close().await;
     let killed = procs.stop_all(Duration::from_secs(5));
     let status = outcome?;
-    if !killed.is_empty() {
-        println!(
-            "{} had to kill {} after the grace period",
-            elapsed(t0),
-            killed.join(", ")
-        );
-    }
-    for r in injector.never_injected() {
-        println!(
-            "{} fault {} not injected: the mission ended before it was due",
-            elapsed(t0),
-            r.spec
-        );
-    }
+    print_stop_notes(t0, &killed, &injector);
     let check = ledger_check(&out.ledger);
     print_ledger_check(t0, &check);
 
-    let svg = args.out.join("scenario.svg");
-    crate::plots::scenario_svg(&scenario, &svg).map_err(|e| anyhow::anyhow!(e))?;
-    let report_path = args.out.join("report.json");
-    let report = report::demo_report(&report::DemoOutcome {
-        fleet: &fleet,
-        scenario: &scenario,
-        status: &status,
-        watch: &watch,
-        killed: &killed,
-        injector: &injector,
-        restarts: &procs.restarts,
-        check: &check,
-    })?;
-    std::fs::write(&report_path, vigna_wire::json::to_string_pretty(&report)?)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", report_path.display()))?;
+    let (svg, report_path) = write_outputs(
+        &args.out,
+        &report::DemoOutcome {
+            fleet: &fleet,
+            scenario: &scenario,
+            status: &status,
+            watch: &watch,
+            killed: &killed,
+            injector: &injector,
+            restarts: &procs.restarts,
+            check: &check,
+        },
+    )?;
     print_phase_outcomes(t0, &status);
     println!(
         "{} done: report {}, plots {} and {}, logs {}",
