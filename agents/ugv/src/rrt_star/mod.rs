@@ -130,37 +130,56 @@ impl std::fmt::Debug for RrtStar<'_> {
     }
 }
 
-impl<'w> RrtStar<'w> {
-    /// Validates the inputs and seeds the tree with the start state.
-    pub fn new(
-        world: &'w PlanningWorld,
+/// A finite, strictly positive number.
+fn positive(v: f64) -> bool {
+    v.is_finite() && v > 0.0
+}
+
+/// Checks the planner's configuration: steps, tolerances and costs in range.
+fn check_config(cfg: &RrtConfig) -> Result<(), PlanError> {
+    let config_ok = positive(cfg.step)
+        && cfg.collision_step.is_finite()
+        && cfg.collision_step >= 1e-3
+        && positive(cfg.goal_tolerance)
+        && positive(cfg.kinematic_step)
+        && positive(cfg.k_rrt)
+        && cfg.reverse_cost.is_finite()
+        && cfg.reverse_cost >= 1.0
+        && cfg.cusp_cost.is_finite()
+        && cfg.cusp_cost >= 0.0
+        && (0.0..=1.0).contains(&cfg.goal_bias)
+        && cfg.candidates > 0;
+    if !config_ok {
+        return Err(PlanError::BadInput(
+            "config: step, goal tolerance, kinematic step, k_rrt > 0, collision step >= 1 mm, reverse cost >= 1, cusp cost >= 0, goal bias in [0, 1], candidates > 0",
+        ));
+    }
+    Ok(())
+}
+
+/// What [`RrtStar::new`] derives from its inputs once they are checked.
+struct Checked {
+    footprint: Footprint,
+    grid_cell: f64,
+    bmin: [f64; 2],
+    bmax: [f64; 2],
+    rho: f64,
+}
+
+impl Checked {
+    /// Checks the inputs in order: start and goal, the configuration, the disc, the turning
+    /// area, the bounds, the vehicle's turning radius.
+    fn new(
+        world: &PlanningWorld,
         mode: PlannerMode,
-        cfg: RrtConfig,
+        cfg: &RrtConfig,
         start: Pose2,
         goal: Pose2,
-        seed: u64,
     ) -> Result<Self, PlanError> {
         if !start.is_finite() || !goal.is_finite() {
             return Err(PlanError::BadInput("non-finite start or goal"));
         }
-        let positive = |v: f64| v.is_finite() && v > 0.0;
-        let config_ok = positive(cfg.step)
-            && cfg.collision_step.is_finite()
-            && cfg.collision_step >= 1e-3
-            && positive(cfg.goal_tolerance)
-            && positive(cfg.kinematic_step)
-            && positive(cfg.k_rrt)
-            && cfg.reverse_cost.is_finite()
-            && cfg.reverse_cost >= 1.0
-            && cfg.cusp_cost.is_finite()
-            && cfg.cusp_cost >= 0.0
-            && (0.0..=1.0).contains(&cfg.goal_bias)
-            && cfg.candidates > 0;
-        if !config_ok {
-            return Err(PlanError::BadInput(
-                "config: step, goal tolerance, kinematic step, k_rrt > 0, collision step >= 1 mm, reverse cost >= 1, cusp cost >= 0, goal bias in [0, 1], candidates > 0",
-            ));
-        }
+        check_config(cfg)?;
         let (footprint, grid_cell) = match mode {
             PlannerMode::Geometric { radius } => {
                 if !(radius.is_finite() && radius >= 0.0) {
@@ -186,6 +205,33 @@ impl<'w> RrtStar<'w> {
         if !positive(rho) {
             return Err(PlanError::BadInput("vehicle turning radius"));
         }
+        Ok(Self {
+            footprint,
+            grid_cell,
+            bmin,
+            bmax,
+            rho,
+        })
+    }
+}
+
+impl<'w> RrtStar<'w> {
+    /// Validates the inputs and seeds the tree with the start state.
+    pub fn new(
+        world: &'w PlanningWorld,
+        mode: PlannerMode,
+        cfg: RrtConfig,
+        start: Pose2,
+        goal: Pose2,
+        seed: u64,
+    ) -> Result<Self, PlanError> {
+        let Checked {
+            footprint,
+            grid_cell,
+            bmin,
+            bmax,
+            rho,
+        } = Checked::new(world, mode, &cfg, start, goal)?;
         let area = (bmax[0] - bmin[0]) * (bmax[1] - bmin[1]);
         // γ > γ* = 2 (1 + 1/d)^{1/d} (μ(X_free)/ζ_d)^{1/d}, d = 2; μ(X_free) bounded by the area
         let gamma = 2.0 * (1.5f64).sqrt() * (area / std::f64::consts::PI).sqrt() * 1.1;
@@ -232,8 +278,15 @@ impl<'w> RrtStar<'w> {
         if !me.valid(goal) {
             return Err(PlanError::GoalInvalid);
         }
-        let gd = me.goal_distance(start);
-        let root = me.push_node(Node {
+        me.seed_root();
+        Ok(me)
+    }
+
+    /// The root of the tree at the start; a solution already when the start is at the goal.
+    fn seed_root(&mut self) {
+        let start = self.start;
+        let gd = self.goal_distance(start);
+        let root = self.push_node(Node {
             pose: start,
             parent: NONE,
             cost: 0.0,
@@ -242,22 +295,21 @@ impl<'w> RrtStar<'w> {
             goal_dist: gd,
             retired: false,
         });
-        match mode {
+        match self.mode {
             PlannerMode::Geometric { .. } => {
-                if gd <= me.cfg.goal_tolerance {
-                    me.best_goal = 0;
-                    me.first_solution_iteration = Some(0);
+                if gd <= self.cfg.goal_tolerance {
+                    self.best_goal = 0;
+                    self.first_solution_iteration = Some(0);
                 }
             }
             PlannerMode::Kinematic => {
-                me.kd_add(root);
-                if me.at_goal(start) {
-                    me.best_goal = 0;
-                    me.first_solution_iteration = Some(0);
+                self.kd_add(root);
+                if self.at_goal(start) {
+                    self.best_goal = 0;
+                    self.first_solution_iteration = Some(0);
                 }
             }
         }
-        Ok(me)
     }
 
     fn goal_distance(&self, p: Pose2) -> f64 {
