@@ -102,14 +102,12 @@ fn scaled_estate(k: f64) -> vigna_domain::ScenarioSpec {
     spec
 }
 
-/// A coordinator process builds the Barolo map (no vehicles, so the mission stops there) and
-/// serves it; `agents` client sessions then fetch it all at once, `rounds` times; one session
-/// alone fetches it `rounds` times; the same sizes through a raw queryable give the transfer
-/// alone; the codec's steps are timed in this process on the fetched bytes.
-pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
-    let vigna = vigna_exe()?;
-    let logs = std::env::temp_dir().join(format!("vigna-bench-map-{}", std::process::id()));
-    std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
+/// The bench's fleet file in `logs`: no vehicles, the map density, and the scaled estate's
+/// scenario (written beside it) when the estate is scaled.
+fn write_fleet_file(
+    logs: &std::path::Path,
+    b: &MapFetchBench,
+) -> anyhow::Result<std::path::PathBuf> {
     let fleet_file = logs.join("fleet.toml");
     let mut fleet = format!(
         "fleet = \"bench\"\nwait_for_fleet_s = 0.0\nmap_density_per_m2 = {:?}\n",
@@ -124,20 +122,21 @@ pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
         ));
     }
     std::fs::write(&fleet_file, fleet)?;
-    let (ep, echo_ep) = (
-        format!("tcp/127.0.0.1:{}", free_port()?),
-        format!("tcp/127.0.0.1:{}", free_port()?),
-    );
-    let mut group = ChildGroup::new();
-    spawn_coordinator(&mut group, &vigna, &ep, Some(&fleet_file), &logs)?;
-    spawn_echo_server(&mut group, &vigna, &echo_ep, &logs)?;
-    let watcher = client(&ep).await?;
-    let keys = FleetKeys::new(&FleetId::new("bench")?);
-    // wait for the built map (version 2; the prior map is version 1)
+    Ok(fleet_file)
+}
+
+/// Waits (up to 600 s) for the built map (version 2; the prior map is version 1); stops the
+/// group if none comes. Its version, and the seconds it took.
+async fn wait_for_built_map(
+    watcher: &zenoh::Session,
+    keys: &FleetKeys,
+    group: &mut ChildGroup,
+    logs: &std::path::Path,
+) -> anyhow::Result<(u64, f64)> {
     let t_build = Instant::now();
     let version = loop {
         let mission: Option<vigna_wire::messages::MissionStatus> =
-            vigna_net::get_one(&watcher, &keys.mission(), Duration::from_secs(2))
+            vigna_net::get_one(watcher, &keys.mission(), Duration::from_secs(2))
                 .await
                 .unwrap_or(None);
         if let Some(v) = mission.and_then(|m| m.map_version).filter(|v| *v >= 2) {
@@ -149,64 +148,127 @@ pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
         }
         tokio::time::sleep(Duration::from_millis(200)).await;
     };
-    let build_s = t_build.elapsed().as_secs_f64();
-    let key = keys.map(version);
-    let mut sessions = Vec::with_capacity(b.agents);
-    for _ in 0..b.agents {
-        sessions.push(client(&ep).await?);
-    }
-    let mut echo_sessions = Vec::with_capacity(b.agents);
-    for _ in 0..b.agents {
-        echo_sessions.push(client(&echo_ep).await?);
-    }
-    let payload: Vec<u8> = {
-        let replies = watcher
-            .get(&key)
-            .timeout(Duration::from_secs(10))
-            .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let reply = replies
-            .recv_async()
-            .await
-            .map_err(|e| anyhow::anyhow!("{key}: {e}"))?;
-        reply
-            .result()
-            .map(|s| s.payload().to_bytes().into_owned())
-            .map_err(|_| anyhow::anyhow!("{key}: error reply"))?
-    };
-    let bytes = payload.len();
+    Ok((version, t_build.elapsed().as_secs_f64()))
+}
 
-    // the agents' fetch, all at once and one alone
-    let (all, each) = rounds_of(&sessions, b.rounds, |s, t0| {
-        fetch_verified(s, key.clone(), t0)
+/// `n` client sessions on `endpoint`, opened one after the other.
+async fn clients(endpoint: &str, n: usize) -> anyhow::Result<Vec<zenoh::Session>> {
+    let mut sessions = Vec::with_capacity(n);
+    for _ in 0..n {
+        sessions.push(client(endpoint).await?);
+    }
+    Ok(sessions)
+}
+
+/// The map's encoded bytes as served on `key`.
+async fn map_payload(watcher: &zenoh::Session, key: &str) -> anyhow::Result<Vec<u8>> {
+    let replies = watcher
+        .get(key)
+        .timeout(Duration::from_secs(10))
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let reply = replies
+        .recv_async()
+        .await
+        .map_err(|e| anyhow::anyhow!("{key}: {e}"))?;
+    reply
+        .result()
+        .map(|s| s.payload().to_bytes().into_owned())
+        .map_err(|_| anyhow::anyhow!("{key}: error reply"))
+}
+
+/// The fetch times (µs): verified by the agents' sessions, and raw through the echo server.
+struct Fetches {
+    all: Vec<f64>,
+    each: Vec<f64>,
+    alone: Vec<f64>,
+    raw_all: Vec<f64>,
+    raw_alone: Vec<f64>,
+}
+
+/// The agents' fetch of `key`, all at once and one alone; then the same `bytes` through a
+/// queryable that does nothing else: the transfer alone.
+async fn time_fetches(
+    sessions: &[zenoh::Session],
+    echo_sessions: &[zenoh::Session],
+    key: &str,
+    bytes: usize,
+    rounds: usize,
+) -> anyhow::Result<Fetches> {
+    let (all, each) = rounds_of(sessions, rounds, |s, t0| {
+        fetch_verified(s, key.to_owned(), t0)
     })
     .await?;
-    let (_, alone) = rounds_of(&sessions[..1], b.rounds, |s, t0| {
-        fetch_verified(s, key.clone(), t0)
+    let (_, alone) = rounds_of(&sessions[..1], rounds, |s, t0| {
+        fetch_verified(s, key.to_owned(), t0)
     })
     .await?;
-    // the same bytes through a queryable that does nothing else: the transfer alone
     let raw_sel = format!("{ECHO_KEY}?bytes={bytes}");
-    let (raw_all, _) = rounds_of(&echo_sessions, b.rounds, |s, t0| {
+    let (raw_all, _) = rounds_of(echo_sessions, rounds, |s, t0| {
         fetch_raw(s, raw_sel.clone(), t0)
     })
     .await?;
-    let (_, raw_alone) = rounds_of(&echo_sessions[..1], b.rounds, |s, t0| {
+    let (_, raw_alone) = rounds_of(&echo_sessions[..1], rounds, |s, t0| {
         fetch_raw(s, raw_sel.clone(), t0)
     })
     .await?;
-    // the codec's steps on these bytes, in this process (one core)
-    let m: vigna_wire::messages::MapResource = vigna_wire::decode(&payload)?;
-    let n = b.rounds.max(5);
-    let breakdown = json!({
+    Ok(Fetches {
+        all,
+        each,
+        alone,
+        raw_all,
+        raw_alone,
+    })
+}
+
+/// The codec's steps on the fetched bytes, in this process (one core), beside the raw
+/// transfer's times.
+fn codec_breakdown(
+    payload: &[u8],
+    rounds: usize,
+    raw_alone: Vec<f64>,
+    raw_all: Vec<f64>,
+) -> anyhow::Result<serde_json::Value> {
+    let m: vigna_wire::messages::MapResource = vigna_wire::decode(payload)?;
+    let n = rounds.max(5);
+    Ok(json!({
         "encode_us": median_us(n, || { let _ = vigna_wire::encode(&m); }),
-        "decode_us": median_us(n, || { let _ = vigna_wire::decode::<vigna_wire::messages::MapResource>(&payload); }),
+        "decode_us": median_us(n, || { let _ = vigna_wire::decode::<vigna_wire::messages::MapResource>(payload); }),
         "hash_reencoded_us": median_us(n, || { let _ = vigna_wire::map_hash(&m.map); }),
-        "hash_of_received_bytes_us": median_us(n, || { let _ = vigna_net::map_fetch::content_hash(&payload, &m); }),
+        "hash_of_received_bytes_us": median_us(n, || { let _ = vigna_net::map_fetch::content_hash(payload, &m); }),
         "check_content_us": median_us(n, || { let _ = vigna_agents::map_cache::check_content(&m.map); }),
         "raw_get_one_alone": summary(raw_alone),
         "raw_get_all_agents": summary(raw_all),
-    });
+    }))
+}
+
+/// A coordinator process builds the Barolo map (no vehicles, so the mission stops there) and
+/// serves it; `agents` client sessions then fetch it all at once, `rounds` times; one session
+/// alone fetches it `rounds` times; the same sizes through a raw queryable give the transfer
+/// alone; the codec's steps are timed in this process on the fetched bytes.
+pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
+    let vigna = vigna_exe()?;
+    let logs = std::env::temp_dir().join(format!("vigna-bench-map-{}", std::process::id()));
+    std::fs::create_dir_all(&logs).map_err(|e| anyhow::anyhow!("{}: {e}", logs.display()))?;
+    let fleet_file = write_fleet_file(&logs, &b)?;
+    let (ep, echo_ep) = (
+        format!("tcp/127.0.0.1:{}", free_port()?),
+        format!("tcp/127.0.0.1:{}", free_port()?),
+    );
+    let mut group = ChildGroup::new();
+    spawn_coordinator(&mut group, &vigna, &ep, Some(&fleet_file), &logs)?;
+    spawn_echo_server(&mut group, &vigna, &echo_ep, &logs)?;
+    let watcher = client(&ep).await?;
+    let keys = FleetKeys::new(&FleetId::new("bench")?);
+    let (version, build_s) = wait_for_built_map(&watcher, &keys, &mut group, &logs).await?;
+    let key = keys.map(version);
+    let sessions = clients(&ep, b.agents).await?;
+    let echo_sessions = clients(&echo_ep, b.agents).await?;
+    let payload = map_payload(&watcher, &key).await?;
+    let bytes = payload.len();
+
+    let f = time_fetches(&sessions, &echo_sessions, &key, bytes, b.rounds).await?;
+    let breakdown = codec_breakdown(&payload, b.rounds, f.raw_alone, f.raw_all)?;
     for s in sessions.into_iter().chain(echo_sessions) {
         let _ = s.close().await;
     }
@@ -222,9 +284,9 @@ pub async fn map_fetch(b: MapFetchBench) -> anyhow::Result<()> {
         "map_build_s": build_s,
         "agents": b.agents,
         "rounds": b.rounds,
-        "all_agents_verified": summary(all),
-        "each_agent_verified_in_a_round": summary(each),
-        "one_agent_alone_verified": summary(alone),
+        "all_agents_verified": summary(f.all),
+        "each_agent_verified_in_a_round": summary(f.each),
+        "one_agent_alone_verified": summary(f.alone),
         "breakdown": breakdown,
         "target_one_agent_alone_us": 10_000,
         "target_all_agents_us": if bytes > 8 << 20 { 500_000 } else { 50_000 },
