@@ -101,34 +101,41 @@ pub fn origin_of(values: &[f64]) -> anyhow::Result<GeoPoint> {
     }
 }
 
-pub fn build(args: MapBuildArgs) -> anyhow::Result<()> {
-    let origin = args.origin.as_deref().map(origin_of).transpose()?;
-    let boundary = match (&args.boundary, origin) {
-        (Some(p), Some(origin)) => {
-            let text = vigna_domain::files::read_text_limited(
-                p,
-                vigna_survey::geojson_boundary::MAX_GEOJSON_BYTES as u64,
-                "a GeoJSON boundary",
-            )
-            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            let b = vigna_survey::geojson_boundary::boundary_from_geojson(&text)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            let frame = LocalFrame::new(origin);
-            Some(
-                b.lat_lon
-                    .iter()
-                    .map(|&[lat, lon]| {
-                        let e = frame.to_enu(GeoPoint::new(lat, lon, origin.alt_m));
-                        [e.east, e.north]
-                    })
-                    .collect::<Vec<_>>(),
-            )
-        }
-        _ => None,
+/// The `--boundary` file's polygon in the cloud's frame (placed by `origin`), if both are given.
+fn boundary_in_frame(
+    boundary: Option<&Path>,
+    origin: Option<GeoPoint>,
+) -> anyhow::Result<Option<Vec<[f64; 2]>>> {
+    let (Some(p), Some(origin)) = (boundary, origin) else {
+        return Ok(None);
     };
-    let progress = build_progress();
-    progress.set_message(format!("reading {}", args.cloud.display()));
-    let read = read_cloud(&args.cloud);
+    let text = vigna_domain::files::read_text_limited(
+        p,
+        vigna_survey::geojson_boundary::MAX_GEOJSON_BYTES as u64,
+        "a GeoJSON boundary",
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+    let b = vigna_survey::geojson_boundary::boundary_from_geojson(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+    let frame = LocalFrame::new(origin);
+    Ok(Some(
+        b.lat_lon
+            .iter()
+            .map(|&[lat, lon]| {
+                let e = frame.to_enu(GeoPoint::new(lat, lon, origin.alt_m));
+                [e.east, e.north]
+            })
+            .collect::<Vec<_>>(),
+    ))
+}
+
+/// Reads the cloud as the progress bar's first step, its warnings on stderr.
+fn read_with_progress(
+    progress: &indicatif::ProgressBar,
+    cloud: &Path,
+) -> anyhow::Result<vigna_mapping::readers::ReadOutcome> {
+    progress.set_message(format!("reading {}", cloud.display()));
+    let read = read_cloud(cloud);
     let read = match read {
         Ok(r) => r,
         Err(e) => {
@@ -139,9 +146,76 @@ pub fn build(args: MapBuildArgs) -> anyhow::Result<()> {
     progress.inc(1);
     progress.suspend(|| {
         for w in &read.warnings {
-            eprintln!("warning: {}: {w}", args.cloud.display());
+            eprintln!("warning: {}: {w}", cloud.display());
         }
     });
+    Ok(read)
+}
+
+/// The rows' meshes over the cloud to `svg`, the occupancy grid to `NAME.grid.svg`.
+fn write_svgs(
+    svg: &Path,
+    map: &VineyardMap,
+    cloud: &vigna_mapping::PointCloud,
+) -> anyhow::Result<()> {
+    let rows = vigna_mapping::plot::rows_svg(map, Some(cloud), 20_000, 1200.0);
+    std::fs::write(svg, rows).map_err(|e| anyhow::anyhow!("{}: {e}", svg.display()))?;
+    let grid_path = svg.with_extension("grid.svg");
+    std::fs::write(&grid_path, vigna_mapping::plot::grid_svg(map, 1200.0))
+        .map_err(|e| anyhow::anyhow!("{}: {e}", grid_path.display()))?;
+    Ok(())
+}
+
+/// What a build did, for the terminal: `file_bytes` written in `build_s` from a cloud of
+/// `format`.
+fn print_build(
+    args: &MapBuildArgs,
+    fig: &vigna_mapping::MapFigures,
+    format: vigna_mapping::readers::CloudFormat,
+    build_s: f64,
+    file_bytes: usize,
+) {
+    let size = if fig.reduction_pct >= 0.0 {
+        format!("{:.1} % smaller than the raw cloud", fig.reduction_pct)
+    } else {
+        format!(
+            "{:.1} times the raw cloud: the terrain and grid outweigh so few points",
+            file_bytes as f64 / fig.raw_bytes.max(1) as f64
+        )
+    };
+    println!(
+        "{}: {} points ({:?}) in {:.2} s -> {} ({} bytes, {size})",
+        args.cloud.display(),
+        fig.input_points,
+        format,
+        build_s,
+        args.out.display(),
+        file_bytes,
+    );
+    if fig.rows_detected == 0 {
+        println!("no vine rows found (the map holds the terrain and the boundary only)");
+    } else {
+        println!(
+            "{} rows at {:.0}° from east, {:.2} m apart; {} turning areas, {} virtual obstacles, grid {} x {}",
+            fig.rows_detected,
+            fig.row_direction_deg,
+            fig.row_spacing_m,
+            fig.turning_areas,
+            fig.virtual_obstacles,
+            fig.grid_cols,
+            fig.grid_rows
+        );
+    }
+    for w in &fig.warnings {
+        println!("warning: {w}");
+    }
+}
+
+pub fn build(args: MapBuildArgs) -> anyhow::Result<()> {
+    let origin = args.origin.as_deref().map(origin_of).transpose()?;
+    let boundary = boundary_in_frame(args.boundary.as_deref(), origin)?;
+    let progress = build_progress();
+    let read = read_with_progress(&progress, &args.cloud)?;
     let cfg = MapConfig {
         origin: origin.unwrap_or(MapConfig::default().origin),
         grid_resolution_m: args.grid_m,
@@ -167,14 +241,7 @@ pub fn build(args: MapBuildArgs) -> anyhow::Result<()> {
     std::fs::write(&args.out, &bytes)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.out.display()))?;
     if let Some(svg) = &args.svg {
-        let rows = vigna_mapping::plot::rows_svg(&resource.map, Some(&read.cloud), 20_000, 1200.0);
-        std::fs::write(svg, rows).map_err(|e| anyhow::anyhow!("{}: {e}", svg.display()))?;
-        let grid_path = svg.with_extension("grid.svg");
-        std::fs::write(
-            &grid_path,
-            vigna_mapping::plot::grid_svg(&resource.map, 1200.0),
-        )
-        .map_err(|e| anyhow::anyhow!("{}: {e}", grid_path.display()))?;
+        write_svgs(svg, &resource.map, &read.cloud)?;
     }
     let mut figures = serde_json::to_value(&fig)?;
     if let Some(f) = figures.as_object_mut() {
@@ -186,40 +253,7 @@ pub fn build(args: MapBuildArgs) -> anyhow::Result<()> {
         println!("{}", vigna_wire::json::to_string_pretty(&figures)?);
         return Ok(());
     }
-    let size = if fig.reduction_pct >= 0.0 {
-        format!("{:.1} % smaller than the raw cloud", fig.reduction_pct)
-    } else {
-        format!(
-            "{:.1} times the raw cloud: the terrain and grid outweigh so few points",
-            bytes.len() as f64 / fig.raw_bytes.max(1) as f64
-        )
-    };
-    println!(
-        "{}: {} points ({:?}) in {:.2} s -> {} ({} bytes, {size})",
-        args.cloud.display(),
-        fig.input_points,
-        read.format,
-        build_s,
-        args.out.display(),
-        bytes.len(),
-    );
-    if fig.rows_detected == 0 {
-        println!("no vine rows found (the map holds the terrain and the boundary only)");
-    } else {
-        println!(
-            "{} rows at {:.0}° from east, {:.2} m apart; {} turning areas, {} virtual obstacles, grid {} x {}",
-            fig.rows_detected,
-            fig.row_direction_deg,
-            fig.row_spacing_m,
-            fig.turning_areas,
-            fig.virtual_obstacles,
-            fig.grid_cols,
-            fig.grid_rows
-        );
-    }
-    for w in &fig.warnings {
-        println!("warning: {w}");
-    }
+    print_build(&args, &fig, read.format, build_s, bytes.len());
     Ok(())
 }
 
