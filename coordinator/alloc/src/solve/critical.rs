@@ -5,10 +5,37 @@ use super::search::{Search, argmax};
 use super::{LARGE, MAX_BLOCK, Sol};
 use crate::problem::{EPS, Problem, Visit};
 
+/// The block `c[i..j]` taken out of the critical route `c`, and what is left of `c`'s time.
+struct Donor<'s> {
+    c: usize,
+    /// `c`'s time with the block in, and the time to get under.
+    tc: f64,
+    goal: f64,
+    /// A small instance: every receiver is scanned, and single passes are redirected.
+    small: bool,
+    block: &'s [Visit],
+    /// `c`'s time without the block.
+    nc: f64,
+    /// Directions are chosen again around a single pass (small instances).
+    redirect: bool,
+}
+
+/// The best block relocation found: the pair's larger time, the change in distance, the
+/// block `c[i..j]`, the receiver `v`, where it goes in and whether it is reversed.
+#[derive(Clone, Copy)]
+struct BlockMove {
+    mx: f64,
+    dd: f64,
+    i: usize,
+    j: usize,
+    v: usize,
+    ip: usize,
+    rev: bool,
+}
+
 impl Search<'_, '_, '_> {
     /// Move or swap passes out of the latest route while that lowers the pair's maximum.
     pub(super) fn reduce_makespan(&self, s: &mut Sol) -> bool {
-        let p = self.p;
         let mut any = false;
         loop {
             if self.out_of_budget() {
@@ -23,95 +50,8 @@ impl Search<'_, '_, '_> {
             }
             let tc = s.time[c];
             let goal = tc - EPS * (1.0 + tc);
-            // Relocate a block of consecutive passes (1..=MAX_BLOCK) of c to another route:
-            // best over blocks and receivers.
-            let mut best: Option<(f64, f64, usize, usize, usize, usize, bool)> = None;
-            let lc = s.routes[c].len();
-            let small = p.n() <= LARGE;
-            'scan: for i in s.pinned[c]..lc {
-                for j in (i + 1)..=(i + MAX_BLOCK).min(lc) {
-                    // Large instances take the first improving block (with its best receiver).
-                    if !small && best.is_some() {
-                        break 'scan;
-                    }
-                    let block = &s.routes[c][i..j];
-                    let mut nc = tc + p.remove_block_delta(c, &s.routes[c], i, j);
-                    let redirect = small && j == i + 1;
-                    if nc >= goal && redirect {
-                        // Re-choose the donor's directions once the pass is out.
-                        let mut r = s.routes[c].clone();
-                        r.drain(i..j);
-                        nc = nc.min(p.best_directions(c, &r, s.pinned[c]).0);
-                    }
-                    if nc >= goal {
-                        continue;
-                    }
-                    let receivers: Vec<u32> = match (&self.near, &self.bidders) {
-                        (Some(n), Some(b)) => {
-                            let t0 = block[0].0 as usize;
-                            let mut r: Vec<u32> = n[t0].iter().chain(&b[t0]).copied().collect();
-                            r.sort_unstable();
-                            r.dedup();
-                            r
-                        }
-                        _ => (0..p.m() as u32).collect(),
-                    };
-                    for v in receivers {
-                        let v = v as usize;
-                        if v == c {
-                            continue;
-                        }
-                        // Filter (not a proof): the receiver must have room for the work itself.
-                        let work: f64 = block.iter().map(|&(t, _)| p.work(v, t)).sum();
-                        if (!small && s.time[v] + work >= goal)
-                            || !block.iter().all(|&(t, _)| p.can(v, t))
-                        {
-                            continue;
-                        }
-                        if let Some((ip, rev, mut nv)) =
-                            p.best_block_insert(v, &s.routes[v], s.time[v], s.pinned[v], block)
-                        {
-                            let mut ip = ip;
-                            let mut rev = rev;
-                            if nc.max(nv) >= goal && redirect {
-                                // Re-choose the receiver's directions for every insertion point.
-                                for (pos, r2, dt) in self.insert_redirected(s, v, block) {
-                                    if dt < nv {
-                                        (ip, rev, nv) = (pos, r2, dt);
-                                    }
-                                }
-                            }
-                            let mx = nc.max(nv);
-                            let dd = (nc - tc) * p.vehicles[c].speed_mps
-                                + (nv - s.time[v]) * p.vehicles[v].speed_mps;
-                            if mx < goal
-                                && best
-                                    .is_none_or(|b| mx < b.0 - EPS || (mx <= b.0 + EPS && dd < b.1))
-                            {
-                                best = Some((mx, dd, i, j, v, ip, rev));
-                            }
-                        }
-                    }
-                }
-            }
-            if let Some((_, _, i, j, v, ip, rev)) = best {
-                let mut block: Vec<Visit> = s.routes[c].drain(i..j).collect();
-                if rev {
-                    block.reverse();
-                    for e in &mut block {
-                        e.1 = !e.1;
-                    }
-                }
-                s.routes[v].splice(ip..ip, block);
-                s.refresh(p, c);
-                s.refresh(p, v);
-                let (dt, dr) = p.best_directions(v, &s.routes[v], s.pinned[v]);
-                if dt < s.time[v] && dt <= p.endurance(v) {
-                    s.routes[v] = dr;
-                    s.time[v] = dt;
-                }
-                self.intra(s, c);
-                self.intra(s, v);
+            if let Some(m) = self.best_block_relocation(s, c, goal) {
+                self.relocate_block(s, c, m);
                 any = true;
                 continue;
             }
@@ -125,6 +65,133 @@ impl Search<'_, '_, '_> {
             }
             return any;
         }
+    }
+
+    /// Relocate a block of consecutive passes (1..=MAX_BLOCK) of `c` to another route: best
+    /// over blocks and receivers, bringing both under `goal`.
+    fn best_block_relocation(&self, s: &Sol, c: usize, goal: f64) -> Option<BlockMove> {
+        let p = self.p;
+        let tc = s.time[c];
+        let mut best: Option<BlockMove> = None;
+        let lc = s.routes[c].len();
+        let small = p.n() <= LARGE;
+        'scan: for i in s.pinned[c]..lc {
+            for j in (i + 1)..=(i + MAX_BLOCK).min(lc) {
+                // Large instances take the first improving block (with its best receiver).
+                if !small && best.is_some() {
+                    break 'scan;
+                }
+                let block = &s.routes[c][i..j];
+                let mut nc = tc + p.remove_block_delta(c, &s.routes[c], i, j);
+                let redirect = small && j == i + 1;
+                if nc >= goal && redirect {
+                    // Re-choose the donor's directions once the pass is out.
+                    let mut r = s.routes[c].clone();
+                    r.drain(i..j);
+                    nc = nc.min(p.best_directions(c, &r, s.pinned[c]).0);
+                }
+                if nc >= goal {
+                    continue;
+                }
+                let d = Donor {
+                    c,
+                    tc,
+                    goal,
+                    small,
+                    block,
+                    nc,
+                    redirect,
+                };
+                for v in self.receivers(block) {
+                    let v = v as usize;
+                    if v == c {
+                        continue;
+                    }
+                    if let Some((mx, dd, ip, rev)) = self.insert_block(s, &d, v)
+                        && mx < goal
+                        && best.is_none_or(|b| mx < b.mx - EPS || (mx <= b.mx + EPS && dd < b.dd))
+                    {
+                        best = Some(BlockMove {
+                            mx,
+                            dd,
+                            i,
+                            j,
+                            v,
+                            ip,
+                            rev,
+                        });
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// The routes a block may go to: on large instances the nearest vehicles and the bidders
+    /// of its first pass, else every vehicle.
+    fn receivers(&self, block: &[Visit]) -> Vec<u32> {
+        match (&self.near, &self.bidders) {
+            (Some(n), Some(b)) => {
+                let t0 = block[0].0 as usize;
+                let mut r: Vec<u32> = n[t0].iter().chain(&b[t0]).copied().collect();
+                r.sort_unstable();
+                r.dedup();
+                r
+            }
+            _ => (0..self.p.m() as u32).collect(),
+        }
+    }
+
+    /// The donor's block inserted at its best place in route `v`: the pair's larger time, the
+    /// change in distance, the insertion point and whether the block is reversed. `None` when
+    /// `v` cannot take it.
+    fn insert_block(&self, s: &Sol, d: &Donor, v: usize) -> Option<(f64, f64, usize, bool)> {
+        let p = self.p;
+        let (block, goal, nc) = (d.block, d.goal, d.nc);
+        // Filter (not a proof): the receiver must have room for the work itself.
+        let work: f64 = block.iter().map(|&(t, _)| p.work(v, t)).sum();
+        if (!d.small && s.time[v] + work >= goal) || !block.iter().all(|&(t, _)| p.can(v, t)) {
+            return None;
+        }
+        let (mut ip, mut rev, mut nv) =
+            p.best_block_insert(v, &s.routes[v], s.time[v], s.pinned[v], block)?;
+        if nc.max(nv) >= goal && d.redirect {
+            // Re-choose the receiver's directions for every insertion point.
+            for (pos, r2, dt) in self.insert_redirected(s, v, block) {
+                if dt < nv {
+                    (ip, rev, nv) = (pos, r2, dt);
+                }
+            }
+        }
+        let mx = nc.max(nv);
+        let dd =
+            (nc - d.tc) * p.vehicles[d.c].speed_mps + (nv - s.time[v]) * p.vehicles[v].speed_mps;
+        Some((mx, dd, ip, rev))
+    }
+
+    /// Carries out the relocation `m` of a block of `c`, then tidies both routes.
+    fn relocate_block(&self, s: &mut Sol, c: usize, m: BlockMove) {
+        let p = self.p;
+        let BlockMove {
+            i, j, v, ip, rev, ..
+        } = m;
+        let mut block: Vec<Visit> = s.routes[c].drain(i..j).collect();
+        if rev {
+            block.reverse();
+            for e in &mut block {
+                e.1 = !e.1;
+            }
+        }
+        s.routes[v].splice(ip..ip, block);
+        s.refresh(p, c);
+        s.refresh(p, v);
+        let (dt, dr) = p.best_directions(v, &s.routes[v], s.pinned[v]);
+        if dt < s.time[v] && dt <= p.endurance(v) {
+            s.routes[v] = dr;
+            s.time[v] = dt;
+        }
+        self.intra(s, c);
+        self.intra(s, v);
     }
 
     /// 2-opt* between the critical route `c` and another: `c[..i] + b[j..]` and
