@@ -484,15 +484,8 @@ pub fn trim(af: &FixedWingAirframe, airspeed: f64) -> Result<Trim, ModelError> {
     trim_general(af, airspeed, 0.0, 0.0)
 }
 
-/// Trim for a steady climbing turn: airspeed (m/s), flight-path angle γ (rad), turn rate ψ̇
-/// (rad/s). Newton's method on (α, q, φ, δe, δT) with a finite-difference Jacobian.
-pub fn trim_general(
-    af: &FixedWingAirframe,
-    airspeed: f64,
-    gamma: f64,
-    turn_rate: f64,
-) -> Result<Trim, ModelError> {
-    af.validate()?;
+/// The trim's inputs in range: airspeed above 1 m/s, |γ| under 0.5 rad, |ψ̇| under 2 rad/s.
+fn check_trim_inputs(airspeed: f64, gamma: f64, turn_rate: f64) -> Result<(), ModelError> {
     if !(airspeed.is_finite() && airspeed > 1.0) {
         return Err(ModelError::BadInput(
             "airspeed must be finite and above 1 m/s",
@@ -508,43 +501,56 @@ pub fn trim_general(
             "turn rate must be finite and under 2 rad/s",
         ));
     }
-    let residual = |u: &[f64; 5]| -> [f64; 5] {
-        let s = State {
-            aircraft: AircraftState {
-                airspeed,
-                gamma,
-                alpha: u[0],
-                pitch_rate: u[1],
-                roll: u[2],
-                ..Default::default()
-            },
-            actuators: Actuators {
-                throttle: u[4],
-                elevator: u[3],
-                aileron: 0.0,
-            },
-        };
-        let d = derivatives(af, &s, &s.actuators, [0.0; 3]);
-        let a = d.aircraft;
-        [
-            a.airspeed,
-            a.gamma,
-            a.heading - turn_rate,
-            a.alpha,
-            a.pitch_rate,
-        ]
+    Ok(())
+}
+
+/// The trim conditions' residual at `u` = (α, q, φ, δe, δT): the rates of airspeed, γ, α and
+/// q, and the heading rate's distance from `turn_rate`.
+fn trim_residual(
+    af: &FixedWingAirframe,
+    airspeed: f64,
+    gamma: f64,
+    turn_rate: f64,
+    u: &[f64; 5],
+) -> [f64; 5] {
+    let s = State {
+        aircraft: AircraftState {
+            airspeed,
+            gamma,
+            alpha: u[0],
+            pitch_rate: u[1],
+            roll: u[2],
+            ..Default::default()
+        },
+        actuators: Actuators {
+            throttle: u[4],
+            elevator: u[3],
+            aileron: 0.0,
+        },
     };
-    let mut u = [0.1, 0.0, (airspeed * turn_rate / af.g).atan(), 0.0, 0.5];
-    let mut converged = false;
+    let d = derivatives(af, &s, &s.actuators, [0.0; 3]);
+    let a = d.aircraft;
+    [
+        a.airspeed,
+        a.gamma,
+        a.heading - turn_rate,
+        a.alpha,
+        a.pitch_rate,
+    ]
+}
+
+/// Newton's method on `residual` from `u` with a central finite-difference Jacobian, each
+/// step clamped to ±0.2: the root, or `None` when 50 iterations do not bring the residual
+/// under 1e-10 (or it is not finite, or the Jacobian is singular).
+fn newton_root(residual: impl Fn(&[f64; 5]) -> [f64; 5], mut u: [f64; 5]) -> Option<[f64; 5]> {
     for _ in 0..50 {
         let r = residual(&u);
         let norm: f64 = r.iter().map(|v| v * v).sum::<f64>().sqrt();
         if !norm.is_finite() {
-            break;
+            return None;
         }
         if norm < 1e-10 {
-            converged = true;
-            break;
+            return Some(u);
         }
         let mut jac = DMatrix::<f64>::zeros(5, 5);
         for j in 0..5 {
@@ -560,19 +566,20 @@ pub fn trim_general(
             }
         }
         let rhs = DVector::from_iterator(5, r.iter().map(|v| -v));
-        let Some(step) = jac.lu().solve(&rhs) else {
-            break;
-        };
+        let step = jac.lu().solve(&rhs)?;
         for j in 0..5 {
             u[j] += step[j].clamp(-0.2, 0.2);
         }
     }
-    if !converged {
-        return Err(ModelError::TrimFailed {
-            airspeed,
-            reason: "Newton iteration did not converge",
-        });
-    }
+    None
+}
+
+/// The trim found is flyable: α within stall, throttle in [0, 1], elevator within its travel.
+fn check_trim_solution(
+    af: &FixedWingAirframe,
+    airspeed: f64,
+    u: &[f64; 5],
+) -> Result<(), ModelError> {
     if u[0].abs() > af.alpha_stall_rad {
         return Err(ModelError::TrimFailed {
             airspeed,
@@ -591,6 +598,27 @@ pub fn trim_general(
             reason: "elevator beyond its travel",
         });
     }
+    Ok(())
+}
+
+/// Trim for a steady climbing turn: airspeed (m/s), flight-path angle γ (rad), turn rate ψ̇
+/// (rad/s). Newton's method on (α, q, φ, δe, δT) with a finite-difference Jacobian.
+pub fn trim_general(
+    af: &FixedWingAirframe,
+    airspeed: f64,
+    gamma: f64,
+    turn_rate: f64,
+) -> Result<Trim, ModelError> {
+    af.validate()?;
+    check_trim_inputs(airspeed, gamma, turn_rate)?;
+    let u0 = [0.1, 0.0, (airspeed * turn_rate / af.g).atan(), 0.0, 0.5];
+    let Some(u) = newton_root(|u| trim_residual(af, airspeed, gamma, turn_rate, u), u0) else {
+        return Err(ModelError::TrimFailed {
+            airspeed,
+            reason: "Newton iteration did not converge",
+        });
+    };
+    check_trim_solution(af, airspeed, &u)?;
     Ok(Trim {
         airspeed,
         gamma,
