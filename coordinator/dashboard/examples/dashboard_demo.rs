@@ -141,14 +141,9 @@ fn along_rows(map: &VineyardMap, s: f64) -> (f64, f64, f64) {
     }
 }
 
-#[tokio::main]
-async fn main() -> std::io::Result<()> {
-    let addr = std::env::args()
-        .nth(1)
-        .unwrap_or_else(|| DEFAULT_HTTP_ADDR.to_owned());
-    let scenario = Scenario::barolo();
-    let map = map_of(&scenario);
-    let plan: Vec<[f64; 3]> = (0..8)
+/// The survey grid shown on the page: eight lines across the parcel.
+fn survey_plan() -> Vec<[f64; 3]> {
+    (0..8)
         .flat_map(|i| {
             let n = -70.0 + 20.0 * i as f64;
             let (a, b) = if i % 2 == 0 {
@@ -158,13 +153,78 @@ async fn main() -> std::io::Result<()> {
             };
             [[a, n, 330.0], [b, n, 330.0]]
         })
-        .collect();
-    let started = now_ms();
-    let fleet = FleetId::new("demo").unwrap_or_else(|e| panic!("{e}"));
-    let map_for_status = map.clone();
-    let make = move |t: f64| -> FleetStatus {
-        let map = &map_for_status;
-        let (ue, un, uyaw) = along_rows(&map.map, t * 1.2);
+        .collect()
+}
+
+/// The in-field phase's progress at `t` (s).
+fn in_field_progress(t: f64) -> f32 {
+    (t as f32 / 300.0).clamp(0.0, 1.0)
+}
+
+/// The made-up fleet: a fixed-wing circling, a quadrotor hovering (lost after 20 s) and a UGV
+/// snaking through the inter-rows.
+struct MadeUpFleet {
+    fleet: FleetId,
+    scenario: String,
+    map: MapResource,
+    plan: Vec<[f64; 3]>,
+    started: u64,
+}
+
+impl MadeUpFleet {
+    /// The fleet's status `t` seconds in.
+    fn status_at(&self, t: f64) -> FleetStatus {
+        let lost = t > 20.0;
+        FleetStatus {
+            mission: self.mission_at(t),
+            agents: self.agents_at(t),
+            tasks: tasks_at(t),
+            alerts: if lost {
+                vec![Alert {
+                    at_ms: self.started + 20_000,
+                    level: AlertLevel::Warning,
+                    agent: Some(id("q4t-1")),
+                    text: "q4t-1 lost: no status for 2 s".to_owned(),
+                }]
+            } else {
+                Vec::new()
+            },
+            dropped: DropCounters::default(),
+            now_ms: now_ms(),
+        }
+    }
+
+    /// The mission: in the field, the phases before it done.
+    fn mission_at(&self, t: f64) -> MissionStatus {
+        MissionStatus {
+            fleet: self.fleet.clone(),
+            scenario: self.scenario.clone(),
+            phase: Some(Phase::InField),
+            phases: vec![
+                phase(Phase::Survey, PhaseState::Done, 1.0),
+                phase(Phase::MapBuild, PhaseState::Done, 1.0),
+                phase(Phase::Allocation, PhaseState::Done, 1.0),
+                phase(Phase::InField, PhaseState::Running, in_field_progress(t)),
+            ],
+            finished: false,
+            map_version: Some(2),
+            map_hash: Some(self.map.hash.clone()),
+            tasks: TaskCounts {
+                total: 3,
+                pending: 0,
+                assigned: 2,
+                done: 1,
+                failed: 0,
+            },
+            survey_plan: self.plan.clone(),
+            started_ms: Some(self.started),
+            finished_ms: None,
+        }
+    }
+
+    /// The three agents where they are at `t`; the quadrotor offline after 20 s.
+    fn agents_at(&self, t: f64) -> Vec<AgentEntry> {
+        let (ue, un, uyaw) = along_rows(&self.map.map, t * 1.2);
         let a = t * 0.09;
         let fw = agent_status(
             VehicleKind::FixedWing,
@@ -184,105 +244,83 @@ async fn main() -> std::io::Result<()> {
         );
         let ugv = agent_status(VehicleKind::Ugv4ws, "disafa-1", ue, un, uyaw, t);
         let lost = t > 20.0;
-        let phase_at = |p: f32| p.clamp(0.0, 1.0);
-        FleetStatus {
-            mission: MissionStatus {
-                fleet: fleet.clone(),
-                scenario: scenario.spec.name.clone(),
-                phase: Some(Phase::InField),
-                phases: vec![
-                    phase(Phase::Survey, PhaseState::Done, 1.0),
-                    phase(Phase::MapBuild, PhaseState::Done, 1.0),
-                    phase(Phase::Allocation, PhaseState::Done, 1.0),
-                    phase(
-                        Phase::InField,
-                        PhaseState::Running,
-                        phase_at(t as f32 / 300.0),
-                    ),
-                ],
-                finished: false,
-                map_version: Some(2),
-                map_hash: Some(map.hash.clone()),
-                tasks: TaskCounts {
-                    total: 3,
-                    pending: 0,
-                    assigned: 2,
-                    done: 1,
-                    failed: 0,
-                },
-                survey_plan: plan.clone(),
-                started_ms: Some(started),
-                finished_ms: None,
+        vec![
+            AgentEntry {
+                agent: id("mh900-1"),
+                online: true,
+                last_status: Some(fw),
+                age_ms: Some(150),
             },
-            agents: vec![
-                AgentEntry {
-                    agent: id("mh900-1"),
-                    online: true,
-                    last_status: Some(fw),
-                    age_ms: Some(150),
-                },
-                AgentEntry {
-                    agent: id("disafa-1"),
-                    online: true,
-                    last_status: Some(ugv),
-                    age_ms: Some(90),
-                },
-                AgentEntry {
-                    agent: id("q4t-1"),
-                    online: !lost,
-                    last_status: Some(q),
-                    age_ms: Some(if lost {
-                        ((t - 20.0) * 1000.0) as u64
-                    } else {
-                        100
-                    }),
-                },
-            ],
-            tasks: vec![
-                task(
-                    "survey",
-                    "survey grid",
-                    Some("mh900-1"),
-                    TaskState::Done,
-                    1.0,
-                ),
-                task(
-                    "pass-1",
-                    "passes 1–12 (scouting)",
-                    Some("disafa-1"),
-                    TaskState::Running,
-                    phase_at(t as f32 / 300.0),
-                ),
-                task(
-                    "spray-3",
-                    "spray row 3",
-                    Some("q4t-1"),
-                    TaskState::Running,
-                    0.4,
-                ),
-            ],
-            alerts: if lost {
-                vec![Alert {
-                    at_ms: started + 20_000,
-                    level: AlertLevel::Warning,
-                    agent: Some(id("q4t-1")),
-                    text: "q4t-1 lost: no status for 2 s".to_owned(),
-                }]
-            } else {
-                Vec::new()
+            AgentEntry {
+                agent: id("disafa-1"),
+                online: true,
+                last_status: Some(ugv),
+                age_ms: Some(90),
             },
-            dropped: DropCounters::default(),
-            now_ms: now_ms(),
-        }
+            AgentEntry {
+                agent: id("q4t-1"),
+                online: !lost,
+                last_status: Some(q),
+                age_ms: Some(if lost {
+                    ((t - 20.0) * 1000.0) as u64
+                } else {
+                    100
+                }),
+            },
+        ]
+    }
+}
+
+/// The three tasks at `t`: the survey done, the UGV's passes and a spray running.
+fn tasks_at(t: f64) -> Vec<TaskEntry> {
+    vec![
+        task(
+            "survey",
+            "survey grid",
+            Some("mh900-1"),
+            TaskState::Done,
+            1.0,
+        ),
+        task(
+            "pass-1",
+            "passes 1–12 (scouting)",
+            Some("disafa-1"),
+            TaskState::Running,
+            in_field_progress(t),
+        ),
+        task(
+            "spray-3",
+            "spray row 3",
+            Some("q4t-1"),
+            TaskState::Running,
+            0.4,
+        ),
+    ]
+}
+
+#[tokio::main]
+async fn main() -> std::io::Result<()> {
+    let addr = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| DEFAULT_HTTP_ADDR.to_owned());
+    let scenario = Scenario::barolo();
+    let map = map_of(&scenario);
+    let started = now_ms();
+    let made_up = MadeUpFleet {
+        fleet: FleetId::new("demo").unwrap_or_else(|e| panic!("{e}")),
+        scenario: scenario.spec.name.clone(),
+        map: map.clone(),
+        plan: survey_plan(),
+        started,
     };
-    let (status_tx, status) = tokio::sync::watch::channel(Arc::new(make(0.0)));
+    let (status_tx, status) = tokio::sync::watch::channel(Arc::new(made_up.status_at(0.0)));
     let (_map_tx, map_rx) = tokio::sync::watch::channel(Some(Arc::new(map.clone())));
     tokio::spawn(async move {
         let mut tick = tokio::time::interval(Duration::from_millis(100));
         loop {
             tick.tick().await;
             let t = (now_ms() - started) as f64 / 1000.0;
-            status_tx.send_replace(Arc::new(make(t)));
+            status_tx.send_replace(Arc::new(made_up.status_at(t)));
         }
     });
     let listener = tokio::net::TcpListener::bind(&addr).await?;
