@@ -13,6 +13,7 @@
 
 pub mod envelope;
 pub mod field;
+pub mod kinds;
 pub mod map_cache;
 pub mod plant;
 pub mod plots;

@@ -1,6 +1,8 @@
-//! A sortie's plots as SVG (plotters' SVG backend, no system libraries): the track against its
-//! reference and the control signals, as in the paper's figures (survey: Figs. 9–11; UGV:
-//! Figs. 18–19; quadrotor: Figs. 20–21). Written by the sortie thread when it ends.
+//! A sortie's plots as SVG (plotters' SVG backend, no system libraries): panels of series, the
+//! drawing and the shared helpers. Each kind's panels (the track against its reference and the
+//! control signals, as in the paper's figures: survey Figs. 9–11, UGV Figs. 18–19, quadrotor
+//! Figs. 20–21) are in its module under [`crate::kinds`]; the sortie thread writes them when
+//! it ends.
 
 use std::path::Path;
 
@@ -33,7 +35,11 @@ pub struct Panel {
     pub series3: Vec<Series3>,
 }
 
-fn series(name: &str, color: RGBColor, points: impl IntoIterator<Item = (f64, f64)>) -> Series {
+pub(crate) fn series(
+    name: &str,
+    color: RGBColor,
+    points: impl IntoIterator<Item = (f64, f64)>,
+) -> Series {
     Series {
         name: name.to_owned(),
         points: points
@@ -47,7 +53,7 @@ fn series(name: &str, color: RGBColor, points: impl IntoIterator<Item = (f64, f6
 /// The part of a line inside the window `lo`–`hi`, each segment clipped to it (Liang–Barsky),
 /// broken by a NaN point wherever the line leaves the window, so an enlarged view shows the
 /// pieces that cross it and no false chords.
-fn clipped(
+pub(crate) fn clipped(
     name: &str,
     color: RGBColor,
     points: impl IntoIterator<Item = (f64, f64)>,
@@ -100,7 +106,7 @@ fn clipped(
     }
 }
 
-fn series3(
+pub(crate) fn series3(
     name: &str,
     color: RGBColor,
     points: impl IntoIterator<Item = (f64, f64, f64)>,
@@ -116,7 +122,7 @@ fn series3(
 }
 
 /// A window around `points` grown by `margin` on every side, or `None` without points.
-fn window_around(
+pub(crate) fn window_around(
     points: impl IntoIterator<Item = (f64, f64)>,
     margin: f64,
 ) -> Option<([f64; 2], [f64; 2])> {
@@ -207,11 +213,11 @@ fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>
         .map_err(|e| e.to_string())
 }
 
-const FLOWN: RGBColor = RGBColor(200, 40, 40);
-const REFERENCE: RGBColor = RGBColor(40, 80, 200);
-const THIRD: RGBColor = RGBColor(30, 150, 60);
-const FOURTH: RGBColor = RGBColor(140, 90, 20);
-const CONTEXT: RGBColor = RGBColor(160, 160, 160);
+pub(crate) const FLOWN: RGBColor = RGBColor(200, 40, 40);
+pub(crate) const REFERENCE: RGBColor = RGBColor(40, 80, 200);
+pub(crate) const THIRD: RGBColor = RGBColor(30, 150, 60);
+pub(crate) const FOURTH: RGBColor = RGBColor(140, 90, 20);
+pub(crate) const CONTEXT: RGBColor = RGBColor(160, 160, 160);
 
 /// Draws the panels one under the other into `path`.
 pub fn write_panels(path: &Path, title: &str, panels: &[Panel]) -> Result<(), String> {
@@ -299,373 +305,13 @@ pub fn write_panels(path: &Path, title: &str, panels: &[Panel]) -> Result<(), St
     Ok(())
 }
 
-/// The survey flight: the track over the waypoints, altitude and airspeed against the guidance
-/// reference, and the three actuator commands.
-pub fn survey_panels(log: &vigna_fixedwing::SurveyFlightLog) -> Vec<Panel> {
-    let t = &log.track;
-    let c = &log.controls;
-    vec![
-        Panel {
-            title: "track (3-D, heights exaggerated): flown and waypoints".into(),
-            series3: vec![
-                series3(
-                    "waypoints",
-                    REFERENCE,
-                    log.waypoints.iter().map(|w| (w.east, w.north, w.up)),
-                ),
-                series3(
-                    "flown",
-                    FLOWN,
-                    t.iter().map(|s| (s.state.east, s.state.north, s.state.up)),
-                ),
-            ],
-            ..Panel::default()
-        },
-        Panel {
-            title: "track (2-D): flown and waypoints".into(),
-            x_desc: "east (m)",
-            y_desc: "north (m)",
-            series: vec![
-                series(
-                    "waypoints",
-                    REFERENCE,
-                    log.waypoints.iter().map(|w| (w.east, w.north)),
-                ),
-                series(
-                    "flown",
-                    FLOWN,
-                    t.iter().map(|s| (s.state.east, s.state.north)),
-                ),
-            ],
-            equal_scale: true,
-            ..Panel::default()
-        },
-        Panel {
-            title: "altitude".into(),
-            x_desc: "time (s)",
-            y_desc: "m AMSL",
-            series: vec![
-                series(
-                    "reference",
-                    REFERENCE,
-                    t.iter().map(|s| (s.time_s, s.reference.altitude)),
-                ),
-                series("flown", FLOWN, t.iter().map(|s| (s.time_s, s.state.up))),
-                series(
-                    "terrain",
-                    CONTEXT,
-                    t.iter().map(|s| (s.time_s, s.terrain_m)),
-                ),
-            ],
-            equal_scale: false,
-            ..Panel::default()
-        },
-        Panel {
-            title: "airspeed".into(),
-            x_desc: "time (s)",
-            y_desc: "m/s",
-            series: vec![
-                series(
-                    "reference",
-                    REFERENCE,
-                    t.iter().map(|s| (s.time_s, s.reference.airspeed)),
-                ),
-                series(
-                    "flown",
-                    FLOWN,
-                    t.iter().map(|s| (s.time_s, s.state.airspeed)),
-                ),
-            ],
-            equal_scale: false,
-            ..Panel::default()
-        },
-        Panel {
-            title: "commands".into(),
-            x_desc: "time (s)",
-            y_desc: "throttle (0–1), surfaces (rad)",
-            series: vec![
-                series(
-                    "throttle",
-                    FLOWN,
-                    c.iter().map(|s| (s.time_s, s.commands.throttle)),
-                ),
-                series(
-                    "elevator",
-                    REFERENCE,
-                    c.iter().map(|s| (s.time_s, s.commands.elevator)),
-                ),
-                series(
-                    "aileron",
-                    THIRD,
-                    c.iter().map(|s| (s.time_s, s.commands.aileron)),
-                ),
-            ],
-            equal_scale: false,
-            ..Panel::default()
-        },
-    ]
-}
-
-/// The UGV's drive: the track among the passes' lines, and steering and wheel-speed commands
-/// against what the vehicle actuated.
-pub fn drive_panels(
-    log: &vigna_ugv::drive::DriveLog,
-    lines: &[Vec<[f64; 2]>],
-    rows: &[Vec<[f64; 2]>],
-) -> Vec<Panel> {
-    let mut track = vec![];
-    for l in lines {
-        track.push(series(
-            "pass lines",
-            CONTEXT,
-            l.iter().map(|p| (p[0], p[1])),
-        ));
-    }
-    track.push(series(
-        "driven",
-        FLOWN,
-        log.track.iter().map(|s| (s.pose.x, s.pose.y)),
-    ));
-    let c = &log.commands;
-    let mut panels = vec![Panel {
-        title: "track over the passes".into(),
-        x_desc: "east (m)",
-        y_desc: "north (m)",
-        series: track,
-        equal_scale: true,
-        ..Panel::default()
-    }];
-    // the first turn between two passes (else the first turn), enlarged
-    let turn = log
-        .turns
-        .iter()
-        .find(|t| t.to_pass > 0)
-        .or_else(|| log.turns.first());
-    if let Some(turn) = turn
-        && let Some(window) = window_around(turn.waypoints.iter().map(|p| (p.x, p.y)), 3.0)
-    {
-        let mut near = vec![];
-        for fp in rows {
-            near.push(clipped("row meshes", CONTEXT, ring(fp), window));
-        }
-        for l in lines {
-            near.push(clipped(
-                "pass lines",
-                THIRD,
-                l.iter().map(|p| (p[0], p[1])),
-                window,
-            ));
-        }
-        near.push(series(
-            "RRT* nodes",
-            REFERENCE,
-            turn.waypoints.iter().map(|p| (p.x, p.y)),
-        ));
-        near.push(clipped(
-            "driven",
-            FLOWN,
-            log.track.iter().map(|s| (s.pose.x, s.pose.y)),
-            window,
-        ));
-        panels.push(Panel {
-            title: format!(
-                "turn into pass {} enlarged: RRT* nodes ({} cusps) and the {} reference driven",
-                turn.to_pass,
-                turn.cusps,
-                if turn.dwa_reference { "DWA" } else { "RRT*" }
-            ),
-            x_desc: "east (m)",
-            y_desc: "north (m)",
-            series: near,
-            equal_scale: true,
-            window: Some(window),
-            ..Panel::default()
-        });
-    }
-    panels.extend([
-        Panel {
-            title: "steering: commanded and actuated".into(),
-            x_desc: "time (s)",
-            y_desc: "rad",
-            series: vec![
-                series(
-                    "front, commanded",
-                    REFERENCE,
-                    c.iter().map(|s| (s.t, s.delta_cmd[0])),
-                ),
-                series(
-                    "front, actuated",
-                    FLOWN,
-                    c.iter().map(|s| (s.t, s.delta_act[0])),
-                ),
-                series(
-                    "rear, commanded",
-                    THIRD,
-                    c.iter().map(|s| (s.t, s.delta_cmd[1])),
-                ),
-                series(
-                    "rear, actuated",
-                    FOURTH,
-                    c.iter().map(|s| (s.t, s.delta_act[1])),
-                ),
-            ],
-            equal_scale: false,
-            ..Panel::default()
-        },
-        Panel {
-            title: "wheel speeds (front left, rear right): commanded and actuated".into(),
-            x_desc: "time (s)",
-            y_desc: "rad/s",
-            series: vec![
-                series(
-                    "FL commanded",
-                    REFERENCE,
-                    c.iter().map(|s| (s.t, s.omega_cmd[0])),
-                ),
-                series(
-                    "FL actuated",
-                    FLOWN,
-                    c.iter().map(|s| (s.t, s.omega_act[0])),
-                ),
-                series(
-                    "RR commanded",
-                    THIRD,
-                    c.iter().map(|s| (s.t, s.omega_cmd[3])),
-                ),
-                series(
-                    "RR actuated",
-                    FOURTH,
-                    c.iter().map(|s| (s.t, s.omega_act[3])),
-                ),
-            ],
-            equal_scale: false,
-            ..Panel::default()
-        },
-    ]);
-    panels
-}
-
 /// A closed ring of a polygon's points.
-fn ring(polygon: &[[f64; 2]]) -> Vec<(f64, f64)> {
+pub(crate) fn ring(polygon: &[[f64; 2]]) -> Vec<(f64, f64)> {
     let mut ring: Vec<(f64, f64)> = polygon.iter().map(|p| (p[0], p[1])).collect();
     if let Some(&first) = ring.first() {
         ring.push(first);
     }
     ring
-}
-
-/// The quadrotor's flight: the track against the reference, altitude over the terrain, and the
-/// thrust and torque commands.
-pub fn quad_panels(log: &vigna_quadrotor::QuadFlightLog, rows: &[Vec<[f64; 2]>]) -> Vec<Panel> {
-    let r = &log.rows;
-    let mut top = vec![];
-    for fp in rows {
-        top.push(series("canopy", CONTEXT, ring(fp)));
-    }
-    top.push(series(
-        "reference",
-        REFERENCE,
-        r.iter().map(|s| (s.ref_p[0], s.ref_p[1])),
-    ));
-    top.push(series("flown", FLOWN, r.iter().map(|s| (s.x[0], s.x[1]))));
-    let mut panels = vec![
-        Panel {
-            title: "track (3-D, heights exaggerated): reference and flown".into(),
-            series3: vec![
-                series3(
-                    "reference",
-                    REFERENCE,
-                    r.iter().map(|s| (s.ref_p[0], s.ref_p[1], s.ref_p[2])),
-                ),
-                series3("flown", FLOWN, r.iter().map(|s| (s.x[0], s.x[1], s.x[2]))),
-            ],
-            ..Panel::default()
-        },
-        Panel {
-            title: "track (2-D) inside the rows".into(),
-            x_desc: "east (m)",
-            y_desc: "north (m)",
-            series: top,
-            equal_scale: true,
-            ..Panel::default()
-        },
-    ];
-    // the first turn between two passes, enlarged
-    let w = &log.pass_windows;
-    if w.len() >= 2
-        && let Some(window) = window_around(
-            r.iter()
-                .filter(|s| s.t >= w[0].1 && s.t <= w[1].0)
-                .map(|s| (s.x[0], s.x[1])),
-            2.0,
-        )
-    {
-        let mut near = vec![];
-        for fp in rows {
-            near.push(clipped("canopy", CONTEXT, ring(fp), window));
-        }
-        near.push(clipped(
-            "reference",
-            REFERENCE,
-            r.iter().map(|s| (s.ref_p[0], s.ref_p[1])),
-            window,
-        ));
-        near.push(clipped(
-            "flown",
-            FLOWN,
-            r.iter().map(|s| (s.x[0], s.x[1])),
-            window,
-        ));
-        panels.push(Panel {
-            title: "the turn between the first two passes, enlarged".into(),
-            x_desc: "east (m)",
-            y_desc: "north (m)",
-            series: near,
-            equal_scale: true,
-            window: Some(window),
-            ..Panel::default()
-        });
-    }
-    panels.extend([
-        Panel {
-            title: "height: reference, flown and terrain".into(),
-            x_desc: "time (s)",
-            y_desc: "m AMSL",
-            series: vec![
-                series("reference", REFERENCE, r.iter().map(|s| (s.t, s.ref_p[2]))),
-                series("flown", FLOWN, r.iter().map(|s| (s.t, s.x[2]))),
-                series("terrain", CONTEXT, r.iter().map(|s| (s.t, s.ground_z))),
-            ],
-            equal_scale: false,
-            ..Panel::default()
-        },
-        Panel {
-            title: "commands: total thrust (N) and body torques (N·m × 10)".into(),
-            x_desc: "time (s)",
-            y_desc: "N, N·m × 10",
-            series: vec![
-                series("thrust", FLOWN, r.iter().map(|s| (s.t, s.cmd.thrust_n))),
-                series(
-                    "roll torque",
-                    REFERENCE,
-                    r.iter().map(|s| (s.t, 10.0 * s.cmd.torque_nm[0])),
-                ),
-                series(
-                    "pitch torque",
-                    THIRD,
-                    r.iter().map(|s| (s.t, 10.0 * s.cmd.torque_nm[1])),
-                ),
-                series(
-                    "yaw torque",
-                    FOURTH,
-                    r.iter().map(|s| (s.t, 10.0 * s.cmd.torque_nm[2])),
-                ),
-            ],
-            equal_scale: false,
-            ..Panel::default()
-        },
-    ]);
-    panels
 }
 
 #[cfg(test)]

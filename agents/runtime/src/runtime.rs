@@ -117,6 +117,23 @@ const RESEND_PERIOD_S: f64 = 1.0;
 const RESEND_BATCH: usize = 500;
 
 impl Agent {
+    /// A route assigned by the coordinator: taken unless it is stale or not ours.
+    fn on_assignment(&mut self, a: TaskAssignment) {
+        if a.agent != self.setup.id {
+            warn!("dropped an assignment addressed to {}", a.agent);
+        } else if a.epoch < self.task_epoch {
+            info!(
+                epoch = a.epoch,
+                held = self.task_epoch,
+                "ignored a stale assignment"
+            );
+        } else {
+            info!(epoch = a.epoch, tasks = a.route.len(), "route assigned");
+            self.task_epoch = a.epoch;
+            self.on_route(a.route);
+        }
+    }
+
     fn status(&self) -> AgentStatus {
         let s = self.vehicle_state();
         let state = if self.running.is_some() {
@@ -494,6 +511,227 @@ impl Agent {
     }
 }
 
+type Queries = zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<Query>>;
+type Samples = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>;
+
+/// What the agent declares on its session: its liveliness token, its status publisher and
+/// queryable, and the subscribers it listens on.
+struct Endpoints {
+    _token: zenoh::liveliness::LivelinessToken,
+    status_pub: zenoh::pubsub::Publisher<'static>,
+    status_q: Queries,
+    mission_sub: Samples,
+    task_sub: Samples,
+    ack_sub: Samples,
+    coordinator_sub: Samples,
+}
+
+impl Endpoints {
+    async fn declare(
+        session: &zenoh::Session,
+        keys: &FleetKeys,
+        id: &AgentId,
+    ) -> anyhow::Result<Self> {
+        let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
+        let status_key = keys.agent(id, AgentKey::Status);
+        Ok(Self {
+            _token: session
+                .liveliness()
+                .declare_token(keys.agent(id, AgentKey::Alive))
+                .await
+                .map_err(z)?,
+            status_pub: session
+                .declare_publisher(status_key.clone())
+                .await
+                .map_err(z)?,
+            status_q: session.declare_queryable(status_key).await.map_err(z)?,
+            mission_sub: session
+                .declare_subscriber(keys.mission())
+                .await
+                .map_err(z)?,
+            task_sub: session
+                .declare_subscriber(keys.agent(id, AgentKey::Task))
+                .await
+                .map_err(z)?,
+            ack_sub: session
+                .declare_subscriber(keys.agent(id, AgentKey::Ack))
+                .await
+                .map_err(z)?,
+            coordinator_sub: session
+                .liveliness()
+                .declare_subscriber(keys.coordinator_alive())
+                .history(true)
+                .await
+                .map_err(z)?,
+        })
+    }
+}
+
+/// The agent on its session: the zenoh side of the loop (publishing, re-sending, fetching).
+struct Shell {
+    session: zenoh::Session,
+    keys: FleetKeys,
+    status_key: String,
+    events_key: String,
+    ends: Endpoints,
+    fetched_tx: tokio::sync::mpsc::Sender<Result<MapResource, String>>,
+    mission_tx: tokio::sync::mpsc::Sender<MissionStatus>,
+    /// Status ticks between two re-sends of the unacknowledged events.
+    resend_every: u64,
+    ticks: u64,
+    dt_sim: f64,
+}
+
+impl Agent {
+    /// An agent starting from its cached map, if it has one.
+    fn new(setup: AgentSetup, plant: Box<dyn VehiclePlant>, clock: &dyn Clock) -> Self {
+        let map = match setup.cache.load() {
+            Ok(Some(m)) => {
+                info!(version = m.map.version, path = %setup.cache.path().display(), "starting from the cached map");
+                Some(m)
+            }
+            Ok(None) => None,
+            Err(e) => {
+                warn!("{e}; starting without a map");
+                None
+            }
+        };
+        Agent {
+            plant,
+            incarnation: clock.now_ms(),
+            seq: 0,
+            event_seq: 0,
+            sim_time_s: 0.0,
+            map,
+            announced: None,
+            fetching: false,
+            task_epoch: 0,
+            figures: BTreeMap::new(),
+            route: vec![],
+            finished: BTreeMap::new(),
+            progress_sent: BTreeMap::new(),
+            running: None,
+            work_drain: 0.0,
+            sorties: 0,
+            outbox: VecDeque::new(),
+            coordinator_present: false,
+            setup,
+        }
+    }
+}
+
+impl Shell {
+    /// A status tick: advance the vehicle, publish the status, re-send what is unacknowledged
+    /// now and then, and ask for the mission while it has not announced a map we hold.
+    async fn on_tick(&mut self, agent: &mut Agent) {
+        agent.advance(self.dt_sim);
+        agent.seq += 1;
+        match encode(&agent.status()) {
+            Ok(bytes) => {
+                if let Err(e) = self.ends.status_pub.put(bytes).await {
+                    debug!("status not published: {e}");
+                }
+            }
+            Err(e) => warn!("cannot encode status: {e}"),
+        }
+        self.ticks += 1;
+        if self.ticks.is_multiple_of(self.resend_every) && agent.coordinator_present {
+            resend(&self.session, &self.events_key, &agent.outbox).await;
+        }
+        // in case the mission's last announcement came before we connected
+        let needs_mission = agent.announced.is_none() || agent.wants_map().is_some();
+        if needs_mission && (self.ticks == 1 || self.ticks.is_multiple_of(10)) && !agent.fetching {
+            let (session, key) = (self.session.clone(), self.keys.mission());
+            let tx = self.mission_tx.clone();
+            tokio::spawn(async move {
+                match get_one::<MissionStatus>(&session, &key, Duration::from_secs(2)).await {
+                    Ok(Some(m)) => {
+                        let _ = tx.send(m).await;
+                    }
+                    Ok(None) => debug!("no coordinator answered the mission query"),
+                    Err(e) => warn!("bad mission reply: {e}"),
+                }
+            });
+        }
+    }
+
+    /// The coordinator's liveliness token came or went.
+    async fn on_coordinator(&self, agent: &mut Agent, s: &Sample) {
+        let present = s.kind() == zenoh::sample::SampleKind::Put;
+        if present == agent.coordinator_present {
+            return;
+        }
+        agent.coordinator_present = present;
+        if present {
+            info!(held = agent.outbox.len(), "coordinator present");
+            resend(&self.session, &self.events_key, &agent.outbox).await;
+            agent.start_sortie();
+        } else {
+            warn!("coordinator gone: finishing the sortie in hand, then holding");
+        }
+    }
+
+    /// Carries out one event; `false` to stop.
+    async fn handle(&mut self, agent: &mut Agent, event: Event) -> bool {
+        match event {
+            Event::Tick => self.on_tick(agent).await,
+            Event::StatusQuery(q) => reply(&q, &self.status_key, &agent.status()).await,
+            Event::Mission(s) => match decode::<MissionStatus>(&s.payload().to_bytes()) {
+                Ok(m) => agent.on_mission(&m),
+                Err(e) => warn!("dropped mission sample: {e}"),
+            },
+            Event::Task(s) => match decode::<TaskAssignment>(&s.payload().to_bytes()) {
+                Ok(a) => agent.on_assignment(a),
+                Err(e) => warn!("dropped task sample: {e}"),
+            },
+            Event::Ack(s) => match decode::<EventAck>(&s.payload().to_bytes()) {
+                Ok(ack) => agent.on_ack(&ack),
+                Err(e) => warn!("dropped acknowledgement sample: {e}"),
+            },
+            Event::Coordinator(s) => self.on_coordinator(agent, &s).await,
+            Event::MissionReply(m) => agent.on_mission(&m),
+            Event::Sortie(r) => {
+                if let Some(body) = agent.on_sortie(r) {
+                    let ev = agent.event(body);
+                    // sent at once when the coordinator is there, else held for it
+                    if agent.coordinator_present {
+                        send_event(&self.session, &self.events_key, &ev).await;
+                    }
+                }
+            }
+            Event::MapFetched(r) => {
+                agent.fetching = false;
+                match r {
+                    Ok(m) => {
+                        agent.on_map(m);
+                        agent.start_sortie();
+                    }
+                    Err(e) => warn!("map fetch failed: {e}"),
+                }
+            }
+            Event::Shutdown => return false,
+        }
+        true
+    }
+
+    /// Fetches the map version the agent wants, in the background.
+    fn fetch_wanted_map(&self, agent: &mut Agent) {
+        if let Some(v) = agent.wants_map() {
+            agent.fetching = true;
+            let (session, key, tx) = (
+                self.session.clone(),
+                self.keys.map(v),
+                self.fetched_tx.clone(),
+            );
+            tokio::spawn(async move {
+                // get, decode, and check the hash over the received bytes (vigna_net::map_fetch)
+                let r = vigna_net::fetch_map(&session, &key, Duration::from_secs(10)).await;
+                let _ = tx.send(r).await;
+            });
+        }
+    }
+}
+
 /// Runs the agent until `shutdown` resolves.
 pub async fn run(
     session: impl Future<Output = Result<zenoh::Session, NetError>>,
@@ -503,39 +741,9 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<()> {
     let keys = FleetKeys::new(&setup.fleet);
-    let map = match setup.cache.load() {
-        Ok(Some(m)) => {
-            info!(version = m.map.version, path = %setup.cache.path().display(), "starting from the cached map");
-            Some(m)
-        }
-        Ok(None) => None,
-        Err(e) => {
-            warn!("{e}; starting without a map");
-            None
-        }
-    };
-    let mut agent = Agent {
-        plant,
-        incarnation: clock.now_ms(),
-        seq: 0,
-        event_seq: 0,
-        sim_time_s: 0.0,
-        map,
-        announced: None,
-        fetching: false,
-        task_epoch: 0,
-        figures: BTreeMap::new(),
-        route: vec![],
-        finished: BTreeMap::new(),
-        progress_sent: BTreeMap::new(),
-        running: None,
-        work_drain: 0.0,
-        sorties: 0,
-        outbox: VecDeque::new(),
-        coordinator_present: false,
-        setup,
-    };
-    let period = Duration::from_secs_f64(1.0 / agent.setup.status_rate_hz.clamp(0.1, 100.0));
+    let mut agent = Agent::new(setup, plant, clock.as_ref());
+    let rate_hz = agent.setup.status_rate_hz.clamp(0.1, 100.0);
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
     let dt_sim = period.as_secs_f64() * agent.setup.time_scale;
     let mut ticker = tokio::time::interval(period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -550,167 +758,46 @@ pub async fn run(
             () = &mut shutdown => return Ok(()),
         }
     };
-    let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
     let id = agent.setup.id.clone();
-    let status_key = keys.agent(&id, AgentKey::Status);
-    let events_key = keys.agent(&id, AgentKey::Events);
-    let _token = session
-        .liveliness()
-        .declare_token(keys.agent(&id, AgentKey::Alive))
-        .await
-        .map_err(z)?;
-    let status_pub = session
-        .declare_publisher(status_key.clone())
-        .await
-        .map_err(z)?;
-    let status_q = session
-        .declare_queryable(status_key.clone())
-        .await
-        .map_err(z)?;
-    let mission_sub = session
-        .declare_subscriber(keys.mission())
-        .await
-        .map_err(z)?;
-    let task_sub = session
-        .declare_subscriber(keys.agent(&id, AgentKey::Task))
-        .await
-        .map_err(z)?;
-    let ack_sub = session
-        .declare_subscriber(keys.agent(&id, AgentKey::Ack))
-        .await
-        .map_err(z)?;
-    let coordinator_sub = session
-        .liveliness()
-        .declare_subscriber(keys.coordinator_alive())
-        .history(true)
-        .await
-        .map_err(z)?;
-    let resend_every = (RESEND_PERIOD_S * agent.setup.status_rate_hz.clamp(0.1, 100.0))
-        .ceil()
-        .max(1.0) as u64;
     let (fetched_tx, mut fetched_rx) = tokio::sync::mpsc::channel::<Result<MapResource, String>>(2);
     let (mission_tx, mut mission_rx) = tokio::sync::mpsc::channel::<MissionStatus>(2);
+    let mut shell = Shell {
+        ends: Endpoints::declare(&session, &keys, &id).await?,
+        status_key: keys.agent(&id, AgentKey::Status),
+        events_key: keys.agent(&id, AgentKey::Events),
+        session,
+        keys,
+        fetched_tx,
+        mission_tx,
+        resend_every: (RESEND_PERIOD_S * rate_hz).ceil().max(1.0) as u64,
+        ticks: 0,
+        dt_sim,
+    };
     info!(agent = %id, kind = %agent.setup.kind, "agent online");
-
-    let mut ticks: u64 = 0;
     loop {
+        let ends = &shell.ends;
         let event = tokio::select! {
             _ = ticker.tick() => Event::Tick,
-            q = status_q.recv_async() => q.map(Event::StatusQuery).unwrap_or(Event::Shutdown),
-            s = mission_sub.recv_async() => s.map(Event::Mission).unwrap_or(Event::Shutdown),
-            s = task_sub.recv_async() => s.map(Event::Task).unwrap_or(Event::Shutdown),
-            s = ack_sub.recv_async() => s.map(Event::Ack).unwrap_or(Event::Shutdown),
-            s = coordinator_sub.recv_async() => s.map(Event::Coordinator).unwrap_or(Event::Shutdown),
+            q = ends.status_q.recv_async() => q.map(Event::StatusQuery).unwrap_or(Event::Shutdown),
+            s = ends.mission_sub.recv_async() => s.map(Event::Mission).unwrap_or(Event::Shutdown),
+            s = ends.task_sub.recv_async() => s.map(Event::Task).unwrap_or(Event::Shutdown),
+            s = ends.ack_sub.recv_async() => s.map(Event::Ack).unwrap_or(Event::Shutdown),
+            s = ends.coordinator_sub.recv_async() => s.map(Event::Coordinator).unwrap_or(Event::Shutdown),
             Some(r) = fetched_rx.recv() => Event::MapFetched(r),
             Some(m) = mission_rx.recv() => Event::MissionReply(m),
             Some(r) = next_report(&mut agent.running) => Event::Sortie(r),
             () = &mut shutdown => Event::Shutdown,
         };
-        match event {
-            Event::Tick => {
-                agent.advance(dt_sim);
-                agent.seq += 1;
-                match encode(&agent.status()) {
-                    Ok(bytes) => {
-                        if let Err(e) = status_pub.put(bytes).await {
-                            debug!("status not published: {e}");
-                        }
-                    }
-                    Err(e) => warn!("cannot encode status: {e}"),
-                }
-                ticks += 1;
-                if ticks.is_multiple_of(resend_every) && agent.coordinator_present {
-                    resend(&session, &events_key, &agent.outbox).await;
-                }
-                // Ask for the mission now and then while it has not announced a map we hold,
-                // in case its last announcement came before we connected.
-                let needs_mission = agent.announced.is_none() || agent.wants_map().is_some();
-                if needs_mission && (ticks == 1 || ticks.is_multiple_of(10)) && !agent.fetching {
-                    let (session, key, tx) = (session.clone(), keys.mission(), mission_tx.clone());
-                    tokio::spawn(async move {
-                        match get_one::<MissionStatus>(&session, &key, Duration::from_secs(2)).await
-                        {
-                            Ok(Some(m)) => {
-                                let _ = tx.send(m).await;
-                            }
-                            Ok(None) => debug!("no coordinator answered the mission query"),
-                            Err(e) => warn!("bad mission reply: {e}"),
-                        }
-                    });
-                }
-            }
-            Event::StatusQuery(q) => reply(&q, &status_key, &agent.status()).await,
-            Event::Mission(s) => match decode::<MissionStatus>(&s.payload().to_bytes()) {
-                Ok(m) => agent.on_mission(&m),
-                Err(e) => warn!("dropped mission sample: {e}"),
-            },
-            Event::Task(s) => match decode::<TaskAssignment>(&s.payload().to_bytes()) {
-                Ok(a) if a.agent != id => warn!("dropped an assignment addressed to {}", a.agent),
-                Ok(a) if a.epoch < agent.task_epoch => info!(
-                    epoch = a.epoch,
-                    held = agent.task_epoch,
-                    "ignored a stale assignment"
-                ),
-                Ok(a) => {
-                    info!(epoch = a.epoch, tasks = a.route.len(), "route assigned");
-                    agent.task_epoch = a.epoch;
-                    agent.on_route(a.route);
-                }
-                Err(e) => warn!("dropped task sample: {e}"),
-            },
-            Event::Ack(s) => match decode::<EventAck>(&s.payload().to_bytes()) {
-                Ok(ack) => agent.on_ack(&ack),
-                Err(e) => warn!("dropped acknowledgement sample: {e}"),
-            },
-            Event::Coordinator(s) => {
-                let present = s.kind() == zenoh::sample::SampleKind::Put;
-                if present != agent.coordinator_present {
-                    agent.coordinator_present = present;
-                    if present {
-                        info!(held = agent.outbox.len(), "coordinator present");
-                        resend(&session, &events_key, &agent.outbox).await;
-                        agent.start_sortie();
-                    } else {
-                        warn!("coordinator gone: finishing the sortie in hand, then holding");
-                    }
-                }
-            }
-            Event::MissionReply(m) => agent.on_mission(&m),
-            Event::Sortie(r) => {
-                if let Some(body) = agent.on_sortie(r) {
-                    let ev = agent.event(body);
-                    // sent at once when the coordinator is there, else held for it
-                    if agent.coordinator_present {
-                        send_event(&session, &events_key, &ev).await;
-                    }
-                }
-            }
-            Event::MapFetched(r) => {
-                agent.fetching = false;
-                match r {
-                    Ok(m) => {
-                        agent.on_map(m);
-                        agent.start_sortie();
-                    }
-                    Err(e) => warn!("map fetch failed: {e}"),
-                }
-            }
-            Event::Shutdown => break,
+        if !shell.handle(&mut agent, event).await {
+            break;
         }
-        if let Some(v) = agent.wants_map() {
-            agent.fetching = true;
-            let (session, key, tx) = (session.clone(), keys.map(v), fetched_tx.clone());
-            tokio::spawn(async move {
-                // get, decode, and check the hash over the received bytes (vigna_net::map_fetch)
-                let r = vigna_net::fetch_map(&session, &key, Duration::from_secs(10)).await;
-                let _ = tx.send(r).await;
-            });
-        }
+        shell.fetch_wanted_map(&mut agent);
     }
     info!(agent = %id, "agent stopping");
     agent.running = None;
-    drop(_token);
-    session.close().await.map_err(z)?;
+    let Shell { session, ends, .. } = shell;
+    drop(ends);
+    session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(())
 }
 

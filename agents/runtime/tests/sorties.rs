@@ -341,7 +341,7 @@ fn quadrotor_paths_stay_clear_of_the_canopy() {
         vec![(6, r), (6, f)],
     ] {
         let dirs = passes.clone();
-        let path = vigna_agents::field::quad_path(&map, &passes, home).unwrap();
+        let path = vigna_agents::kinds::quadrotor::quad_path(&map, &passes, home).unwrap();
         let fp = vigna_agents::field::row_footprints(&map);
         let mut worst = (f64::INFINITY, [0.0, 0.0]);
         let pts: Vec<[f64; 2]> = std::iter::once(home)
