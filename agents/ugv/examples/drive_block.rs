@@ -2,36 +2,14 @@
 //! `cargo run -p vigna-ugv --release --example drive_block -- [seed]`
 use serde_json::json;
 use vigna_ugv::drive::{Pass, UgvConfig, drive_passes};
-use vigna_ugv::world::{PlanningWorld, Pose2};
+use vigna_ugv::world::{Pose2, block_world};
 
 fn main() {
     let seed: u64 = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(42);
-    let rows: Vec<Vec<[f64; 2]>> = (0..6)
-        .map(|i| {
-            let y = 2.5 * i as f64;
-            vec![
-                [0.0, y - 0.3],
-                [30.0, y - 0.3],
-                [30.0, y + 0.3],
-                [0.0, y + 0.3],
-            ]
-        })
-        .collect();
-    let (x0, x1, y0, y1) = (-6.0, 36.0, -1.5, 14.0);
-    let fence = vec![
-        [[x0, y0], [x1, y0]],
-        [[x1, y0], [x1, y1]],
-        [[x1, y1], [x0, y1]],
-        [[x0, y1], [x0, y0]],
-    ];
-    let areas = vec![
-        vec![[30.0, y0], [x1, y0], [x1, y1], [30.0, y1]],
-        vec![[x0, y0], [0.0, y0], [0.0, y1], [x0, y1]],
-    ];
-    let world = match PlanningWorld::new(&rows, &fence, &areas) {
+    let world = match block_world(6, 30.0, 2.5, 0.6, 6.0) {
         Ok(w) => w,
         Err(e) => {
             eprintln!("world: {e}");

@@ -692,5 +692,43 @@ impl PlanningWorld {
     }
 }
 
+/// A synthetic block for tests, benchmarks and examples: `rows` rows `length_m` long along x at
+/// y = `spacing_m` · i, canopy `canopy_m` wide, headlands of `headland_m` at both ends with one
+/// turning area each, the whole fenced 0.6 row spacings beyond the outer rows.
+pub fn block_world(
+    rows: usize,
+    length_m: f64,
+    spacing_m: f64,
+    canopy_m: f64,
+    headland_m: f64,
+) -> Result<PlanningWorld, WorldError> {
+    let half = canopy_m / 2.0;
+    let footprints: Vec<Vec<[f64; 2]>> = (0..rows)
+        .map(|i| {
+            let y = spacing_m * i as f64;
+            vec![
+                [0.0, y - half],
+                [length_m, y - half],
+                [length_m, y + half],
+                [0.0, y + half],
+            ]
+        })
+        .collect();
+    let margin = 0.6 * spacing_m;
+    let (x0, x1) = (-headland_m, length_m + headland_m);
+    let (y0, y1) = (-margin, spacing_m * rows.saturating_sub(1) as f64 + margin);
+    let fence = [
+        [[x0, y0], [x1, y0]],
+        [[x1, y0], [x1, y1]],
+        [[x1, y1], [x0, y1]],
+        [[x0, y1], [x0, y0]],
+    ];
+    let areas = [
+        vec![[length_m, y0], [x1, y0], [x1, y1], [length_m, y1]],
+        vec![[x0, y0], [0.0, y0], [0.0, y1], [x0, y1]],
+    ];
+    PlanningWorld::new(&footprints, &fence, &areas)
+}
+
 #[cfg(test)]
 mod tests;

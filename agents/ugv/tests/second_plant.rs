@@ -7,7 +7,7 @@
 use vigna_ugv::drive::{DriveWorld, Pass, UgvConfig, drive_passes, drive_passes_on};
 use vigna_ugv::kinematics::VehicleParams;
 use vigna_ugv::plant::{ActuatorCommand, Measurement, PlantTruth, UgvPlant, UgvPlantError};
-use vigna_ugv::world::{PlanningWorld, Pose2};
+use vigna_ugv::world::{Pose2, block_world};
 
 /// A 4WS vehicle as a kinematic bicycle: `tan β = (a tan δr + b tan δf) / (a + b)`,
 /// `ψ̇ = v cos β (tan δf − tan δr) / (a + b)`, speed from the mean wheel speed.
@@ -93,34 +93,6 @@ impl UgvPlant for LaggyBicycle {
     }
 }
 
-/// Six rows 30 m long along x at y = 2.5 i (canopy 0.6 m), 6 m headlands each with its
-/// turning area, fenced.
-fn block() -> PlanningWorld {
-    let rows: Vec<Vec<[f64; 2]>> = (0..6)
-        .map(|i| {
-            let y = 2.5 * i as f64;
-            vec![
-                [0.0, y - 0.3],
-                [30.0, y - 0.3],
-                [30.0, y + 0.3],
-                [0.0, y + 0.3],
-            ]
-        })
-        .collect();
-    let (x0, x1, y0, y1) = (-6.0, 36.0, -1.5, 14.0);
-    let fence = vec![
-        [[x0, y0], [x1, y0]],
-        [[x1, y0], [x1, y1]],
-        [[x1, y1], [x0, y1]],
-        [[x0, y1], [x0, y0]],
-    ];
-    let areas = vec![
-        vec![[30.0, y0], [x1, y0], [x1, y1], [30.0, y1]],
-        vec![[x0, y0], [0.0, y0], [0.0, y1], [x0, y1]],
-    ];
-    PlanningWorld::new(&rows, &fence, &areas).expect("block world")
-}
-
 fn pass(j: usize, reversed: bool) -> Pass {
     let y = 1.25 + 2.5 * j as f64;
     Pass {
@@ -131,7 +103,8 @@ fn pass(j: usize, reversed: bool) -> Pass {
 
 #[test]
 fn the_autopilot_drives_a_plant_it_was_not_tuned_on() {
-    let world = block();
+    // six rows 30 m long along x at y = 2.5 i (canopy 0.6 m), 6 m headlands
+    let world = block_world(6, 30.0, 2.5, 0.6, 6.0).expect("block world");
     let passes = [pass(0, false), pass(2, true), pass(4, false)];
     let cfg = UgvConfig::default();
     let start = Pose2::new(-cfg.headland_extension, 1.25, 0.0);

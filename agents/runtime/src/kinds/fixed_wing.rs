@@ -10,10 +10,8 @@ use vigna_wire::messages::Capture;
 
 use crate::plant::PlantState;
 use crate::plots::{CONTEXT, FLOWN, Panel, REFERENCE, THIRD, series, series3};
-use crate::sortie::{
-    MOVED_EVERY_S, Outcome, Pace, ReportSink, SortieEnd, SortiePlan, SortieReport, Tracker, plot,
-    terrain_of,
-};
+use crate::sortie::plan::{ReportSink, SortiePlan, SortieReport, plot, terrain_of};
+use crate::sortie::tracking::{MOVED_EVERY_S, Outcome, Pace, SortieEnd, Tracker};
 
 /// The survey task's waypoints and camera rate, checked.
 fn survey_task(plan: &SortiePlan) -> Result<(Vec<Waypoint>, f64), String> {

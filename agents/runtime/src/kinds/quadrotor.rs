@@ -14,10 +14,8 @@ use crate::plant::PlantState;
 use crate::plots::{
     CONTEXT, FLOWN, FOURTH, Panel, REFERENCE, THIRD, clipped, ring, series, series3, window_around,
 };
-use crate::sortie::{
-    MOVED_EVERY_S, Outcome, Pace, SortieEnd, SortiePlan, SortieReport, Tracker, passes_of, plot,
-    terrain_of,
-};
+use crate::sortie::plan::{SortiePlan, SortieReport, passes_of, plot, terrain_of};
+use crate::sortie::tracking::{MOVED_EVERY_S, Outcome, Pace, SortieEnd, Tracker};
 
 /// How far beyond the row ends the quadrotor turns between passes (m).
 pub const HEADLAND_M: f64 = 3.0;

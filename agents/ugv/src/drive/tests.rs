@@ -9,29 +9,7 @@ fn block() -> (PlanningWorld, Vec<[f64; 2]>) {
 }
 
 fn block_with_headland(h: f64) -> (PlanningWorld, Vec<[f64; 2]>) {
-    let rows: Vec<Vec<[f64; 2]>> = (0..6)
-        .map(|i| {
-            let y = 2.5 * i as f64;
-            vec![
-                [0.0, y - 0.3],
-                [30.0, y - 0.3],
-                [30.0, y + 0.3],
-                [0.0, y + 0.3],
-            ]
-        })
-        .collect();
-    let (x0, x1, y0, y1) = (-h, 30.0 + h, -1.5, 14.0);
-    let fence = vec![
-        [[x0, y0], [x1, y0]],
-        [[x1, y0], [x1, y1]],
-        [[x1, y1], [x0, y1]],
-        [[x0, y1], [x0, y0]],
-    ];
-    let areas = vec![
-        vec![[30.0, y0], [x1, y0], [x1, y1], [30.0, y1]],
-        vec![[x0, y0], [0.0, y0], [0.0, y1], [x0, y1]],
-    ];
-    let world = PlanningWorld::new(&rows, &fence, &areas).expect("block world");
+    let world = crate::world::block_world(6, 30.0, 2.5, 0.6, h).expect("block world");
     let centres = (0..5).map(|j| [0.0, 1.25 + 2.5 * j as f64]).collect();
     (world, centres)
 }

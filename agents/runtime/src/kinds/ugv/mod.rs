@@ -11,9 +11,8 @@ use vigna_ugv::world::Pose2;
 
 use crate::field::{self, PassProgress};
 use crate::plant::PlantState;
-use crate::sortie::{
-    MOVED_EVERY_S, Outcome, Pace, SortieEnd, SortiePlan, SortieReport, Tracker, passes_of, plot,
-};
+use crate::sortie::plan::{SortiePlan, SortieReport, passes_of, plot};
+use crate::sortie::tracking::{MOVED_EVERY_S, Outcome, Pace, SortieEnd, Tracker};
 
 pub mod plots;
 pub mod route;
