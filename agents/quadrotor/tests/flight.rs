@@ -374,3 +374,44 @@ fn the_paper_s_turbulence_meets_the_targets() {
         .fold(0.0, f64::max);
     assert!(peak > 1.0, "the air was still: {peak}");
 }
+
+/// Rotors weaker than the controller believes (worn motors: half the thrust its airframe
+/// says): the controller's demand stays inside its input box, but the plant's rotors cannot
+/// give it, and the figures that measure the plant against the demand see it. With the rotors
+/// the controller was told of, they stay at zero.
+#[test]
+fn rotors_weaker_than_the_controller_believes_saturate_and_fall_short() {
+    let b = synthetic_block(30.0, 2.8, 0.4);
+    let cfg = QuadConfig {
+        wind: QuadWindConfig::paper([0.0, 0.0]),
+        ..Default::default()
+    };
+    let mut worn = cfg.clone();
+    worn.airframe.rotor_max_thrust_n *= 0.5;
+    let world = FlightWorld::map_only(&synthetic_terrain, &b.rows);
+    let fly = |plant_cfg: &QuadConfig| {
+        let plant =
+            vigna_quadrotor::sim_quadrotor(plant_cfg, b.home, synthetic_terrain, 3).expect("plant");
+        let mut f = Flight::in_world(&b.path, b.home, &cfg, world, Box::new(plant)).expect("f");
+        while !f.is_done() {
+            f.step().expect("step");
+        }
+        f.finish().metrics
+    };
+    let (weak, nominal) = (fly(&worn), fly(&cfg));
+    eprintln!("worn rotors {weak:?}\nas believed {nominal:?}");
+    assert!(weak.rotor_saturation_steps > 0, "{weak:?}");
+    assert!(
+        weak.thrust_shortfall_steps + weak.torque_shortfall_steps > 0,
+        "{weak:?}"
+    );
+    assert!(weak.thrust_shortfall_max_n > 1.0, "{weak:?}");
+    assert_eq!(nominal.rotor_saturation_steps, 0);
+    assert_eq!(
+        (
+            nominal.thrust_shortfall_steps,
+            nominal.torque_shortfall_steps
+        ),
+        (0, 0)
+    );
+}
