@@ -12,12 +12,12 @@
 //! It minimises the makespan only (ties in distance are not broken) and assigns as many tasks as
 //! possible first when not all fit.
 
+use crate::config::AllocConfig;
 use crate::cost::TravelCost;
 use crate::error::AllocError;
 use crate::model::{Task, Vehicle, validate};
 use crate::plan::{Plan, UnassignedReason, UnassignedTask};
 use crate::problem::{Problem, Visit};
-use crate::solve::AllocConfig;
 
 /// Largest instance the exact solver accepts.
 pub const MAX_EXACT_TASKS: usize = 18;

@@ -10,6 +10,7 @@
 //! solve when they differ by more than 1 µs). Pure: building the value does no I/O; the caller
 //! writes [`ExportedInstance::to_json`] where it likes.
 
+pub use crate::exported_energy::{ExportedEnergy, ExportedEnergyClass};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -31,26 +32,6 @@ pub struct TravelSample {
     pub from: Stop,
     pub to: Stop,
     pub time_s: f64,
-}
-
-/// Energy numbers of one energy class (vehicles of one kind and speed).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ExportedEnergyClass {
-    /// Power while travelling, W (transit energy = travel time × this).
-    pub transit_power_w: f64,
-    /// Energy of each task (same order as the tasks), J, driven forward and in reverse.
-    pub work_j: Vec<[f64; 2]>,
-}
-
-/// The energy side of the instance.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ExportedEnergy {
-    /// Energy class of each vehicle.
-    pub class_of_vehicle: Vec<usize>,
-    pub classes: Vec<ExportedEnergyClass>,
-    /// Remaining energy of each vehicle, J (its capacity in the routing model; an unlimited
-    /// one is written as f64::MAX).
-    pub remaining_j: Vec<f64>,
 }
 
 /// Cost-model tag plus the headland geometry.

@@ -49,11 +49,13 @@
 
 pub mod bench;
 pub mod bound;
+pub mod config;
 pub mod cost;
 pub mod energy;
 pub mod error;
 pub mod exact;
 pub mod export;
+mod exported_energy;
 mod lns;
 pub mod model;
 pub mod ortools;
@@ -61,6 +63,7 @@ pub mod plan;
 mod problem;
 pub mod realloc;
 mod rows;
+mod solution;
 pub mod solve;
 
 pub use bound::{LowerBound, lower_bound};

@@ -29,7 +29,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::model::Task;
 use crate::problem::{EPS, Problem, Visit};
-use crate::solve::Sol;
+use crate::solution::{Sol, nearest_bidders};
 
 /// Weight of the excess over the target against the total time.
 const W: f64 = 1000.0;
@@ -92,7 +92,7 @@ impl<'p, 'a> Lns<'p, 'a> {
                     .fold(f64::INFINITY, f64::min)
             })
             .collect();
-        let bidders = crate::solve::nearest_bidders(p, BIDDERS);
+        let bidders = nearest_bidders(p, BIDDERS);
         let neigh = neighbours(p, tasks);
         Self {
             p,

@@ -29,7 +29,7 @@ use std::collections::HashMap;
 use crate::cost::InterRowLine;
 use crate::model::{Point, VehicleKind};
 use crate::problem::{Problem, Visit};
-use crate::solve::Sol;
+use crate::solution::Sol;
 
 /// A pass as the construction sees it.
 #[derive(Debug, Clone, Copy)]

@@ -27,11 +27,11 @@ mod rows;
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::AllocConfig;
 use crate::cost::TravelCost;
 use crate::error::AllocError;
 use crate::model::{Task, Vehicle, validate};
 use crate::problem::Problem;
-use crate::solve::AllocConfig;
 use corridor::CorridorData;
 use inbound::min_inbound;
 

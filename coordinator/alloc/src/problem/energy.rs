@@ -3,7 +3,7 @@
 
 use crate::energy::EnergyInput;
 use crate::error::AllocError;
-use crate::export::{ExportedEnergy, ExportedEnergyClass};
+use crate::exported_energy::{ExportedEnergy, ExportedEnergyClass};
 use crate::model::{Direction, Task, Vehicle};
 
 use super::{EPS, Problem, Visit};

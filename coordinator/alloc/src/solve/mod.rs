@@ -28,75 +28,20 @@ mod search;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::bound;
+pub use crate::config::{AllocConfig, Effort, Strategy};
 use crate::cost::TravelCost;
 use crate::energy::EnergyInput;
 use crate::error::AllocError;
 use crate::lns::{Lns, LnsStats, StopRule};
 use crate::model::{Task, Vehicle, validate};
 use crate::plan::{Plan, UnassignedReason, UnassignedTask};
-use crate::problem::{EPS, Problem, Visit};
+use crate::problem::Problem;
 use crate::rows::RowField;
-pub(crate) use search::nearest_bidders;
+pub(crate) use crate::solution::{Sol, better, nearest_bidders};
 use search::{Candidates, classic_search, polish};
-
-/// How hard the search tries.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Effort {
-    /// Chosen from the instance size: many restarts and perturbations for tens of tasks, a single
-    /// constructive run plus local search for thousands.
-    Auto,
-    /// `restarts` constructive runs (different orders), each followed by `perturbations`
-    /// ruin-and-recreate rounds.
-    Fixed { restarts: u32, perturbations: u32 },
-}
-
-/// Allocation settings. Time never enters: the search is bounded by counts, so it is
-/// deterministic for a given seed.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct AllocConfig {
-    pub seed: u64,
-    /// Routes end back at the vehicle's start (it must get home within its endurance).
-    pub return_to_start: bool,
-    pub effort: Effort,
-    /// Cap on travel-time evaluations of the whole search.
-    pub max_evaluations: u64,
-    /// Compute the lower bound and the gap into the plan.
-    pub compute_bound: bool,
-    /// Which search runs.
-    #[serde(default)]
-    pub strategy: Strategy,
-}
-
-/// The search used.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Strategy {
-    /// The classic search up to 300 tasks, the target-driven ruin and recreate
-    /// ([`crate::lns`]) above.
-    #[default]
-    Auto,
-    /// Construction plus local search on the critical route (restarts on small instances).
-    Classic,
-    /// Target-driven ruin and recreate, whatever the size.
-    Lns,
-}
-
-impl Default for AllocConfig {
-    fn default() -> Self {
-        Self {
-            seed: 0x5EED_0A11,
-            return_to_start: true,
-            effort: Effort::Auto,
-            max_evaluations: 400_000_000,
-            compute_bound: true,
-            strategy: Strategy::Auto,
-        }
-    }
-}
 
 /// A clock the caller provides (the library never reads the wall clock itself): seconds since
 /// any fixed origin, non-decreasing.
@@ -247,58 +192,6 @@ pub(crate) fn finish(
         plan.gap = (lb > 0.0).then(|| (plan.makespan_s - lb) / lb);
     }
     plan
-}
-
-/// An internal solution.
-#[derive(Debug, Clone)]
-pub(crate) struct Sol {
-    pub routes: Vec<Vec<Visit>>,
-    pub time: Vec<f64>,
-    /// Leading visits of each route that the search must not move (tasks in hand).
-    pub pinned: Vec<usize>,
-    /// Tasks the search could not fit (capacity).
-    pub unassigned: Vec<u32>,
-}
-
-impl Sol {
-    pub fn empty(p: &Problem<'_>) -> Self {
-        Self {
-            routes: vec![Vec::new(); p.m()],
-            time: vec![0.0; p.m()],
-            pinned: vec![0; p.m()],
-            unassigned: (0..p.n() as u32).collect(),
-        }
-    }
-    fn makespan(&self) -> f64 {
-        self.time.iter().copied().fold(0.0, f64::max)
-    }
-    fn dist(&self, p: &Problem<'_>) -> f64 {
-        self.time
-            .iter()
-            .zip(p.vehicles)
-            .map(|(t, v)| t * v.speed_mps)
-            .sum()
-    }
-    fn key(&self, p: &Problem<'_>) -> (usize, f64, f64) {
-        (self.unassigned.len(), self.makespan(), self.dist(p))
-    }
-    fn refresh(&mut self, p: &Problem<'_>, v: usize) {
-        self.time[v] = p.route_time(v, &self.routes[v]);
-    }
-}
-
-fn better(a: (usize, f64, f64), b: (usize, f64, f64)) -> bool {
-    if a.0 != b.0 {
-        return a.0 < b.0;
-    }
-    let tol = EPS * (1.0 + a.1.abs().max(b.1.abs()));
-    if a.1 < b.1 - tol {
-        return true;
-    }
-    if a.1 > b.1 + tol {
-        return false;
-    }
-    a.2 < b.2 - EPS * (1.0 + b.2.abs())
 }
 
 /// Evaluation budget of `Effort::Auto` on large instances: the start (by rows, or the classic

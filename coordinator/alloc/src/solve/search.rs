@@ -5,7 +5,7 @@ use rand::seq::{IndexedRandom, SliceRandom};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{AllocConfig, Effort, LARGE, Limits, Sol, better};
+use super::{AllocConfig, Effort, LARGE, Limits, Sol, better, nearest_bidders};
 use crate::model::Task;
 use crate::problem::{EPS, Problem};
 
@@ -310,29 +310,6 @@ pub(super) fn argmax(x: &[f64]) -> Option<usize> {
         }
     }
     best
-}
-
-/// For each task, the `k` capable vehicles with the cheapest trip from their start to it
-/// (either end), nearest first, ties by vehicle index: the large search's and the LNS's bidders.
-pub(crate) fn nearest_bidders(p: &Problem<'_>, k: usize) -> Vec<Vec<u32>> {
-    (0..p.n() as u32)
-        .map(|t| {
-            let mut c: Vec<(f64, u32)> = p.tasks[t as usize]
-                .eligible
-                .iter()
-                .map(|&v| {
-                    let go = p
-                        .dirs(t)
-                        .map(|r| p.travel(v as usize, p.start(v as usize), p.ends(t, r).0))
-                        .fold(f64::INFINITY, f64::min);
-                    (go, v)
-                })
-                .collect();
-            c.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            c.truncate(k);
-            c.into_iter().map(|x| x.1).collect()
-        })
-        .collect()
 }
 
 /// For each task, its `k` nearest tasks by midpoint distance (candidate filter only).
