@@ -304,3 +304,22 @@ fn bad_missions_are_errors() {
         Err(FlightError::Control(ControlError::Mpc(_)))
     ));
 }
+
+/// `agl_min_m` is measured over the ground the flight is judged on, not over the waypoints'
+/// plan: a true ground 100 m higher than the one the grid was planned over takes 100 m off it,
+/// while the flight itself (which only sees its waypoints) is the same.
+#[test]
+fn the_height_above_ground_is_taken_over_the_ground_it_is_given() {
+    let cfg = FlightConfig::default();
+    let higher = |e: f64, n: f64| gentle_slope(e, n) + 100.0;
+    let planned = fly_mission(&synthetic_survey(), &cfg, &gentle_slope, 1).expect("flight");
+    let true_ground = fly_mission(&synthetic_survey(), &cfg, &higher, 1).expect("flight");
+    let (a, b) = (planned.metrics.agl_min_m, true_ground.metrics.agl_min_m);
+    eprintln!("agl_min planned {a:.1} m, over the higher ground {b:.1} m");
+    assert!(a > 140.0, "{a}");
+    assert!((a - b - 100.0).abs() < 1e-6, "{a} {b}");
+    assert_eq!(
+        planned.metrics.max_dev_pct.heading,
+        true_ground.metrics.max_dev_pct.heading
+    );
+}
