@@ -1,6 +1,6 @@
 //! One planner variant on the U-turn problem, summarised on one line, with settings from the
 //! environment: KIN=1 (kinematic, default), REV=1 (Reeds-Shepp), Q=0 (no quartile heuristic),
-//! GB, K, KRRT, ETA, GCR, TR, INF, RUNS, MS (time limit, ms).
+//! GB, K, KRRT, ETA, GCR, TR, INF, FREE=0 (uniform samples), RUNS, MS (time limit, ms).
 use std::time::Duration;
 
 use vigna_ugv::bench::{BenchConfig, bench_variant, kinematic_config};
@@ -22,6 +22,7 @@ fn main() {
         goal_connect_radius: env("GCR", base.goal_connect_radius),
         kinematic_truncate: env("TR", 1.0) > 0.5,
         informed: env("INF", 1.0) > 0.5,
+        free_samples: env("FREE", 1.0) > 0.5,
         ..base
     };
     let mode = if env("KIN", 1.0) > 0.5 {

@@ -219,6 +219,8 @@ struct Problem {
     /// Lengths are in units of ρ; the reverse weight applies to lengths, the cusp charge is in
     /// metres, so it is divided by ρ here.
     cusp_units: f64,
+    /// Only curves cheaper than this are wanted (units of ρ; infinite: any).
+    cap: f64,
 }
 
 impl Problem {
@@ -232,7 +234,7 @@ impl Problem {
     /// Cheapest choice of directions for `segs`; keeps it when it beats the best so far.
     /// The best cost so far (in units of ρ), infinite before the first configuration.
     fn bound(&self) -> f64 {
-        self.best.as_ref().map_or(f64::INFINITY, |b| b.0)
+        self.best.as_ref().map_or(self.cap, |b| b.0)
     }
 
     fn offer(&mut self, segs: &[Seg]) {
@@ -315,7 +317,7 @@ impl Problem {
                 .fold((0usize, f64::INFINITY), |acc, (k, &c)| {
                     if c < acc.1 { (k, c) } else { acc }
                 });
-        if !cost.is_finite() || self.best.as_ref().is_some_and(|b| b.0 <= cost) {
+        if !cost.is_finite() || cost >= self.bound() {
             return;
         }
         let mut dirs = [0i8; MAX_PIECES];
@@ -575,7 +577,22 @@ pub fn shortest(
     costs: &CurveCosts,
     entry: Option<i8>,
 ) -> Option<Curve> {
-    if !(a.is_finite() && b.is_finite() && rho.is_finite() && rho > 0.0) {
+    shortest_below(a, b, rho, gears, costs, entry, f64::INFINITY)
+}
+
+/// [`shortest`] when only a curve cheaper than `cap` is of use: the same curve when its cost is
+/// below `cap`, `None` otherwise. The cap prunes whole families of curves whose lower bound
+/// already reaches it, which is most of them in RRT*'s choose-parent and rewiring.
+pub fn shortest_below(
+    a: Pose2,
+    b: Pose2,
+    rho: f64,
+    gears: Gears,
+    costs: &CurveCosts,
+    entry: Option<i8>,
+    cap: f64,
+) -> Option<Curve> {
+    if !(a.is_finite() && b.is_finite() && rho.is_finite() && rho > 0.0) || cap.is_nan() {
         return None;
     }
     let (s, c) = a.theta.sin_cos();
@@ -591,6 +608,7 @@ pub fn shortest(
         entry,
         best: None,
         cusp_units: costs.cusp / rho,
+        cap: cap / rho,
     };
     p.csc();
     p.ccc();
@@ -758,6 +776,32 @@ mod tests {
             let recomputed = pieces_cost(rs.pieces(), &w, Some(1));
             assert!((recomputed - rs.cost).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn a_cap_returns_the_same_curve_below_it_and_nothing_above_it() {
+        // the OMPL pairs, both gears, with and without the weighted costs and an entry direction
+        let weighted = CurveCosts {
+            reverse: 1.3,
+            cusp: 1.5,
+        };
+        let mut capped_away = 0;
+        for (a, b, _, _) in ompl_pairs() {
+            for gears in [Gears::Forward, Gears::Both] {
+                for (costs, entry) in [(CurveCosts::LENGTH, None), (weighted, Some(-1))] {
+                    let full = shortest(a, b, 1.77, gears, &costs, entry).expect("curve");
+                    let above = shortest_below(a, b, 1.77, gears, &costs, entry, full.cost + 1e-6);
+                    assert_eq!(above, Some(full), "{a:?} -> {b:?}");
+                    let below = shortest_below(a, b, 1.77, gears, &costs, entry, full.cost - 1e-6);
+                    assert_eq!(below, None, "{a:?} -> {b:?}: a curve dearer than the cap");
+                    capped_away += 1;
+                }
+            }
+        }
+        assert!(capped_away >= 4000);
+        let (a, b) = (Pose2::new(0.0, 0.0, 0.0), Pose2::new(3.0, 1.0, 1.0));
+        let nan = shortest_below(a, b, 1.0, Gears::Both, &CurveCosts::LENGTH, None, f64::NAN);
+        assert_eq!(nan, None);
     }
 
     #[test]

@@ -54,6 +54,8 @@ pub struct RrtConfig {
     pub quartile_scope: QuartileScope,
     /// Informed sampling after the first solution.
     pub informed: bool,
+    /// Kinematic mode: draw samples from the free space only (rejection of invalid draws).
+    pub free_samples: bool,
     /// Kinematic mode: longest extension towards a sample along the exact curve (m), the
     /// steering distance η of Karaman and Frazzoli.
     pub kinematic_step: f64,
@@ -105,6 +107,7 @@ impl Default for RrtConfig {
             quartile_heuristic: true,
             quartile_scope: QuartileScope::Candidates,
             informed: true,
+            free_samples: true,
             kinematic_step: 2.5,
             k_rrt: 2.0 * std::f64::consts::E,
             allow_reverse: true,

@@ -19,7 +19,7 @@
 use kiddo::SquaredEuclidean;
 
 use super::{NONE, Node, RrtStar, dist};
-use crate::curves::{Curve, curve_end, shortest};
+use crate::curves::{Curve, curve_end, shortest_below};
 use crate::world::Pose2;
 
 impl RrtStar<'_> {
@@ -55,8 +55,13 @@ impl RrtStar<'_> {
     }
 
     fn steer(&self, from: Pose2, entry: Option<i8>, to: Pose2) -> Option<Curve> {
+        self.steer_below(from, entry, to, f64::INFINITY)
+    }
+
+    /// The exact curve when it costs less than `cap` (the search stops at the cap).
+    fn steer_below(&self, from: Pose2, entry: Option<i8>, to: Pose2, cap: f64) -> Option<Curve> {
         self.steers.set(self.steers.get() + 1);
-        shortest(from, to, self.rho, self.gears, &self.costs, entry)
+        shortest_below(from, to, self.rho, self.gears, &self.costs, entry, cap)
     }
 
     /// `true` when every pose along `c` from `from` at most `collision_step` apart is valid (the
@@ -200,7 +205,8 @@ impl RrtStar<'_> {
             if n.cost + dist(n.pose.xy(), new_pose.xy()) >= best_total - 1e-9 {
                 continue;
             }
-            let Some(c) = self.steer(n.pose, self.entry_of(nb), new_pose) else {
+            let cap = best_total - 1e-9 - n.cost;
+            let Some(c) = self.steer_below(n.pose, self.entry_of(nb), new_pose, cap) else {
                 continue;
             };
             let total = n.cost + c.cost;
@@ -235,7 +241,7 @@ impl RrtStar<'_> {
             if dist(pose.xy(), nb_pose.xy()) >= slack - 1e-9 {
                 continue;
             }
-            let Some(c) = self.steer(pose, Some(dir), nb_pose) else {
+            let Some(c) = self.steer_below(pose, Some(dir), nb_pose, slack - 1e-9) else {
                 continue;
             };
             if c.cost >= slack - 1e-9 {
@@ -281,7 +287,8 @@ impl RrtStar<'_> {
         }
         let pose = n.pose;
         let cost = n.cost;
-        let Some(c) = self.steer(pose, self.entry_of(id), self.goal) else {
+        let Some(c) = self.steer_below(pose, self.entry_of(id), self.goal, best - 1e-9 - cost)
+        else {
             return;
         };
         if cost + c.cost >= best - 1e-9 || !self.curve_free(pose, &c) {

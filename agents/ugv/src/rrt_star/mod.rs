@@ -1,7 +1,7 @@
 //! RRT* (Karaman & Frazzoli 2011) with the paper's goal-distance quartile heuristic (eq. 22).
 //!
 //! Each iteration draws a sample (goal bias; informed sampling, Gammell et al. 2014, once a
-//! solution exists), collects the k tree nodes nearest to it as the candidate set, splits the
+//! solution exists; in kinematic mode from the free space only, by rejection), collects the k tree nodes nearest to it as the candidate set, splits the
 //! candidates by their distance to the goal d_i = ‖x_i − x_goal‖ (eq. 22) into four quartile
 //! classes, and tries to grow a branch from the class nearest to the goal first, moving to the
 //! next class only when no node of the current class has a collision-free extension.
@@ -15,8 +15,9 @@
 //!   reverse weight and cusp charge) from [`crate::curves`], swept with the footprint every
 //!   `collision_step` of arc. Extension, choose-parent and rewiring all use that curve, the near
 //!   set is the ⌈k_rrt ln n⌉ nearest nodes from a k-d tree (kiddo) over (x, y, ρ cos θ, ρ sin θ),
-//!   candidate edges are checked lazily (cheapest first, only until one is free), and the goal is
-//!   joined exactly. This is k-nearest RRT* on this state space. The direction the vehicle
+//!   candidate edges are checked lazily (cheapest first, only until one is free), the curve
+//!   searches of choose-parent, rewiring and the goal join stop at the cost that would still
+//!   help ([`crate::curves::shortest_below`]), and the goal is joined exactly. This is k-nearest RRT* on this state space. The direction the vehicle
 //!   arrives at a node with is part of the node's state (a cusp is charged against it), so a
 //!   rewire that would change it under existing children is not made.
 //!
@@ -390,7 +391,10 @@ impl<'w> RrtStar<'w> {
     /// Runs one iteration; returns `true` when a node was added.
     pub fn iterate(&mut self) -> bool {
         self.iterations += 1;
-        let x_rand = self.sample();
+        let x_rand = match self.mode {
+            PlannerMode::Kinematic if self.cfg.free_samples => self.sample_free(),
+            _ => self.sample(),
+        };
         match self.mode {
             PlannerMode::Geometric { radius } => self.iterate_geometric(x_rand, radius),
             PlannerMode::Kinematic => self.iterate_kinematic(x_rand),

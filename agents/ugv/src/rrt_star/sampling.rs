@@ -8,9 +8,29 @@
 use rand::Rng;
 
 use super::{PlannerMode, RrtStar, dist};
+use crate::curves::shortest_below;
 use crate::world::Pose2;
 
+/// Draws per iteration before [`RrtStar::sample_free`] gives up and returns an invalid state.
+const FREE_SAMPLE_TRIES: usize = 32;
+
 impl RrtStar<'_> {
+    /// A sample from the free space X_free (Karaman & Frazzoli's sampling domain) by rejection:
+    /// draws of [`RrtStar::sample`] are tested with one footprint placement and an invalid one
+    /// is drawn again, up to [`FREE_SAMPLE_TRIES`] times. On SE(2) most uniform draws between
+    /// the rows are invalid (a random heading across a 1.9 m gap); steering eight candidates to
+    /// each of them costs far more than the one check that throws it away.
+    pub(super) fn sample_free(&mut self) -> Pose2 {
+        let mut x = self.sample();
+        for _ in 1..FREE_SAMPLE_TRIES {
+            if self.valid(x) {
+                break;
+            }
+            x = self.sample();
+        }
+        x
+    }
+
     pub(super) fn sample(&mut self) -> Pose2 {
         let theta = self
             .rng
@@ -73,14 +93,10 @@ impl RrtStar<'_> {
             if !self.in_bounds(x) {
                 continue;
             }
-            let to =
-                crate::curves::shortest(self.start, x, self.rho, self.gears, &self.costs, None);
+            let (rho, gears, costs) = (self.rho, self.gears, &self.costs);
+            let to = shortest_below(self.start, x, rho, gears, costs, None, c_best);
             let Some(a) = to else { continue };
-            if a.cost >= c_best {
-                continue;
-            }
-            let from =
-                crate::curves::shortest(x, self.goal, self.rho, self.gears, &self.costs, None);
+            let from = shortest_below(x, self.goal, rho, gears, costs, None, c_best - a.cost);
             if from.is_some_and(|b| a.cost + b.cost < c_best) {
                 return Some(x);
             }

@@ -203,3 +203,56 @@ fn kinematic_uturn_in_headland() {
     // no tighter than the vehicle allows: longer than a half circle of the minimum radius
     assert!(p.length >= std::f64::consts::PI * 1.7);
 }
+
+#[test]
+fn free_samples_are_valid_states_where_uniform_ones_mostly_are_not() {
+    let (world, start, goal) = vineyard_uturn_world();
+    let mut t = RrtStar::new(
+        &world,
+        PlannerMode::Kinematic,
+        RrtConfig::default(),
+        start,
+        goal,
+        5,
+    )
+    .expect("planner");
+    let n = 2000;
+    let uniform = (0..n).filter(|_| {
+        let x = t.sample();
+        t.valid(x)
+    });
+    let uniform = uniform.count();
+    let free = (0..n).filter(|_| {
+        let x = t.sample_free();
+        t.valid(x)
+    });
+    let free = free.count();
+    // between the rows a random heading across a 1.9 m gap collides: most uniform draws are
+    // invalid, and the rejection keeps (nearly) none of them
+    assert!(uniform < n / 2, "uniform draws valid: {uniform} of {n}");
+    assert!(free >= n * 995 / 1000, "free draws valid: {free} of {n}");
+}
+
+#[test]
+fn free_sampling_reaches_the_u_turn_in_fewer_iterations() {
+    let (world, start, goal) = vineyard_uturn_world();
+    let iterations = |free_samples: bool| -> usize {
+        (0..10u64)
+            .map(|seed| {
+                let cfg = RrtConfig {
+                    free_samples,
+                    ..RrtConfig::default()
+                };
+                let mut t = RrtStar::new(&world, PlannerMode::Kinematic, cfg, start, goal, seed)
+                    .expect("planner");
+                t.run_until(100_000, |t| t.best_cost().is_some());
+                t.first_solution_iteration().expect("solved")
+            })
+            .sum()
+    };
+    let (free, uniform) = (iterations(true), iterations(false));
+    assert!(
+        free < uniform,
+        "free {free} vs uniform {uniform} iterations over 10 seeds"
+    );
+}
