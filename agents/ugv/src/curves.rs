@@ -379,6 +379,11 @@ impl Problem {
         for s1 in [1.0, -1.0] {
             for s3 in [1.0, -1.0] {
                 let (c1, c3) = (Self::start_circle(s1), self.goal_circle(s3));
+                // the straight alone is at least the tangent's length: no headings needed
+                let (d, k) = (sub(c3, c1), s3 - s1);
+                if dot(d, d) - k * k >= self.bound() * self.bound() {
+                    continue;
+                }
                 for (h, s, _, _) in self.tangents(c1, s1, c3, s3) {
                     if self.gears == Gears::Forward && s < 0.0 {
                         continue;
