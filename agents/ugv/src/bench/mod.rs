@@ -118,6 +118,8 @@ pub struct PlannerBench {
     pub kinematic_no_quartiles: Option<PlannerFigures>,
     /// Reeds–Shepp without the quartile heuristic.
     pub kinematic_reeds_shepp_no_quartiles: Option<PlannerFigures>,
+    /// Dubins with uniform samples over the bounds instead of free-space ones.
+    pub kinematic_uniform_samples: Option<PlannerFigures>,
     /// The OMPL anchor's figures from the same run (`BenchConfig::ompl_anchor`).
     pub ompl: Option<OmplAnchor>,
     /// The issue's targets, checked on this run.
@@ -139,7 +141,8 @@ pub struct BenchConfig {
     pub time_limit: Duration,
     /// Samples of the DWA and QP timings.
     pub samples: usize,
-    /// Run the kinematic variants a second time without the quartile heuristic.
+    /// Run the kinematic variants a second time without the quartile heuristic, and Dubins
+    /// once more with uniform samples.
     pub quartile_ablation: bool,
     /// The OMPL anchor binary (`vineyard_ompl_kin`, built from /work/shared/anchors); when set it
     /// runs after our planners with the same run count and time limit and its tables are parsed
@@ -264,6 +267,14 @@ pub fn bench_planner(cfg: &BenchConfig) -> PlannerBench {
     } else {
         (None, None)
     };
+    let kinematic_uniform_samples = cfg.quartile_ablation.then(|| {
+        let rrt = RrtConfig {
+            free_samples: false,
+            ..kinematic_config(false, true)
+        };
+        let name = "kinematic, Dubins, uniform samples (not only free ones)";
+        bench_variant(name, PlannerMode::Kinematic, &rrt, cfg)
+    });
     let ompl = cfg
         .ompl_anchor
         .as_ref()
@@ -276,11 +287,12 @@ pub fn bench_planner(cfg: &BenchConfig) -> PlannerBench {
         kinematic_reeds_shepp,
         kinematic_no_quartiles,
         kinematic_reeds_shepp_no_quartiles,
+        kinematic_uniform_samples,
         ompl,
         targets,
         dwa_step_us: bench_dwa(cfg.samples),
         wheel_qp_us: bench_wheel_qp(cfg.samples),
-        target_note: "every run counts at every mark: an unsolved run is an infinite length and time (null in a percentile that falls on one); first_solution_ms includes building the planner. Kinematic targets (issue 23, Dubins): first solution p90 <= 20 ms, all runs solved by 100 ms, length p50 <= 34.0 m after 100 ms and <= 33.3 m after 1 s (hand-built U-turn 32.59 m); Reeds-Shepp no slower than OMPL BIT*. Geometric: p90 <= 20 ms, <= 33.475 m after 100 ms. DWA step <= 2000 us; wheel QP <= 50 us".into(),
+        target_note: "every run counts at every mark: an unsolved run is an infinite length and time (null in a percentile that falls on one); first_solution_ms includes building the planner (OMPL's t1 excludes its setup and is taken over its solved runs only, so the comparison leans towards OMPL). Kinematic targets (issue 23, Dubins): first solution p90 <= 20 ms, all runs solved by 100 ms, length p50 <= 34.0 m after 100 ms and <= 33.3 m after 1 s (hand-built U-turn 32.59 m); Reeds-Shepp no slower than OMPL BIT*. Geometric: p90 <= 20 ms, <= 33.475 m after 100 ms. DWA step <= 2000 us; wheel QP <= 50 us".into(),
     }
 }
 

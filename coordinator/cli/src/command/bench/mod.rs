@@ -139,7 +139,7 @@ pub enum BenchCommand {
         /// built from shared/anchors/vineyard_ompl_kin.cpp (Debian's libompl-dev).
         #[arg(long, value_name = "PATH")]
         ompl: Option<std::path::PathBuf>,
-        /// Skip the runs without the quartile heuristic.
+        /// Skip the ablation runs (without the quartile heuristic; Dubins with uniform samples).
         #[arg(long)]
         no_ablation: bool,
     },
