@@ -1,0 +1,153 @@
+//! The async side: a MAVLink connection (UDP, TCP, as `mavlink` addresses them:
+//! `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT`, ...), a reader task that turns it
+//! into a channel, and the drivers that run the pure protocol machines over it. The clock is
+//! passed in.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, AtomicU64, Ordering};
+use std::time::Duration;
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{AsyncMavConnection, MavHeader, Message};
+use thiserror::Error;
+use tokio::sync::mpsc;
+
+use crate::upload::{MissionUpload, UploadError, UploadReport};
+
+/// A link failure (as opposed to a protocol outcome).
+#[derive(Debug, Error)]
+pub enum LinkError {
+    #[error("MAVLink connection {address}: {source}")]
+    Connect {
+        address: String,
+        source: std::io::Error,
+    },
+    #[error("sending {message}: {detail}")]
+    Send {
+        message: &'static str,
+        detail: String,
+    },
+    #[error("the link closed")]
+    Closed,
+    #[error(transparent)]
+    Upload(#[from] UploadError),
+}
+
+/// One MAVLink connection, our system and component ids on it, and what was dropped.
+pub struct Link {
+    conn: Arc<mavlink::AsyncConnection<MavMessage>>,
+    us: (u8, u8),
+    sequence: AtomicU8,
+    /// Frames that did not parse (bad CRC, unknown id, truncated).
+    pub unreadable: Arc<AtomicU64>,
+}
+
+impl Link {
+    /// Opens `address` as ground station `us` (system, component; 255/190 is a GCS's custom).
+    pub async fn connect(address: &str, us: (u8, u8)) -> Result<Self, LinkError> {
+        let conn = mavlink::connect_async::<MavMessage>(address)
+            .await
+            .map_err(|source| LinkError::Connect {
+                address: address.to_string(),
+                source,
+            })?;
+        Ok(Self {
+            conn: Arc::new(conn),
+            us,
+            sequence: AtomicU8::new(0),
+            unreadable: Arc::new(AtomicU64::new(0)),
+        })
+    }
+
+    /// Sends one message with our header.
+    pub async fn send(&self, msg: &MavMessage) -> Result<(), LinkError> {
+        let header = MavHeader {
+            system_id: u32::from(self.us.0),
+            component_id: self.us.1,
+            sequence: self.sequence.fetch_add(1, Ordering::Relaxed),
+        };
+        self.conn
+            .send(&header, msg)
+            .await
+            .map(|_| ())
+            .map_err(|e| LinkError::Send {
+                message: msg.message_name(),
+                detail: e.to_string(),
+            })
+    }
+
+    /// A task reading the connection into a channel (cancel-safe for `select!`, unlike a
+    /// `recv` in flight). Unreadable frames are counted and skipped; the channel closes when
+    /// the connection fails for good or the receiver is dropped.
+    pub fn spawn_reader(&self) -> mpsc::Receiver<(MavHeader, MavMessage)> {
+        let (tx, rx) = mpsc::channel(256);
+        let conn = self.conn.clone();
+        let unreadable = self.unreadable.clone();
+        tokio::spawn(async move {
+            loop {
+                match conn.recv().await {
+                    Ok(m) => {
+                        if tx.send(m).await.is_err() {
+                            return;
+                        }
+                    }
+                    Err(mavlink::error::MessageReadError::Io(e))
+                        if e.kind() != std::io::ErrorKind::InvalidData =>
+                    {
+                        // a socket error that is not a bad frame: wait a little and go on
+                        // (UDP reports a refused port this way); the receiver decides on loss
+                        if tx.is_closed() {
+                            return;
+                        }
+                        tokio::time::sleep(Duration::from_millis(50)).await;
+                    }
+                    Err(_) => {
+                        unreadable.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }
+        });
+        rx
+    }
+
+    /// Whether a message from `header` is from `target` and, when it is addressed, to us.
+    pub fn is_for_us_from(&self, header: &MavHeader, msg: &MavMessage, target: (u8, u8)) -> bool {
+        header.system_id == u32::from(target.0)
+            && msg
+                .target_system_id()
+                .is_none_or(|s| s == 0 || s == self.us.0)
+    }
+}
+
+/// Runs `upload` to its end over `link`, reading `rx` (from [`Link::spawn_reader`]) and taking
+/// the time in ms from `now_ms`.
+pub async fn run_upload(
+    link: &Link,
+    rx: &mut mpsc::Receiver<(MavHeader, MavMessage)>,
+    upload: &mut MissionUpload,
+    target: (u8, u8),
+    now_ms: &(dyn Fn() -> u64 + Sync),
+) -> Result<UploadReport, LinkError> {
+    for m in upload.start(now_ms()) {
+        link.send(&m).await?;
+    }
+    loop {
+        if let Some(r) = upload.outcome() {
+            return r.clone().map_err(LinkError::from);
+        }
+        let wait = upload
+            .deadline_ms()
+            .map_or(0, |d| d.saturating_sub(now_ms()));
+        let out = tokio::select! {
+            got = rx.recv() => match got {
+                None => return Err(LinkError::Closed),
+                Some((h, m)) if link.is_for_us_from(&h, &m, target) => upload.on_message(&m, now_ms()),
+                Some(_) => Vec::new(),
+            },
+            () = tokio::time::sleep(Duration::from_millis(wait)) => upload.on_tick(now_ms()),
+        };
+        for m in out {
+            link.send(&m).await?;
+        }
+    }
+}
