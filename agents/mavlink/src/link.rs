@@ -12,6 +12,8 @@ use mavlink::{AsyncMavConnection, MavHeader, Message};
 use thiserror::Error;
 use tokio::sync::mpsc;
 
+use crate::command::{CommandError, CommandExchange};
+use crate::monitor::{VehicleEvent, VehicleMonitor};
 use crate::upload::{MissionUpload, UploadError, UploadReport};
 
 /// A link failure (as opposed to a protocol outcome).
@@ -31,6 +33,8 @@ pub enum LinkError {
     Closed,
     #[error(transparent)]
     Upload(#[from] UploadError),
+    #[error(transparent)]
+    Command(#[from] CommandError),
 }
 
 /// One MAVLink connection, our system and component ids on it, and what was dropped.
@@ -150,4 +154,77 @@ pub async fn run_upload(
             link.send(&m).await?;
         }
     }
+}
+
+/// Runs one COMMAND_LONG exchange to its end over `link`, folding every message of the target
+/// that passes by into `monitor` (the telemetry keeps flowing while a command waits).
+pub async fn run_command(
+    link: &Link,
+    rx: &mut mpsc::Receiver<(MavHeader, MavMessage)>,
+    cmd: &mut CommandExchange,
+    monitor: &mut VehicleMonitor,
+    target: (u8, u8),
+    now_ms: &(dyn Fn() -> u64 + Sync),
+) -> Result<Vec<VehicleEvent>, LinkError> {
+    let mut events = Vec::new();
+    for m in cmd.start(now_ms()) {
+        link.send(&m).await?;
+    }
+    loop {
+        if let Some(r) = cmd.outcome() {
+            return r.clone().map(|()| events).map_err(LinkError::from);
+        }
+        let wait = cmd.deadline_ms().map_or(0, |d| d.saturating_sub(now_ms()));
+        let out = tokio::select! {
+            got = rx.recv() => match got {
+                None => return Err(LinkError::Closed),
+                Some((h, m)) if link.is_for_us_from(&h, &m, target) => {
+                    events.extend(monitor.on_message(&m, now_ms()));
+                    cmd.on_message(&m, now_ms());
+                    Vec::new()
+                }
+                Some(_) => Vec::new(),
+            },
+            () = tokio::time::sleep(Duration::from_millis(wait)) => {
+                events.extend(monitor.on_tick(now_ms()));
+                cmd.on_tick(now_ms())
+            }
+        };
+        for m in out {
+            link.send(&m).await?;
+        }
+    }
+}
+
+/// Watches the target for `for_ms`, or until `stop` says so after an event: the events.
+pub async fn watch(
+    rx: &mut mpsc::Receiver<(MavHeader, MavMessage)>,
+    link: &Link,
+    monitor: &mut VehicleMonitor,
+    target: (u8, u8),
+    now_ms: &(dyn Fn() -> u64 + Sync),
+    for_ms: u64,
+    stop: impl Fn(&VehicleEvent) -> bool,
+) -> Vec<(u64, VehicleEvent)> {
+    let end = now_ms() + for_ms;
+    let mut events = Vec::new();
+    while now_ms() < end {
+        let got = tokio::select! {
+            got = rx.recv() => got,
+            () = tokio::time::sleep(Duration::from_millis(50)) => None,
+        };
+        let t = now_ms();
+        let mut new = monitor.on_tick(t);
+        if let Some((h, m)) = got
+            && link.is_for_us_from(&h, &m, target)
+        {
+            new.extend(monitor.on_message(&m, t));
+        }
+        let done = new.iter().any(&stop);
+        events.extend(new.into_iter().map(|e| (t, e)));
+        if done {
+            break;
+        }
+    }
+    events
 }

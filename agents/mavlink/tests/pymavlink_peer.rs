@@ -6,9 +6,13 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use vigna_mavlink::command::{CommandConfig, CommandExchange};
+use vigna_mavlink::dialect::MavCmd;
 use vigna_mavlink::dialect::MavMissionResult;
 use vigna_mavlink::items::to_item_ints;
-use vigna_mavlink::link::{Link, LinkError, run_upload};
+use vigna_mavlink::link::{Link, LinkError, run_command, run_upload, watch};
+use vigna_mavlink::monitor::{VehicleEvent, VehicleMonitor};
+use vigna_mavlink::telemetry::FlightMode;
 use vigna_mavlink::upload::{MissionUpload, UploadConfig, UploadError};
 use vigna_survey::mission::{AltitudeFrame, MissionEnd, MissionOptions, mission_from_plan};
 use vigna_survey::plan::{SurveyRequest, barolo_boundary, barolo_hill, plan_survey};
@@ -30,6 +34,16 @@ fn free_udp_port() -> u16 {
 /// Starts the pymavlink vehicle on a free loopback port; returns it, its address for us and
 /// the file it writes.
 fn start_peer(args: &[&str], dir: &std::path::Path) -> (Peer, String, std::path::PathBuf) {
+    let out = dir.join("received.json");
+    let out_arg = out.to_str().expect("utf-8 path").to_string();
+    let mut all = vec!["--out", &out_arg];
+    all.extend_from_slice(args);
+    let (peer, address) = start_script("mission_vehicle.py", &all);
+    (peer, address, out)
+}
+
+/// Starts `tests/peers/SCRIPT` on a free loopback port with `args`; returns it and its address.
+fn start_script(script: &str, args: &[&str]) -> (Peer, String) {
     let probe = Command::new("python3")
         .args(["-c", "import pymavlink"])
         .output();
@@ -39,15 +53,10 @@ fn start_peer(args: &[&str], dir: &std::path::Path) -> (Peer, String, std::path:
          (or: python3 -m pip install pymavlink)"
     );
     let port = free_udp_port();
-    let out = dir.join("received.json");
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/peers/mission_vehicle.py"
-    );
+    let script = format!("{}/tests/peers/{script}", env!("CARGO_MANIFEST_DIR"));
     let mut child = Command::new("python3")
         .arg(script)
         .args(["--listen", &format!("udpin:127.0.0.1:{port}")])
-        .args(["--out", out.to_str().expect("utf-8 path")])
         .args(args)
         .env("MAVLINK20", "1")
         .stdout(Stdio::piped())
@@ -59,7 +68,7 @@ fn start_peer(args: &[&str], dir: &std::path::Path) -> (Peer, String, std::path:
         .read_line(&mut line)
         .expect("peer's first line");
     assert_eq!(line.trim(), "ready", "the peer did not start");
-    (Peer(child), format!("udpout:127.0.0.1:{port}"), out)
+    (Peer(child), format!("udpout:127.0.0.1:{port}"))
 }
 
 fn wait_for_exit(peer: &mut Peer) {
@@ -209,4 +218,56 @@ async fn a_refusal_comes_back_with_its_reason_and_silence_times_out() {
         "{r:?}"
     );
     assert!(u.outcome().is_some());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_armed_vehicle_s_failsafe_and_its_lost_link_are_events() {
+    let (_peer, address) = start_script(
+        "telemetry_vehicle.py",
+        &["--rtl-after", "1.0", "--cut-after", "2.0"],
+    );
+    let link = Link::connect(&address, (255, 190)).await.expect("connect");
+    let mut rx = link.spawn_reader();
+    let t0 = Instant::now();
+    let now = move || t0.elapsed().as_millis() as u64;
+    let mut monitor = VehicleMonitor::new(3000);
+    let mut arm = CommandExchange::new(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        (1, 1),
+        CommandConfig::default(),
+    );
+    run_command(&link, &mut rx, &mut arm, &mut monitor, (1, 1), &now)
+        .await
+        .expect("the vehicle armed");
+    let events = watch(&mut rx, &link, &mut monitor, (1, 1), &now, 10_000, |e| {
+        matches!(e, VehicleEvent::Lost { .. })
+    })
+    .await;
+    let t = &monitor.telemetry;
+    assert_eq!(t.armed, Some(true), "{t:?}");
+    assert_eq!(t.battery, Some(0.76));
+    let p = t.position.expect("position");
+    assert!((p.lat_deg - 44.61535).abs() < 1e-7 && (p.alt_rel_m - 30.0).abs() < 1e-9);
+    assert_eq!(p.heading_deg, Some(90.0));
+    let kinds: Vec<&VehicleEvent> = events.iter().map(|(_, e)| e).collect();
+    assert!(
+        kinds.contains(&&VehicleEvent::Failsafe {
+            mode: FlightMode::ReturnToLaunch
+        }),
+        "{kinds:?}"
+    );
+    let lost = events
+        .iter()
+        .find_map(|(_, e)| match e {
+            VehicleEvent::Lost { silent_ms } => Some(*silent_ms),
+            _ => None,
+        })
+        .expect("the cut link was seen");
+    // declared lost past the 3 s timeout, within one 50 ms watch period (slack for a loaded CI)
+    assert!(
+        (3000..3600).contains(&lost),
+        "lost after {lost} ms of silence"
+    );
+    assert!(!monitor.is_present());
 }
