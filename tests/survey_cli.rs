@@ -183,3 +183,93 @@ fn bad_survey_input_is_one_line_and_non_zero() {
         );
     }
 }
+
+/// The survey as a user flies it: `vigna survey plan` writes the mission, `vigna mission upload`
+/// sends it to a vehicle, here pymavlink's MAVLink behind
+/// `agents/mavlink/tests/peers/mission_vehicle.py` on a loopback port, which receives every item
+/// as the file has it. pymavlink is part of what the tests need (`tests/run.sh` installs it).
+#[test]
+fn a_planned_survey_uploads_to_a_mavlink_vehicle_item_for_item() {
+    let dir = tempfile::tempdir().unwrap();
+    let wpl = dir.path().join("barolo.waypoints");
+    let out = vigna(&["survey", "plan", "--out", wpl.to_str().unwrap(), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let received = dir.path().join("received.json");
+    let script = format!(
+        "{}/agents/mavlink/tests/peers/mission_vehicle.py",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut peer = Command::new("python3")
+        .arg(script)
+        .args(["--listen", &format!("udpin:127.0.0.1:{port}")])
+        .args(["--out", received.to_str().unwrap()])
+        .env("MAVLINK20", "1")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 with pymavlink (tests/run.sh installs it)");
+    let mut line = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(peer.stdout.take().unwrap()),
+        &mut line,
+    )
+    .unwrap();
+    assert_eq!(line.trim(), "ready", "the pymavlink vehicle did not start");
+    let to = format!("udpout:127.0.0.1:{port}");
+    let up = vigna(&["mission", "upload", wpl.to_str().unwrap(), "--to", &to]);
+    let status = peer.wait().unwrap();
+    assert!(
+        up.status.success(),
+        "{}",
+        String::from_utf8_lossy(&up.stderr)
+    );
+    assert!(status.success());
+    let report: serde_json::Value = serde_json::from_slice(&up.stdout).unwrap();
+    let got: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&received).unwrap()).unwrap();
+    let shown = vigna(&["mission", "show", wpl.to_str().unwrap(), "--json"]);
+    let file: serde_json::Value = serde_json::from_slice(&shown.stdout).unwrap();
+    let items = file["items"].as_array().unwrap();
+    let recv = got["items"].as_array().unwrap();
+    assert_eq!(report["items"].as_u64(), Some(items.len() as u64));
+    assert_eq!(recv.len(), items.len());
+    for (k, (a, b)) in items.iter().zip(recv).enumerate() {
+        assert_eq!(a["command"], b["command"], "item {k}");
+        assert_eq!(a["frame"], b["frame"], "item {k}");
+        let lat = b["x"].as_f64().unwrap() / 1e7;
+        assert!(
+            (lat - a["x"].as_f64().unwrap_or(0.0)).abs() < 1e-7,
+            "item {k}"
+        );
+        let z = b["z"].as_f64().unwrap();
+        assert!((z - a["z"].as_f64().unwrap()).abs() < 1e-3, "item {k}");
+    }
+    // nobody at the address: a one-line error and a non-zero exit
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let to = format!("udpout:127.0.0.1:{port}");
+    let args = [
+        wpl.to_str().unwrap(),
+        "--to",
+        &to,
+        "--timeout-ms",
+        "100",
+        "--retries",
+        "1",
+    ];
+    let silent = vigna(&[&["mission", "upload"][..], &args].concat());
+    assert!(!silent.status.success());
+    let err = String::from_utf8_lossy(&silent.stderr);
+    assert!(err.contains("no answer from the vehicle"), "{err}");
+}

@@ -62,7 +62,8 @@ pub enum Command {
         #[command(subcommand)]
         which: ledger::LedgerCommand,
     },
-    /// Mission files (QGC WPL 110 `.waypoints`, QGC `.plan`).
+    /// Mission files (QGC WPL 110 `.waypoints`, QGC `.plan`): show one, or upload it to a
+    /// MAVLink vehicle.
     Mission {
         #[command(subcommand)]
         which: mission::MissionCommand,
@@ -96,7 +97,7 @@ pub async fn main_with(cli: Cli) -> anyhow::Result<()> {
         Command::Survey { which } => survey::run(which),
         Command::Map { which } => map::run(which),
         Command::Ledger { which } => ledger::run(which),
-        Command::Mission { which } => mission::run(which),
+        Command::Mission { which } => mission::run(which).await,
         Command::Bench { which } => bench::run(which).await,
     }
 }
