@@ -66,10 +66,39 @@ pub enum Direction {
 }
 
 /// What a pass does.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum WorkKind {
     Scouting,
+    /// With a heavy implement (the sprayer): a UGV's work.
     Spraying,
+}
+
+impl WorkKind {
+    pub const ALL: [WorkKind; 2] = [WorkKind::Scouting, WorkKind::Spraying];
+
+    /// The name the fleet file uses.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            WorkKind::Scouting => "scouting",
+            WorkKind::Spraying => "spraying",
+        }
+    }
+}
+
+impl fmt::Display for WorkKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for WorkKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        WorkKind::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| format!("unknown work kind {s:?}: expected scouting or spraying"))
+    }
 }
 
 /// Which vehicles may take a task.
