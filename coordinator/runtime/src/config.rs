@@ -1,8 +1,10 @@
 //! The fleet file (TOML, `deny_unknown_fields`): which fleet, which scenario, which vehicles.
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use vigna_domain::task::WorkKind;
 use vigna_domain::{AgentId, FleetId, GeoPoint, Scenario, ScenarioSpec, VehicleKind};
 
 /// The default fleet file, `deploy/fleet.toml`, built in.
@@ -19,6 +21,44 @@ pub struct VehicleEntry {
     /// advertises in its status.
     #[serde(default)]
     pub envelope: Option<vigna_domain::PerformanceEnvelope>,
+    /// The work it carries the implements for (`"scouting"`, `"spraying"`); when absent, its
+    /// kind's ([`crate::passes::default_capabilities`]: a UGV scouts and sprays, a quadrotor
+    /// scouts).
+    #[serde(default)]
+    pub capabilities: Option<Vec<String>>,
+}
+
+impl VehicleEntry {
+    /// The work it can do: the fleet file's list, else its kind's default. An unknown name is an
+    /// error naming the vehicle and the name.
+    pub fn capability_set(&self) -> Result<BTreeSet<WorkKind>, String> {
+        match &self.capabilities {
+            None => Ok(crate::passes::default_capabilities(self.kind)),
+            Some(names) => names
+                .iter()
+                .map(|n| {
+                    n.parse::<WorkKind>().map_err(|_| {
+                        format!(
+                            "vehicle {}: unknown capability {n:?}: expected scouting or spraying",
+                            self.id
+                        )
+                    })
+                })
+                .collect(),
+        }
+    }
+}
+
+/// One `[[work]]` table of the fleet file: the work done along some inter-rows (inter-row `i` is
+/// the corridor between the map's rows `i` and `i + 1`, counted from 0). Inter-rows no table
+/// lists are scouted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkEntry {
+    /// `"scouting"` or `"spraying"`.
+    pub kind: String,
+    /// The inter-rows, each by its index.
+    pub inter_rows: Vec<u32>,
 }
 
 /// A fleet file.
@@ -52,6 +92,9 @@ pub struct FleetConfig {
     pub field: Option<FieldConfig>,
     #[serde(default, rename = "vehicle")]
     pub vehicles: Vec<VehicleEntry>,
+    /// The mission's work list: which inter-rows get which work (scouting when not listed).
+    #[serde(default, rename = "work")]
+    pub work: Vec<WorkEntry>,
     #[serde(skip)]
     pub base_dir: PathBuf,
 }
@@ -252,8 +295,31 @@ impl FleetConfig {
                 e.validate()
                     .map_err(|why| invalid(format!("vehicle {}: envelope: {why}", v.id)))?;
             }
+            v.capability_set().map_err(invalid)?;
         }
+        cfg.work_plan().map_err(invalid)?;
         Ok(cfg)
+    }
+
+    /// The work of each inter-row the `[[work]]` tables name (the others are scouted). An
+    /// unknown work kind, or an inter-row listed twice, is an error naming the table (1-based).
+    pub fn work_plan(&self) -> Result<BTreeMap<u32, WorkKind>, String> {
+        let mut plan = BTreeMap::new();
+        for (k, w) in self.work.iter().enumerate() {
+            let kind = w
+                .kind
+                .parse::<WorkKind>()
+                .map_err(|why| format!("[[work]] table {}: {why}", k + 1))?;
+            for &i in &w.inter_rows {
+                if let Some(before) = plan.insert(i, kind) {
+                    return Err(format!(
+                        "[[work]] table {}: inter-row {i} is already listed (for {before})",
+                        k + 1
+                    ));
+                }
+            }
+        }
+        Ok(plan)
     }
 
     /// The scenario this fleet works in: the scenario file, the field of the user's own, or the
@@ -440,6 +506,87 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("origin"), "{e}");
+    }
+
+    #[test]
+    fn capabilities_come_from_the_fleet_file_or_the_kind() {
+        let text = "fleet = \"d\"\n[[vehicle]]\nid = \"ugv-1\"\nkind = \"ugv4ws\"\n\
+                    [[vehicle]]\nid = \"ugv-2\"\nkind = \"ugv4ws\"\ncapabilities = [\"scouting\"]\n\
+                    [[vehicle]]\nid = \"quad-1\"\nkind = \"quadrotor\"\n";
+        let f = FleetConfig::parse(text, "f.toml", Path::new(".")).unwrap();
+        let caps: Vec<BTreeSet<WorkKind>> = f
+            .vehicles
+            .iter()
+            .map(|v| v.capability_set().unwrap())
+            .collect();
+        assert_eq!(
+            caps,
+            [
+                [WorkKind::Scouting, WorkKind::Spraying].into(),
+                [WorkKind::Scouting].into(),
+                [WorkKind::Scouting].into(),
+            ]
+        );
+        // a bad name: one line naming the file, the vehicle and the value
+        let bad = text.replace("[\"scouting\"]", "[\"scouting\", \"mowing\"]");
+        let e = FleetConfig::parse(&bad, "f.toml", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("f.toml: ")
+                && e.contains("ugv-2")
+                && e.contains("\"mowing\"")
+                && !e.contains('\n'),
+            "{e}"
+        );
+        // the built-in fleet: the UGVs spray, the quadrotors only scout
+        let builtin = FleetConfig::builtin();
+        for v in &builtin.vehicles {
+            let spray = v.capability_set().unwrap().contains(&WorkKind::Spraying);
+            assert_eq!(spray, v.kind == VehicleKind::Ugv4ws, "{}", v.id);
+        }
+    }
+
+    #[test]
+    fn the_work_list_names_the_inter_rows_of_each_work() {
+        let text = "fleet = \"d\"\n[[work]]\nkind = \"spraying\"\ninter_rows = [0, 2]\n\
+                    [[work]]\nkind = \"scouting\"\ninter_rows = [1]\n";
+        let f = FleetConfig::parse(text, "f.toml", Path::new(".")).unwrap();
+        assert_eq!(
+            f.work_plan().unwrap(),
+            [
+                (0, WorkKind::Spraying),
+                (1, WorkKind::Scouting),
+                (2, WorkKind::Spraying)
+            ]
+            .into()
+        );
+        let e = FleetConfig::parse(
+            &text.replace("\"scouting\"", "\"pruning\""),
+            "f.toml",
+            Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("[[work]] table 2") && e.contains("\"pruning\"") && !e.contains('\n'),
+            "{e}"
+        );
+        let e = FleetConfig::parse(&text.replace("[1]", "[1, 2]"), "f.toml", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("inter-row 2 is already listed"), "{e}");
+        let e = FleetConfig::parse(
+            &text.replace("inter_rows = [1]", "rows = [1]"),
+            "f.toml",
+            Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("rows") && e.contains("line"), "{e}");
+        // the built-in mission sprays some inter-rows and scouts the rest
+        let plan = FleetConfig::builtin().work_plan().unwrap();
+        assert!(plan.values().any(|&w| w == WorkKind::Spraying), "{plan:?}");
     }
 
     #[test]

@@ -6,17 +6,42 @@
 //! (in estimated seconds) that still has the endurance for it, and the tails of long routes
 //! moved to short ones.
 
-use vigna_domain::task::Requirement;
+use std::collections::BTreeSet;
+
+use vigna_domain::task::{Requirement, WorkKind};
 use vigna_domain::{AgentId, TaskId, VehicleKind};
 
-/// A vehicle online that can take passes, with its open tasks in route order and the working
-/// time its battery has left (`f64::INFINITY` when unknown).
+/// A vehicle online that can take passes, with the work it has the implements for, its open
+/// tasks in route order and the working time its battery has left (`f64::INFINITY` when
+/// unknown).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Holder {
     pub agent: AgentId,
     pub kind: VehicleKind,
+    pub capabilities: BTreeSet<WorkKind>,
     pub route: Vec<TaskId>,
     pub endurance_s: f64,
+}
+
+/// What a task asks of the vehicle that takes it: its kind (the requirement) and, for a pass,
+/// the implement for its work.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskNeed {
+    pub requirement: Requirement,
+    pub work: Option<WorkKind>,
+}
+
+impl TaskNeed {
+    /// What `task` asks.
+    pub fn of(task: &vigna_domain::Task) -> Self {
+        Self {
+            requirement: task.requirement,
+            work: match task.kind {
+                vigna_domain::TaskKind::Pass { work, .. } => Some(work),
+                vigna_domain::TaskKind::Survey { .. } => None,
+            },
+        }
+    }
 }
 
 impl Holder {
@@ -32,6 +57,17 @@ pub fn capable(need: Option<Requirement>, kind: VehicleKind) -> bool {
         Some(Requirement::UgvOnly) => kind == VehicleKind::Ugv4ws,
         Some(Requirement::UavOnly) => kind.is_aerial(),
         _ => true,
+    }
+}
+
+impl Holder {
+    /// Whether it may do a task that asks `need`: its kind, and the implement for the work. A
+    /// task whose need is unknown (not in the ledger) goes by kind alone.
+    pub fn can_do(&self, need: Option<TaskNeed>) -> bool {
+        capable(need.map(|n| n.requirement), self.kind)
+            && need
+                .and_then(|n| n.work)
+                .is_none_or(|w| self.capabilities.contains(&w))
     }
 }
 
@@ -52,7 +88,7 @@ pub struct HandOut {
 pub fn hand_out(
     holders: &mut [Holder],
     waiting: &[TaskId],
-    need: impl Fn(&TaskId) -> Option<Requirement>,
+    need: impl Fn(&TaskId) -> Option<TaskNeed>,
     preferred: impl Fn(&TaskId, &AgentId) -> bool,
     work_s: impl Fn(&TaskId, VehicleKind) -> f64,
 ) -> HandOut {
@@ -63,7 +99,7 @@ pub fn hand_out(
             holders
                 .iter()
                 .enumerate()
-                .filter(|(_, h)| capable(n, h.kind))
+                .filter(|(_, h)| h.can_do(n))
                 .filter(|(_, h)| !only_preferred || preferred(task, &h.agent))
                 .map(|(k, h)| (k, h.load_s(&work_s), work_s(task, h.kind), h.endurance_s))
                 .filter(|&(_, load, w, endurance)| !must_fit || load + w <= endurance)
@@ -95,7 +131,7 @@ pub fn hand_out(
 /// `movable` says no to, and a task goes only where `allowed` says it may. Returns how many moved.
 pub fn level(
     holders: &mut [Holder],
-    need: impl Fn(&TaskId) -> Option<Requirement>,
+    need: impl Fn(&TaskId) -> Option<TaskNeed>,
     movable: impl Fn(&TaskId) -> bool,
     allowed: impl Fn(&TaskId, &AgentId) -> bool,
 ) -> usize {
@@ -116,9 +152,7 @@ pub fn level(
                 holders
                     .iter()
                     .enumerate()
-                    .filter(|&(t, h)| {
-                        t != f && capable(n, h.kind) && allowed(&from.route[k], &h.agent)
-                    })
+                    .filter(|&(t, h)| t != f && h.can_do(n) && allowed(&from.route[k], &h.agent))
                     .min_by_key(|(_, h)| h.route.len())
                     .filter(|(_, h)| h.route.len() + 1 < from.route.len())
                     .map(|(t, _)| (k, t))
@@ -144,6 +178,7 @@ mod tests {
         Holder {
             agent: AgentId::new(id).unwrap(),
             kind,
+            capabilities: crate::passes::default_capabilities(kind),
             route: tasks.iter().map(|t| TaskId::new(*t).unwrap()).collect(),
             endurance_s: f64::INFINITY,
         }
@@ -158,12 +193,66 @@ mod tests {
         h.route.iter().map(|t| t.as_str()).collect()
     }
 
-    fn need(t: &TaskId) -> Option<Requirement> {
-        Some(match t.as_str().as_bytes()[0] {
-            b'g' => Requirement::UgvOnly,
-            b'a' => Requirement::UavOnly,
-            _ => Requirement::Either,
+    /// By the task's first letter: `g` UGV-only, `a` UAV-only, `s` spraying (UGV-only), else
+    /// scouting by either kind.
+    fn need(t: &TaskId) -> Option<TaskNeed> {
+        let (requirement, work) = match t.as_str().as_bytes()[0] {
+            b'g' => (Requirement::UgvOnly, WorkKind::Scouting),
+            b'a' => (Requirement::UavOnly, WorkKind::Scouting),
+            b's' => (Requirement::UgvOnly, WorkKind::Spraying),
+            _ => (Requirement::Either, WorkKind::Scouting),
+        };
+        Some(TaskNeed {
+            requirement,
+            work: Some(work),
         })
+    }
+
+    #[test]
+    fn a_spraying_pass_never_goes_to_a_vehicle_without_the_sprayer() {
+        let ids = |names: &[&str]| -> Vec<TaskId> {
+            names.iter().map(|t| TaskId::new(*t).unwrap()).collect()
+        };
+        // the UGV was lost: its spraying passes wait, its scouting goes to the quadrotors
+        let mut quads = vec![
+            holder("quad-1", VehicleKind::Quadrotor, &[]),
+            holder("quad-2", VehicleKind::Quadrotor, &["e1"]),
+        ];
+        let out = hand_out(
+            &mut quads,
+            &ids(&["s1", "e2", "s2"]),
+            need,
+            |_, _| true,
+            one,
+        );
+        assert_eq!(out.left, ids(&["s1", "s2"]));
+        assert!(
+            quads
+                .iter()
+                .all(|h| !h.route.iter().any(|t| t.as_str().starts_with('s')))
+        );
+        // even a quadrotor the fleet file gives a sprayer: spraying is UGV-only work
+        quads[0].capabilities.insert(WorkKind::Spraying);
+        let out = hand_out(&mut quads, &ids(&["s1"]), need, |_, _| true, one);
+        assert_eq!(out.left, ids(&["s1"]));
+        // a UGV without the sprayer neither; one with it takes both
+        let mut ugvs = vec![
+            holder("ugv-1", VehicleKind::Ugv4ws, &[]),
+            holder("ugv-2", VehicleKind::Ugv4ws, &["e1", "e2", "e3"]),
+        ];
+        ugvs[0].capabilities = [WorkKind::Scouting].into();
+        let out = hand_out(&mut ugvs, &ids(&["s1", "s2"]), need, |_, _| true, one);
+        assert!(out.left.is_empty());
+        assert_eq!(ids_of(&ugvs[1]), ["e1", "e2", "e3", "s1", "s2"]);
+        assert!(ugvs[0].route.is_empty());
+        // levelling does not move a spraying pass to the UGV without the sprayer either
+        assert_eq!(level(&mut ugvs, need, |_| true, |_, _| true), 2);
+        assert_eq!(ids_of(&ugvs[1]), ["e1", "s1", "s2"]);
+        assert_eq!(ids_of(&ugvs[0]), ["e3", "e2"]);
+    }
+
+    fn ids_of(h: &Holder) -> Vec<&str> {
+        ids(h)
     }
 
     #[test]

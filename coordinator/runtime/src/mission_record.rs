@@ -142,6 +142,11 @@ impl Mission {
         self.revision += 1;
     }
 
+    /// A phase's notes.
+    pub fn notes(&mut self, phase: Phase) -> &std::collections::BTreeMap<String, String> {
+        &self.report(phase).notes
+    }
+
     /// Sets a phase's notes (what it worked from, in words).
     pub fn set_notes(&mut self, phase: Phase, notes: std::collections::BTreeMap<String, String>) {
         self.report(phase).notes = notes;

@@ -20,7 +20,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use tracing::{info, warn};
-use vigna_domain::{AgentId, Scenario, TaskId, VineyardMap};
+use vigna_domain::task::WorkKind;
+use vigna_domain::{AgentId, Scenario, TaskId, VehicleKind, VineyardMap};
 use vigna_wire::messages::{
     Alert, AlertLevel, Capture, EventAck, FleetStatus, MapResource, MissionStatus, TaskAssignment,
 };
@@ -150,6 +151,10 @@ pub struct Coordinator {
     survey_lost_at_ms: Option<u64>,
     /// Performance envelopes the fleet file gives, in place of those the agents advertise.
     envelopes: BTreeMap<AgentId, vigna_domain::PerformanceEnvelope>,
+    /// The work each vehicle of the fleet file has the implements for (others: their kind's).
+    capabilities: BTreeMap<AgentId, BTreeSet<WorkKind>>,
+    /// The work the fleet file's work list asks along each inter-row (scouting when absent).
+    work_plan: BTreeMap<u32, WorkKind>,
     phase_started_ms: u64,
     phase_timeout_ms: u64,
     started_ms: u64,
@@ -249,6 +254,18 @@ impl Coordinator {
                 .iter()
                 .filter_map(|v| Some((v.id.clone(), v.envelope?)))
                 .collect(),
+            // the fleet file was checked when it was read: a bad list cannot come here
+            capabilities: fleet
+                .vehicles
+                .iter()
+                .map(|v| {
+                    let caps = v
+                        .capability_set()
+                        .unwrap_or_else(|_| crate::passes::default_capabilities(v.kind));
+                    (v.id.clone(), caps)
+                })
+                .collect(),
+            work_plan: fleet.work_plan().unwrap_or_default(),
             phase_started_ms: now_ms,
             phase_timeout_ms: (fleet.phase_timeout_s * 1000.0) as u64,
             started_ms: now_ms,
@@ -398,6 +415,33 @@ impl Coordinator {
             label: label.clone(),
         });
         self.ledger.add(task, label);
+    }
+
+    /// The work `agent` has the implements for: the fleet file's list, else its kind's.
+    pub(super) fn capabilities_of(&self, agent: &AgentId, kind: VehicleKind) -> BTreeSet<WorkKind> {
+        self.capabilities
+            .get(agent)
+            .cloned()
+            .unwrap_or_else(|| crate::passes::default_capabilities(kind))
+    }
+
+    /// Records the passes no vehicle online can take (`why`), or that are taken again (`why`
+    /// `None`), in the allocation phase's notes ([`crate::passes::UNASSIGNABLE_NOTE_PREFIX`]):
+    /// the status and `report.json` show them.
+    pub(super) fn set_unassignable(&mut self, tasks: &[TaskId], why: Option<&str>) {
+        use vigna_wire::messages::Phase;
+        let mut notes = self.mission.notes(Phase::Allocation).clone();
+        let before = notes.clone();
+        for t in tasks {
+            let key = format!("{}{t}", crate::passes::UNASSIGNABLE_NOTE_PREFIX);
+            match why {
+                Some(w) => notes.insert(key, w.to_owned()),
+                None => notes.remove(&key),
+            };
+        }
+        if notes != before {
+            self.mission.set_notes(Phase::Allocation, notes);
+        }
     }
 
     /// Gives `agent` the route `ids`: the ledger, the journal and the outbox.

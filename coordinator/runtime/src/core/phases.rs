@@ -431,6 +431,7 @@ impl Coordinator {
             .into_iter()
             .filter(|(_, k, _)| matches!(k, VehicleKind::Ugv4ws | VehicleKind::Quadrotor))
             .map(|(id, kind, st)| passes::FieldVehicle {
+                capabilities: self.capabilities_of(&id, kind),
                 id,
                 kind,
                 position: st.map_or(self.scenario.spec.home, |s| {
@@ -440,21 +441,50 @@ impl Coordinator {
             })
             .collect();
         let lengths = ledger::pass_lengths(&map.map);
-        match passes::allocate_passes(&map.map, &vehicles, 7) {
-            Ok((tasks, plan, figures)) => {
+        match passes::allocate_passes(&map.map, &vehicles, &self.work_plan, 7) {
+            Ok(alloc) => {
+                let passes::Allocation {
+                    tasks,
+                    passes: pass_plans,
+                    plan,
+                    figures,
+                    warnings,
+                } = alloc;
                 info!(
-                    tasks = tasks.len(),
+                    tasks = pass_plans.len(),
+                    assigned = tasks.len(),
                     vehicles = vehicles.len(),
                     makespan_s = plan.makespan_s,
                     "allocation done"
                 );
-                for u in &plan.unassigned {
-                    self.alert(
-                        now_ms,
-                        AlertLevel::Warning,
-                        None,
-                        format!("{} unassigned: {:?}", u.task_id, u.reason),
-                    );
+                for w in warnings {
+                    warn!("{w}");
+                    self.alert(now_ms, AlertLevel::Warning, None, w);
+                }
+                let mut notes = std::collections::BTreeMap::new();
+                for p in &pass_plans {
+                    let (k, v) = p.note();
+                    notes.insert(k, v);
+                    if let Some(reason) = p.unassignable {
+                        let text = format!(
+                            "{} unassignable ({} {}): {}",
+                            p.task,
+                            p.work,
+                            passes::requirement_name(p.requirement),
+                            passes::unassigned_reason_name(reason)
+                        );
+                        warn!("{text}");
+                        self.alert(now_ms, AlertLevel::Warning, None, text);
+                    }
+                }
+                self.mission.set_notes(Phase::Allocation, notes);
+                for p in &pass_plans {
+                    if let Some(reason) = p.unassignable {
+                        self.set_unassignable(
+                            std::slice::from_ref(&p.task),
+                            Some(passes::unassigned_reason_name(reason)),
+                        );
+                    }
                 }
                 for t in &tasks {
                     let label = match &t.kind {

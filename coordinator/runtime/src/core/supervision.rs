@@ -11,9 +11,12 @@ use vigna_wire::messages::{AlertLevel, Phase, PhaseState};
 
 use super::{Coordinator, REBALANCE_AFTER_JOIN_MS, SURVEY_RETURN_GRACE_MS};
 use crate::fleet::PresenceChange;
-use crate::handover::{self, Holder};
+use crate::handover::{self, Holder, TaskNeed};
 use crate::journal::Record;
 use crate::passes;
+
+/// Why a lost vehicle's pass waits: no vehicle online has the kind and the implement for it.
+const NO_CAPABLE_VEHICLE: &str = "no_capable_vehicle";
 
 impl Coordinator {
     /// After a restart: agents holding unfinished work that did not come back count as lost.
@@ -96,6 +99,7 @@ impl Coordinator {
             })
             .map(|(id, kind, status)| Holder {
                 route: self.ledger.open_tasks_of(&id),
+                capabilities: self.capabilities_of(&id, kind),
                 agent: id,
                 kind,
                 endurance_s: match (status, passes::field_speed_endurance(kind)) {
@@ -161,7 +165,7 @@ impl Coordinator {
             })
             .map(|e| e.task.clone())
             .collect();
-        let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
+        let need = |t: &TaskId| self.ledger.task(t).map(TaskNeed::of);
         // work goes back to a vehicle it was taken from only when nobody else can take it
         let fresh = |t: &TaskId, a: &AgentId| !self.ledger.was_taken_from(t, a);
         let shared = handover::hand_out(&mut holders, &waiting, need, fresh, self.work_s());
@@ -173,6 +177,13 @@ impl Coordinator {
         };
         let moved =
             waiting.len() - left.len() + handover::level(&mut holders, need, not_started, fresh);
+        let taken: Vec<TaskId> = waiting
+            .iter()
+            .filter(|t| !left.contains(t))
+            .cloned()
+            .collect();
+        self.set_unassignable(&taken, None);
+        self.set_unassignable(&left, Some(NO_CAPABLE_VEHICLE));
         if moved == 0 {
             return;
         }
@@ -205,7 +216,7 @@ impl Coordinator {
                 .into_iter()
                 .filter(|h| !failed_on.contains(&h.agent))
                 .collect();
-            let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
+            let need = |t: &TaskId| self.ledger.task(t).map(TaskNeed::of);
             let fresh = |t: &TaskId, a: &AgentId| !self.ledger.was_taken_from(t, a);
             let shared = handover::hand_out(
                 &mut takers,
@@ -269,6 +280,7 @@ impl Coordinator {
         let mut takers = self.pass_holders(Some(lost));
         if takers.is_empty() {
             self.faults.lost.push((lost.clone(), now_ms, silent_ms, 0));
+            self.set_unassignable(&open, Some(NO_CAPABLE_VEHICLE));
             return self.alert(
                 now_ms,
                 AlertLevel::Warning,
@@ -280,18 +292,24 @@ impl Coordinator {
             );
         }
         // each task to the capable vehicle with the least work left
-        let need = |t: &TaskId| self.ledger.task(t).map(|t| t.requirement);
+        let need = |t: &TaskId| self.ledger.task(t).map(TaskNeed::of);
         let shared = handover::hand_out(&mut takers, &open, need, |_, _| true, self.work_s());
         self.alert_beyond_endurance(now_ms, &shared.beyond_endurance);
         let waiting = shared.left;
         if !waiting.is_empty() {
+            self.set_unassignable(&waiting, Some(NO_CAPABLE_VEHICLE));
             self.alert(
                 now_ms,
                 AlertLevel::Warning,
                 Some(lost),
                 format!(
-                    "{} tasks of {lost} wait: no capable vehicle online",
-                    waiting.len()
+                    "{} tasks of {lost} wait, unassignable: no capable vehicle online ({})",
+                    waiting.len(),
+                    waiting
+                        .iter()
+                        .map(|t| t.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ),
             );
         }
