@@ -149,6 +149,21 @@ pub fn render_table(s: &FleetStatus) -> String {
     if !moved.is_empty() {
         out.push_str(&format!("reassigned tasks: {}\n", moved.join(", ")));
     }
+    let unassignable: Vec<String> = m
+        .phases
+        .iter()
+        .flat_map(|r| &r.notes)
+        .filter_map(|(k, why)| {
+            let task = k.strip_prefix(vigna_coordinator::passes::UNASSIGNABLE_NOTE_PREFIX)?;
+            Some(format!("{task} ({why})"))
+        })
+        .collect();
+    if !unassignable.is_empty() {
+        out.push_str(&format!(
+            "unassignable passes: {}\n",
+            unassignable.join(", ")
+        ));
+    }
     for a in s.alerts.iter().rev().take(5).rev() {
         out.push_str(&format!("alert {:?}: {}\n", a.level, a.text));
     }

@@ -2,6 +2,7 @@
 //! the vehicles' closed-loop figures by kind, and the faults; and the whole report of a demo.
 
 use serde_json::json;
+use vigna_coordinator::passes::{PASS_NOTE_PREFIX, UNASSIGNABLE_NOTE_PREFIX, pass_note_fields};
 use vigna_wire::messages::{FleetStatus, Phase, PhaseState};
 
 /// The phase sections of `report.json`: a phase that did not run says so and why.
@@ -26,8 +27,31 @@ pub fn phase_sections(status: &FleetStatus) -> serde_json::Map<String, serde_jso
             for (k, x) in &r.figures {
                 obj.insert(k.clone(), json!(x));
             }
+            let mut passes = Vec::new();
+            let mut unassignable = Vec::new();
             for (k, x) in &r.notes {
-                obj.insert(k.clone(), json!(x));
+                if let Some(task) = k.strip_prefix(PASS_NOTE_PREFIX) {
+                    let mut pass = serde_json::Map::new();
+                    pass.insert("task".into(), json!(task));
+                    for (field, value) in pass_note_fields(x) {
+                        let value = if value == "-" {
+                            json!(null)
+                        } else {
+                            json!(value)
+                        };
+                        pass.insert(field.into(), value);
+                    }
+                    passes.push(serde_json::Value::Object(pass));
+                } else if let Some(task) = k.strip_prefix(UNASSIGNABLE_NOTE_PREFIX) {
+                    unassignable.push(json!({ "task": task, "reason": x }));
+                } else {
+                    obj.insert(k.clone(), json!(x));
+                }
+            }
+            // the allocation's passes (work, requirement, vehicle) and those nobody can take
+            if r.phase == Phase::Allocation {
+                obj.insert("passes".into(), json!(passes));
+                obj.insert("unassignable".into(), json!(unassignable));
             }
         }
         out.insert(name.into(), v);
@@ -133,6 +157,25 @@ pub fn drop_sortie_figures(sections: &mut serde_json::Map<String, serde_json::Va
     }
 }
 
+/// The work a vehicle has the implements for: the fleet file's list, else its kind's.
+fn capabilities_of(
+    fleet: &vigna_coordinator::config::FleetConfig,
+    agent: &vigna_wire::messages::AgentEntry,
+) -> Vec<&'static str> {
+    let entry = fleet.vehicles.iter().find(|v| v.id == agent.agent);
+    let kind = entry
+        .map(|v| v.kind)
+        .or(agent.last_status.as_ref().map(|s| s.kind));
+    let caps = match (entry, kind) {
+        (Some(v), _) => v
+            .capability_set()
+            .unwrap_or_else(|_| vigna_coordinator::passes::default_capabilities(v.kind)),
+        (None, Some(k)) => vigna_coordinator::passes::default_capabilities(k),
+        (None, None) => Default::default(),
+    };
+    caps.into_iter().map(|w| w.as_str()).collect()
+}
+
 /// What `report.json` is made of, at the end of a demo.
 pub(super) struct DemoOutcome<'a> {
     pub fleet: &'a vigna_coordinator::config::FleetConfig,
@@ -179,6 +222,7 @@ pub(super) fn demo_report(o: &DemoOutcome<'_>) -> anyhow::Result<serde_json::Val
                 "online": a.online,
                 "map_version": a.last_status.as_ref().and_then(|s| s.map_version),
                 "battery": a.last_status.as_ref().map(|s| s.battery),
+                "capabilities": capabilities_of(o.fleet, a),
             })).collect::<Vec<_>>(),
             "all_online_s": o.watch.all_online_s,
             "all_holding_map_s": o.watch.all_mapped_s.map(|(_, t)| t),
