@@ -79,6 +79,34 @@ fn the_demo_runs_every_phase_within_the_targets() {
         num(alloc, "makespan_s") >= num(alloc, "lower_bound_s"),
         "{alloc}"
     );
+    // the default mission is heterogeneous: the fleet file's work list sprays some inter-rows
+    // (UGV-only) and scouts the rest, and every pass went to a vehicle of a kind its requirement
+    // allows that has the implement for its work
+    assert_eq!(alloc["unassignable"], serde_json::json!([]), "{alloc}");
+    let passes = alloc["passes"].as_array().unwrap();
+    assert_eq!(passes.len(), 15, "{alloc}");
+    let requirements: std::collections::BTreeSet<&str> = passes
+        .iter()
+        .map(|p| p["requirement"].as_str().unwrap())
+        .collect();
+    assert!(requirements.len() > 1, "{requirements:?}");
+    let vehicles = report["fleet"]["vehicles"].as_array().unwrap();
+    for p in passes {
+        let id = p["vehicle"].as_str().unwrap_or_else(|| panic!("{p}"));
+        let v = vehicles.iter().find(|v| v["id"] == id).unwrap();
+        let kind = v["kind"].as_str().unwrap();
+        let kind_ok = match p["requirement"].as_str().unwrap() {
+            "ugv_only" => kind == "ugv4ws",
+            "uav_only" => kind == "quadrotor",
+            "either" => kind == "ugv4ws" || kind == "quadrotor",
+            _ => false,
+        };
+        assert!(kind_ok, "{p} went to {v}");
+        let caps = v["capabilities"].as_array().unwrap();
+        assert!(caps.contains(&p["work"]), "{p} went to {v}");
+    }
+    assert!(passes.iter().any(|p| p["work"] == "spraying"), "{alloc}");
+    assert!(passes.iter().any(|p| p["work"] == "scouting"), "{alloc}");
     let field = &report["in_field"];
     assert_eq!(field["state"], "done", "{field}");
     assert_eq!(num(field, "passes_done"), 15.0, "{field}");
