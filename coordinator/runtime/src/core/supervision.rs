@@ -74,6 +74,8 @@ impl Coordinator {
                     let open = self.ledger.open_tasks_of(&a);
                     info!(agent = %a, tasks = open.len(), "re-sending the route of a returning agent");
                     self.give_route(&a, &open);
+                    // what waited for it (nobody else could take it) is assignable again
+                    self.set_unassignable(&open, None);
                 }
                 if self.faults.lost.iter().any(|(id, ..)| id == &a) {
                     self.faults.rejoined += 1;

@@ -317,6 +317,74 @@ fn a_lost_vehicles_work_goes_to_the_other_and_its_late_reports_are_refused() {
 }
 
 #[test]
+fn a_lost_ugv_s_spraying_passes_wait_unassignable_and_never_go_to_the_quadrotor() {
+    let fleet = format!("{FLEET}[[work]]\nkind = \"spraying\"\ninter_rows = [0, 1]\n");
+    let mut d = Drive::new(&fleet);
+    d.reach_in_field();
+    let spraying = [
+        TaskId::new("pass-00").unwrap(),
+        TaskId::new("pass-01").unwrap(),
+    ];
+    let notes = |d: &Drive| d.core.mission.status().phases[2].notes.clone();
+    // the plan: the sprayed inter-rows are UGV-only and the UGV's, the rest either kind's
+    let planned = notes(&d);
+    for t in &spraying {
+        assert_eq!(
+            planned[&format!("pass.{t}")],
+            "work=spraying requirement=ugv_only vehicle=ugv-1"
+        );
+        assert_eq!(d.task_state(t).unwrap().1, Some(id("ugv-1")));
+    }
+    assert!(
+        planned
+            .iter()
+            .filter(|(k, _)| k.starts_with("pass."))
+            .all(|(k, v)| spraying.iter().any(|t| k.ends_with(t.as_str()))
+                || v.starts_with("work=scouting requirement=either")),
+        "{planned:?}"
+    );
+    assert!(!planned.keys().any(|k| k.starts_with("unassignable.")));
+    // ugv-1 lost: its scouting goes to quad-1, its spraying waits and is noted unassignable
+    d.presence("ugv-1", false);
+    let quad = d.last_route("quad-1").unwrap();
+    assert!(
+        quad.route.iter().all(|t| !matches!(
+            t.kind,
+            vigna_domain::TaskKind::Pass {
+                work: vigna_domain::task::WorkKind::Spraying,
+                ..
+            }
+        )),
+        "{quad:?}"
+    );
+    let waiting = notes(&d);
+    for t in &spraying {
+        assert_eq!(waiting[&format!("unassignable.{t}")], "no_capable_vehicle");
+        assert_ne!(d.task_state(t).unwrap().1, Some(id("quad-1")));
+    }
+    assert!(
+        d.core
+            .alerts
+            .iter()
+            .any(|a| a.text.contains("unassignable") && a.text.contains("pass-00")),
+        "{:?}",
+        d.core.alerts
+    );
+    // the rebalance after a join does not give them to the quadrotor either
+    d.tick(super::REBALANCE_AFTER_JOIN_MS + 100);
+    for t in &spraying {
+        assert_ne!(d.task_state(t).unwrap().1, Some(id("quad-1")));
+    }
+    // ugv-1 back: it gets them again and they are no longer unassignable
+    d.join("ugv-1", VehicleKind::Ugv4ws);
+    let back = d.last_route("ugv-1").unwrap();
+    for t in &spraying {
+        assert!(back.route.iter().any(|x| &x.id == t), "{t} not given back");
+    }
+    assert!(!notes(&d).keys().any(|k| k.starts_with("unassignable.")));
+}
+
+#[test]
 fn a_stale_epoch_is_refused_even_from_the_vehicle_that_holds_the_task() {
     let mut d = Drive::new(FLEET);
     d.reach_in_field();
