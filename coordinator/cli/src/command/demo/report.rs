@@ -284,3 +284,67 @@ pub(super) fn demo_report(o: &DemoOutcome<'_>) -> anyhow::Result<serde_json::Val
     report.extend(sections);
     Ok(serde_json::Value::Object(report))
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// A status whose allocation planned a spraying pass for ugv-1, a scouting one for quad-1,
+    /// and left one nobody can do.
+    fn status_with_an_unassignable_pass() -> FleetStatus {
+        let fleet = vigna_coordinator::config::FleetConfig::builtin();
+        let scenario = vigna_domain::Scenario::barolo();
+        let mut s = vigna_coordinator::core::initial_status(&fleet, &scenario);
+        let alloc = s
+            .mission
+            .phases
+            .iter_mut()
+            .find(|r| r.phase == Phase::Allocation)
+            .unwrap();
+        alloc.state = PhaseState::Done;
+        for (k, v) in [
+            (
+                "pass.pass-00",
+                "work=spraying requirement=ugv_only vehicle=ugv-1",
+            ),
+            (
+                "pass.pass-01",
+                "work=scouting requirement=either vehicle=quad-1",
+            ),
+            ("pass.pass-02", "work=spraying requirement=nobody vehicle=-"),
+            ("unassignable.pass-02", "no_capable_vehicle"),
+        ] {
+            alloc.notes.insert(k.into(), v.into());
+        }
+        s
+    }
+
+    #[test]
+    fn the_allocation_section_lists_each_pass_and_the_unassignable_ones() {
+        let sections = phase_sections(&status_with_an_unassignable_pass());
+        let a = &sections["allocation"];
+        assert_eq!(
+            a["passes"],
+            json!([
+                {"task": "pass-00", "work": "spraying", "requirement": "ugv_only", "vehicle": "ugv-1"},
+                {"task": "pass-01", "work": "scouting", "requirement": "either", "vehicle": "quad-1"},
+                {"task": "pass-02", "work": "spraying", "requirement": "nobody", "vehicle": null},
+            ])
+        );
+        assert_eq!(
+            a["unassignable"],
+            json!([{"task": "pass-02", "reason": "no_capable_vehicle"}])
+        );
+        // the notes are moved into the lists, not left as keys of their own
+        assert!(a.get("pass.pass-00").is_none() && a.get("unassignable.pass-02").is_none());
+        // other phases get no such lists
+        assert!(sections["survey"].get("passes").is_none());
+        // and `vigna status` names the unassignable pass
+        let table = crate::command::status::render_table(&status_with_an_unassignable_pass());
+        assert!(
+            table.contains("unassignable passes: pass-02 (no_capable_vehicle)"),
+            "{table}"
+        );
+    }
+}
