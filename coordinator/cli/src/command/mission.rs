@@ -72,12 +72,7 @@ async fn upload(
     cfg: vigna_mavlink::upload::UploadConfig,
 ) -> anyhow::Result<()> {
     use vigna_mavlink::{items, link, upload};
-    let m = mission::parse_mission(&super::read_text(
-        file,
-        mission::MAX_MISSION_BYTES,
-        "a mission file",
-    )?)
-    .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    let m = read_mission(file)?;
     let seq = m.sequence();
     let ints = items::to_item_ints(&seq, target)
         .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
@@ -109,13 +104,14 @@ async fn upload(
     Ok(())
 }
 
+/// A mission file read and parsed; its errors name the file.
+fn read_mission(file: &Path) -> anyhow::Result<mission::Mission> {
+    let text = super::read_text(file, mission::MAX_MISSION_BYTES, "a mission file")?;
+    mission::parse_mission(&text).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))
+}
+
 pub fn show(file: &Path, json: bool) -> anyhow::Result<()> {
-    let m = mission::parse_mission(&super::read_text(
-        file,
-        mission::MAX_MISSION_BYTES,
-        "a mission file",
-    )?)
-    .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    let m = read_mission(file)?;
     if json {
         println!(
             "{}",
