@@ -198,32 +198,7 @@ fn a_planned_survey_uploads_to_a_mavlink_vehicle_item_for_item() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let received = dir.path().join("received.json");
-    let script = format!(
-        "{}/agents/mavlink/tests/peers/mission_vehicle.py",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let mut peer = Command::new("python3")
-        .arg(script)
-        .args(["--listen", &format!("udpin:127.0.0.1:{port}")])
-        .args(["--out", received.to_str().unwrap()])
-        .env("MAVLINK20", "1")
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("python3 with pymavlink (tests/run.sh installs it)");
-    let mut line = String::new();
-    std::io::BufRead::read_line(
-        &mut std::io::BufReader::new(peer.stdout.take().unwrap()),
-        &mut line,
-    )
-    .unwrap();
-    assert_eq!(line.trim(), "ready", "the pymavlink vehicle did not start");
-    let to = format!("udpout:127.0.0.1:{port}");
+    let (mut peer, to, received) = start_mission_vehicle(dir.path(), &[]);
     let up = vigna(&["mission", "upload", wpl.to_str().unwrap(), "--to", &to]);
     let status = peer.wait().unwrap();
     assert!(
@@ -272,4 +247,81 @@ fn a_planned_survey_uploads_to_a_mavlink_vehicle_item_for_item() {
     assert!(!silent.status.success());
     let err = String::from_utf8_lossy(&silent.stderr);
     assert!(err.contains("no answer from the vehicle"), "{err}");
+}
+
+/// `agents/mavlink/tests/peers/mission_vehicle.py` (pymavlink) on a free loopback port with
+/// `extra` arguments: the process, its address for us, the file it writes what it received to.
+fn start_mission_vehicle(
+    dir: &std::path::Path,
+    extra: &[&str],
+) -> (std::process::Child, String, std::path::PathBuf) {
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let received = dir.join("received.json");
+    let script = format!(
+        "{}/agents/mavlink/tests/peers/mission_vehicle.py",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut peer = Command::new("python3")
+        .arg(script)
+        .args(["--listen", &format!("udpin:127.0.0.1:{port}")])
+        .args(["--out", received.to_str().unwrap()])
+        .args(extra)
+        .env("MAVLINK20", "1")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 with pymavlink (tests/run.sh installs it)");
+    let mut line = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(peer.stdout.take().unwrap()),
+        &mut line,
+    )
+    .unwrap();
+    assert_eq!(line.trim(), "ready", "the pymavlink vehicle did not start");
+    (peer, format!("udpout:127.0.0.1:{port}"), received)
+}
+
+/// `vigna mission fly` on the pymavlink vehicle: the planned survey flown to its last item
+/// (exit 0), and a return the vehicle starts by itself reported as a failsafe (exit non-zero,
+/// one line).
+#[test]
+fn a_planned_survey_is_flown_in_mission_mode_and_a_failsafe_fails_the_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let wpl = dir.path().join("barolo.waypoints");
+    let out = vigna(&["survey", "plan", "--out", wpl.to_str().unwrap(), "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (mut peer, to, _) = start_mission_vehicle(dir.path(), &["--fly-step", "0.02"]);
+    let flown = vigna(&["mission", "fly", wpl.to_str().unwrap(), "--to", &to]);
+    let _ = peer.kill();
+    let _ = peer.wait();
+    assert!(
+        flown.status.success(),
+        "{}",
+        String::from_utf8_lossy(&flown.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&flown.stdout).unwrap();
+    let items = r["items"].as_u64().unwrap();
+    assert_eq!(r["completed"], true);
+    assert_eq!(
+        r["items_reached"].as_array().unwrap().len() as u64,
+        items - 1
+    );
+    let (mut peer, to, _) =
+        start_mission_vehicle(dir.path(), &["--fly-step", "0.02", "--rtl-at", "3"]);
+    let rtl = vigna(&["mission", "fly", wpl.to_str().unwrap(), "--to", &to]);
+    let _ = peer.kill();
+    let _ = peer.wait();
+    assert!(!rtl.status.success());
+    let err = String::from_utf8_lossy(&rtl.stderr);
+    assert!(
+        err.contains("failsafe: the autopilot entered ReturnToLaunch"),
+        "{err}"
+    );
 }

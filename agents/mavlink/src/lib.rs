@@ -4,7 +4,8 @@
 //! mission progress folded into one state, flight modes decoded per autopilot ([`telemetry`]);
 //! a vehicle's presence, mode changes and failsafes as events ([`monitor`]);
 //! vigna's mission items as MISSION_ITEM_INT ([`items`]); and the async link that drives them
-//! over a real MAVLink connection ([`link`]), tested against pymavlink vehicles.
+//! over a real MAVLink connection, with mission mode (upload, arm, start, follow the items
+//! reached: [`link::fly_mission`]) ([`link`]), tested against pymavlink vehicles.
 //!
 //! Not built yet: the `VehicleSource` that puts a MAVLink vehicle behind an agent, guided-mode
 //! setpoint streaming, `vigna sitl`, and the MAVLink demo.

@@ -228,3 +228,114 @@ pub async fn watch(
     }
     events
 }
+
+/// Settings of [`fly_mission`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FlyConfig {
+    pub upload: crate::upload::UploadConfig,
+    pub command: crate::command::CommandConfig,
+    /// Silence after which the vehicle is lost (ms).
+    pub heartbeat_timeout_ms: u64,
+    /// How long the flight may take before it is given up (ms).
+    pub max_flight_ms: u64,
+}
+
+impl Default for FlyConfig {
+    fn default() -> Self {
+        Self {
+            upload: crate::upload::UploadConfig::default(),
+            command: crate::command::CommandConfig::default(),
+            heartbeat_timeout_ms: 3000,
+            max_flight_ms: 3_600_000,
+        }
+    }
+}
+
+/// How a mission flight went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightReport {
+    pub upload: UploadReport,
+    /// Every event with its time (ms on the caller's clock).
+    pub events: Vec<(u64, VehicleEvent)>,
+    /// The items the vehicle reported reached, in order.
+    pub items_reached: Vec<u16>,
+    /// The last item was reached.
+    pub completed: bool,
+    /// Why it ended otherwise: the vehicle lost, a failsafe, or the time limit.
+    pub ended_by: Option<String>,
+}
+
+/// Mission mode: uploads `items`, arms the vehicle, starts the mission (COMMAND_LONG, each
+/// checked against its COMMAND_ACK) and follows it until the last item is reached, the vehicle
+/// is lost, the autopilot enters a failsafe, or `cfg.max_flight_ms` passes. A refused upload or
+/// command is an error; how the flight itself ended is in the report.
+pub async fn fly_mission(
+    link: &Link,
+    rx: &mut mpsc::Receiver<(MavHeader, MavMessage)>,
+    target: (u8, u8),
+    items: Vec<mavlink::dialects::ardupilotmega::MISSION_ITEM_INT_DATA>,
+    cfg: FlyConfig,
+    now_ms: &(dyn Fn() -> u64 + Sync),
+) -> Result<FlightReport, LinkError> {
+    use mavlink::dialects::ardupilotmega::MavCmd;
+    let last = items.len().checked_sub(1).map(|k| k as u16);
+    let mut upload = MissionUpload::new(items, target, cfg.upload);
+    let up = run_upload(link, rx, &mut upload, target, now_ms).await?;
+    let mut monitor = VehicleMonitor::new(cfg.heartbeat_timeout_ms);
+    let mut events = Vec::new();
+    for (command, p1) in [
+        (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0),
+        (MavCmd::MAV_CMD_MISSION_START, 0.0),
+    ] {
+        let mut c = CommandExchange::new(
+            command,
+            [p1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            target,
+            cfg.command,
+        );
+        let t = now_ms();
+        let got = run_command(link, rx, &mut c, &mut monitor, target, now_ms).await?;
+        events.extend(got.into_iter().map(|e| (t, e)));
+    }
+    let done = |e: &VehicleEvent| match e {
+        VehicleEvent::ItemReached { seq } => Some(*seq) == last,
+        VehicleEvent::Lost { .. } | VehicleEvent::Failsafe { .. } => true,
+        _ => false,
+    };
+    let already = events.iter().any(|(_, e)| done(e));
+    if !already && last.is_some() {
+        let got = watch(
+            rx,
+            link,
+            &mut monitor,
+            target,
+            now_ms,
+            cfg.max_flight_ms,
+            done,
+        )
+        .await;
+        events.extend(got);
+    }
+    let completed = last.is_none_or(|l| monitor.telemetry.items_reached.contains(&l));
+    let ended_by = (!completed).then(|| {
+        events
+            .iter()
+            .find_map(|(_, e)| match e {
+                VehicleEvent::Lost { silent_ms } => {
+                    Some(format!("vehicle lost: no heartbeat for {silent_ms} ms"))
+                }
+                VehicleEvent::Failsafe { mode } => {
+                    Some(format!("failsafe: the autopilot entered {mode:?}"))
+                }
+                _ => None,
+            })
+            .unwrap_or_else(|| format!("not finished within {} ms", cfg.max_flight_ms))
+    });
+    Ok(FlightReport {
+        upload: up,
+        events,
+        items_reached: monitor.telemetry.items_reached.clone(),
+        completed,
+        ended_by,
+    })
+}

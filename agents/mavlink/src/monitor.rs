@@ -21,6 +21,8 @@ pub enum VehicleEvent {
     },
     /// A return or landing the agent did not command: the autopilot's failsafe.
     Failsafe { mode: FlightMode },
+    /// The vehicle reported a mission item reached (once per item).
+    ItemReached { seq: u16 },
 }
 
 /// Telemetry and presence of one vehicle.
@@ -55,7 +57,11 @@ impl VehicleMonitor {
     pub fn on_message(&mut self, msg: &MavMessage, now_ms: u64) -> Vec<VehicleEvent> {
         let mut out = Vec::new();
         let before = self.telemetry.mode.clone();
+        let reached = self.telemetry.items_reached.len();
         self.telemetry.update(msg);
+        if let Some(&seq) = self.telemetry.items_reached.get(reached) {
+            out.push(VehicleEvent::ItemReached { seq });
+        }
         if let MavMessage::HEARTBEAT(_) = msg {
             if let Some(Presence::Seen) = self.heartbeat.on_heartbeat(now_ms) {
                 out.push(VehicleEvent::Seen);

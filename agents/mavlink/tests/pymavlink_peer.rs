@@ -271,3 +271,56 @@ async fn an_armed_vehicle_s_failsafe_and_its_lost_link_are_events() {
     );
     assert!(!monitor.is_present());
 }
+
+/// Mission mode against the pymavlink vehicle: upload, arm, start, and the items reached to the
+/// last; a failsafe return and a cut link end the flight with their reason.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_mission_is_flown_to_its_last_item_or_ended_by_a_failsafe_or_a_lost_link() {
+    use vigna_mavlink::link::{FlyConfig, fly_mission};
+    let items = barolo_survey_items();
+    let n = items.len() as u16;
+    let fly = |extra: &'static [&'static str]| {
+        let items = items.clone();
+        async move {
+            let dir = tempfile::tempdir().expect("tmp");
+            let mut args = vec!["--fly-step", "0.02"];
+            args.extend_from_slice(extra);
+            let (_peer, address, _) = start_peer(&args, dir.path());
+            let link = Link::connect(&address, (255, 190)).await.expect("connect");
+            let mut rx = link.spawn_reader();
+            let t0 = Instant::now();
+            let now = move || t0.elapsed().as_millis() as u64;
+            let cfg = FlyConfig {
+                heartbeat_timeout_ms: 600,
+                max_flight_ms: 15_000,
+                ..FlyConfig::default()
+            };
+            let ints = to_item_ints(&items, (1, 1)).expect("items");
+            fly_mission(&link, &mut rx, (1, 1), ints, cfg, &now)
+                .await
+                .expect("uploaded, armed and started")
+        }
+    };
+    let done = fly(&[]).await;
+    assert!(done.completed, "{done:?}");
+    assert_eq!(done.items_reached, (1..n).collect::<Vec<_>>());
+    assert_eq!(done.upload.items, usize::from(n));
+    let rtl = fly(&["--rtl-at", "5"]).await;
+    assert!(!rtl.completed);
+    assert_eq!(rtl.items_reached, vec![1, 2, 3, 4, 5]);
+    assert!(
+        rtl.ended_by
+            .as_deref()
+            .is_some_and(|e| e.contains("ReturnToLaunch")),
+        "{rtl:?}"
+    );
+    let cut = fly(&["--cut-at", "4"]).await;
+    assert!(!cut.completed);
+    assert_eq!(cut.items_reached, vec![1, 2, 3, 4]);
+    assert!(
+        cut.ended_by
+            .as_deref()
+            .is_some_and(|e| e.starts_with("vehicle lost")),
+        "{cut:?}"
+    );
+}

@@ -10,6 +10,11 @@ current, autocontinue}, ...]} (NaN as null).
 
 Faults on request: --ignore-counts K ignores the first K MISSION_COUNTs (the sender must send
 it again); --refuse RESULT answers the COUNT with MISSION_ACK of that MAV_MISSION_RESULT name.
+
+With --fly-step S it then behaves as an ArduCopter flying the mission: heartbeats at 10 Hz,
+COMMAND_LONG ARM_DISARM and MISSION_START acknowledged, and once started MISSION_CURRENT and
+MISSION_ITEM_REACHED for items 1, 2, ... every S seconds, then LAND. --rtl-at K switches to RTL
+by itself on reaching item K; --cut-at K falls silent there (the link is cut).
 """
 import argparse
 import json
@@ -31,6 +36,9 @@ def main():
     p.add_argument("--ignore-counts", type=int, default=0)
     p.add_argument("--refuse", default=None)
     p.add_argument("--timeout", type=float, default=30.0)
+    p.add_argument("--fly-step", type=float, default=None)
+    p.add_argument("--rtl-at", type=int, default=None)
+    p.add_argument("--cut-at", type=int, default=None)
     a = p.parse_args()
     m = mavutil.mavlink_connection(a.listen, source_system=1, source_component=1,
                                    dialect="ardupilotmega")
@@ -68,12 +76,51 @@ def main():
         })
         seq += 1
     m.mav.mission_ack_send(peer[0], peer[1], mavutil.mavlink.MAV_MISSION_ACCEPTED)
-    # the ACK may be lost like any datagram: answer a repeated item with it again for a moment
-    end = time.time() + 0.5
-    while time.time() < end:
-        if m.recv_match(type="MISSION_ITEM_INT", blocking=True, timeout=0.1) is not None:
-            m.mav.mission_ack_send(peer[0], peer[1], mavutil.mavlink.MAV_MISSION_ACCEPTED)
     json.dump(out, open(a.out, "w"))
+    if a.fly_step is None:
+        # the ACK may be lost like any datagram: answer a repeated item with it again a moment
+        end = time.time() + 0.5
+        while time.time() < end:
+            if m.recv_match(type="MISSION_ITEM_INT", blocking=True, timeout=0.1) is not None:
+                m.mav.mission_ack_send(peer[0], peer[1], mavutil.mavlink.MAV_MISSION_ACCEPTED)
+        return
+    fly(m, peer, c.count, a, deadline)
+
+
+def fly(m, peer, count, a, deadline):
+    mav = mavutil.mavlink
+    armed, started, mode, item = False, False, 0, 0
+    last_hb, last_step = 0.0, 0.0
+    while time.time() < deadline:
+        msg = m.recv_match(blocking=True, timeout=0.02)
+        now = time.time()
+        if msg is not None and msg.get_type() == "MISSION_ITEM_INT":
+            m.mav.mission_ack_send(peer[0], peer[1], mav.MAV_MISSION_ACCEPTED)
+        if msg is not None and msg.get_type() == "COMMAND_LONG":
+            if msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+                armed = msg.param1 == 1.0
+            elif msg.command == mav.MAV_CMD_MISSION_START and armed:
+                started, mode, last_step = True, 3, now
+            result = mav.MAV_RESULT_ACCEPTED if armed else mav.MAV_RESULT_DENIED
+            m.mav.command_ack_send(msg.command, result)
+        if a.cut_at is not None and item >= a.cut_at:
+            continue
+        if now - last_hb >= 0.1:
+            last_hb = now
+            base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+            m.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, mode,
+                                 mav.MAV_STATE_ACTIVE)
+        if started and mode == 3 and now - last_step >= a.fly_step and item < count - 1:
+            last_step = now
+            item += 1
+            m.mav.mission_current_send(item)
+            m.mav.mission_item_reached_send(item)
+            if a.rtl_at is not None and item >= a.rtl_at:
+                mode = 6
+            elif item == count - 1:
+                mode = 9
+        if item == count - 1 and now - last_step > 1.0:
+            return
 
 
 if __name__ == "__main__":
