@@ -33,6 +33,9 @@ pub struct TaskAudit {
     /// The stretch of the inter-row a handed-on pass was cut to, if it was.
     pub segment: Option<[f64; 2]>,
     pub note: Option<String>,
+    /// What the task asks of the vehicle that does it (kind and implement).
+    #[serde(skip)]
+    pub need: Option<crate::handover::TaskNeed>,
     /// Completions credited to the task by the ledger.
     pub credited: u32,
     /// Every completion report of the task, in the order received.
@@ -141,6 +144,7 @@ pub fn audit(records: &[Record]) -> LedgerAudit {
                 vigna_domain::TaskKind::Survey { .. } => None,
             }),
             note: e.note.clone(),
+            need: ledger.task(&e.task).map(crate::handover::TaskNeed::of),
             credited: credited.get(&e.task).copied().unwrap_or(0),
             reported_done: ledger
                 .completions(&e.task)
@@ -167,6 +171,38 @@ pub fn audit(records: &[Record]) -> LedgerAudit {
 }
 
 impl LedgerAudit {
+    /// Credited completions by a vehicle that may not do the task ([`crate::handover::may_do`]:
+    /// a spraying pass by a vehicle without the sprayer, a UGV-only pass by an aircraft), one
+    /// line each. `vehicle` gives an agent's kind and implements (`None`: unknown, a violation
+    /// too, since nobody knows it could).
+    pub fn credited_to_incapable(
+        &self,
+        vehicle: impl Fn(
+            &AgentId,
+        ) -> Option<(
+            vigna_domain::VehicleKind,
+            std::collections::BTreeSet<vigna_domain::task::WorkKind>,
+        )>,
+    ) -> Vec<String> {
+        let mut out = Vec::new();
+        for t in &self.tasks {
+            for c in t.reported_done.iter().filter(|c| c.credited) {
+                match vehicle(&c.agent) {
+                    Some((kind, caps)) if crate::handover::may_do(kind, &caps, t.need) => {}
+                    Some((kind, _)) => out.push(format!(
+                        "{} credited to {} ({kind}), which may not do it ({:?})",
+                        t.task, c.agent, t.need
+                    )),
+                    None => out.push(format!(
+                        "{} credited to {}, a vehicle the fleet does not know",
+                        t.task, c.agent
+                    )),
+                }
+            }
+        }
+        out
+    }
+
     /// Every inter-row pass done, each credited exactly once, no task credited twice, and no
     /// task reported done by more than one vehicle.
     pub fn exactly_once(&self) -> ExactlyOnce {
@@ -366,5 +402,47 @@ mod tests {
         assert_eq!(check.worked_again_after_handover, 1);
         let p1 = &a.tasks[1];
         assert!(!p1.reported_done[1].credited && p1.reported_done[1].after_handover);
+    }
+
+    #[test]
+    fn a_spraying_pass_credited_to_a_quadrotor_is_a_violation_the_credit_count_would_miss() {
+        let fleet = |a: &AgentId| match a.as_str() {
+            "ugv-1" | "ugv-2" => Some((
+                vigna_domain::VehicleKind::Ugv4ws,
+                [WorkKind::Scouting, WorkKind::Spraying].into(),
+            )),
+            "quad-1" => Some((
+                vigna_domain::VehicleKind::Quadrotor,
+                [WorkKind::Scouting].into(),
+            )),
+            _ => None,
+        };
+        // scouting: quad-1 may do pass-01
+        let scouted = audit(&journal(Second::Nobody));
+        assert_eq!(scouted.credited_to_incapable(fleet), Vec::<String>::new());
+        // the same journal with pass-01 a spraying pass (UGV-only): credited once, worked
+        // once, and still wrong
+        let mut records = journal(Second::Nobody);
+        for r in &mut records {
+            if let Record::TaskAdded { task, .. } = r
+                && task.id.as_str() == "pass-01"
+            {
+                task.requirement = Requirement::UgvOnly;
+                if let TaskKind::Pass { work, .. } = &mut task.kind {
+                    *work = WorkKind::Spraying;
+                }
+            }
+        }
+        let sprayed = audit(&records);
+        assert!(sprayed.exactly_once().holds());
+        let wrong = sprayed.credited_to_incapable(fleet);
+        assert_eq!(wrong.len(), 1, "{wrong:?}");
+        assert!(
+            wrong[0].starts_with("pass-01 credited to quad-1 (quadrotor)"),
+            "{wrong:?}"
+        );
+        // a vehicle nobody knows is no proof of capability either
+        let unknown = scouted.credited_to_incapable(|_| None);
+        assert_eq!(unknown.len(), 2, "{unknown:?}");
     }
 }

@@ -60,14 +60,24 @@ pub fn capable(need: Option<Requirement>, kind: VehicleKind) -> bool {
     }
 }
 
+/// Whether a vehicle of `kind` with `capabilities` may do a task that asks `need`: its kind,
+/// and the implement for the work. A task whose need is unknown (not in the ledger) goes by kind
+/// alone. The one rule for hand-overs and for the ledger's check afterwards.
+pub fn may_do(
+    kind: VehicleKind,
+    capabilities: &BTreeSet<WorkKind>,
+    need: Option<TaskNeed>,
+) -> bool {
+    capable(need.map(|n| n.requirement), kind)
+        && need
+            .and_then(|n| n.work)
+            .is_none_or(|w| capabilities.contains(&w))
+}
+
 impl Holder {
-    /// Whether it may do a task that asks `need`: its kind, and the implement for the work. A
-    /// task whose need is unknown (not in the ledger) goes by kind alone.
+    /// Whether it may do a task that asks `need` ([`may_do`]).
     pub fn can_do(&self, need: Option<TaskNeed>) -> bool {
-        capable(need.map(|n| n.requirement), self.kind)
-            && need
-                .and_then(|n| n.work)
-                .is_none_or(|w| self.capabilities.contains(&w))
+        may_do(self.kind, &self.capabilities, need)
     }
 }
 

@@ -394,7 +394,7 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     let killed = procs.stop_all(Duration::from_secs(5));
     let status = outcome?;
     print_stop_notes(t0, &killed, &injector);
-    let check = ledger_check(&out.ledger);
+    let check = ledger_check(&out.ledger, &fleet);
     print_ledger_check(t0, &check);
 
     let (svg, report_path) = write_outputs(
@@ -618,11 +618,20 @@ fn agent_args(
 }
 
 /// The ledger on disk, replayed: every pass done, each credited exactly once, none assigned to
-/// two vehicles at a time.
-fn ledger_check(ledger: &Path) -> Result<ExactlyOnce, String> {
+/// two vehicles at a time, and each credited to a vehicle of the fleet whose kind and implements
+/// allow it.
+fn ledger_check(ledger: &Path, fleet: &FleetConfig) -> Result<ExactlyOnce, String> {
     let (_, records) = vigna_coordinator::journal::read_file(ledger).map_err(|e| e.to_string())?;
     let records: Vec<_> = records.into_iter().map(|(_, r)| r).collect();
-    Ok(vigna_coordinator::audit::audit(&records).exactly_once())
+    let audit = vigna_coordinator::audit::audit(&records);
+    let mut check = audit.exactly_once();
+    check
+        .violations
+        .extend(audit.credited_to_incapable(|agent| {
+            let v = fleet.vehicles.iter().find(|v| &v.id == agent)?;
+            Some((v.kind, v.capability_set().ok()?))
+        }));
+    Ok(check)
 }
 
 fn print_ledger_check(t0: Instant, check: &Result<ExactlyOnce, String>) {
