@@ -228,11 +228,7 @@ fn a_planned_survey_uploads_to_a_mavlink_vehicle_item_for_item() {
         assert!((z - a["z"].as_f64().unwrap()).abs() < 1e-3, "item {k}");
     }
     // nobody at the address: a one-line error and a non-zero exit
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_udp_port();
     let to = format!("udpout:127.0.0.1:{port}");
     let args = [
         wpl.to_str().unwrap(),
@@ -255,11 +251,7 @@ fn start_mission_vehicle(
     dir: &std::path::Path,
     extra: &[&str],
 ) -> (std::process::Child, String, std::path::PathBuf) {
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_udp_port();
     let received = dir.join("received.json");
     let script = format!(
         "{}/agents/mavlink/tests/peers/mission_vehicle.py",
@@ -324,4 +316,10 @@ fn a_planned_survey_is_flown_in_mission_mode_and_a_failsafe_fails_the_command() 
         err.contains("failsafe: the autopilot entered ReturnToLaunch"),
         "{err}"
     );
+}
+
+/// A UDP port on loopback nobody holds now.
+fn free_udp_port() -> u16 {
+    let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    s.local_addr().unwrap().port()
 }

@@ -16,6 +16,9 @@ use crate::command::{CommandError, CommandExchange};
 use crate::monitor::{VehicleEvent, VehicleMonitor};
 use crate::upload::{MissionUpload, UploadError, UploadReport};
 
+/// What [`Link::spawn_reader`] delivers: each message with its sender's header.
+pub type Inbox = mpsc::Receiver<(MavHeader, MavMessage)>;
+
 /// A link failure (as opposed to a protocol outcome).
 #[derive(Debug, Error)]
 pub enum LinkError {
@@ -83,7 +86,7 @@ impl Link {
     /// A task reading the connection into a channel (cancel-safe for `select!`, unlike a
     /// `recv` in flight). Unreadable frames are counted and skipped; the channel closes when
     /// the connection fails for good or the receiver is dropped.
-    pub fn spawn_reader(&self) -> mpsc::Receiver<(MavHeader, MavMessage)> {
+    pub fn spawn_reader(&self) -> Inbox {
         let (tx, rx) = mpsc::channel(256);
         let conn = self.conn.clone();
         let unreadable = self.unreadable.clone();
@@ -127,7 +130,7 @@ impl Link {
 /// the time in ms from `now_ms`.
 pub async fn run_upload(
     link: &Link,
-    rx: &mut mpsc::Receiver<(MavHeader, MavMessage)>,
+    rx: &mut Inbox,
     upload: &mut MissionUpload,
     target: (u8, u8),
     now_ms: &(dyn Fn() -> u64 + Sync),
@@ -160,7 +163,7 @@ pub async fn run_upload(
 /// that passes by into `monitor` (the telemetry keeps flowing while a command waits).
 pub async fn run_command(
     link: &Link,
-    rx: &mut mpsc::Receiver<(MavHeader, MavMessage)>,
+    rx: &mut Inbox,
     cmd: &mut CommandExchange,
     monitor: &mut VehicleMonitor,
     target: (u8, u8),
@@ -198,7 +201,7 @@ pub async fn run_command(
 
 /// Watches the target for `for_ms`, or until `stop` says so after an event: the events.
 pub async fn watch(
-    rx: &mut mpsc::Receiver<(MavHeader, MavMessage)>,
+    rx: &mut Inbox,
     link: &Link,
     monitor: &mut VehicleMonitor,
     target: (u8, u8),
@@ -271,7 +274,7 @@ pub struct FlightReport {
 /// command is an error; how the flight itself ended is in the report.
 pub async fn fly_mission(
     link: &Link,
-    rx: &mut mpsc::Receiver<(MavHeader, MavMessage)>,
+    rx: &mut Inbox,
     target: (u8, u8),
     items: Vec<mavlink::dialects::ardupilotmega::MISSION_ITEM_INT_DATA>,
     cfg: FlyConfig,

@@ -1,6 +1,6 @@
 //! `vigna mission show`: a mission file's items (QGC WPL 110 `.waypoints` or QGC `.plan`) with
 //! their command and frame counts. `vigna mission upload`: the file's items sent to a MAVLink
-//! vehicle with the mission protocol (vigna-mavlink).
+//! vehicle with the mission protocol; `vigna mission fly`: flown in mission mode (vigna-mavlink).
 
 use std::path::{Path, PathBuf};
 
@@ -19,19 +19,8 @@ pub enum MissionCommand {
     /// happened as JSON. Exits non-zero when the vehicle refuses or does not answer.
     Upload {
         file: PathBuf,
-        /// The vehicle's MAVLink address as the `mavlink` crate writes it: udpout:HOST:PORT
-        /// (send to an autopilot or SITL listening there), udpin:HOST:PORT, tcpout:HOST:PORT
-        #[arg(long, value_name = "ADDRESS")]
-        to: String,
-        /// The vehicle's system id.
-        #[arg(long, default_value_t = 1)]
-        target_system: u8,
-        /// The vehicle's component id (1: the autopilot).
-        #[arg(long, default_value_t = 1)]
-        target_component: u8,
-        /// Our system id on the link (255: a ground station's custom).
-        #[arg(long, default_value_t = 255)]
-        system_id: u8,
+        #[command(flatten)]
+        vehicle: VehicleLink,
         /// Silence before a message is sent again (ms).
         #[arg(long, default_value_t = 1500)]
         timeout_ms: u64,
@@ -47,15 +36,8 @@ pub enum MissionCommand {
     /// simulator or a vehicle you are ready to fly.
     Fly {
         file: PathBuf,
-        /// The vehicle's MAVLink address (see `upload`).
-        #[arg(long, value_name = "ADDRESS")]
-        to: String,
-        #[arg(long, default_value_t = 1)]
-        target_system: u8,
-        #[arg(long, default_value_t = 1)]
-        target_component: u8,
-        #[arg(long, default_value_t = 255)]
-        system_id: u8,
+        #[command(flatten)]
+        vehicle: VehicleLink,
         /// Silence after which the vehicle is lost (ms).
         #[arg(long, default_value_t = 3000)]
         heartbeat_timeout_ms: u64,
@@ -65,31 +47,48 @@ pub enum MissionCommand {
     },
 }
 
+/// Which MAVLink vehicle, and who we are on its link.
+#[derive(Debug, Clone, clap::Args)]
+pub struct VehicleLink {
+    /// The vehicle's MAVLink address as the `mavlink` crate writes it: udpout:HOST:PORT
+    /// (send to an autopilot or SITL listening there), udpin:HOST:PORT, tcpout:HOST:PORT
+    #[arg(long, value_name = "ADDRESS")]
+    to: String,
+    /// The vehicle's system id.
+    #[arg(long, default_value_t = 1)]
+    target_system: u8,
+    /// The vehicle's component id (1: the autopilot).
+    #[arg(long, default_value_t = 1)]
+    target_component: u8,
+    /// Our system id on the link (255: a ground station's custom).
+    #[arg(long, default_value_t = 255)]
+    system_id: u8,
+}
+
+impl VehicleLink {
+    fn target(&self) -> (u8, u8) {
+        (self.target_system, self.target_component)
+    }
+}
+
 pub async fn run(cmd: MissionCommand) -> anyhow::Result<()> {
     match cmd {
         MissionCommand::Show { file, json } => show(&file, json),
         MissionCommand::Upload {
             file,
-            to,
-            target_system,
-            target_component,
-            system_id,
+            vehicle,
             timeout_ms,
             retries,
         } => {
-            let target = (target_system, target_component);
             let cfg = vigna_mavlink::upload::UploadConfig {
                 timeout_ms,
                 retries,
             };
-            upload(&file, &to, target, system_id, cfg).await
+            upload(&file, &vehicle, cfg).await
         }
         MissionCommand::Fly {
             file,
-            to,
-            target_system,
-            target_component,
-            system_id,
+            vehicle,
             heartbeat_timeout_ms,
             max_flight_s,
         } => {
@@ -98,31 +97,84 @@ pub async fn run(cmd: MissionCommand) -> anyhow::Result<()> {
                 max_flight_ms: max_flight_s.saturating_mul(1000),
                 ..Default::default()
             };
-            let target = (target_system, target_component);
-            fly(&file, &to, target, system_id, cfg).await
+            fly(&file, &vehicle, cfg).await
         }
     }
+}
+
+/// A mission file's items as MISSION_ITEM_INT for the vehicle, and the link to it (opened,
+/// its reader running).
+struct Connected {
+    items: Vec<vigna_mavlink::dialect::MISSION_ITEM_INT_DATA>,
+    link: vigna_mavlink::link::Link,
+    rx: vigna_mavlink::link::Inbox,
+}
+
+async fn connect(file: &Path, vehicle: &VehicleLink, doing: &str) -> anyhow::Result<Connected> {
+    let seq = read_mission(file)?.sequence();
+    let items = vigna_mavlink::items::to_item_ints(&seq, vehicle.target())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    let link = vigna_mavlink::link::Link::connect(&vehicle.to, (vehicle.system_id, 190)).await?;
+    let rx = link.spawn_reader();
+    eprintln!(
+        "{doing} {} items of {} to system {} on {}",
+        items.len(),
+        file.display(),
+        vehicle.target_system,
+        vehicle.to
+    );
+    Ok(Connected { items, link, rx })
+}
+
+/// Milliseconds since the command started.
+fn clock() -> impl Fn() -> u64 + Sync {
+    let t0 = std::time::Instant::now();
+    move || t0.elapsed().as_millis() as u64
+}
+
+/// `vigna mission upload`.
+async fn upload(
+    file: &Path,
+    vehicle: &VehicleLink,
+    cfg: vigna_mavlink::upload::UploadConfig,
+) -> anyhow::Result<()> {
+    let Connected {
+        items,
+        link,
+        mut rx,
+    } = connect(file, vehicle, "uploading").await?;
+    let target = vehicle.target();
+    let mut up = vigna_mavlink::upload::MissionUpload::new(items, target, cfg);
+    let r = vigna_mavlink::link::run_upload(&link, &mut rx, &mut up, target, &clock()).await?;
+    println!(
+        "{}",
+        serde_json::json!({
+            "file": file.display().to_string(),
+            "to": vehicle.to,
+            "accepted": true,
+            "items": r.items,
+            "items_sent": r.items_sent,
+            "resends": r.resends,
+            "bad_requests": r.bad_requests,
+            "duration_ms": r.duration_ms,
+        })
+    );
+    Ok(())
 }
 
 /// `vigna mission fly`.
 async fn fly(
     file: &Path,
-    to: &str,
-    target: (u8, u8),
-    system_id: u8,
+    vehicle: &VehicleLink,
     cfg: vigna_mavlink::link::FlyConfig,
 ) -> anyhow::Result<()> {
-    use vigna_mavlink::{items, link};
-    let m = read_mission(file)?;
-    let seq = m.sequence();
-    let ints = items::to_item_ints(&seq, target)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
-    let link = link::Link::connect(to, (system_id, 190)).await?;
-    let mut rx = link.spawn_reader();
-    let t0 = std::time::Instant::now();
-    let now = move || t0.elapsed().as_millis() as u64;
-    eprintln!("flying {} items of {} on {to}", seq.len(), file.display());
-    let r = link::fly_mission(&link, &mut rx, target, ints, cfg, &now).await?;
+    let Connected {
+        items,
+        link,
+        mut rx,
+    } = connect(file, vehicle, "flying").await?;
+    let target = vehicle.target();
+    let r = vigna_mavlink::link::fly_mission(&link, &mut rx, target, items, cfg, &clock()).await?;
     let events: Vec<serde_json::Value> = r
         .events
         .iter()
@@ -132,7 +184,7 @@ async fn fly(
         "{}",
         serde_json::json!({
             "file": file.display().to_string(),
-            "to": to,
+            "to": vehicle.to,
             "completed": r.completed,
             "ended_by": r.ended_by,
             "items": r.upload.items,
@@ -145,47 +197,6 @@ async fn fly(
         None => Ok(()),
         Some(why) => anyhow::bail!("the mission did not finish: {why}"),
     }
-}
-
-/// `vigna mission upload`.
-async fn upload(
-    file: &Path,
-    to: &str,
-    target: (u8, u8),
-    system_id: u8,
-    cfg: vigna_mavlink::upload::UploadConfig,
-) -> anyhow::Result<()> {
-    use vigna_mavlink::{items, link, upload};
-    let m = read_mission(file)?;
-    let seq = m.sequence();
-    let ints = items::to_item_ints(&seq, target)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
-    let link = link::Link::connect(to, (system_id, 190)).await?;
-    let mut rx = link.spawn_reader();
-    let mut up = upload::MissionUpload::new(ints, target, cfg);
-    let t0 = std::time::Instant::now();
-    let now = move || t0.elapsed().as_millis() as u64;
-    eprintln!(
-        "uploading {} items of {} to system {} on {to}",
-        seq.len(),
-        file.display(),
-        target.0
-    );
-    let r = link::run_upload(&link, &mut rx, &mut up, target, &now).await?;
-    println!(
-        "{}",
-        serde_json::json!({
-            "file": file.display().to_string(),
-            "to": to,
-            "accepted": true,
-            "items": r.items,
-            "items_sent": r.items_sent,
-            "resends": r.resends,
-            "bad_requests": r.bad_requests,
-            "duration_ms": r.duration_ms,
-        })
-    );
-    Ok(())
 }
 
 /// A mission file read and parsed; its errors name the file.
