@@ -131,17 +131,9 @@ pub fn point_polygon_distance(p: [f64; 2], poly: &[[f64; 2]]) -> f64 {
     for i in 0..n {
         let a = poly[i];
         let b = poly[(i + 1) % n];
-        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-        let l2 = dx * dx + dy * dy;
-        let t = if l2 > 0.0 {
-            (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let d = (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy);
-        best = best.min(d);
+        best = best.min(vigna_domain::geometry::seg_dist(p, a, b));
         if (a[1] > p[1]) != (b[1] > p[1]) {
-            let xi = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * dx;
+            let xi = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
             if p[0] < xi {
                 inside = !inside;
             }
